@@ -1,0 +1,1 @@
+"""Built-in rlseg plugins, registered through the ``rlseg`` entry-point group like any other."""

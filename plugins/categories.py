@@ -1,0 +1,15 @@
+"""The generic boosted-CRF segmenter kind, and every category listed in ``registry.yaml``."""
+
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.segmenter import BoostedCRFSegmenter
+
+
+@hookimpl
+def rlseg_register_segmenters(register):
+    register(BoostedCRFSegmenter.kind, BoostedCRFSegmenter)
+
+
+@hookimpl
+def rlseg_register_categories(register, config):
+    for category in config.categories.values():
+        register(category)

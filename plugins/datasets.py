@@ -1,0 +1,217 @@
+"""Dataset readers: the NYUv2 folder layout and the official ``nyu_depth_v2_labeled.mat``."""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.dataset import Dataset, FrameRecord
+from rlseg_core.errors import DatasetError, FrameError
+from rlseg_core.frame import Intrinsics, RGBDFrame, read_depth, read_label, read_rgb
+from rlseg_core.hookspecs import hookimpl
+
+log = logging.getLogger(__name__)
+
+#: NYUv2 colour-camera intrinsics at the native 640x480.
+NYU_INTRINSICS_640 = Intrinsics(fx=518.857901, fy=519.469611, cx=325.582449, cy=253.736166)
+
+
+def _read_classes(path: Path) -> list[str]:
+    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+    if not names:
+        raise DatasetError(f"{path}: no class names")
+    return names
+
+
+class NYUFolder(Dataset):
+    """The folder layout of NYUv2 at any resolution.
+
+    ``rgb/NNNN.jpg``, ``depth/NNNN.png`` (uint16, ``depth_scale`` per metre, 0 = missing),
+    ``label40/NNNN.png``, ``frames.csv`` (``index,split,scene``), ``intrinsics.json`` and
+    ``classes40.txt``. Frames are read when accessed.
+    """
+
+    def __init__(self, path: str | Path):
+        self.root = Path(path)
+        self.source = str(self.root)
+        self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
+        self.depth_scale = float(json.loads((self.root / "intrinsics.json").read_text()).get("depth_scale", 1000))
+        classes = self.root / "classes40.txt"
+        self.class_names = _read_classes(classes) if classes.is_file() else []
+        self.records = self._read_index(self.root / "frames.csv")
+
+    @classmethod
+    def can_open(cls, path: Path) -> bool:
+        return path.is_dir() and (path / "frames.csv").is_file()
+
+    @staticmethod
+    def _read_index(path: Path) -> list[FrameRecord]:
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            missing = {"index", "split"} - set(reader.fieldnames or ())
+            if missing:
+                raise DatasetError(f"{path}: missing column(s) {', '.join(sorted(missing))}; expected index,split,scene")
+            records = []
+            for line, row in enumerate(reader, start=2):
+                try:
+                    index = int(row["index"])
+                except (TypeError, ValueError):
+                    raise DatasetError(f"{path}, line {line}: field 'index' must be an integer, got {row['index']!r}") from None
+                split = (row.get("split") or "").strip() or None
+                if split not in (None, "train", "test"):
+                    raise DatasetError(f"{path}, line {line}: field 'split' must be train or test, got {split!r}")
+                records.append(FrameRecord(f"{index:04d}", split, (row.get("scene") or "").strip() or None))
+        if not records:
+            raise DatasetError(f"{path}: no frames listed")
+        return records
+
+    def _load(self, record: FrameRecord) -> RGBDFrame:
+        fid = record.frame_id
+        rgb_path = self.root / "rgb" / f"{fid}.jpg"
+        rgb = read_rgb(rgb_path)
+        depth = read_depth(self.root / "depth" / f"{fid}.png", self.depth_scale)
+        if depth.shape != rgb.shape[:2]:
+            raise FrameError(f"{self.root / 'depth' / f'{fid}.png'}: depth is {depth.shape[1]}x{depth.shape[0]} but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}")
+        label = self._load_label(record)
+        if label is not None and label.shape != rgb.shape[:2]:
+            raise FrameError(f"{self.root / 'label40' / f'{fid}.png'}: label is {label.shape[1]}x{label.shape[0]} but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}")
+        return RGBDFrame(rgb, depth, self.intrinsics, label, record.scene, fid, source=str(rgb_path))
+
+    def _load_label(self, record: FrameRecord) -> np.ndarray | None:
+        path = self.root / "label40" / f"{record.frame_id}.png"
+        if not path.is_file():
+            return None
+        return read_label(path, len(self.class_names) or 255)
+
+
+class NYUMat(Dataset):
+    """The official ``nyu_depth_v2_labeled.mat`` (MATLAB v7.3, i.e. HDF5), read with h5py.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.mat`` file.
+    class_mapping : path-like, optional
+        Gupta et al.'s ``classMapping40.mat`` (field ``mapClass``: the 40-class id of each of
+        the 894 NYU classes) or a text file of 894 integers. Without it frames carry no label.
+    scale : float
+        Resize factor (0.5 gives the 320x240 of the folder layout; labels and depth by nearest
+        neighbour, rgb by area averaging).
+
+    Notes
+    -----
+    MATLAB stores arrays column-major, so h5py sees ``images`` as (N, 3, W, H) and
+    ``depths``/``labels`` as (N, W, H); frames are transposed back to (H, W[, 3]). The split
+    is the standard one (795 train / 654 test, ``splits.mat``), shipped with rlseg.
+    """
+
+    def __init__(self, path: str | Path, class_mapping: str | Path | None = None, scale: float = 1.0):
+        import h5py
+
+        self.path = Path(path)
+        self.source = str(self.path)
+        self.scale = float(scale)
+        try:
+            self._file = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise DatasetError(f"{self.path}: cannot open as MATLAB v7.3 (HDF5): {exc}") from None
+        for key in ("images", "depths"):
+            if key not in self._file:
+                raise DatasetError(f"{self.path}: missing field '{key}' (is this nyu_depth_v2_labeled.mat?)")
+        n = self._file["images"].shape[0]
+        if self._file["depths"].shape[0] != n:
+            raise DatasetError(f"{self.path}: 'images' has {n} frames but 'depths' has {self._file['depths'].shape[0]}")
+        self.mapping = self._read_mapping(Path(class_mapping)) if class_mapping is not None else None
+        if self.mapping is None and "labels" in self._file:
+            log.warning("%s: no class_mapping given, frames are loaded without labels", self.path)
+        classes = resources.files("rlseg_core").joinpath("sample_data/nyuv2/classes40.txt")
+        self.class_names = [line.strip() for line in classes.read_text().splitlines() if line.strip()]
+        splits = self._standard_split() if n == 1449 else {}
+        scenes = self._scene_types(n)
+        self.records = [FrameRecord(f"{i + 1:04d}", splits.get(i + 1), scenes[i]) for i in range(n)]
+        s = self.scale
+        k = NYU_INTRINSICS_640
+        self.intrinsics = Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
+
+    @classmethod
+    def can_open(cls, path: Path) -> bool:
+        if not (path.is_file() and path.suffix.lower() == ".mat"):
+            return False
+        import h5py
+
+        return h5py.is_hdf5(path)
+
+    def _read_mapping(self, path: Path) -> np.ndarray:
+        if not path.is_file():
+            raise DatasetError(f"{path}: class mapping file not found")
+        if path.suffix.lower() == ".mat":
+            from scipy.io import loadmat
+
+            try:
+                data = loadmat(path)
+            except Exception as exc:  # noqa: BLE001 - scipy raises several types on bad files
+                raise DatasetError(f"{path}: cannot read as a MATLAB file: {exc}") from None
+            if "mapClass" not in data:
+                raise DatasetError(f"{path}: missing field 'mapClass' (expected Gupta's classMapping40.mat)")
+            values = np.asarray(data["mapClass"]).ravel()
+        else:
+            try:
+                values = np.loadtxt(path, dtype=np.int64).ravel()
+            except ValueError as exc:
+                raise DatasetError(f"{path}: expected whitespace-separated integers: {exc}") from None
+        if values.min() < 0 or values.max() > 40:
+            raise DatasetError(f"{path}: mapped class ids must lie in 0..40, got {values.min()}..{values.max()}")
+        return np.concatenate([[0], values]).astype(np.uint8)  # NYU class 0 = unlabelled
+
+    @staticmethod
+    def _standard_split() -> dict[int, str]:
+        text = resources.files("rlseg_core").joinpath("resources/nyuv2_split.csv").read_text()
+        rows = csv.DictReader(text.splitlines())
+        return {int(r["index"]): r["split"] for r in rows}
+
+    def _scene_types(self, n: int) -> list[str | None]:
+        if "sceneTypes" not in self._file:
+            return [None] * n
+        refs = self._file["sceneTypes"][()].ravel()
+        if refs.size != n:
+            raise DatasetError(f"{self.path}: 'sceneTypes' has {refs.size} entries for {n} frames")
+        return ["".join(chr(c) for c in self._file[ref][()].ravel()) or None for ref in refs]
+
+    def _resize(self, image: np.ndarray, nearest: bool) -> np.ndarray:
+        if self.scale == 1.0:
+            return image
+        import cv2
+
+        h, w = image.shape[:2]
+        size = (int(round(w * self.scale)), int(round(h * self.scale)))
+        return cv2.resize(image, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_AREA)
+
+    def _load(self, record: FrameRecord) -> RGBDFrame:
+        i = int(record.frame_id) - 1
+        rgb = np.ascontiguousarray(self._file["images"][i].transpose(2, 1, 0)).astype(np.uint8)
+        depth = np.ascontiguousarray(self._file["depths"][i].T).astype(np.float32)
+        depth[~(depth > 0)] = np.nan
+        where = f"{self.path}[frame {record.frame_id}]"
+        return RGBDFrame(
+            self._resize(rgb, nearest=False), self._resize(depth, nearest=True), self.intrinsics,
+            self._load_label(record), record.scene, record.frame_id, source=where,
+        )
+
+    def _load_label(self, record: FrameRecord) -> np.ndarray | None:
+        if self.mapping is None or "labels" not in self._file:
+            return None
+        raw = np.ascontiguousarray(self._file["labels"][int(record.frame_id) - 1].T)
+        if raw.max() >= self.mapping.size:
+            raise FrameError(f"{self.path}[frame {record.frame_id}]: label {int(raw.max())} exceeds the {self.mapping.size - 1} classes of the mapping")
+        return self._resize(self.mapping[raw], nearest=True)
+
+
+@hookimpl
+def rlseg_register_datasets(register):
+    register("nyuv2-folder", NYUFolder)
+    register("nyuv2-mat", NYUMat)

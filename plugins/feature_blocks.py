@@ -1,0 +1,269 @@
+"""Built-in per-region feature blocks: colour, texture, geometry, perspective.
+
+Each block is a class with ``names`` (its feature names), ``config`` (what determines its
+output) and ``compute(ctx) -> (R, len(names))`` over a
+:class:`rlseg_core.features.RegionContext`. Everything is whole-image filtering followed by
+``bincount`` reductions per region; nothing loops over pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from rlseg_core.features import RegionContext
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.superpixels import PLANE
+
+
+def _binned(values: np.ndarray, lo: float, hi: float, n_bins: int) -> np.ndarray:
+    return np.clip(((values - lo) / (hi - lo) * n_bins).astype(np.int64), 0, n_bins - 1)
+
+
+class ColourBlock:
+    """HSV histograms (hue, saturation, value separately) and Lab mean and spread."""
+
+    def __init__(self, hue_bins: int = 12, sat_bins: int = 6, val_bins: int = 6):
+        self.bins = (int(hue_bins), int(sat_bins), int(val_bins))
+
+    @property
+    def config(self) -> dict:
+        return {"bins": list(self.bins)}
+
+    @property
+    def names(self) -> list[str]:
+        h, s, v = self.bins
+        return [f"hue{i}" for i in range(h)] + [f"sat{i}" for i in range(s)] + [f"val{i}" for i in range(v)] + ["L", "a", "b", "L_std", "a_std", "b_std"]
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        hsv, lab = ctx.hsv, ctx.lab
+        (hb, sb, vb) = self.bins
+        parts = [
+            ctx.histogram(_binned(hsv[..., 0], 0, 360, hb), hb),
+            ctx.histogram(_binned(hsv[..., 1], 0, 1, sb), sb),
+            ctx.histogram(_binned(hsv[..., 2], 0, 1, vb), vb),
+        ]
+        mean = ctx.mean(lab)
+        var = np.maximum(ctx.mean(lab**2) - mean**2, 0)
+        return np.hstack(parts + [mean, np.sqrt(var)])
+
+
+class TextureBlock:
+    """Histograms of oriented first Gaussian derivatives, per Lab channel and orientation.
+
+    The derivative at orientation ``theta`` is steered from the x and y derivatives of the
+    Gaussian-smoothed channel, ``cos(theta) Gx + sin(theta) Gy``; each response gets a
+    histogram with fixed, symmetric bin edges (``n_orient * 3 * n_bins`` features; the paper's
+    240 with the defaults). Lab replaces the paper's HSV because hue is circular and has no
+    meaningful derivative.
+    """
+
+    def __init__(self, n_orientations: int = 8, n_bins: int = 10, sigma: float = 1.0):
+        self.n_orientations, self.n_bins, self.sigma = int(n_orientations), int(n_bins), float(sigma)
+
+    @property
+    def config(self) -> dict:
+        return {"n_orientations": self.n_orientations, "n_bins": self.n_bins, "sigma": self.sigma}
+
+    @property
+    def names(self) -> list[str]:
+        return [f"{c}_o{o}_b{b}" for c in "Lab" for o in range(self.n_orientations) for b in range(self.n_bins)]
+
+    def _edges(self, scale: float) -> np.ndarray:
+        half = self.n_bins // 2
+        pos = scale * np.geomspace(0.25, 8.0, half)
+        return np.concatenate([-pos[::-1], pos[1:]]) if self.n_bins % 2 == 0 else np.concatenate([-pos[::-1], pos])
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        lab = ctx.lab
+        thetas = np.arange(self.n_orientations) * np.pi / self.n_orientations
+        out = []
+        for c, scale in zip(range(3), (1.0, 0.5, 0.5)):
+            smooth = cv2.GaussianBlur(lab[..., c], (0, 0), self.sigma)
+            gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+            gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+            edges = self._edges(scale)
+            for t in thetas:
+                response = np.cos(t) * gx + np.sin(t) * gy
+                out.append(ctx.histogram(np.searchsorted(edges, response), self.n_bins))
+        return np.hstack(out)
+
+
+class GeometryBlock:
+    """3D shape and placement of each region, in a gravity-aligned frame.
+
+    Mean position (height above the floor, forward depth, lateral offset), height range,
+    mean normal in the gravity frame and its angle to gravity, planarity and extents from the
+    eigenvalues of the point covariance, metric area (and its horizontal and vertical parts),
+    depth relative to the neighbours, image position and size, image-border clipping, region
+    kind (plane or SLIC) and the fraction of missing depth.
+    """
+
+    names = [
+        "height", "forward", "lateral", "height_min", "height_max",
+        "normal_up", "normal_fwd", "normal_lat", "angle_to_up", "pixel_angle_mean", "horizontal_frac", "vertical_frac",
+        "extent1", "extent2", "extent3", "planarity", "linearity",
+        "area_m2", "area_horizontal_m2", "area_vertical_m2",
+        "rel_depth", "rel_depth_abs", "rel_height",
+        "x_centre", "y_centre", "x_min", "x_max", "y_min", "y_max", "size_frac",
+        "clip_left", "clip_right", "clip_top", "clip_bottom", "is_plane", "missing_depth",
+    ]
+
+    @property
+    def config(self) -> dict:
+        return {"version": 1}
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        g, sp, frame = ctx.geometry, ctx.superpixels, ctx.frame
+        h, w = frame.shape
+        up = g.up.astype(np.float32)
+        fwd = np.array([0, 0, 1], np.float32) - up * up[2]
+        fwd /= np.linalg.norm(fwd)
+        lat = np.cross(up, fwd)
+        basis = np.stack([up, fwd, lat])  # rows: up, forward, lateral
+        pts = g.points @ basis.T
+        pts[..., 0] = g.height
+        nrm = g.normals @ basis.T
+        mean_p = ctx.mean(pts, valid_only=True)
+        second = ctx.mean(np.einsum("hwi,hwj->hwij", pts, pts).reshape(h, w, 9), valid_only=True).reshape(-1, 3, 3)
+        cov = second - np.einsum("ri,rj->rij", mean_p, mean_p)
+        eig = np.clip(np.linalg.eigvalsh(cov)[:, ::-1], 0, None)  # descending
+        total = eig.sum(axis=1) + 1e-12
+        mean_n = ctx.mean(nrm, valid_only=True)
+        mean_n_unit = mean_n / np.maximum(np.linalg.norm(mean_n, axis=1, keepdims=True), 1e-9)
+        cos_up = np.abs(nrm[..., 0])
+        horizontal = (cos_up > np.cos(np.radians(30))).astype(np.float32)
+        vertical = (cos_up < np.sin(np.radians(30))).astype(np.float32)
+        z = np.nan_to_num(frame.depth, nan=0.0)
+        pixel_area = z**2 / (frame.intrinsics.fx * frame.intrinsics.fy)
+        ray = g.points / np.maximum(np.linalg.norm(g.points, axis=-1, keepdims=True), 1e-9)
+        incidence = np.maximum(np.abs(np.sum(ray * g.normals, axis=-1)), 0.2)
+        area = np.nan_to_num(pixel_area / incidence, nan=0.0)
+        cnt = ctx.count
+        area_sum = ctx.mean(area) * cnt
+        depth_mean = mean_p[:, 1]
+        height_mean = mean_p[:, 0]
+        labels2d = sp.labels
+        index = np.arange(sp.n_regions)
+        hts = np.where(g.valid, g.height, np.nan)
+        hmin = ndimage.minimum(np.nan_to_num(hts, nan=np.inf), labels2d, index)
+        hmax = ndimage.maximum(np.nan_to_num(hts, nan=-np.inf), labels2d, index)
+        hmin = np.where(np.isfinite(hmin), hmin, height_mean)
+        hmax = np.where(np.isfinite(hmax), hmax, height_mean)
+        ys, xs = np.mgrid[0:h, 0:w]
+        objs = ndimage.find_objects(labels2d + 1, max_label=sp.n_regions)
+        box = np.array([[s[1].start, s[1].stop, s[0].start, s[0].stop] if s else [0, 0, 0, 0] for s in objs], np.float64)
+        border = np.stack([xs == 0, xs == w - 1, ys == 0, ys == h - 1], axis=-1).astype(np.float32)
+        perimeter = np.sqrt(cnt)
+        clip = ctx.mean(border) * cnt[:, None] / np.maximum(perimeter, 1)[:, None]
+        rel_depth = depth_mean - ctx.neighbour_mean(depth_mean)
+        return np.column_stack([
+            height_mean, depth_mean, mean_p[:, 2], hmin, hmax,
+            mean_n_unit, np.degrees(np.arccos(np.clip(np.abs(mean_n_unit[:, 0]), 0, 1))), ctx.mean(cos_up, valid_only=True),
+            ctx.mean(horizontal, valid_only=True), ctx.mean(vertical, valid_only=True),
+            np.sqrt(eig), eig[:, 2] / total, (eig[:, 0] - eig[:, 1]) / total,
+            area_sum, ctx.mean(area * horizontal) * cnt, ctx.mean(area * vertical) * cnt,
+            rel_depth, np.abs(rel_depth), height_mean - ctx.neighbour_mean(height_mean),
+            ctx.mean(xs.astype(np.float32)) / w, ctx.mean(ys.astype(np.float32)) / h,
+            box[:, 0] / w, box[:, 1] / w, box[:, 2] / h, box[:, 3] / h, cnt / (h * w),
+            clip, (sp.kinds == PLANE).astype(np.float64), 1 - ctx.valid_count / np.maximum(cnt, 1),
+        ])
+
+
+class PerspectiveBlock:
+    """Straight lines and their alignment with the scene's three vanishing directions.
+
+    Line segments come from OpenCV's LSD. The vanishing directions are the up direction and
+    the two horizontal Manhattan directions given by the dominant azimuth of the vertical
+    surfaces' normals; each is projected to a vanishing point with the intrinsics. A segment
+    is aligned with a direction when the line towards that vanishing point from its midpoint
+    is within ``max_angle`` degrees of it. Samples along each segment, on both sides, credit
+    the regions they fall in. Per region: line length per pixel, fraction of line length
+    aligned with each direction and with none, the entropy of those fractions, and a
+    4-bin histogram of image orientations.
+    """
+
+    names = ["line_density", "vp_up", "vp_h1", "vp_h2", "vp_none", "vp_entropy", "orient0", "orient45", "orient90", "orient135"]
+
+    def __init__(self, max_angle: float = 4.0, min_length: float = 8.0):
+        self.max_angle, self.min_length = float(max_angle), float(min_length)
+
+    @property
+    def config(self) -> dict:
+        return {"max_angle": self.max_angle, "min_length": self.min_length}
+
+    def vanishing_points(self, ctx: RegionContext) -> np.ndarray:
+        """``(3, 3)`` homogeneous vanishing points of up, horizontal 1 and horizontal 2."""
+        g, K = ctx.geometry, ctx.frame.intrinsics
+        up = g.up
+        e1 = np.cross(up, [0.0, 0.0, 1.0])
+        e1 = e1 / max(np.linalg.norm(e1), 1e-9)
+        e2 = np.cross(up, e1)
+        n = g.normals[::3, ::3][g.valid[::3, ::3]]
+        vertical = n[np.abs(n @ up) < 0.3]
+        phi0 = 0.0
+        if len(vertical) > 20:
+            phi = np.arctan2(vertical @ e2, vertical @ e1)
+            phi0 = np.angle(np.mean(np.exp(4j * phi))) / 4  # 90-degree symmetric mean direction
+        d1 = np.cos(phi0) * e1 + np.sin(phi0) * e2
+        dirs = np.stack([up, d1, np.cross(up, d1)])
+        Km = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1.0]])
+        return dirs @ Km.T
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        h, w = ctx.frame.shape
+        gray = cv2.cvtColor(ctx.frame.rgb, cv2.COLOR_RGB2GRAY)
+        lines = cv2.createLineSegmentDetector().detect(gray)[0]
+        out = np.zeros((ctx.n, len(self.names)))
+        if lines is None:
+            out[:, 4] = 1.0
+            return out
+        seg = lines.reshape(-1, 4).astype(np.float64)
+        d = seg[:, 2:] - seg[:, :2]
+        length = np.linalg.norm(d, axis=1)
+        keep = length >= self.min_length
+        seg, d, length = seg[keep], d[keep], length[keep]
+        if len(seg) == 0:
+            out[:, 4] = 1.0
+            return out
+        t = d / length[:, None]
+        mid = (seg[:, :2] + seg[:, 2:]) / 2
+        vps = self.vanishing_points(ctx)
+        to_vp = vps[None, :, :2] - mid[:, None, :] * vps[None, :, 2:3]
+        to_vp /= np.maximum(np.linalg.norm(to_vp, axis=2, keepdims=True), 1e-12)
+        sin = np.abs(t[:, None, 0] * to_vp[..., 1] - t[:, None, 1] * to_vp[..., 0])
+        best = np.argmin(sin, axis=1)
+        aligned = sin[np.arange(len(seg)), best] < np.sin(np.radians(self.max_angle))
+        category = np.where(aligned, best, 3)
+        orient = (np.round((np.degrees(np.arctan2(t[:, 1], t[:, 0])) % 180) / 45).astype(int)) % 4
+        # sample each segment every pixel, offset by +-1.5 px on both sides of the line
+        n_samples = np.ceil(length).astype(int) + 1
+        owner = np.repeat(np.arange(len(seg)), n_samples)
+        frac = np.concatenate([np.linspace(0, 1, k) for k in n_samples])
+        base = seg[owner, :2] + frac[:, None] * d[owner]
+        normal = np.stack([-t[owner, 1], t[owner, 0]], axis=1)
+        samples = np.concatenate([base + 1.5 * normal, base - 1.5 * normal])
+        owner = np.concatenate([owner, owner])
+        x = np.clip(np.round(samples[:, 0]).astype(int), 0, w - 1)
+        y = np.clip(np.round(samples[:, 1]).astype(int), 0, h - 1)
+        region = ctx.superpixels.labels[y, x]
+        per_cat = np.bincount(region * 4 + category[owner], minlength=ctx.n * 4).reshape(ctx.n, 4) / 2.0
+        per_orient = np.bincount(region * 4 + orient[owner], minlength=ctx.n * 4).reshape(ctx.n, 4) / 2.0
+        total = per_cat.sum(axis=1)
+        frac_cat = np.where(total[:, None] > 0, per_cat / np.maximum(total, 1e-9)[:, None], np.array([0, 0, 0, 1.0]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            entropy = -np.nansum(np.where(frac_cat > 0, frac_cat * np.log(frac_cat), 0), axis=1)
+        out[:, 0] = total / np.maximum(ctx.count, 1)
+        out[:, 1:5] = frac_cat
+        out[:, 5] = entropy
+        out[:, 6:10] = per_orient / np.maximum(total, 1e-9)[:, None]
+        return out
+
+
+@hookimpl
+def rlseg_register_feature_blocks(register):
+    register("colour", ColourBlock)
+    register("texture", TextureBlock)
+    register("geometry", GeometryBlock)
+    register("perspective", PerspectiveBlock)

@@ -1,0 +1,25 @@
+"""A segmenter kind for the large supporting surfaces (wall, floor, ceiling).
+
+It is the boosted-CRF model restricted to the cues that separate surfaces in indoor scenes:
+plane membership, height above the floor, orientation to gravity, metric extent, vanishing
+directions and colour, without the texture histograms (which mostly describe objects). Its
+default is gradient boosting on those few dozen cues, chosen for these categories because
+they are large and well separated by geometry.
+"""
+
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.segmenter import BoostedCRFSegmenter
+
+
+class GeometricSurfaceSegmenter(BoostedCRFSegmenter):
+    """Boosted-CRF segmenter on the geometry, perspective and colour blocks only."""
+
+    kind = "geometric_surface"
+
+    def __init__(self, category, feature_names, feature_blocks=("geometry", "perspective", "colour"), **params):
+        super().__init__(category, feature_names, feature_blocks=feature_blocks, **params)
+
+
+@hookimpl
+def rlseg_register_segmenters(register):
+    register(GeometricSurfaceSegmenter.kind, GeometricSurfaceSegmenter)

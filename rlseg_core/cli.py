@@ -1,0 +1,267 @@
+"""The ``rlseg`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from importlib import resources
+from pathlib import Path
+
+from .errors import RlsegError
+
+
+def sample_dataset_path() -> Path:
+    """The NYUv2 sample bundled with rlseg (40 real frames)."""
+    return Path(str(resources.files("rlseg_core").joinpath("sample_data/nyuv2")))
+
+
+def _registry(args):
+    from .registry import Registry
+
+    return Registry(args.registry, blocked=args.block or ())
+
+
+def _dataset(args, registry):
+    from .dataset import open_dataset
+
+    options = {"class_mapping": args.class_mapping} if getattr(args, "class_mapping", None) else {}
+    return open_dataset(args.data, registry.host, **options)
+
+
+def cmd_plugins(args) -> int:
+    registry = _registry(args)
+    plugins = registry.host.plugins()
+    by_plugin: dict[str, list[str]] = {}
+    for cat in registry.categories.values():
+        by_plugin.setdefault(cat.plugin, []).append(cat.name)
+    for p in plugins:
+        if p["name"] in by_plugin:
+            p["provides"]["categories"] = sorted(by_plugin[p["name"]])
+    if args.json:
+        print(json.dumps(plugins, indent=2))
+        return 0
+    for p in plugins:
+        origin = f"{p['distribution']} {p['version']}" if p["distribution"] else "(registered directly)"
+        print(f"{p['name']}  [{p['module']}, {origin}]")
+        for kind, names in p["provides"].items():
+            print(f"    {kind}: {', '.join(names)}")
+    return 0
+
+
+def cmd_data_info(args) -> int:
+    registry = _registry(args)
+    info = _dataset(args, registry).info()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{info['source']}: {info['frames']} frames ({info['labelled_frames']} labelled)")
+    print("splits: " + ", ".join(f"{k} {v}" for k, v in info["splits"].items()))
+    if info["scenes"]:
+        print("scenes: " + ", ".join(f"{k} {v}" for k, v in info["scenes"].items()))
+    total = sum(info["class_pixels"].values()) or 1
+    top = sorted(info["class_pixels"].items(), key=lambda kv: -kv[1])
+    print("pixels per class: " + ", ".join(f"{k} {100 * v / total:.1f}%" for k, v in top if v))
+    return 0
+
+
+def cmd_data_show(args) -> int:
+    from .viz import colour_depth, colour_labels, label_palette, save_panels
+
+    registry = _registry(args)
+    dataset = _dataset(args, registry)
+    frame = _frame_by_index(dataset, args.index)
+    n = len(registry.class_names)
+    panels, titles = [frame.rgb, colour_depth(frame.depth)], [f"rgb {frame.frame_id}", "depth (m)"]
+    legend = None
+    if frame.label is not None:
+        panels.append(colour_labels(frame.label, n))
+        titles.append("labels")
+        palette = label_palette(n)
+        present = [int(c) for c in sorted(set(frame.label.ravel().tolist())) if c]
+        legend = {registry.class_names[c - 1]: palette[c] for c in present}
+    save_panels(args.output, panels, titles, legend)
+    print(args.output)
+    return 0
+
+
+def _cache(args, registry):
+    from .cache import FeatureCache
+    from .features import make_extractor
+
+    return FeatureCache(args.cache or registry.config.defaults["cache_dir"], make_extractor(registry))
+
+
+def _backend(args):
+    """A joblib ``parallel_config`` for ``--backend`` (a Dask client is made for ``dask``)."""
+    from joblib import parallel_config
+
+    if getattr(args, "backend", "loky") != "dask":
+        return parallel_config(backend="loky")
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise RlsegError("--backend dask needs the 'dask' extra: pip install 'rlseg[dask]'") from None
+    if not args.scheduler:
+        raise RlsegError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    args._client = Client(args.scheduler)
+    return parallel_config(backend="dask")
+
+
+def cmd_features(args) -> int:
+    registry = _registry(args)
+    dataset = _dataset(args, registry).subset(args.split)
+    cache = _cache(args, registry)
+    with _backend(args):
+        done = cache.fill(dataset, jobs=args.jobs)
+    print(f"{cache.folder}: {len(dataset)} frames, {done} computed, {len(dataset) - done} already cached")
+    return 0
+
+
+def cmd_superpixels(args) -> int:
+    import numpy as np
+
+    from .features import make_extractor
+    from .superpixels import PLANE
+    from .viz import draw_boundaries, save_panels
+
+    registry = _registry(args)
+    frame = _frame_by_index(_dataset(args, registry), args.index)
+    extractor = make_extractor(registry, superpixelizer=args.superpixelizer)
+    _, sp = extractor.superpixels(frame)
+    colours = np.where((sp.kinds == PLANE)[:, None], np.array([255, 40, 40], np.uint8), np.array([40, 230, 255], np.uint8))
+    n_planes = int((sp.kinds == PLANE).sum())
+    save_panels(args.output, [draw_boundaries(frame.rgb, sp.labels, colours)],
+                [f"{frame.frame_id}: {sp.n_regions} regions ({n_planes} planar: red, {sp.n_regions - n_planes} SLIC: cyan)"])
+    print(args.output)
+    return 0
+
+
+def _categories(args, registry) -> list[str]:
+    if getattr(args, "all", False):
+        return list(registry.categories)
+    if getattr(args, "scene", None):
+        return registry.background + registry.scene_objects(args.scene)
+    if getattr(args, "categories", None):
+        return registry.select(args.categories)
+    raise RlsegError("choose what to train: --categories a,b,... | --scene S | --all")
+
+
+def cmd_train(args) -> int:
+    from .trainer import train_categories
+
+    registry = _registry(args)
+    names = _categories(args, registry)
+    dataset = _dataset(args, registry).subset("train")
+    cache = _cache(args, registry)
+    with _backend(args):
+        frames = cache.load_all(dataset, jobs=args.jobs)
+        rows = train_categories(registry, cache, frames, names, args.models, jobs=args.jobs)
+    for r in rows:
+        print(f"{r['category']:>16}: {r['positives']} positive / {r['negatives']} negative regions, held-out Jaccard unary {r.get('holdout_jaccard_unary', 0):.3f} -> CRF {r.get('holdout_jaccard_crf', 0):.3f}")
+    print(f"models in {args.models}")
+    return 0
+
+
+def cmd_eval_binary(args) -> int:
+    from .features import make_extractor
+    from .trainer import evaluate_binary, load_segmenter, mean_row
+
+    registry = _registry(args)
+    dataset = _dataset(args, registry).subset(args.split)
+    cache = _cache(args, registry)
+    names = registry.select(args.categories) if args.categories else sorted(p.name for p in Path(args.models).iterdir() if (p / "manifest.json").is_file())
+    if not names:
+        raise RlsegError(f"{args.models}: no trained category models found")
+    models = {n: load_segmenter(registry, args.models, n, cache.extractor) for n in names}
+    frames = cache.load_all(dataset, jobs=args.jobs)
+    rows = evaluate_binary(models, frames)
+    summary = mean_row(rows)
+    if args.json:
+        print(json.dumps({"split": args.split, "frames": len(frames), "categories": rows, "mean": summary}, indent=2))
+        return 0
+    print(f"{'category':>16} {'frames':>6} {'unary':>7} {'crf':>7}")
+    for r in rows + [summary]:
+        print(f"{r['category']:>16} {r.get('frames_with_class', ''):>6} {r['jaccard_unary']:7.3f} {r['jaccard_crf']:7.3f}")
+    return 0
+
+
+def _frame_by_index(dataset, index):
+    fid = f"{int(index):04d}"
+    if fid in dataset.ids:
+        return dataset.frame(fid)
+    raise RlsegError(f"{dataset.source}: no frame with index {index} (ids run {dataset.ids[0]}..{dataset.ids[-1]})")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every ``rlseg`` sub-command."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--registry", help="registry.yaml to use (default: $RLSEG_REGISTRY or the built-in one)")
+    common.add_argument("--block", action="append", metavar="PLUGIN", help="do not load this plugin (repeatable)")
+    common.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+
+    parser = argparse.ArgumentParser(prog="rlseg", description="Semantic segmentation of indoor RGB-D images by combining per-category binary segmenters.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plugins", parents=[common], help="list installed plugins and what they register")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plugins)
+
+    data = sub.add_parser("data", help="inspect a dataset").add_subparsers(dest="data_command", required=True)
+    data_args = argparse.ArgumentParser(add_help=False)
+    data_args.add_argument("data", type=Path, help="dataset folder or nyu_depth_v2_labeled.mat")
+    data_args.add_argument("--class-mapping", type=Path, help="classMapping40.mat for the official .mat file")
+    p = data.add_parser("info", parents=[common, data_args], help="frame counts per split and scene, pixels per class")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_data_info)
+    p = data.add_parser("show", parents=[common, data_args], help="draw rgb | depth | labels of one frame")
+    p.add_argument("--index", required=True, type=int, help="frame index (1-based, as in the .mat)")
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.set_defaults(func=cmd_data_show)
+    p = sub.add_parser("superpixels", parents=[common, data_args], help="draw the superpixels of one frame")
+    p.add_argument("--index", required=True, type=int)
+    p.add_argument("--superpixelizer", help="superpixelizer plugin (default: the registry's)")
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.set_defaults(func=cmd_superpixels)
+
+    work = argparse.ArgumentParser(add_help=False)
+    work.add_argument("--cache", help="feature cache folder (default: the registry's cache_dir)")
+    work.add_argument("--jobs", type=int, default=1, help="parallel workers")
+    work.add_argument("--backend", choices=["loky", "dask"], default="loky", help="joblib backend")
+    work.add_argument("--scheduler", help="Dask scheduler address for --backend dask")
+
+    p = sub.add_parser("features", parents=[common, data_args, work], help="compute and cache per-region features")
+    p.add_argument("--split", choices=["train", "test", "all"], default="all")
+    p.set_defaults(func=cmd_features)
+
+    p = sub.add_parser("train", parents=[common, data_args, work], help="train category segmenters on the train split")
+    p.add_argument("--models", required=True, type=Path, help="models folder (one subfolder per category)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--categories", help="comma-separated category names")
+    which.add_argument("--scene", help="the background classes and the scene's objects")
+    which.add_argument("--all", action="store_true", help="every registered category")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("eval-binary", parents=[common, data_args, work], help="per-category Jaccard, unary only vs CRF")
+    p.add_argument("--models", required=True, type=Path)
+    p.add_argument("--split", choices=["train", "test", "all"], default="test")
+    p.add_argument("--categories", help="comma-separated (default: every trained category)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_eval_binary)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``rlseg`` console script."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except RlsegError as exc:
+        print(f"rlseg: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

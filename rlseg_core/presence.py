@@ -1,0 +1,67 @@
+"""Object presence from the connected components of a predicted region mask.
+
+``P(B | CC_j)`` comes from a RUSBoost classifier (imbalanced-learn) on component features;
+``P(B | O)`` is the maximum over components, and the prior ``P(B_prior)`` the mean unary
+probability of the components over ``min_prior_px`` pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .features import FrameFeatures
+
+
+def components(features: FrameFeatures, mask: np.ndarray) -> np.ndarray:
+    """Component id of each region under ``mask`` (-1 for regions outside it)."""
+    e = features.edges
+    keep = mask[e[:, 0]] & mask[e[:, 1]] if len(e) else np.zeros(0, bool)
+    n = features.n_regions
+    graph = coo_matrix((np.ones(keep.sum()), (e[keep, 0], e[keep, 1])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    out = np.full(n, -1)
+    if mask.any():
+        _, dense = np.unique(comp[mask], return_inverse=True)
+        out[mask] = dense
+    return out
+
+
+def component_features(features: FrameFeatures, comp: np.ndarray, prob: np.ndarray) -> np.ndarray:
+    """``(K, D + 4)``: pixel-weighted mean region features, log size, mean and max probability, region count."""
+    k = comp.max() + 1
+    if k <= 0:
+        return np.zeros((0, features.X.shape[1] + 4), np.float32)
+    inside = comp >= 0
+    c, w = comp[inside], features.pixel_count[inside].astype(np.float64)
+    size = np.bincount(c, w, k)
+    mean_x = np.stack([np.bincount(c, w * col, k) for col in features.X[inside].T], axis=1) / size[:, None]
+    mean_p = np.bincount(c, w * prob[inside], k) / size
+    max_p = np.full(k, 0.0)
+    np.maximum.at(max_p, c, prob[inside])
+    n_regions = np.bincount(c, minlength=k)
+    return np.column_stack([mean_x, np.log1p(size), mean_p, max_p, n_regions]).astype(np.float32)
+
+
+def component_targets(features: FrameFeatures, comp: np.ndarray, class_id: int, min_overlap: float = 0.5) -> np.ndarray:
+    """1 where at least ``min_overlap`` of a component's labelled pixels are ``class_id``."""
+    k = comp.max() + 1
+    inside = comp >= 0
+    hist = features.label_hist[inside]
+    labelled = np.bincount(comp[inside], hist[:, 1:].sum(axis=1), k)
+    hit = np.bincount(comp[inside], hist[:, class_id], k)
+    return (hit >= min_overlap * np.maximum(labelled, 1)).astype(int) & (labelled > 0)
+
+
+def prior_probability(features: FrameFeatures, comp: np.ndarray, prob: np.ndarray, min_prior_px: int = 50) -> float:
+    """Mean over the components larger than ``min_prior_px`` of their pixel-weighted mean probability."""
+    k = comp.max() + 1
+    if k <= 0:
+        return 0.0
+    inside = comp >= 0
+    w = features.pixel_count[inside].astype(np.float64)
+    size = np.bincount(comp[inside], w, k)
+    mean_p = np.bincount(comp[inside], w * prob[inside], k) / np.maximum(size, 1)
+    big = size > min_prior_px
+    return float(mean_p[big].mean()) if big.any() else 0.0

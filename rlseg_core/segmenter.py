@@ -1,0 +1,234 @@
+"""The generic binary object/background segmenter: boosted unary, learned binary CRF, presence.
+
+One instance serves one :class:`~rlseg_core.registry.Category`. Training uses only the
+cached :class:`~rlseg_core.features.FrameFeatures` of the training frames, so categories are
+trained independently (and in parallel) and adding one never touches another.
+"""
+
+from __future__ import annotations
+
+import itertools
+import platform
+from dataclasses import asdict
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
+from sklearn.linear_model import LogisticRegression
+from sklearn.tree import DecisionTreeClassifier
+
+from . import __version__, crf
+from .errors import ModelError, RlsegError
+from .features import FrameFeatures
+from .model_store import load_estimators, read_manifest, save_model_folder
+from .presence import component_features, component_targets, components, prior_probability
+from .registry import Category
+from .training import region_examples
+
+
+def pooled_jaccard(frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int) -> float:
+    """Pixel Jaccard of region masks against the labels, pooled over frames (unlabelled pixels ignored)."""
+    inter = union = 0.0
+    for f, m in zip(frames, masks):
+        labelled = f.label_hist[:, 1:].sum(axis=1)
+        hit = f.label_hist[:, class_id]
+        inter += hit[m].sum()
+        union += labelled[m].sum() + hit[~m].sum()
+    return float(inter / union) if union > 0 else 0.0
+
+
+class BoostedCRFSegmenter:
+    """Binary segmenter of one category (the paper's object/background model).
+
+    Parameters
+    ----------
+    category : Category
+    feature_names : list of str
+        Column names of the cached features (``block.feature``).
+    classifier : {"adaboost", "hgb"}
+        Unary classifier: AdaBoost on shallow trees, or histogram gradient boosting.
+    n_estimators, max_depth, learning_rate
+        Boosting parameters.
+    feature_blocks : list of str, optional
+        Use only these feature blocks' columns (default: all).
+    mining : {"cooccurrence", "random"}
+        Negative mining (see :func:`rlseg_core.training.region_examples`).
+    positive_fraction, negative_ratio : float
+        Example selection.
+    holdout : float
+        Fraction of training frames held out to calibrate the sigmoid, learn the CRF weights
+        and train the presence classifier.
+    crf_grid : sequence of float
+        Candidate colour and spatial weights; the pair with the best held-out Jaccard wins.
+    presence_estimators : int
+        RUSBoost rounds.
+    seed : int
+    """
+
+    kind = "boosted_crf"
+
+    def __init__(self, category: Category, feature_names: Sequence[str], classifier: str = "adaboost", n_estimators: int = 100,
+                 max_depth: int = 2, learning_rate: float = 0.5, feature_blocks: Sequence[str] | None = None,
+                 mining: str = "cooccurrence", positive_fraction: float = 0.8, negative_ratio: float = 1.0,
+                 holdout: float = 0.25, crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+                 presence_estimators: int = 50, seed: int = 0):
+        if classifier not in ("adaboost", "hgb"):
+            raise RlsegError(f"category '{category.name}': unknown classifier '{classifier}'; expected adaboost or hgb")
+        self.category, self.feature_names = category, list(feature_names)
+        self.params = dict(classifier=classifier, n_estimators=int(n_estimators), max_depth=int(max_depth),
+                           learning_rate=float(learning_rate), feature_blocks=list(feature_blocks) if feature_blocks else None,
+                           mining=mining, positive_fraction=float(positive_fraction), negative_ratio=float(negative_ratio),
+                           holdout=float(holdout), crf_grid=[float(g) for g in crf_grid],
+                           presence_estimators=int(presence_estimators), seed=int(seed))
+        blocks = self.params["feature_blocks"]
+        self.columns_ = np.array([blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names])
+        if not self.columns_.any():
+            raise RlsegError(f"category '{category.name}': feature blocks {blocks} select no feature column")
+
+    # -- model parts ------------------------------------------------------------------------
+    def _new_classifier(self):
+        p = self.params
+        if p["classifier"] == "hgb":
+            return HistGradientBoostingClassifier(max_iter=p["n_estimators"], max_depth=p["max_depth"] + 1, learning_rate=0.1, random_state=p["seed"])
+        return AdaBoostClassifier(DecisionTreeClassifier(max_depth=p["max_depth"]), n_estimators=p["n_estimators"], learning_rate=p["learning_rate"], random_state=p["seed"])
+
+    def _decision(self, X: np.ndarray) -> np.ndarray:
+        return self.classifier_.decision_function(X[:, self.columns_])
+
+    def unary(self, features: FrameFeatures) -> np.ndarray:
+        """Object probability of each region: a sigmoid of the boosted decision value."""
+        d = self._decision(features.X)
+        return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
+
+    def segment(self, features: FrameFeatures, use_crf: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(mask, prob)``: region mask (CRF MAP, or ``prob > 0.5`` without it) and unary probabilities."""
+        prob = self.unary(features)
+        if not use_crf:
+            return prob > 0.5, prob
+        return crf.solve(prob, crf.RegionGraph.from_features(features, self.crf_weights_), self.crf_weights_), prob
+
+    def presence(self, features: FrameFeatures, mask: np.ndarray, prob: np.ndarray) -> dict:
+        """``{"prior": P(B_prior), "present": P(B | O), "components": [P(B | CC_j)]}`` of one frame."""
+        comp = components(features, mask)
+        prior = prior_probability(features, comp, prob)
+        if comp.max() < 0:
+            return {"prior": prior, "present": 0.0, "components": []}
+        if self.presence_ is None:
+            per = component_features(features, comp, prob)[:, -2]  # mean probability as the fallback
+        else:
+            per = self.presence_.predict_proba(component_features(features, comp, prob))[:, 1]
+        return {"prior": prior, "present": float(per.max()), "components": per.tolist()}
+
+    # -- training ---------------------------------------------------------------------------
+    def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> "BoostedCRFSegmenter":
+        """Train unary, sigmoid, CRF weights and presence classifier on training-frame features."""
+        if not frames:
+            raise RlsegError(f"category '{self.category.name}': no training frames")
+        p, cid = self.params, self.category.class_id
+        rng = np.random.default_rng([p["seed"], cid])
+        order = rng.permutation(len(frames))
+        n_hold = int(round(p["holdout"] * len(frames)))
+        hold = [frames[i] for i in order[:n_hold]]
+        fit_frames = [frames[i] for i in order[n_hold:]]
+        example_args = dict(positive_fraction=p["positive_fraction"], negative_ratio=p["negative_ratio"], mining=p["mining"])
+        X, y = region_examples(fit_frames, cid, cooc, rng, **example_args)
+        if len(np.unique(y)) < 2:
+            raise RlsegError(f"category '{self.category.name}': training examples have a single class")
+        self.classifier_ = self._new_classifier().fit(X[:, self.columns_], y)
+        self.metrics_ = {"positives": int(y.sum()), "negatives": int((1 - y).sum()), "fit_frames": len(fit_frames), "holdout_frames": len(hold)}
+        self._fit_sigmoid([f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args)
+        self.crf_weights_, crf_metrics = self._fit_crf(hold)
+        self.presence_ = self._fit_presence(hold)
+        self.metrics_.update(crf_metrics)
+        return self
+
+    def _fit_sigmoid(self, hold_frames, cooc, rng, example_args) -> None:
+        """Platt scaling of the decision value on held-out examples (a fixed slope if too few)."""
+        self.sigmoid_ = (2.0, 0.0)
+        try:
+            X, y = region_examples(hold_frames, self.category.class_id, cooc, rng, **example_args)
+        except RlsegError:
+            return
+        if len(np.unique(y)) == 2 and len(y) >= 10:
+            lr = LogisticRegression(C=10.0).fit(self._decision(X).reshape(-1, 1), y)
+            self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
+
+    def _fit_crf(self, hold: Sequence[FrameFeatures]) -> tuple[crf.CRFWeights, dict]:
+        """Grid search of the colour and spatial weights for the best held-out pooled Jaccard."""
+        cid = self.category.class_id
+        base = crf.CRFWeights()
+        if not hold:
+            return base, {}
+        probs = [self.unary(f) for f in hold]
+        graphs = [crf.RegionGraph.from_features(f, base) for f in hold]
+        unary_j = pooled_jaccard(hold, [p > 0.5 for p in probs], cid)
+        best, best_j = base, -1.0
+        for wc, ws in itertools.product(self.params["crf_grid"], repeat=2):
+            w = crf.CRFWeights(colour=wc, spatial=ws)
+            j = pooled_jaccard(hold, [crf.solve(p, g, w) for p, g in zip(probs, graphs)], cid)
+            if j > best_j + 1e-9:
+                best, best_j = w, j
+        return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
+
+    def _fit_presence(self, hold: Sequence[FrameFeatures]):
+        """RUSBoost on the connected components of the held-out CRF masks (None if one class only)."""
+        from imblearn.ensemble import RUSBoostClassifier
+
+        cid = self.category.class_id
+        feats, targets = [], []
+        for f in hold:
+            mask, prob = self.segment(f)
+            comp = components(f, mask)
+            if comp.max() >= 0:
+                feats.append(component_features(f, comp, prob))
+                targets.append(component_targets(f, comp, cid))
+        if not feats:
+            return None
+        X, y = np.concatenate(feats), np.concatenate(targets)
+        self.metrics_["presence_components"], self.metrics_["presence_positive"] = int(len(y)), int(y.sum())
+        if len(np.unique(y)) < 2 or min(y.sum(), len(y) - y.sum()) < 2:
+            return None
+        return RUSBoostClassifier(n_estimators=self.params["presence_estimators"], random_state=self.params["seed"]).fit(X, y)
+
+    # -- storage ----------------------------------------------------------------------------
+    def save(self, folder: str | Path, feature_hash: str, fingerprint: str) -> None:
+        """Write the model folder (estimators via skops, the rest in the manifest), atomically."""
+        import sklearn
+
+        estimators = {"unary": self.classifier_}
+        if self.presence_ is not None:
+            estimators["presence"] = self.presence_
+        manifest = {
+            "category": self.category.name, "class_id": self.category.class_id, "segmenter": self.kind,
+            "params": self.params, "feature_hash": feature_hash, "training_fingerprint": fingerprint,
+            "sigmoid": list(self.sigmoid_), "crf_weights": asdict(self.crf_weights_), "metrics": self.metrics_,
+            "versions": {"rlseg": __version__, "scikit-learn": sklearn.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        }
+        save_model_folder(folder, estimators, manifest)
+
+    @classmethod
+    def load(cls, folder: str | Path, category: Category, feature_names: Sequence[str], feature_hash: str) -> "BoostedCRFSegmenter":
+        """Read a model folder, refusing one of another category, segmenter kind or feature config."""
+        folder = Path(folder)
+        manifest = read_manifest(folder)
+        where = folder / "manifest.json"
+        if manifest.get("category") != category.name or manifest.get("class_id") != category.class_id:
+            raise ModelError(f"{where}: model of category '{manifest.get('category')}' (class {manifest.get('class_id')}), expected '{category.name}' (class {category.class_id})")
+        if manifest.get("segmenter") != cls.kind:
+            raise ModelError(f"{where}: model of segmenter '{manifest.get('segmenter')}', expected '{cls.kind}'")
+        if manifest.get("feature_hash") != feature_hash:
+            raise ModelError(f"{where}: trained on feature config {manifest.get('feature_hash')}, but the current config is {feature_hash}; retrain or use the matching feature settings")
+        try:
+            model = cls(category, feature_names, **manifest["params"])
+            model.sigmoid_ = tuple(float(v) for v in manifest["sigmoid"])
+            model.crf_weights_ = crf.CRFWeights(**manifest["crf_weights"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"{where}: malformed manifest ({type(exc).__name__}: {exc})") from None
+        parts = load_estimators(folder, manifest)
+        if "unary" not in parts:
+            raise ModelError(f"{where}: no 'unary' estimator listed")
+        model.classifier_, model.presence_ = parts["unary"], parts.get("presence")
+        model.metrics_ = manifest.get("metrics", {})
+        model.manifest_ = manifest
+        return model

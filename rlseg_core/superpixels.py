@@ -1,0 +1,55 @@
+"""Superpixel maps and their region adjacency graph."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Region kinds.
+SLIC, PLANE = 0, 1
+
+
+@dataclass
+class Superpixels:
+    """A partition of a frame into regions.
+
+    Attributes
+    ----------
+    labels : (H, W) int32, region ids ``0..R-1``, every id used.
+    kinds : (R,) uint8, :data:`SLIC` or :data:`PLANE` per region.
+    edges : (E, 2) int32, adjacent region pairs ``i < j``.
+    boundary : (E,) int32, shared boundary length (4-neighbour pixel pairs) of each edge.
+    """
+
+    labels: np.ndarray
+    kinds: np.ndarray
+    edges: np.ndarray
+    boundary: np.ndarray
+
+    @property
+    def n_regions(self) -> int:
+        return int(self.kinds.size)
+
+    @classmethod
+    def from_labels(cls, labels: np.ndarray, kinds_by_label: np.ndarray | None = None) -> "Superpixels":
+        """Build from any integer label map: ids are made contiguous, adjacency is computed.
+
+        ``kinds_by_label[k]`` gives the kind of input label ``k`` (default :data:`SLIC`).
+        """
+        uniq, inverse = np.unique(labels, return_inverse=True)
+        dense = inverse.reshape(labels.shape).astype(np.int32)
+        kinds = np.zeros(uniq.size, np.uint8) if kinds_by_label is None else kinds_by_label[uniq].astype(np.uint8)
+        edges, boundary = region_adjacency(dense, uniq.size)
+        return cls(dense, kinds, edges, boundary)
+
+
+def region_adjacency(labels: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Adjacent region pairs of a dense label map and their shared boundary lengths."""
+    a = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()]).astype(np.int64)
+    b = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()]).astype(np.int64)
+    differ = a != b
+    lo, hi = np.minimum(a[differ], b[differ]), np.maximum(a[differ], b[differ])
+    codes, counts = np.unique(lo * n_regions + hi, return_counts=True)
+    edges = np.stack([codes // n_regions, codes % n_regions], axis=1).astype(np.int32)
+    return edges, counts.astype(np.int32)

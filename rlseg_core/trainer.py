@@ -1,0 +1,93 @@
+"""Training, loading and evaluating category segmenters, one model folder per category."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .cache import FeatureCache
+from .errors import ModelError, RlsegError
+from .features import FrameFeatures
+from .parallel import parallel_map
+from .registry import Registry
+from .segmenter import pooled_jaccard
+from .training import cooccurrence
+
+
+def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
+    """Hash of the training frames' ids and feature config: what a model was trained on."""
+    text = ",".join(sorted(f.frame_id for f in frames)) + "|" + (frames[0].config_hash if frames else "")
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
+    """A fresh segmenter instance for category ``name`` (its registered kind and params)."""
+    category = registry.category(name)
+    cls = registry.host.get("segmenters", category.segmenter)
+    params = {"seed": registry.config.defaults["seed"], **category.params}
+    try:
+        return cls(category, feature_names, **params)
+    except TypeError as exc:
+        raise RlsegError(f"category '{name}': bad segmenter parameters {category.params}: {exc}") from None
+
+
+class _TrainOne:
+    """Picklable job: fit one (unfitted) segmenter and write its folder."""
+
+    def __init__(self, models_dir, frames, cooc, feature_hash):
+        self.models_dir, self.frames, self.cooc, self.feature_hash = Path(models_dir), frames, cooc, feature_hash
+
+    def __call__(self, model) -> dict:
+        model.fit(self.frames, self.cooc)
+        model.save(self.models_dir / model.category.name, self.feature_hash, training_fingerprint(self.frames))
+        return {"category": model.category.name, **model.metrics_}
+
+
+def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequence[FrameFeatures], names: Sequence[str],
+                     models_dir: str | Path, jobs: int = 1, progress: bool = True) -> list[dict]:
+    """Train each category in ``names`` on ``train_frames`` and store it under ``models_dir/<name>``.
+
+    Categories are independent jobs (joblib, so ``parallel_config`` can send them to a Dask
+    cluster); folders of categories not named are never touched.
+    """
+    if not train_frames:
+        raise RlsegError("no training frames: the dataset selection is empty")
+    if any(f.label_hist is None for f in train_frames):
+        raise RlsegError("training frames must carry labels")
+    models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
+    cooc = cooccurrence(train_frames, len(registry.class_names))
+    job = _TrainOne(models_dir, list(train_frames), cooc, cache.extractor.config_hash)
+    return parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
+
+
+def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extractor):
+    """Load the trained model of category ``name``; a missing folder is a clear error."""
+    category = registry.category(name)
+    folder = Path(models_dir) / name
+    if not folder.is_dir():
+        raise ModelError(f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories {name}`)")
+    cls = registry.host.get("segmenters", category.segmenter)
+    return cls.load(folder, category, extractor.feature_names, extractor.config_hash)
+
+
+def evaluate_binary(models: dict, frames: Sequence[FrameFeatures]) -> list[dict]:
+    """Pooled test Jaccard of each category, unary only (``p > 0.5``) and with the CRF."""
+    rows = []
+    for name, model in models.items():
+        cid = model.category.class_id
+        unary, crf_masks = [], []
+        for f in frames:
+            mask, prob = model.segment(f)
+            unary.append(prob > 0.5)
+            crf_masks.append(mask)
+        rows.append({"category": name, "class_id": cid, "frames_with_class": int(sum(f.label_hist[:, cid].sum() > 0 for f in frames)),
+                     "jaccard_unary": pooled_jaccard(frames, unary, cid), "jaccard_crf": pooled_jaccard(frames, crf_masks, cid)})
+    return rows
+
+
+def mean_row(rows: Sequence[dict]) -> dict:
+    """Mean of the Jaccard columns over rows."""
+    return {"category": "mean", "jaccard_unary": float(np.mean([r["jaccard_unary"] for r in rows])), "jaccard_crf": float(np.mean([r["jaccard_crf"] for r in rows]))}

@@ -1,0 +1,74 @@
+"""Pictures: label colours, depth colour maps, region boundaries and labelled panels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .atomic import write_with
+
+
+def label_palette(n_classes: int, seed: int = 7) -> np.ndarray:
+    """``(n_classes + 1, 3)`` uint8 colours; class 0 (unlabelled) is black. Deterministic."""
+    rng = np.random.default_rng(seed)
+    hues = (np.arange(n_classes) * 0.618033988749895) % 1.0
+    sat = 0.55 + 0.4 * rng.random(n_classes)
+    val = 0.65 + 0.35 * rng.random(n_classes)
+    import colorsys
+
+    colours = [colorsys.hsv_to_rgb(h, s, v) for h, s, v in zip(hues, sat, val)]
+    return np.vstack([[0, 0, 0], (np.array(colours) * 255).round()]).astype(np.uint8)
+
+
+def colour_labels(label: np.ndarray, n_classes: int) -> np.ndarray:
+    """RGB picture of a label map."""
+    return label_palette(n_classes)[np.clip(label, 0, n_classes)]
+
+
+def colour_depth(depth: np.ndarray) -> np.ndarray:
+    """RGB picture of a depth map (turbo colour map; missing depth is black)."""
+    import matplotlib
+
+    valid = np.isfinite(depth)
+    out = np.zeros(depth.shape + (3,), np.uint8)
+    if valid.any():
+        lo, hi = np.percentile(depth[valid], [1, 99])
+        norm = np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
+        rgba = matplotlib.colormaps["turbo"](np.where(valid, norm, 0))
+        out = (rgba[..., :3] * 255).astype(np.uint8)
+        out[~valid] = 0
+    return out
+
+
+def draw_boundaries(rgb: np.ndarray, regions: np.ndarray, colour_of_region: np.ndarray) -> np.ndarray:
+    """Draw each region's boundary pixels over ``rgb`` in its colour (``(R, 3)`` uint8)."""
+    out = rgb.copy()
+    edge = np.zeros(regions.shape, bool)
+    edge[:, 1:] |= regions[:, 1:] != regions[:, :-1]
+    edge[1:, :] |= regions[1:, :] != regions[:-1, :]
+    out[edge] = colour_of_region[regions[edge]]
+    return out
+
+
+def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence[str], legend: dict[str, np.ndarray] | None = None) -> None:
+    """Save images side by side with titles, and an optional colour legend, as a PNG (atomically)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4 if not legend else 4.2))
+    axes = np.atleast_1d(axes)
+    for ax, image, title in zip(axes, panels, titles):
+        ax.imshow(image)
+        ax.set_title(title, fontsize=9)
+        ax.axis("off")
+    if legend:
+        handles = [Patch(color=np.asarray(c) / 255.0, label=name) for name, c in legend.items()]
+        fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.12 if legend else 0, 1, 1))
+    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
