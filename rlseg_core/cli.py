@@ -27,7 +27,7 @@ def _dataset(args, registry):
     from .dataset import open_dataset
 
     options = {"class_mapping": args.class_mapping} if getattr(args, "class_mapping", None) else {}
-    return open_dataset(args.data, registry.host, **options)
+    return open_dataset(args.data or sample_dataset_path(), registry.host, **options)
 
 
 def cmd_plugins(args) -> int:
@@ -210,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     data = sub.add_parser("data", help="inspect a dataset").add_subparsers(dest="data_command", required=True)
     data_args = argparse.ArgumentParser(add_help=False)
-    data_args.add_argument("data", type=Path, help="dataset folder or nyu_depth_v2_labeled.mat")
+    data_args.add_argument("data", type=Path, nargs="?", default=None, help="dataset folder or nyu_depth_v2_labeled.mat (default: the bundled 40-frame NYUv2 sample)")
     data_args.add_argument("--class-mapping", type=Path, help="classMapping40.mat for the official .mat file")
     p = data.add_parser("info", parents=[common, data_args], help="frame counts per split and scene, pixels per class")
     p.add_argument("--json", action="store_true")

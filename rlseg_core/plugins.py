@@ -66,7 +66,8 @@ class PluginHost:
         try:
             self.pm.check_pending()
         except pluggy.PluginValidationError as exc:
-            raise PluginError(f"plugin '{exc.plugin_name}' implements an unknown hook: {exc}") from None
+            name = self.pm.get_name(exc.plugin) if getattr(exc, "plugin", None) is not None else "?"
+            raise PluginError(f"plugin '{name}' implements an unknown hook: {exc}") from None
         self.tables = {kind: self._collect(hook) for kind, hook in KIND_HOOKS.items()}
 
     def _load_entry_points(self) -> None:
@@ -96,7 +97,7 @@ class PluginHost:
         reported as a :class:`PluginError` naming the plugin and the hook.
         """
         hook = getattr(self.pm.hook, hook_name)
-        for impl in reversed(hook.get_hookimpls()):
+        for impl in hook.get_hookimpls():  # registration order: built-ins first
             args = {"register": make_register(impl.plugin_name), **kwargs}
             unknown = [a for a in impl.argnames if a not in args]
             if unknown:
@@ -140,6 +141,8 @@ class PluginHost:
         """Describe every loaded plugin: name, distribution, version and what it registered."""
         out = []
         for name, plugin in self.pm.list_name_plugin():
+            if plugin is None:  # a blocked name
+                continue
             provides = {
                 kind: sorted(p.name for p in table.values() if p.plugin == name) for kind, table in self.tables.items()
             }

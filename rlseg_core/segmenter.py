@@ -56,6 +56,8 @@ class BoostedCRFSegmenter:
         Negative mining (see :func:`rlseg_core.training.region_examples`).
     positive_fraction, negative_ratio : float
         Example selection.
+    max_positives : int
+        Cap on positive regions per category (a uniform sample is kept).
     holdout : float
         Fraction of training frames held out to calibrate the sigmoid, learn the CRF weights
         and train the presence classifier.
@@ -71,7 +73,7 @@ class BoostedCRFSegmenter:
     def __init__(self, category: Category, feature_names: Sequence[str], classifier: str = "adaboost", n_estimators: int = 100,
                  max_depth: int = 2, learning_rate: float = 0.5, feature_blocks: Sequence[str] | None = None,
                  mining: str = "cooccurrence", positive_fraction: float = 0.8, negative_ratio: float = 1.0,
-                 holdout: float = 0.25, crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+                 max_positives: int = 4000, holdout: float = 0.25, crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
                  presence_estimators: int = 50, seed: int = 0):
         if classifier not in ("adaboost", "hgb"):
             raise RlsegError(f"category '{category.name}': unknown classifier '{classifier}'; expected adaboost or hgb")
@@ -79,6 +81,7 @@ class BoostedCRFSegmenter:
         self.params = dict(classifier=classifier, n_estimators=int(n_estimators), max_depth=int(max_depth),
                            learning_rate=float(learning_rate), feature_blocks=list(feature_blocks) if feature_blocks else None,
                            mining=mining, positive_fraction=float(positive_fraction), negative_ratio=float(negative_ratio),
+                           max_positives=int(max_positives),
                            holdout=float(holdout), crf_grid=[float(g) for g in crf_grid],
                            presence_estimators=int(presence_estimators), seed=int(seed))
         blocks = self.params["feature_blocks"]
@@ -131,7 +134,7 @@ class BoostedCRFSegmenter:
         n_hold = int(round(p["holdout"] * len(frames)))
         hold = [frames[i] for i in order[:n_hold]]
         fit_frames = [frames[i] for i in order[n_hold:]]
-        example_args = dict(positive_fraction=p["positive_fraction"], negative_ratio=p["negative_ratio"], mining=p["mining"])
+        example_args = dict(positive_fraction=p["positive_fraction"], negative_ratio=p["negative_ratio"], mining=p["mining"], max_positives=p["max_positives"])
         X, y = region_examples(fit_frames, cid, cooc, rng, **example_args)
         if len(np.unique(y)) < 2:
             raise RlsegError(f"category '{self.category.name}': training examples have a single class")

@@ -33,6 +33,7 @@ def region_examples(
     positive_fraction: float = 0.8,
     negative_ratio: float = 1.0,
     mining: str = "cooccurrence",
+    max_positives: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Balanced region examples of one category from the frames that contain it.
 
@@ -42,6 +43,8 @@ def region_examples(
     majority class) in proportion to how often that class co-occurs with this one in the
     training frames (so *bookshelf* regions are drawn more for *books* than *toilet* regions);
     with ``"random"`` they are drawn uniformly. About ``negative_ratio`` negatives per positive.
+    With ``max_positives``, a uniform sample of at most that many positives is kept (large
+    surfaces such as walls give tens of thousands of regions).
 
     Returns
     -------
@@ -62,6 +65,8 @@ def region_examples(
     if not pos or sum(len(p) for p in pos) == 0:
         raise RlsegError(f"class {class_id}: no positive training regions (no region is more than {positive_fraction:.0%} this class)")
     P, N, NC = np.concatenate(pos), np.concatenate(neg), np.concatenate(neg_class)
+    if max_positives is not None and len(P) > max_positives:
+        P = P[np.sort(rng.choice(len(P), size=max_positives, replace=False))]
     n_neg = min(len(N), int(round(negative_ratio * len(P))))
     if mining == "cooccurrence":
         weight = cooc[class_id, NC].astype(np.float64)

@@ -1,0 +1,44 @@
+"""Shared helpers of the benchmark scripts: argument defaults, a table printer, JSON output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.atomic import write_json
+
+DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "nyuv2"
+
+
+def parser(description: str, default_out: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="NYUv2 folder (default: ../shared/data/nyuv2)")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results") / default_out, help="JSON output")
+    return p
+
+
+def stats(values) -> dict:
+    v = np.asarray(values, dtype=np.float64)
+    return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "mean": float(v.mean()), "n": int(v.size)}
+
+
+def print_table(rows: list[dict], columns: list[str]) -> None:
+    widths = [max(len(c), *(len(_fmt(r.get(c))) for r in rows)) for c in columns]
+    print("  ".join(c.rjust(w) for c, w in zip(columns, widths)))
+    for r in rows:
+        print("  ".join(_fmt(r.get(c)).rjust(w) for c, w in zip(columns, widths)))
+
+
+def _fmt(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v if v is not None else "")
+
+
+def save(path: Path, payload: dict, command: str) -> None:
+    write_json(path, {"command": command, "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
+                      "date": time.strftime("%Y-%m-%d %H:%M:%S"), **payload})
+    print(f"wrote {path}")

@@ -1,0 +1,41 @@
+"""Shared fixtures: the bundled real NYUv2 sample, its registry, cached features, trained models."""
+
+from pathlib import Path
+
+import pytest
+
+from rlseg_core.cache import FeatureCache
+from rlseg_core.cli import sample_dataset_path
+from rlseg_core.dataset import open_dataset
+from rlseg_core.features import make_extractor
+from rlseg_core.registry import Registry
+
+
+@pytest.fixture(scope="session")
+def sample_path() -> Path:
+    return sample_dataset_path()
+
+
+@pytest.fixture(scope="session")
+def registry() -> Registry:
+    return Registry()
+
+
+@pytest.fixture(scope="session")
+def sample(registry, sample_path):
+    return open_dataset(sample_path, registry.host)
+
+
+@pytest.fixture(scope="session")
+def cache(registry, tmp_path_factory) -> FeatureCache:
+    return FeatureCache(tmp_path_factory.mktemp("cache"), make_extractor(registry))
+
+
+@pytest.fixture(scope="session")
+def train_features(cache, sample):
+    return cache.load_all(sample.subset("train"), progress=False)
+
+
+@pytest.fixture(scope="session")
+def test_features(cache, sample):
+    return cache.load_all(sample.subset("test"), progress=False)

@@ -1,0 +1,53 @@
+import json
+
+import cv2
+import pytest
+
+from rlseg_core.cli import main
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_plugins_json(capsys):
+    code, out, _ = run(capsys, "plugins", "--json")
+    plugins = {p["name"]: p for p in json.loads(out)}
+    assert code == 0
+    assert "wall" in plugins["builtin_categories"]["provides"]["categories"]
+    assert plugins["builtin_surfaces"]["provides"]["segmenters"] == ["geometric_surface"]
+
+
+def test_data_info_json(capsys, sample_path):
+    code, out, _ = run(capsys, "data", "info", sample_path, "--json")
+    info = json.loads(out)
+    assert code == 0 and info["frames"] == 40 and info["splits"] == {"test": 16, "train": 24}
+
+
+def test_data_show_and_superpixels_write_pictures(capsys, sample_path, tmp_path):
+    for command in ("data show", "superpixels"):
+        out_png = tmp_path / f"{command.replace(' ', '_')}.png"
+        code, out, _ = run(capsys, *command.split(), sample_path, "--index", 60, "-o", out_png)
+        assert code == 0 and out.strip() == str(out_png)
+        image = cv2.imread(str(out_png))
+        assert image is not None and image.shape[1] > 300
+
+
+def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
+    code, _, err = run(capsys, "data", "info", tmp_path / "missing")
+    assert code == 2 and "no such file or folder" in err
+    code, _, err = run(capsys, "data", "show", sample_path, "--index", 9999, "-o", tmp_path / "x.png")
+    assert code == 2 and "no frame with index 9999" in err
+    code, _, err = run(capsys, "train", sample_path, "--models", tmp_path, "--categories", "chair,unicorn")
+    assert code == 2 and "unknown category 'unicorn'" in err
+
+
+def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache):
+    code, out, _ = run(capsys, "train", sample_path, "--models", tmp_path / "m", "--cache", cache.folder.parent, "--categories", "floor")
+    assert code == 0 and "floor" in out
+    code, out, _ = run(capsys, "eval-binary", sample_path, "--models", tmp_path / "m", "--cache", cache.folder.parent, "--json")
+    result = json.loads(out)
+    assert code == 0 and result["frames"] == 16
+    assert result["categories"][0]["category"] == "floor" and result["categories"][0]["jaccard_crf"] > 0.5

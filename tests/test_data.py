@@ -1,0 +1,149 @@
+import warnings
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+from scipy.io import savemat
+
+from rlseg_core.dataset import open_dataset
+from rlseg_core.errors import DatasetError, FrameError
+from rlseg_core.frame import Intrinsics, RGBDFrame
+from rlseg_plugins.datasets import NYUFolder, NYUMat
+
+K = Intrinsics(259.4, 259.7, 162.8, 126.9)
+
+
+def test_sample_folder(sample):
+    assert len(sample) == 40
+    assert len(sample.subset("train")) == 24 and len(sample.subset("test")) == 16
+    assert len(sample.subset("test", scenes="bedroom")) == 8
+    frame = sample.frame("0060")
+    assert frame.rgb.shape == (240, 320, 3) and frame.rgb.dtype == np.uint8
+    assert frame.depth.dtype == np.float32 and 0.5 < np.nanmedian(frame.depth) < 10
+    assert frame.scene == "bedroom" and frame.label.max() <= 40
+    info = sample.info()
+    assert info["splits"] == {"test": 16, "train": 24}
+    assert info["scenes"] == {"bedroom": 8, "living_room": 8}
+    assert info["class_pixels"]["bed"] > 0
+
+
+def copy_sample(sample_path, tmp_path, frames=("0003", "0060")):
+    dst = tmp_path / "nyu"
+    for sub in ("rgb", "depth", "label40"):
+        (dst / sub).mkdir(parents=True)
+    for name in ("intrinsics.json", "classes40.txt"):
+        (dst / name).write_bytes((sample_path / name).read_bytes())
+    lines = ["index,split,scene"]
+    for fid in frames:
+        for sub, ext in (("rgb", "jpg"), ("depth", "png"), ("label40", "png")):
+            (dst / sub / f"{fid}.{ext}").write_bytes((sample_path / sub / f"{fid}.{ext}").read_bytes())
+        lines.append(f"{int(fid)},train,")
+    (dst / "frames.csv").write_text("\n".join(lines) + "\n")
+    return dst
+
+
+def test_missing_rgb_file_is_named(sample_path, tmp_path):
+    root = copy_sample(sample_path, tmp_path)
+    (root / "rgb" / "0060.jpg").unlink()
+    with pytest.raises(FrameError, match=r"rgb/0060\.jpg: rgb file not found"):
+        NYUFolder(root).frame("0060")
+
+
+def test_size_mismatch_is_named(sample_path, tmp_path):
+    root = copy_sample(sample_path, tmp_path)
+    depth = cv2.imread(str(root / "depth" / "0003.png"), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(root / "depth" / "0003.png"), depth[:200, :300])
+    with pytest.raises(FrameError, match=r"depth/0003\.png: depth is 300x200 but 0003\.jpg is 320x240"):
+        NYUFolder(root).frame("0003")
+
+
+def test_wrong_depth_dtype_is_named(sample_path, tmp_path):
+    root = copy_sample(sample_path, tmp_path)
+    cv2.imwrite(str(root / "depth" / "0003.png"), np.full((240, 320), 80, np.uint8))
+    with pytest.raises(FrameError, match=r"0003\.png: depth must be a 16-bit PNG of millimetres, got uint8"):
+        NYUFolder(root).frame("0003")
+
+
+def test_bad_frames_csv(sample_path, tmp_path):
+    root = copy_sample(sample_path, tmp_path)
+    (root / "frames.csv").write_text("index,split\n3,validation\n")
+    with pytest.raises(DatasetError, match=r"frames\.csv, line 2: field 'split' must be train or test, got 'validation'"):
+        NYUFolder(root)
+
+
+def test_millimetres_passed_as_metres():
+    depth = np.full((10, 12), 2500.0, np.float32)
+    with pytest.raises(FrameError, match="looks like millimetres"):
+        RGBDFrame(np.zeros((10, 12, 3), np.uint8), depth, K)
+
+
+def test_frame_validation_messages():
+    rgb, depth = np.zeros((10, 12, 3), np.uint8), np.ones((10, 12), np.float32)
+    with pytest.raises(FrameError, match=r"rgb has 4 channel\(s\); expected 3 \(RGBA\?"):
+        RGBDFrame(np.zeros((10, 12, 4), np.uint8), depth, K)
+    with pytest.raises(FrameError, match=r"rgb has 1 channel\(s\); expected 3 \(grayscale\?"):
+        RGBDFrame(np.zeros((10, 12), np.uint8), depth, K)
+    with pytest.raises(FrameError, match="depth is 11x10 but rgb is 12x10"):
+        RGBDFrame(rgb, np.ones((10, 11), np.float32), K)
+    with pytest.raises(FrameError, match="infinite"):
+        RGBDFrame(rgb, np.where(np.eye(10, 12) > 0, np.inf, 1.0).astype(np.float32), K)
+    with pytest.raises(FrameError, match="float metres, got uint16"):
+        RGBDFrame(rgb, np.ones((10, 12), np.uint16), K)
+
+
+def write_official_mat(path, frames, n_raw_classes=5):
+    """A small file laid out like nyu_depth_v2_labeled.mat as h5py sees MATLAB v7.3 arrays."""
+    rng = np.random.default_rng(0)
+    h, w = frames
+    images = rng.integers(0, 255, (3, 3, w, h), dtype=np.uint8)  # (N, 3, W, H)
+    depths = rng.uniform(1, 4, (3, w, h)).astype(np.float32)
+    labels = rng.integers(0, n_raw_classes + 1, (3, w, h)).astype(np.uint16)
+    with h5py.File(path, "w") as f:
+        f["images"], f["depths"], f["labels"] = images, depths, labels
+        refs = []
+        for k, name in enumerate(["kitchen", "bedroom", "office"]):
+            ds = f.create_dataset(f"#refs#/s{k}", data=np.array([[ord(c)] for c in name], np.uint16))
+            refs.append(ds.ref)
+        f.create_dataset("sceneTypes", data=np.array([refs], dtype=h5py.ref_dtype))
+    return images, depths, labels
+
+
+def test_official_mat_file(tmp_path):
+    images, depths, labels = write_official_mat(tmp_path / "nyu.mat", (24, 32))
+    mapping = np.array([[1, 2, 5, 5, 40]])  # raw class k -> mapping[k-1]
+    savemat(tmp_path / "classMapping40.mat", {"mapClass": mapping})
+    from rlseg_core.plugins import PluginHost
+
+    ds = open_dataset(tmp_path / "nyu.mat", PluginHost(), class_mapping=tmp_path / "classMapping40.mat")
+    assert isinstance(ds, NYUMat) and len(ds) == 3
+    frame = ds[1]
+    assert frame.rgb.shape == (24, 32, 3)
+    assert np.array_equal(frame.rgb, images[1].transpose(2, 1, 0))
+    assert np.allclose(frame.depth, depths[1].T)
+    raw = labels[1].T
+    expected = np.concatenate([[0], mapping.ravel()])[raw]
+    assert np.array_equal(frame.label, expected)
+    assert [r.scene for r in ds.records] == ["kitchen", "bedroom", "office"]
+
+
+def test_official_mat_without_mapping_warns_and_has_no_labels(tmp_path, caplog):
+    write_official_mat(tmp_path / "nyu.mat", (8, 10))
+    ds = NYUMat(tmp_path / "nyu.mat")
+    assert ds[0].label is None
+    assert "no class_mapping given" in caplog.text
+
+
+def test_official_mat_bad_mapping(tmp_path):
+    write_official_mat(tmp_path / "nyu.mat", (8, 10))
+    savemat(tmp_path / "m.mat", {"other": np.ones(3)})
+    with pytest.raises(DatasetError, match="missing field 'mapClass'"):
+        NYUMat(tmp_path / "nyu.mat", class_mapping=tmp_path / "m.mat")
+
+
+def test_unrecognised_dataset(tmp_path):
+    from rlseg_core.plugins import PluginHost
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DatasetError, match="not a dataset layout any installed reader recognises"):
+        open_dataset(tmp_path / "empty", PluginHost())

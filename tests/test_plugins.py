@@ -1,0 +1,123 @@
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import types
+
+import pytest
+
+from rlseg_core.errors import PluginError
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.plugins import PluginHost
+from rlseg_core.registry import Category, Registry
+
+THIRD_PARTY = '''
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.registry import Category
+
+@hookimpl
+def rlseg_register_categories(register, config):
+    register(Category(name="whiteboard", class_id=config.class_id("whiteboard"), segmenter="boosted_crf"))
+'''
+
+
+def module(name, source):
+    mod = types.ModuleType(name)
+    exec(textwrap.dedent(source), mod.__dict__)
+    return mod
+
+
+def test_builtins_are_loaded_through_entry_points():
+    host = PluginHost()
+    names = {p["name"]: p for p in host.plugins()}
+    assert {"builtin_datasets", "builtin_superpixelizers", "builtin_features", "builtin_categories", "builtin_surfaces"} <= set(names)
+    assert names["builtin_datasets"]["distribution"] == "rlseg"
+    assert sorted(host.tables["superpixelizers"]) == ["slic", "variegated"]
+
+
+def test_installed_third_party_plugin_adds_a_category(tmp_path):
+    """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg plugins`."""
+    (tmp_path / "rlseg_whiteboard.py").write_text(THIRD_PARTY)
+    info = tmp_path / "rlseg_whiteboard-1.2.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rlseg-whiteboard\nVersion: 1.2\n")
+    (info / "entry_points.txt").write_text("[rlseg]\nwhiteboard = rlseg_whiteboard\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True)
+    plugins = {p["name"]: p for p in json.loads(out.stdout)}
+    assert plugins["whiteboard"]["distribution"] == "rlseg-whiteboard"
+    assert plugins["whiteboard"]["version"] == "1.2"
+    assert plugins["whiteboard"]["provides"]["categories"] == ["whiteboard"]
+    blocked = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env={**env, "RLSEG_BLOCK_PLUGINS": "whiteboard"}, capture_output=True, text=True, check=True)
+    assert "whiteboard" not in {p["name"] for p in json.loads(blocked.stdout)}
+
+
+def test_third_party_category_is_usable_through_the_registry(train_features, cache):
+    registry = Registry(extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)])
+    cat = registry.category("whiteboard")
+    assert (cat.class_id, cat.plugin) == (30, "rlseg_whiteboard")
+    assert registry.select("whiteboard,chair") == ["whiteboard", "chair"]
+
+
+def test_duplicate_category_names_both_plugins():
+    dup = module("dup_plugin", '''
+    from rlseg_core.hookspecs import hookimpl
+    from rlseg_core.registry import Category
+    @hookimpl
+    def rlseg_register_categories(register, config):
+        register(Category(name="chair", class_id=31, segmenter="boosted_crf"))
+    ''')
+    with pytest.raises(PluginError, match="category 'chair' registered by both plugin 'builtin_categories' and plugin 'dup_plugin'"):
+        Registry(extra_plugins=[dup])
+
+
+def test_unknown_hook_argument():
+    bad = module("bad_args", '''
+    from rlseg_core.hookspecs import hookimpl
+    @hookimpl
+    def rlseg_register_combiners(register, colour):
+        pass
+    ''')
+    with pytest.raises(PluginError, match="bad_args"):
+        PluginHost(extra_plugins=[bad])
+
+
+def test_unknown_hook_is_rejected():
+    bad = module("typo_plugin", '''
+    from rlseg_core.hookspecs import hookimpl
+    @hookimpl
+    def rlseg_register_combinerz(register):
+        pass
+    ''')
+    with pytest.raises(PluginError, match="plugin 'typo_plugin' implements an unknown hook"):
+        PluginHost(extra_plugins=[bad])
+
+
+def test_hook_that_raises_is_reported_with_its_plugin():
+    boom = module("boom_plugin", '''
+    from rlseg_core.hookspecs import hookimpl
+    @hookimpl
+    def rlseg_register_superpixelizers(register):
+        raise RuntimeError("cannot find my weights")
+    ''')
+    with pytest.raises(PluginError, match="plugin 'boom_plugin' raised in rlseg_register_superpixelizers: RuntimeError: cannot find my weights"):
+        PluginHost(extra_plugins=[boom])
+
+
+def test_duplicate_superpixelizer_name():
+    dup = module("dup_sp", '''
+    from rlseg_core.hookspecs import hookimpl
+    @hookimpl
+    def rlseg_register_superpixelizers(register):
+        register("slic", object)
+    ''')
+    with pytest.raises(PluginError, match="'slic' registered by both plugin 'builtin_superpixelizers' and plugin 'dup_sp'"):
+        PluginHost(extra_plugins=[dup])
+
+
+def test_blocking_a_builtin_removes_what_it_registers(monkeypatch):
+    monkeypatch.setenv("RLSEG_BLOCK_PLUGINS", "builtin_surfaces")
+    host = PluginHost()
+    assert "geometric_surface" not in host.tables["segmenters"]
+    assert "builtin_surfaces" not in {p["name"] for p in host.plugins()}

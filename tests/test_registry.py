@@ -1,0 +1,99 @@
+import textwrap
+
+import numpy as np
+import pytest
+
+from rlseg_core.errors import RegistryError
+from rlseg_core.registry import Registry, load_config
+
+
+def write(tmp_path, text):
+    path = tmp_path / "registry.yaml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+MINIMAL = """\
+dataset:
+  classes: [wall, floor, chair, ceiling]
+background: [wall, floor, ceiling]
+categories:
+  wall: {class: wall, segmenter: geometric_surface}
+  floor: {class: floor, segmenter: geometric_surface}
+  ceiling: {class: ceiling, segmenter: geometric_surface}
+  chair: {class: chair, segmenter: boosted_crf}
+scenes:
+  office: [chair]
+"""
+
+
+def test_default_registry_has_the_papers_scenes(registry):
+    assert registry.class_names[0] == "wall" and len(registry.class_names) == 40
+    assert registry.background == ["wall", "floor", "ceiling"]
+    assert registry.scene_objects("living_room") == ["sofa", "table", "chair", "cabinet", "pillow", "lamp", "bag", "television", "books"]
+    assert len(registry.config.scenes) == 9
+    assert registry.category("night stand").class_id == 32
+
+
+def test_label_subset_keeps_only_selected_classes(registry):
+    names = registry.select("chair, table")
+    assert names == ["chair", "table"]
+    label = np.array([[5, 7, 1], [0, 4, 5]], np.uint8)
+    assert registry.restrict_labels(label, names).tolist() == [[5, 7, 0], [0, 0, 5]]
+
+
+def test_label_subset_unknown_name(registry):
+    with pytest.raises(RegistryError, match="unknown category 'chiar' in the label subset"):
+        registry.select("chair,chiar")
+
+
+def test_minimal_registry_loads(tmp_path):
+    reg = Registry(write(tmp_path, MINIMAL))
+    assert sorted(reg.categories) == ["ceiling", "chair", "floor", "wall"]
+
+
+def test_unknown_category_in_scene_names_key_and_line(tmp_path):
+    path = write(tmp_path, MINIMAL.replace("office: [chair]", "office: [chair, sofa]"))
+    with pytest.raises(RegistryError, match=r"key 'scenes\.office\.1' \(line 10\): unknown category 'sofa'"):
+        Registry(path)
+
+
+def test_unknown_segmenter_plugin(tmp_path):
+    path = write(tmp_path, MINIMAL.replace("chair: {class: chair, segmenter: boosted_crf}", "chair: {class: chair, segmenter: deep_magic}"))
+    with pytest.raises(RegistryError, match=r"categories\.chair\.segmenter' \(line 8\).*unknown segmenter plugin 'deep_magic'"):
+        Registry(path)
+
+
+def test_duplicated_class(tmp_path):
+    path = write(tmp_path, MINIMAL.replace("classes: [wall, floor, chair, ceiling]", "classes: [wall, floor, chair, floor]"))
+    with pytest.raises(RegistryError, match=r"class 'floor' is listed twice \(ids 2 and 4\)"):
+        load_config(path)
+
+
+def test_duplicated_class_id_between_categories(tmp_path):
+    path = write(tmp_path, MINIMAL + "categories_extra: 1\n")
+    with pytest.raises(RegistryError, match="unknown section 'categories_extra'"):
+        load_config(path)
+    path = write(tmp_path, MINIMAL.replace("chair: {class: chair", "chair: {class: 1"))
+    with pytest.raises(RegistryError, match="class id 1 is already used by category 'wall'"):
+        load_config(path)
+
+
+def test_wrong_type(tmp_path):
+    path = write(tmp_path, MINIMAL.replace("office: [chair]", "office: chair"))
+    with pytest.raises(RegistryError, match=r"key 'scenes\.office' \(line 10\): must be a list, got str"):
+        load_config(path)
+    path = write(tmp_path, MINIMAL + "defaults:\n  seed: zero\n")
+    with pytest.raises(RegistryError, match=r"defaults\.seed.*must be of type int, got str"):
+        load_config(path)
+
+
+def test_yaml_syntax_error(tmp_path):
+    path = write(tmp_path, MINIMAL.replace("office: [chair]", "office: [chair"))
+    with pytest.raises(RegistryError, match="not valid YAML"):
+        load_config(path)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(RegistryError, match="registry file not found"):
+        load_config(tmp_path / "nope.yaml")

@@ -1,0 +1,136 @@
+import filecmp
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from rlseg_core import crf
+from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.features import make_extractor
+from rlseg_core.trainer import evaluate_binary, load_segmenter, make_segmenter, train_categories
+from rlseg_core.training import cooccurrence, region_examples
+
+
+def same_tree(a, b):
+    cmp = filecmp.dircmp(a, b)
+    return not (cmp.left_only or cmp.right_only or cmp.diff_files) and all(filecmp.cmp(a / f, b / f, shallow=False) for f in cmp.common_files)
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory, registry, cache, train_features):
+    folder = tmp_path_factory.mktemp("models")
+    train_categories(registry, cache, train_features, ["floor", "chair"], folder, progress=False)
+    return folder
+
+
+def test_adding_a_category_leaves_the_others_untouched(tmp_path_factory, models, registry, cache, train_features, test_features):
+    snapshot = tmp_path_factory.mktemp("snapshot")
+    import shutil
+
+    for name in ("floor", "chair"):
+        shutil.copytree(models / name, snapshot / name)
+    train_categories(registry, cache, train_features, ["bed"], models, progress=False)
+    for name in ("floor", "chair"):
+        assert same_tree(models / name, snapshot / name)
+    loaded = {n: load_segmenter(registry, models, n, cache.extractor) for n in ("floor", "chair", "bed")}
+    rows = {r["category"]: r for r in evaluate_binary(loaded, test_features)}
+    assert set(rows) == {"floor", "chair", "bed"}
+    assert rows["floor"]["jaccard_crf"] > 0.5  # floor is easy even from 24 training frames
+
+
+def test_manifest_records_provenance(models, cache):
+    manifest = json.loads((models / "chair" / "manifest.json").read_text())
+    assert manifest["feature_hash"] == cache.extractor.config_hash
+    assert manifest["class_id"] == 5 and manifest["segmenter"] == "boosted_crf"
+    assert set(manifest["versions"]) >= {"rlseg", "scikit-learn", "numpy"}
+    assert manifest["crf_weights"]["unary"] == 1.0
+
+
+def test_training_is_deterministic(tmp_path, registry, cache, train_features, test_features):
+    """Same data and seed: the same manifest (but for the zip containers' hashes) and predictions."""
+    for k in (1, 2):
+        train_categories(registry, cache, train_features, ["chair"], tmp_path / str(k), progress=False)
+    manifests = [json.loads((tmp_path / k / "chair" / "manifest.json").read_text()) for k in ("1", "2")]
+    for m in manifests:
+        m.pop("files")
+    assert manifests[0] == manifests[1]
+    a, b = (load_segmenter(registry, tmp_path / k, "chair", cache.extractor) for k in ("1", "2"))
+    for f in test_features:
+        assert np.array_equal(a.unary(f), b.unary(f)) and np.array_equal(a.segment(f)[0], b.segment(f)[0])
+
+
+def test_tampered_model_file_is_refused(tmp_path, models, registry, cache):
+    import shutil
+
+    shutil.copytree(models / "chair", tmp_path / "chair")
+    part = tmp_path / "chair" / "unary.skops"
+    part.write_bytes(part.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(ModelError, match=r"unary\.skops: content does not match the manifest's SHA-256"):
+        load_segmenter(registry, tmp_path, "chair", cache.extractor)
+
+
+def test_model_from_another_feature_config_is_refused(models, registry):
+    other = make_extractor(registry, superpixelizer="slic")
+    with pytest.raises(ModelError, match="trained on feature config .* but the current config is"):
+        load_segmenter(registry, models, "chair", other)
+
+
+def test_missing_model_folder(tmp_path, registry, cache):
+    with pytest.raises(ModelError, match="category 'sofa' has no trained model"):
+        load_segmenter(registry, tmp_path, "sofa", cache.extractor)
+
+
+def test_category_without_positive_regions(tmp_path, registry, cache, train_features):
+    with pytest.raises(RlsegError, match="no positive training regions"):
+        train_categories(registry, cache, train_features, ["bathtub"], tmp_path, progress=False)
+
+
+def test_empty_frame_list(tmp_path, registry, cache):
+    with pytest.raises(RlsegError, match="no training frames"):
+        train_categories(registry, cache, [], ["chair"], tmp_path, progress=False)
+
+
+def test_cooccurrence_mining_prefers_classes_seen_together(train_features, registry):
+    cooc = cooccurrence(train_features, 40)
+    assert cooc[4, 18] > 0 and cooc[4, 4] == sum(f.label_hist[:, 4].sum() > 0 for f in train_features)
+    X, y = region_examples(train_features, 4, cooc, np.random.default_rng(0))
+    assert 0.4 < y.mean() <= 0.5 + 1e-9
+
+
+def test_graph_cut_is_the_exact_minimum():
+    rng = np.random.default_rng(3)
+    n = 8
+    edges = np.array([(i, j) for i, j in itertools.combinations(range(n), 2) if rng.random() < 0.5])
+    graph = crf.RegionGraph(edges, rng.random(len(edges)), rng.random(len(edges)))
+    weights = crf.CRFWeights(colour=0.7, spatial=0.4)
+    prob = rng.random(n)
+
+    def energy(x):
+        p = np.clip(prob, 1e-6, 1 - 1e-6)
+        unary = -np.log(np.where(x, p, 1 - p)).sum()
+        cut = x[edges[:, 0]] != x[edges[:, 1]]
+        return unary + (weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity)[cut].sum()
+
+    best = min((np.array(b, bool) for b in itertools.product([0, 1], repeat=n)), key=energy)
+    assert np.array_equal(crf.solve(prob, graph, weights), best)
+
+
+def test_presence_probabilities(models, registry, cache, test_features):
+    chair = load_segmenter(registry, models, "chair", cache.extractor)
+    for f in test_features[:4]:
+        mask, prob = chair.segment(f)
+        out = chair.presence(f, mask, prob)
+        assert 0.0 <= out["prior"] <= 1.0 and 0.0 <= out["present"] <= 1.0
+        assert out["present"] == (max(out["components"]) if out["components"] else 0.0)
+
+
+def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
+    distributed = pytest.importorskip("dask.distributed")
+    from joblib import parallel_config
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, distributed.Client(cluster):
+        with parallel_config(backend="dask"):
+            rows = train_categories(registry, cache, train_features, ["floor", "chair"], tmp_path, jobs=2, progress=False)
+    assert [r["category"] for r in rows] == ["floor", "chair"]
+    assert (tmp_path / "floor" / "manifest.json").is_file() and (tmp_path / "chair" / "manifest.json").is_file()

@@ -1,0 +1,111 @@
+import warnings
+
+import numpy as np
+import pytest
+
+from rlseg_core.cache import FeatureCache
+from rlseg_core.errors import FrameError, RlsegError
+from rlseg_core.features import make_extractor
+from rlseg_core.frame import RGBDFrame
+from rlseg_core.geometry import compute_geometry
+from rlseg_core.superpixels import PLANE, region_adjacency
+
+
+def achievable_accuracy(regions, label):
+    lab = label.ravel().astype(np.int64)
+    reg = regions.ravel().astype(np.int64)
+    hist = np.bincount(reg * 41 + lab, minlength=(reg.max() + 1) * 41).reshape(-1, 41)
+    hist[:, 0] = 0
+    pred = hist.argmax(1)[reg]
+    m = lab > 0
+    return (pred[m] == lab[m]).mean()
+
+
+def test_gravity_points_up_on_real_frames(sample):
+    frame = sample.frame("0060")
+    g = compute_geometry(frame)
+    assert g.up_source == "surfaces"
+    assert g.up @ np.array([0, -1, 0]) > np.cos(np.radians(30))
+    floor = frame.label == 2
+    assert np.nanmedian(g.height[floor]) < 0.15 < np.nanmedian(g.height[frame.label == 1])
+
+
+def test_variegated_superpixels_on_real_frames(registry, sample):
+    extractor = make_extractor(registry)
+    accs = []
+    for fid in ("0060", "0154", "1201"):
+        frame = sample.frame(fid)
+        _, sp = extractor.superpixels(frame)
+        assert set(np.unique(sp.labels)) == set(range(sp.n_regions))
+        assert (sp.kinds == PLANE).any(), "real indoor frames have dominant planes"
+        assert np.all(sp.edges[:, 0] < sp.edges[:, 1]) and len(sp.edges) == len(np.unique(sp.edges, axis=0))
+        accs.append(achievable_accuracy(sp.labels, frame.label))
+    assert np.mean(accs) > 0.88
+
+
+def test_region_adjacency_counts_shared_boundary():
+    labels = np.array([[0, 0, 1], [0, 0, 1], [2, 2, 1]])
+    edges, boundary = region_adjacency(labels, 3)
+    assert edges.tolist() == [[0, 1], [0, 2], [1, 2]]
+    assert boundary.tolist() == [2, 2, 1]
+
+
+def test_same_frame_and_seed_give_identical_regions_and_features(registry, sample):
+    frame = sample.frame("0154")
+    a, b = make_extractor(registry).extract(frame), make_extractor(registry).extract(frame)
+    assert np.array_equal(a.regions, b.regions) and np.array_equal(a.X, b.X)
+    c = make_extractor(registry, seed=5).extract(frame)
+    assert make_extractor(registry, seed=5).config_hash != make_extractor(registry).config_hash
+    assert c.X.shape[1] == a.X.shape[1]
+
+
+def test_feature_schema(registry, train_features, cache):
+    names = cache.extractor.feature_names
+    assert len(names) == len(set(names)) == train_features[0].X.shape[1]
+    assert sum(n.startswith("texture.") for n in names) == 240
+    assert {"geometry.height", "geometry.angle_to_up", "perspective.vp_entropy", "colour.hue0"} <= set(names)
+    for f in train_features:
+        assert np.isfinite(f.X).all()
+        assert f.label_hist.sum() == f.regions.size
+
+
+def test_cache_is_reused_and_keyed_by_config(tmp_path, registry, sample):
+    subset = sample.subset(ids=["0003", "0060"])
+    cache = FeatureCache(tmp_path, make_extractor(registry))
+    assert cache.fill(subset, progress=False) == 2
+    assert cache.fill(subset, progress=False) == 0
+    other = FeatureCache(tmp_path, make_extractor(registry, superpixelizer="slic"))
+    assert other.folder != cache.folder and other.fill(subset, progress=False) == 2
+    cache.path("0003").write_bytes(b"not a zip")
+    with pytest.raises(RlsegError, match=r"0003\.npz: corrupt feature-cache entry"):
+        cache.load("0003")
+
+
+def frame_with(sample, **changes):
+    f = sample.frame("0060")
+    fields = dict(rgb=f.rgb, depth=f.depth, intrinsics=f.intrinsics, label=f.label, frame_id="x")
+    fields.update(changes)
+    return RGBDFrame(**fields)
+
+
+def test_all_missing_depth_falls_back_to_slic_with_warning(registry, sample):
+    frame = frame_with(sample, depth=np.full((240, 320), np.nan, np.float32))
+    with pytest.warns(RuntimeWarning, match="too little valid depth for planes; using SLIC only"):
+        features = make_extractor(registry).extract(frame)
+    assert (features.kinds != PLANE).all() and np.isfinite(features.X).all()
+
+
+def test_constant_depth_is_one_fronto_parallel_plane(registry, sample):
+    frame = frame_with(sample, depth=np.full((240, 320), 2.0, np.float32))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # no floor/wall: camera up is used
+        features = make_extractor(registry).extract(frame)
+    assert (features.kinds == PLANE).mean() > 0.5
+    assert np.isfinite(features.X).all()
+
+
+def test_frame_smaller_than_the_slic_grid(registry, sample):
+    f = sample.frame("0060")
+    tiny = RGBDFrame(f.rgb[:20, :20].copy(), f.depth[:20, :20].copy(), f.intrinsics, frame_id="tiny", source="tiny.png")
+    with pytest.raises(FrameError, match=r"tiny\.png: frame of 20x20 pixels is too small for 400 SLIC segments"):
+        make_extractor(registry).extract(tiny)
