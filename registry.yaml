@@ -61,6 +61,7 @@ defaults:
   superpixelizer: variegated
   superpixelizer_params: {}
   feature_blocks: [colour, texture, geometry, perspective]
+  policy: lspi
   seed: 0
   models_dir: models
   cache_dir: .rlseg_cache

@@ -187,6 +187,100 @@ def cmd_eval_binary(args) -> int:
     return 0
 
 
+SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
+
+
+def cmd_train_policy(args) -> int:
+    from .experiment import cross_validate, make_policy, observe_frames
+    from .pipeline import load_models, run_scenario
+    from .policy import save_policy
+    from .viz import plot_policy_weights
+
+    registry = _registry(args)
+    scenario = run_scenario(registry, labels=args.labels, scene=args.scene)
+    scenario.reward = args.reward
+    dataset = _dataset(args, registry).subset(args.split, scenes=args.scene)
+    if len(dataset) == 0:
+        raise RlsegError(f"no {args.split} frames of scene '{args.scene}' in {dataset.source}")
+    cache = _cache(args, registry)
+    models = load_models(registry, args.models, scenario.names, cache.extractor)
+    observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)
+    summary = {}
+    if args.folds > 1:
+        result = cross_validate(registry, scenario, observations, [args.policy] + [p for p in SCENE_POLICIES if p != args.policy], folds=args.folds)
+        print(f"{args.folds}-fold cross-validation on {len(observations)} frames, mean reward after 1..{scenario.k} actions:")
+        for name in [p for p in result if p != "folds"]:
+            print(f"{name:>15}: " + " ".join(f"{v:.3f}" for v in result[name]["curve"]))
+            summary[name] = result[name]["curve"]
+    policy = make_policy(registry, args.policy, scenario).fit(observations)
+    save_policy(args.output, policy, scene=args.scene, extra={"cross_validation": summary, "frames": [o.features.frame_id for o in observations]})
+    if hasattr(policy, "weights"):
+        plot_policy_weights(Path(args.output).with_suffix(".png"), policy.weights, scenario.actions)
+    print(f"policy '{args.policy}' for {scenario.actions} written to {args.output}")
+    return 0
+
+
+def cmd_segment(args) -> int:
+    from .features import make_extractor
+    from .frame import Intrinsics, RGBDFrame, read_depth, read_rgb
+    from .pipeline import choose_policy, load_models, run_scenario, segment_features, trained_categories
+
+    registry = _registry(args)
+    extractor = make_extractor(registry)
+    scenario = run_scenario(registry, labels=args.labels, scene=args.scene, trained=trained_categories(args.models))
+    models = load_models(registry, args.models, scenario.names, extractor)
+    policy, allowed, played = choose_policy(registry, scenario, args.policy, args.policy_file)
+    if args.rgb or args.depth:
+        if not (args.rgb and args.depth):
+            raise RlsegError("give both --rgb and --depth (or a dataset folder)")
+        rgb, depth = read_rgb(args.rgb), read_depth(args.depth, args.depth_scale)
+        if depth.shape != rgb.shape[:2]:
+            raise RlsegError(f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is {rgb.shape[1]}x{rgb.shape[0]}; they must match")
+        intrinsics = Intrinsics.from_json(args.intrinsics) if args.intrinsics else _default_intrinsics(rgb.shape)
+        frames = [(Path(args.rgb).stem, RGBDFrame(rgb, depth, intrinsics, frame_id=Path(args.rgb).stem, source=str(args.rgb)))]
+        features = [extractor.extract(frames[0][1])]
+        out_paths = [Path(args.output)]
+    else:
+        dataset = _dataset(args, registry).subset(args.split, scenes=args.scene_filter)
+        cache = _cache(args, registry)
+        features = cache.load_all(dataset, jobs=args.jobs)
+        frames = [(fid, None) for fid in dataset.ids]
+        out_paths = [Path(args.output) / f"{fid}.png" for fid in dataset.ids]
+        rgbs = dataset
+    for k, (f, out) in enumerate(zip(features, out_paths)):
+        label, order, _ = segment_features(f, models, policy, played, allowed, args.steps)
+        rgb = frames[k][1].rgb if frames[k][1] is not None else rgbs[k].rgb
+        _write_segmentation(out, label, rgb, registry)
+        print(f"{out}: {' > '.join(played.background + order)}")
+    return 0
+
+
+def _default_intrinsics(shape):
+    from rlseg_plugins.datasets import NYU_INTRINSICS_640
+
+    s = shape[1] / 640.0
+    k = NYU_INTRINSICS_640
+    from .frame import Intrinsics
+
+    return Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
+
+
+def _write_segmentation(path: Path, label, rgb, registry) -> None:
+    """A palette PNG of class ids at ``path`` and an overlay PNG beside it."""
+    import numpy as np
+    from PIL import Image
+
+    from .atomic import write_with
+    from .viz import colour_labels, label_palette
+
+    n = len(registry.class_names)
+    image = Image.fromarray(label.astype(np.uint8), mode="P")
+    image.putpalette(label_palette(n).ravel().tolist())
+    write_with(path, lambda tmp: image.save(tmp, format="PNG"))
+    overlay = (0.45 * rgb + 0.55 * colour_labels(label, n)).astype(np.uint8)
+    write_with(path.with_name(path.stem + "_overlay.png"), lambda tmp: Image.fromarray(overlay).save(tmp, format="PNG"))
+
+
 def _frame_by_index(dataset, index):
     fid = f"{int(index):04d}"
     if fid in dataset.ids:
@@ -249,6 +343,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--categories", help="comma-separated (default: every trained category)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_eval_binary)
+    p = sub.add_parser("train-policy", parents=[common, data_args, work], help="learn a combination policy for a scene (cross-validated)")
+    p.add_argument("--models", required=True, type=Path)
+    p.add_argument("--scene", required=True, help="scene whose frames train the policy and whose objects are the actions")
+    p.add_argument("--labels", help="actions to use instead of the scene's objects (comma-separated)")
+    p.add_argument("--split", choices=["train", "test", "all"], default="test", help="frames of the scene to learn from (NYUv2 has scene types for test frames only)")
+    p.add_argument("--policy", default="lspi", help="policy plugin to train")
+    p.add_argument("--folds", type=int, default=3, help="cross-validation folds to report (1: none)")
+    p.add_argument("--reward", choices=["total", "improvement"], default="total", help="reward per step: the map's score, or its improvement")
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.set_defaults(func=cmd_train_policy)
+
+    p = sub.add_parser("segment", parents=[common, data_args, work], help="segment one RGB-D frame, or a dataset's frames")
+    p.add_argument("--rgb", type=Path, help="colour image (instead of a dataset)")
+    p.add_argument("--depth", type=Path, help="16-bit depth PNG (with --rgb)")
+    p.add_argument("--depth-scale", type=float, default=1000.0, help="depth PNG units per metre")
+    p.add_argument("--intrinsics", type=Path, help="intrinsics.json (default: NYUv2's, scaled to the image width)")
+    p.add_argument("--models", required=True, type=Path)
+    p.add_argument("--scene", help="segment the background and this scene's objects")
+    p.add_argument("--labels", help="segment only these categories (comma-separated)")
+    p.add_argument("--policy", help="policy plugin by name (default: the registry's)")
+    p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
+    p.add_argument("--steps", type=int, help="lay only the first K objects")
+    p.add_argument("--split", choices=["train", "test", "all"], default="test", help="with a dataset: which frames")
+    p.add_argument("--scene-filter", help="with a dataset: only frames of this scene")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output PNG (single frame) or folder (dataset)")
+    p.set_defaults(func=cmd_segment)
     return parser
 
 

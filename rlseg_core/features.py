@@ -179,7 +179,7 @@ class FeatureExtractor:
     def superpixels(self, frame: RGBDFrame) -> tuple[Geometry, Superpixels]:
         """Geometry and superpixels of ``frame``."""
         geometry = compute_geometry(frame)
-        rng = np.random.default_rng([self.seed, _stable_int(frame.frame_id)])
+        rng = np.random.default_rng([self.seed, stable_int(frame.frame_id)])
         return geometry, self.superpixelizer.segment(frame, geometry, rng)
 
     def extract(self, frame: RGBDFrame) -> FrameFeatures:
@@ -220,6 +220,6 @@ def make_extractor(registry, superpixelizer: str | None = None, superpixelizer_p
     return FeatureExtractor(sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed)
 
 
-def _stable_int(text: str) -> int:
+def stable_int(text: str) -> int:
     """A process-independent integer from a string (Python's ``hash`` is salted)."""
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")

@@ -131,29 +131,29 @@ def _hw(shape) -> str:
     return f"{shape[1]}x{shape[0]}" if len(shape) >= 2 else str(shape)
 
 
+def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
+    """Decode an image file; a missing or undecodable file is a :class:`FrameError` naming it."""
+    if not path.is_file():
+        raise FrameError(f"{path}: {kind} file not found")
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise FrameError(f"{path}: cannot decode as an image")
+    return image
+
+
 def read_rgb(path: str | Path) -> np.ndarray:
     """Read a colour image as ``(H, W, 3)`` uint8 RGB.
 
     Grayscale files are expanded to three channels and an alpha channel is dropped, as
     OpenCV's ``IMREAD_COLOR`` does.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FrameError(f"{path}: rgb file not found")
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise FrameError(f"{path}: cannot decode as an image")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(_imread(Path(path), "rgb", cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
     """Read a 16-bit depth PNG (``value / depth_scale`` = metres, 0 = missing) as float32 metres."""
     path = Path(path)
-    if not path.is_file():
-        raise FrameError(f"{path}: depth file not found")
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise FrameError(f"{path}: cannot decode as an image")
+    raw = _imread(path, "depth", cv2.IMREAD_UNCHANGED)
     if raw.ndim != 2:
         raise FrameError(f"{path}: depth must be single-channel, got {raw.shape[2]} channels")
     if raw.dtype != np.uint16:
@@ -166,11 +166,7 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
 def read_label(path: str | Path, n_classes: int) -> np.ndarray:
     """Read an 8-bit label PNG (0 = unlabelled, 1..n_classes) and check its value range."""
     path = Path(path)
-    if not path.is_file():
-        raise FrameError(f"{path}: label file not found")
-    label = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if label is None:
-        raise FrameError(f"{path}: cannot decode as an image")
+    label = _imread(path, "label", cv2.IMREAD_UNCHANGED)
     if label.ndim != 2 or label.dtype != np.uint8:
         raise FrameError(f"{path}: label must be a single-channel 8-bit PNG, got {label.dtype} {label.shape}")
     if label.max() > n_classes:

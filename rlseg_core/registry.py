@@ -25,7 +25,7 @@ _DEFAULTS = {
     "superpixelizer": "variegated",
     "superpixelizer_params": {},
     "feature_blocks": ["colour", "texture", "geometry", "perspective"],
-    "policy": "",
+    "policy": "lspi",
     "seed": 0,
     "models_dir": "models",
     "cache_dir": ".rlseg_cache",
@@ -280,7 +280,7 @@ class Registry:
                 if obj not in self.categories:
                     raise RegistryError(f"{cfg.where('scenes', scene, i)}: unknown category '{obj}' in scene '{scene}'")
         for key, kind in (("policy", "combiners"), ("superpixelizer", "superpixelizers")):
-            if cfg.defaults[key] and cfg.defaults[key] not in self.host.tables[kind]:
+            if cfg.defaults[key] not in self.host.tables[kind]:
                 raise RegistryError(f"{cfg.where('defaults', key)}: unknown {kind[:-1]} plugin '{cfg.defaults[key]}'; installed: {', '.join(sorted(self.host.tables[kind])) or 'none'}")
         for block in cfg.defaults["feature_blocks"]:
             if block not in self.host.tables["feature_blocks"]:

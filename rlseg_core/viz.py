@@ -72,3 +72,24 @@ def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence
     fig.tight_layout(rect=(0, 0.12 if legend else 0, 1, 1))
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
+
+
+def plot_policy_weights(path: str | Path, weights: np.ndarray, actions: Sequence[str]) -> None:
+    """The LSPI weight vector reshaped by action block (one row per action), as in the paper's figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    k = len(actions)
+    grid = np.asarray(weights).reshape(k, 1 + 2 * k)
+    fig, ax = plt.subplots(figsize=(0.35 * (1 + 2 * k) + 2.5, 0.35 * k + 1.5))
+    lim = max(float(np.abs(grid).max()), 1e-9)
+    im = ax.imshow(grid, cmap="coolwarm", vmin=-lim, vmax=lim)
+    ax.set_yticks(range(k), actions, fontsize=8)
+    ax.set_xticks(range(1 + 2 * k), ["prior"] + [f"P{i + 1}" for i in range(k)] + [f"U{i + 1}" for i in range(k)], fontsize=6, rotation=90)
+    ax.set_title("LSPI weights by action block", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.04)
+    fig.tight_layout()
+    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)

@@ -39,3 +39,13 @@ def train_features(cache, sample):
 @pytest.fixture(scope="session")
 def test_features(cache, sample):
     return cache.load_all(sample.subset("test"), progress=False)
+
+
+@pytest.fixture(scope="session")
+def scene_models(tmp_path_factory, registry, cache, train_features):
+    """Models of the background and a few living-room objects trained on the sample."""
+    from rlseg_core.trainer import train_categories
+
+    folder = tmp_path_factory.mktemp("scene_models")
+    train_categories(registry, cache, train_features, ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"], folder, progress=False)
+    return folder

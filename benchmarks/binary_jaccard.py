@@ -1,0 +1,61 @@
+"""Per-category binary Jaccard on the NYUv2 test frames, unary only vs CRF, as a markdown table.
+
+Evaluates wall, floor, ceiling and the union of the 9 scenes' objects. Needs cached features
+and trained models::
+
+    rlseg features ../shared/data/nyuv2 --cache CACHE --jobs 2
+    rlseg train ../shared/data/nyuv2 --cache CACHE --models MODELS --all
+    python benchmarks/binary_jaccard.py --cache CACHE --models MODELS --markdown docs/binary_jaccard.md
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from common import parser, print_table, save
+from rlseg_core.atomic import write_text
+from rlseg_core.cache import FeatureCache
+from rlseg_core.dataset import open_dataset
+from rlseg_core.features import make_extractor
+from rlseg_core.registry import Registry
+from rlseg_core.trainer import evaluate_binary, load_segmenter, mean_row
+
+
+def main():
+    p = parser(__doc__, "binary_jaccard.json")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--models", type=Path, required=True)
+    p.add_argument("--markdown", type=Path, default=Path("docs/binary_jaccard.md"))
+    args = p.parse_args()
+    registry = Registry()
+    names = list(dict.fromkeys(registry.background + [o for s in registry.config.scenes for o in registry.scene_objects(s)]))
+    cache = FeatureCache(args.cache, make_extractor(registry))
+    frames = cache.load_all(open_dataset(args.data, registry.host).subset("test"), progress=False)
+    models = {n: load_segmenter(registry, args.models, n, cache.extractor) for n in names}
+    rows = evaluate_binary(models, frames)
+    summary = mean_row(rows)
+    print_table(rows + [summary], ["category", "frames_with_class", "jaccard_unary", "jaccard_crf"])
+    command = " ".join(["python"] + sys.argv)
+    lines = [
+        "# Binary segmenters on the NYUv2 test split",
+        "",
+        f"Pixel Jaccard of each category's binary mask, pooled over the {len(frames)} test frames (unlabelled pixels ignored);",
+        "segmenters trained on the 795 train frames. *Unary* thresholds the boosted probability at 0.5; *CRF* is the",
+        "graph-cut MAP of the binary CRF with the weights learned on held-out train frames.",
+        "",
+        f"Made by: `{command}` (feature config `{cache.extractor.config_hash}`).",
+        "",
+        "| category | test frames with it | Jaccard unary | Jaccard CRF | CRF - unary |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for r in rows:
+        lines.append(f"| {r['category']} | {r['frames_with_class']} | {100 * r['jaccard_unary']:.1f} | {100 * r['jaccard_crf']:.1f} | {100 * (r['jaccard_crf'] - r['jaccard_unary']):+.1f} |")
+    lines.append(f"| **mean** | | **{100 * summary['jaccard_unary']:.1f}** | **{100 * summary['jaccard_crf']:.1f}** | **{100 * (summary['jaccard_crf'] - summary['jaccard_unary']):+.1f}** |")
+    write_text(args.markdown, "\n".join(lines) + "\n")
+    print(f"wrote {args.markdown}")
+    save(args.out, {"rows": rows, "mean": summary, "feature_hash": cache.extractor.config_hash}, command)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,169 @@
+"""Built-in combination policies: lspi, fixed, random, oracle, optimal, max-confidence."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from rlseg_core.errors import RlsegError
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.lspi import greedy, lspi
+from rlseg_core.mdp import Episode, Observation
+from rlseg_core.policy import Policy, _allowed
+
+
+def _gt_present(obs: Observation, name: str) -> bool:
+    return bool(obs.features.label_hist[:, obs.class_ids[name]].sum() > 0)
+
+
+class FixedPolicy(Policy):
+    """A fixed order: the scenario's action order (the registry lists each scene's objects by
+    frequency, the paper's fixed order), or, with ``by_frequency``, the objects sorted by how
+    many of the policy-training frames contain them."""
+
+    name = "fixed"
+
+    def __init__(self, scenario, seed: int = 0, by_frequency: bool = False):
+        super().__init__(scenario, seed)
+        self.params = {"by_frequency": bool(by_frequency)}
+        self.ranking = list(range(scenario.k))
+
+    def fit(self, observations):
+        if self.params["by_frequency"] and observations:
+            counts = [sum(_gt_present(o, a) for o in observations) for a in self.scenario.actions]
+            self.ranking = sorted(range(self.scenario.k), key=lambda i: (-counts[i], i))
+        return self
+
+    def order(self, obs, allowed=None):
+        keep = set(_allowed(self.scenario, allowed))
+        return [i for i in self.ranking if i in keep]
+
+    def state(self):
+        return {"ranking": self.ranking}
+
+    def load_state(self, state):
+        self.ranking = [int(i) for i in state.get("ranking", self.ranking)]
+
+
+class RandomPolicy(Policy):
+    """A uniformly random order, seeded per frame."""
+
+    name = "random"
+
+    def order(self, obs, allowed=None):
+        return [int(i) for i in self.rng(obs).permutation(_allowed(self.scenario, allowed))]
+
+
+class OraclePolicy(FixedPolicy):
+    """The objects present in the ground truth first (in the fixed order), then the others."""
+
+    name = "oracle"
+
+    def order(self, obs, allowed=None):
+        base = super().order(obs, allowed)
+        present = [i for i in base if _gt_present(obs, self.scenario.actions[i])]
+        return present + [i for i in base if i not in present]
+
+
+class MaxConfidencePolicy(Policy):
+    """The most confident first: objects by decreasing presence probability ``P(B | O)``,
+    as if every segmenter had been run (the calibration-dependent strategy the paper argues against)."""
+
+    name = "max-confidence"
+
+    def order(self, obs, allowed=None):
+        idx = _allowed(self.scenario, allowed)
+        return sorted(idx, key=lambda i: (-obs.present[self.scenario.actions[i]], i))
+
+
+class OptimalPolicy(Policy):
+    """The best order per image, by search over every permutation (needs the ground truth).
+
+    ``objective="sum"`` maximises the sum of the map's scores over the steps (the area under
+    the reward curve), ``"final"`` the score after the last action. Refuses more than
+    ``max_actions`` actions (``K!`` orders) unless ``force``.
+    """
+
+    name = "optimal"
+
+    def __init__(self, scenario, seed: int = 0, objective: str = "sum", max_actions: int = 7, force: bool = False):
+        super().__init__(scenario, seed)
+        if objective not in ("sum", "final"):
+            raise RlsegError(f"optimal policy: unknown objective '{objective}'; expected sum or final")
+        self.params = {"objective": objective, "max_actions": int(max_actions), "force": bool(force)}
+        if scenario.k > max_actions and not force:
+            raise RlsegError(f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders per image; refusing more than {max_actions} (pass force=True to insist)")
+
+    def order(self, obs, allowed=None):
+        idx = _allowed(self.scenario, allowed)
+        final_only = self.params["objective"] == "final"
+        best: list = [-np.inf, []]
+
+        def search(episode: Episode, gained: float, remaining: list[int]):
+            if not remaining:
+                score = episode.value if final_only else gained
+                if score > best[0] + 1e-12:
+                    best[0], best[1] = score, list(episode.taken)
+                return
+            for a in remaining:
+                child = episode.fork()
+                child.step(a)
+                search(child, gained + child.value, [r for r in remaining if r != a])
+
+        search(Episode(obs, self.scenario), 0.0, idx)
+        return best[1]
+
+
+class LSPIPolicy(Policy):
+    """The policy learned by least-squares policy iteration over the block state features.
+
+    Parameters are those of :func:`rlseg_core.lspi.lspi`, plus ``test_epsilon``: the chance of a
+    random action at test time (the paper uses 0.005; 0 is greedy).
+    """
+
+    name = "lspi"
+
+    def __init__(self, scenario, seed: int = 0, gamma: float = 0.9, iterations: int = 10, epsilon: float = 0.5,
+                 epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, test_epsilon: float = 0.0):
+        super().__init__(scenario, seed)
+        self.params = {"gamma": float(gamma), "iterations": int(iterations), "epsilon": float(epsilon), "epsilon_decay": float(epsilon_decay),
+                       "ridge": float(ridge), "tol": float(tol), "test_epsilon": float(test_epsilon)}
+        self.weights = np.zeros(scenario.k * (1 + 2 * scenario.k))
+        self.history: list[dict] = []
+
+    def fit(self, observations):
+        if not observations:
+            raise RlsegError("lspi policy: no training frames")
+        p = {k: v for k, v in self.params.items() if k != "test_epsilon"}
+        result = lspi(observations, self.scenario, np.random.default_rng(self.seed), **p)
+        self.weights, self.history, self.converged = result.weights, result.history, result.converged
+        return self
+
+    def order(self, obs, allowed=None):
+        idx = _allowed(self.scenario, allowed)
+        rng = self.rng(obs)
+        taken: list[int] = []
+        while len(taken) < len(idx):
+            left = [i for i in idx if i not in taken]
+            if rng.random() < self.params["test_epsilon"]:
+                taken.append(int(rng.choice(left)))
+            else:
+                taken.append(greedy(self.weights, obs, self.scenario, taken, idx))
+        return taken
+
+    def state(self):
+        return {"weights": self.weights.tolist(), "history": self.history}
+
+    def load_state(self, state):
+        weights = np.asarray(state["weights"], np.float64)
+        if weights.shape != self.weights.shape:
+            raise ValueError(f"weights have {weights.size} entries, expected {self.weights.size}")
+        self.weights, self.history = weights, state.get("history", [])
+
+
+@hookimpl
+def rlseg_register_combiners(register):
+    for cls in (LSPIPolicy, FixedPolicy, RandomPolicy, OraclePolicy, OptimalPolicy, MaxConfidencePolicy):
+        register(cls.name, cls)

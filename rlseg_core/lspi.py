@@ -1,0 +1,93 @@
+"""Least-squares policy iteration (Lagoudakis & Parr, 2003) over combination episodes.
+
+Each iteration draws fresh samples ``(s, a, r, s')`` by playing every training image with an
+epsilon-greedy version of the current policy (epsilon decaying over iterations), then solves
+LSTDQ for the weights of ``Q(s, a) = w . psi(s, a)``::
+
+    C = ridge * I + sum psi(s, a) (psi(s, a) - gamma psi(s', pi(s')))^T,   b = sum psi(s, a) r,   w = C^-1 b
+
+and stops after ``iterations`` or when the weights change by less than ``tol`` (relative).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .mdp import Episode, Observation, Scenario, block_features
+
+
+@dataclass
+class LSPIResult:
+    """Learned weights and the per-iteration history (weight change, mean episode return, epsilon)."""
+
+    weights: np.ndarray
+    history: list[dict] = field(default_factory=list)
+    converged: bool = False
+
+
+def q_values(weights: np.ndarray, obs: Observation, scenario: Scenario, taken: Sequence[int], allowed: Sequence[int]) -> np.ndarray:
+    """``Q(s, a)`` of each allowed, untaken action (``-inf`` elsewhere)."""
+    q = np.full(scenario.k, -np.inf)
+    for a in allowed:
+        if a not in taken:
+            q[a] = weights @ block_features(obs, scenario, taken, a)
+    return q
+
+
+def greedy(weights, obs, scenario, taken, allowed) -> int:
+    """The action of largest Q (lowest index on ties)."""
+    return int(np.argmax(q_values(weights, obs, scenario, taken, allowed)))
+
+
+def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random.Generator, gamma: float = 0.9,
+         iterations: int = 10, epsilon: float = 0.5, epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3) -> LSPIResult:
+    """Learn ``Q`` weights for ``scenario`` from labelled observations.
+
+    Parameters
+    ----------
+    observations : labelled frames (the reward needs their ground truth).
+    gamma : discount; with the ``total`` reward and ``gamma`` near 1 the policy maximises the
+        area under the reward-vs-actions curve.
+    epsilon, epsilon_decay : exploration at iteration ``i`` is ``epsilon * epsilon_decay**i``.
+    """
+    k = scenario.k
+    dim = k * (1 + 2 * k)
+    w = np.zeros(dim)
+    result = LSPIResult(w)
+    everything = list(range(k))
+    for it in range(iterations):
+        eps = epsilon * epsilon_decay**it
+        C = ridge * np.eye(dim)
+        b = np.zeros(dim)
+        returns = []
+        for obs in observations:
+            episode = Episode(obs, scenario)
+            total = 0.0
+            while episode.available:
+                taken = list(episode.taken)
+                if rng.random() < eps:
+                    a = int(rng.choice(episode.available))
+                else:
+                    a = greedy(w, obs, scenario, taken, everything)
+                phi = block_features(obs, scenario, taken, a)
+                r = episode.step(a)
+                total += r
+                if episode.available:
+                    nxt = block_features(obs, scenario, episode.taken, greedy(w, obs, scenario, episode.taken, everything))
+                else:
+                    nxt = np.zeros(dim)
+                C += np.outer(phi, phi - gamma * nxt)
+                b += phi * r
+            returns.append(total)
+        w_new = np.linalg.solve(C, b)
+        change = float(np.linalg.norm(w_new - w) / max(np.linalg.norm(w_new), 1e-12))
+        w = w_new
+        result.history.append({"iteration": it, "epsilon": eps, "weight_change": change, "mean_return": float(np.mean(returns)) if returns else 0.0})
+        if change < tol:
+            result.converged = True
+            break
+    result.weights = w
+    return result

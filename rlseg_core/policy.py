@@ -1,0 +1,107 @@
+"""Combination policies: the base class, evaluation over episodes, and policy files.
+
+A policy (a combiner plugin, registered through ``rlseg_register_combiners``) decides the
+order in which a scenario's object masks are laid on the map. Policy files are JSON: no code
+runs when one is loaded, and one made for another action set is refused.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .atomic import write_json
+from .errors import ModelError, RlsegError
+from .features import stable_int
+from .mdp import Episode, Observation, Scenario
+
+POLICY_FORMAT = "rlseg-policy/1"
+
+
+class Policy:
+    """Base class of combination policies.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Background and action set.
+    seed : int
+        Seed of any random choice (per frame, so results do not depend on evaluation order).
+    """
+
+    name = "base"
+
+    def __init__(self, scenario: Scenario, seed: int = 0, **params):
+        if params:
+            raise RlsegError(f"policy '{self.name}' takes no parameter(s) {', '.join(sorted(params))}")
+        self.scenario, self.seed = scenario, int(seed)
+
+    def rng(self, obs: Observation) -> np.random.Generator:
+        return np.random.default_rng([self.seed, stable_int(obs.features.frame_id)])
+
+    def fit(self, observations: Sequence[Observation]) -> "Policy":
+        """Learn from labelled observations (most baselines need nothing)."""
+        return self
+
+    def order(self, obs: Observation, allowed: Sequence[int] | None = None) -> list[int]:
+        """The order of the actions (indices into ``scenario.actions``) for one frame."""
+        raise NotImplementedError
+
+    def state(self) -> dict:
+        """What a policy file stores besides the scenario (learned parameters)."""
+        return {}
+
+    def load_state(self, state: dict) -> None:
+        """Restore :meth:`state`."""
+
+
+def _allowed(scenario: Scenario, allowed) -> list[int]:
+    return list(range(scenario.k)) if allowed is None else list(allowed)
+
+
+def evaluate(policy: Policy, observations: Sequence[Observation]) -> tuple[np.ndarray, list[Episode]]:
+    """Score curves ``(N, K)`` of the policy (map score after each action) and the final episodes."""
+    curves, finals = [], []
+    for obs in observations:
+        episode = Episode(obs, policy.scenario)
+        row = []
+        for a in policy.order(obs):
+            episode.step(a)
+            row.append(episode.value)
+        curves.append(row)
+        finals.append(episode)
+    return np.asarray(curves, np.float64), finals
+
+
+def save_policy(path: str | Path, policy: Policy, scene: str | None = None, extra: dict | None = None) -> None:
+    """Write a policy file (JSON, atomically)."""
+    write_json(path, {
+        "format": POLICY_FORMAT, "policy": policy.name, "scene": scene, "seed": policy.seed,
+        "background": policy.scenario.background, "actions": policy.scenario.actions, "reward": policy.scenario.reward,
+        "params": getattr(policy, "params", {}), "state": policy.state(), **(extra or {}),
+    })
+
+
+def load_policy(path: str | Path, host, actions: Sequence[str] | None = None) -> tuple[Policy, dict]:
+    """Read a policy file; with ``actions``, refuse a file made for a different action set."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelError(f"{path}: policy file not found") from None
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: not a policy file ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
+        raise ModelError(f"{path}: not a policy file (format {data.get('format') if isinstance(data, dict) else None!r}, expected {POLICY_FORMAT})")
+    if actions is not None and list(actions) != data["actions"]:
+        raise ModelError(f"{path}: policy was learned for actions {data['actions']}, not {list(actions)}")
+    cls = host.get("combiners", data["policy"])
+    try:
+        policy = cls(Scenario(data["background"], data["actions"], data.get("reward", "total")), seed=data.get("seed", 0), **data.get("params", {}))
+        policy.load_state(data.get("state", {}))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"{path}: malformed policy file ({type(exc).__name__}: {exc})") from None
+    return policy, data

@@ -1,0 +1,218 @@
+import itertools
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rlseg_core.combine import Canvas, frequency_weighted_jaccard
+from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.experiment import cross_validate, make_policy, observe_frames
+from rlseg_core.features import FrameFeatures
+from rlseg_core.mdp import Observation, Scenario, block_features, play
+from rlseg_core.pipeline import choose_policy, load_models, run_scenario
+from rlseg_core.policy import evaluate, load_policy, save_policy
+
+
+def chain_features(gt, sizes=None, frame_id="f"):
+    """Regions 0..R-1 in a row (one pixel row each column block), with ground-truth class per region."""
+    gt = np.asarray(gt)
+    r = gt.size
+    sizes = np.full(r, 100) if sizes is None else np.asarray(sizes)
+    hist = np.zeros((r, 41), np.int32)
+    hist[np.arange(r), gt] = sizes
+    edges = np.stack([np.arange(r - 1), np.arange(1, r)], 1).astype(np.int32)
+    return FrameFeatures(frame_id, "h", np.arange(r, dtype=np.int32)[None, :], np.zeros(r, np.uint8), edges, np.ones(r - 1, np.int32),
+                         np.zeros((r, 1), np.float32), sizes.astype(np.int32), np.zeros((r, 3), np.float32), np.zeros((r, 3), np.float32),
+                         np.array([0, -1.0, 0]), hist)
+
+
+def mask(r, idx):
+    m = np.zeros(r, bool)
+    m[list(idx)] = True
+    return m
+
+
+def test_small_object_on_a_big_one_wins_its_overlap_either_way():
+    f = chain_features([4] * 8 + [18] * 2)  # a bed (4) with a pillow (18) on it
+    bed, pillow = mask(10, range(10)), mask(10, [8, 9])
+    for first, second in (((4, bed), (18, pillow)), ((18, pillow), (4, bed))):
+        canvas = Canvas(f)
+        canvas.add(*first)
+        canvas.add(*second)
+        assert canvas.label.tolist() == [4] * 8 + [18] * 2
+
+
+def test_large_new_segment_loses_overlap_with_a_small_existing_one_and_vice_versa():
+    f = chain_features([1] * 10)
+    canvas = Canvas(f)
+    canvas.add(5, mask(10, [0, 1, 2]))  # small segment A
+    canvas.add(7, mask(10, range(2, 10)))  # big B overlaps A at region 2: |C|/|A| = 1/3 > |C|/|B| = 1/8
+    assert canvas.label.tolist() == [5, 5, 5] + [7] * 7
+    canvas = Canvas(f)
+    canvas.add(7, mask(10, range(0, 9)))  # big A
+    canvas.add(5, mask(10, [8, 9]))  # small B: |C|/|B| = 1/2 > |C|/|A| = 1/9
+    assert canvas.label.tolist() == [7] * 8 + [5, 5]
+
+
+def test_reward_is_the_frequency_weighted_jaccard():
+    f = chain_features([1] * 5 + [2] * 5)
+    label = np.array([1] * 6 + [2] * 4)
+    wall_j, floor_j = 5 / 6, 4 / 5
+    assert frequency_weighted_jaccard(f, label, [1, 2]) == pytest.approx(0.6 * wall_j + 0.4 * floor_j)
+
+
+def synthetic_scenario(n_frames=30, seed=0):
+    """Three objects; in each frame one is really there (high prior, correct mask), two are false alarms."""
+    rng = np.random.default_rng(seed)
+    scenario = Scenario(["wall"], ["sofa", "table", "chair"])
+    ids = {"wall": 1, "sofa": 6, "table": 7, "chair": 5}
+    observations = []
+    for n in range(n_frames):
+        true = int(rng.integers(3))
+        gt = np.array([1] * 6 + [ids[scenario.actions[true]]] * 4)
+        f = chain_features(gt, frame_id=f"s{n}")
+        masks = {"wall": mask(10, range(10))}
+        prior, present = {"wall": 1.0}, {"wall": 1.0}
+        for k, name in enumerate(scenario.actions):
+            masks[name] = mask(10, range(6, 10)) if k == true else mask(10, rng.choice(6, 3, replace=False))
+            prior[name] = 0.8 if k == true else 0.2
+            present[name] = 0.9 if k == true else 0.1
+        observations.append(Observation(f, masks, {k: np.full(10, 0.5) for k in masks}, prior, present, ids))
+    return scenario, observations
+
+
+def test_optimal_equals_brute_force(registry):
+    scenario, observations = synthetic_scenario(6)
+    optimal = make_policy(registry, "optimal", scenario)
+    for obs in observations:
+        best = max(itertools.permutations(range(3)), key=lambda o: (play(obs, scenario, o).sum(), [-x for x in o]))
+        assert play(obs, scenario, optimal.order(obs)).sum() == pytest.approx(play(obs, scenario, best).sum())
+
+
+def test_optimal_refuses_too_many_actions(registry):
+    scenario = Scenario([], [f"c{i}" for i in range(9)])
+    with pytest.raises(RlsegError, match="9 actions means 362880 orders per image; refusing more than 7"):
+        make_policy(registry, "optimal", scenario)
+
+
+def test_lspi_learns_the_known_best_order(registry):
+    scenario, observations = synthetic_scenario(60)
+    train, test = observations[:40], observations[40:]
+    lspi = make_policy(registry, "lspi", scenario).fit(train)
+    optimal = make_policy(registry, "optimal", scenario)
+    lspi_curve, _ = evaluate(lspi, test)
+    optimal_curve, _ = evaluate(optimal, test)
+    fixed_curve, _ = evaluate(make_policy(registry, "fixed", scenario), test)
+    # the state tells which object is really there, so LSPI lays it first, as the optimum does;
+    # which false alarm comes next is invisible in the state, so later steps may differ a little
+    assert lspi_curve.mean(0)[0] == pytest.approx(optimal_curve.mean(0)[0])
+    assert lspi_curve.sum(1).mean() > 0.97 * optimal_curve.sum(1).mean()
+    assert lspi_curve.mean(0)[0] > fixed_curve.mean(0)[0] + 0.1
+    firsts = [lspi.order(o)[0] for o in test]
+    assert firsts == [int(np.argmax([o.prior[a] for a in scenario.actions])) for o in test]
+
+
+def test_policies_are_deterministic(registry):
+    scenario, observations = synthetic_scenario(20)
+    for name in ("lspi", "random", "fixed", "oracle", "max-confidence"):
+        a = make_policy(registry, name, scenario).fit(observations[:10])
+        b = make_policy(registry, name, scenario).fit(observations[:10])
+        assert [a.order(o) for o in observations[10:]] == [b.order(o) for o in observations[10:]]
+
+
+def test_block_features_layout():
+    scenario, observations = synthetic_scenario(1)
+    psi = block_features(observations[0], scenario, [0], 2)
+    assert psi.shape == (3 * 7,)
+    assert not psi[:14].any() and psi[14] == observations[0].prior["chair"]
+    assert psi[15] == observations[0].present["sofa"]  # taken: the observed presence
+
+
+def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
+    scenario, observations = synthetic_scenario(20)
+    lspi = make_policy(registry, "lspi", scenario).fit(observations)
+    save_policy(tmp_path / "p.json", lspi, scene="living_room")
+    loaded, data = load_policy(tmp_path / "p.json", registry.host, actions=["sofa", "table", "chair"])
+    assert np.array_equal(loaded.weights, lspi.weights) and data["scene"] == "living_room"
+    with pytest.raises(ModelError, match=r"p\.json: policy was learned for actions \['sofa', 'table', 'chair'\], not \['sofa', 'bed'\]"):
+        load_policy(tmp_path / "p.json", registry.host, actions=["sofa", "bed"])
+    other = run_scenario(registry, labels="wall,sofa,bed")
+    with pytest.raises(RlsegError, match=r"cannot order \['bed'\]"):
+        choose_policy(registry, other, policy_file=tmp_path / "p.json")
+
+
+def test_unknown_policy_name(registry):
+    from rlseg_core.errors import PluginError
+
+    with pytest.raises(PluginError, match="unknown combiner 'greedy-ish'; installed: fixed, lspi, max-confidence, optimal, oracle, random"):
+        choose_policy(registry, Scenario([], ["sofa"]), policy="greedy-ish")
+
+
+def test_cross_validation_on_real_frames(registry, cache, scene_models, test_features):
+    living = [f for f in test_features if f.scene == "living_room"]
+    scenario = run_scenario(registry, labels="wall,floor,ceiling,sofa,table,chair,pillow")
+    models = load_models(registry, scene_models, scenario.names, cache.extractor)
+    observations = observe_frames(living, models, progress=False)
+    result = cross_validate(registry, scenario, observations, ["lspi", "fixed", "random", "oracle"], folds=2)
+    for name in ("lspi", "fixed", "random", "oracle"):
+        curve = result[name]["curve"]
+        assert len(curve) == 4 and all(0 <= v <= 1 for v in curve)
+    assert sorted(i for fold in result["folds"] for i in fold) == sorted(f.frame_id for f in living)
+
+
+THIRD_PARTY_POLICY = '''
+from rlseg_core.hookspecs import hookimpl
+from rlseg_core.policy import Policy
+
+class ReversePolicy(Policy):
+    name = "reverse"
+    def order(self, obs, allowed=None):
+        return list(reversed(range(self.scenario.k) if allowed is None else allowed))
+
+@hookimpl
+def rlseg_register_combiners(register):
+    register("reverse", ReversePolicy)
+'''
+
+
+def test_third_party_policy_through_the_cli(tmp_path, sample_path, scene_models, cache):
+    (tmp_path / "rlseg_reverse.py").write_text(THIRD_PARTY_POLICY)
+    info = tmp_path / "rlseg_reverse-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rlseg-reverse\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[rlseg]\nreverse = rlseg_reverse\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = tmp_path / "seg.png"
+    cmd = [sys.executable, "-m", "rlseg_core.cli", "segment", "--rgb", sample_path / "rgb" / "0154.jpg", "--depth", sample_path / "depth" / "0154.png",
+           "--models", scene_models, "--labels", "wall,floor,sofa,chair,pillow", "--policy", "reverse", "-o", out]
+    done = subprocess.run([str(c) for c in cmd], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "wall > floor > pillow > chair > sofa" in done.stdout
+    from PIL import Image
+
+    image = Image.open(out)
+    assert image.mode == "P" and image.size == (320, 240)
+    assert set(np.unique(np.asarray(image))) <= {0, 1, 2, 5, 6, 18}
+    assert (tmp_path / "seg_overlay.png").is_file()
+
+
+def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
+    from rlseg_core.cli import main
+
+    rgb, depth = sample_path / "rgb" / "0154.jpg", sample_path / "depth" / "0154.png"
+    base = ["segment", "--rgb", str(rgb), "--depth", str(depth), "--models", str(scene_models), "-o", str(tmp_path / "o.png")]
+    assert main(base + ["--labels", "wall,bed"]) == 2
+    assert "category 'bed' has no trained model" in capsys.readouterr().err
+    assert main(base + ["--labels", "wall,sofa", "--policy", "nope"]) == 2
+    assert "unknown combiner 'nope'" in capsys.readouterr().err
+    import cv2
+
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), cv2.imread(str(depth), cv2.IMREAD_UNCHANGED)[:120, :160])
+    assert main(["segment", "--rgb", str(rgb), "--depth", str(small), "--models", str(scene_models), "--labels", "wall,sofa", "--policy", "fixed", "-o", str(tmp_path / "o.png")]) == 2
+    assert "depth is 160x120 but" in capsys.readouterr().err
+    assert main(base + ["--labels", "wall,sofa"]) == 2
+    assert "policy 'lspi' must be learned first" in capsys.readouterr().err
