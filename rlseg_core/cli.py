@@ -157,8 +157,11 @@ def cmd_train(args) -> int:
     cache = _cache(args, registry)
     with _backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs)
-        rows = train_categories(registry, cache, frames, names, args.models, jobs=args.jobs)
+        rows = train_categories(registry, cache, frames, names, args.models, jobs=args.jobs, reuse=not args.retrain)
     for r in rows:
+        if r.get("reused"):
+            print(f"{r['category']:>16}: up to date (same frames, features and parameters), kept")
+            continue
         print(f"{r['category']:>16}: {r['positives']} positive / {r['negatives']} negative regions, held-out Jaccard unary {r.get('holdout_jaccard_unary', 0):.3f} -> CRF {r.get('holdout_jaccard_crf', 0):.3f}")
     print(f"models in {args.models}")
     return 0
@@ -255,6 +258,38 @@ def cmd_segment(args) -> int:
     return 0
 
 
+def _reproduce(args, config, data) -> int:
+    import time
+
+    from .dataset import open_dataset
+    from .reproduce import Reproduction
+
+    registry = _registry(args)
+    dataset = open_dataset(data, registry.host)
+    t = time.perf_counter()
+    with _backend(args):
+        run = Reproduction(registry, dataset, args.out, config, cache_dir=args.cache, models_dir=args.models)
+        run.command = "rlseg " + " ".join(sys.argv[1:]) if Path(sys.argv[0]).name == "rlseg" else f"rlseg {args.command}"
+        results = run.run()
+    print(f"report: {Path(args.out) / 'report.md'} ({time.perf_counter() - t:.0f} s; steps run: {', '.join(results['steps_run']) or 'none'})")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import ReproduceConfig
+
+    config = ReproduceConfig(scenes=[s.strip() for s in args.scenes.split(",")] if args.scenes else None, folds=args.folds, jobs=args.jobs,
+                             control_sets=not args.no_control)
+    return _reproduce(args, config, args.data or sample_dataset_path())
+
+
+def cmd_demo(args) -> int:
+    from .reproduce import ReproduceConfig
+
+    config = ReproduceConfig(scenes=["bedroom", "living_room"], folds=2, jobs=args.jobs, qualitative_frames=3)
+    return _reproduce(args, config, sample_dataset_path())
+
+
 def _default_intrinsics(shape):
     from rlseg_plugins.datasets import NYU_INTRINSICS_640
 
@@ -335,6 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--categories", help="comma-separated category names")
     which.add_argument("--scene", help="the background classes and the scene's objects")
     which.add_argument("--all", action="store_true", help="every registered category")
+    p.add_argument("--retrain", action="store_true", help="retrain categories whose stored model is already up to date")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("eval-binary", parents=[common, data_args, work], help="per-category Jaccard, unary only vs CRF")
@@ -369,6 +405,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene-filter", help="with a dataset: only frames of this scene")
     p.add_argument("-o", "--output", required=True, type=Path, help="output PNG (single frame) or folder (dataset)")
     p.set_defaults(func=cmd_segment)
+    p = sub.add_parser("reproduce", parents=[common, data_args, work], help="the paper's experiments end to end (resumable)")
+    p.add_argument("--out", required=True, type=Path, help="output folder (report.md, plots, tables, steps/)")
+    p.add_argument("--models", type=Path, help="models folder (default OUT/models); up-to-date models are reused")
+    p.add_argument("--scenes", help="comma-separated scenes (default: the registry's 9)")
+    p.add_argument("--folds", type=int, default=3)
+    p.add_argument("--no-control", action="store_true", help="skip the living-room control sets and the optimal-order comparison")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("demo", parents=[common, work], help="train, learn a policy and report on the bundled sample (a few minutes)")
+    p.add_argument("--out", type=Path, default=Path("rlseg-demo"), help="output folder")
+    p.add_argument("--models", type=Path, help="models folder (default OUT/models)")
+    p.set_defaults(func=cmd_demo, cache=None)
     return parser
 
 

@@ -117,8 +117,8 @@ class BoostedCRFSegmenter:
         prior = prior_probability(features, comp, prob)
         if comp.max() < 0:
             return {"prior": prior, "present": 0.0, "components": []}
-        if self.presence_ is None:
-            per = component_features(features, comp, prob)[:, -2]  # mean probability as the fallback
+        if self.presence_ is None:  # too few or inseparable held-out components: mean probability instead
+            per = component_features(features, comp, prob)[:, -3]
         else:
             per = self.presence_.predict_proba(component_features(features, comp, prob))[:, 1]
         return {"prior": prior, "present": float(per.max()), "components": per.tolist()}
@@ -192,7 +192,12 @@ class BoostedCRFSegmenter:
         self.metrics_["presence_components"], self.metrics_["presence_positive"] = int(len(y)), int(y.sum())
         if len(np.unique(y)) < 2 or min(y.sum(), len(y) - y.sum()) < 2:
             return None
-        return RUSBoostClassifier(n_estimators=self.params["presence_estimators"], random_state=self.params["seed"]).fit(X, y)
+        model = RUSBoostClassifier(DecisionTreeClassifier(max_depth=2), n_estimators=self.params["presence_estimators"], random_state=self.params["seed"])
+        try:
+            return model.fit(X, y)
+        except ValueError as exc:  # a first round no better than chance: no usable classifier
+            self.metrics_["presence_fallback"] = str(exc)
+            return None
 
     # -- storage ----------------------------------------------------------------------------
     def save(self, folder: str | Path, feature_hash: str, fingerprint: str) -> None:

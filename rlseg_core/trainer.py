@@ -11,6 +11,7 @@ import numpy as np
 from .cache import FeatureCache
 from .errors import ModelError, RlsegError
 from .features import FrameFeatures
+from .model_store import read_manifest
 from .parallel import parallel_map
 from .registry import Registry
 from .segmenter import pooled_jaccard
@@ -46,21 +47,40 @@ class _TrainOne:
         return {"category": model.category.name, **model.metrics_}
 
 
+def is_current(folder: Path, model, feature_hash: str, fingerprint: str) -> bool:
+    """Whether ``folder`` already holds this model trained on the same frames and features."""
+    try:
+        manifest = read_manifest(folder)
+    except ModelError:
+        return False
+    return (manifest.get("segmenter") == model.kind and manifest.get("params") == model.params and manifest.get("feature_hash") == feature_hash
+            and manifest.get("training_fingerprint") == fingerprint and manifest.get("class_id") == model.category.class_id)
+
+
 def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequence[FrameFeatures], names: Sequence[str],
-                     models_dir: str | Path, jobs: int = 1, progress: bool = True) -> list[dict]:
+                     models_dir: str | Path, jobs: int = 1, progress: bool = True, reuse: bool = False) -> list[dict]:
     """Train each category in ``names`` on ``train_frames`` and store it under ``models_dir/<name>``.
 
     Categories are independent jobs (joblib, so ``parallel_config`` can send them to a Dask
-    cluster); folders of categories not named are never touched.
+    cluster); folders of categories not named are never touched. With ``reuse``, a category
+    whose folder already holds the same model trained on the same frames and features is
+    skipped.
     """
     if not train_frames:
         raise RlsegError("no training frames: the dataset selection is empty")
     if any(f.label_hist is None for f in train_frames):
         raise RlsegError("training frames must carry labels")
     models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
+    fingerprint = training_fingerprint(train_frames)
+    if reuse:
+        skipped = [m for m in models if is_current(Path(models_dir) / m.category.name, m, cache.extractor.config_hash, fingerprint)]
+        models = [m for m in models if m not in skipped]
+    else:
+        skipped = []
     cooc = cooccurrence(train_frames, len(registry.class_names))
     job = _TrainOne(models_dir, list(train_frames), cooc, cache.extractor.config_hash)
-    return parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
+    rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
+    return rows + [{"category": m.category.name, "reused": True, **read_manifest(Path(models_dir) / m.category.name).get("metrics", {})} for m in skipped]
 
 
 def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extractor):
