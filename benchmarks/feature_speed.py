@@ -1,17 +1,24 @@
 """Time each stage of the superpixel + feature pipeline per 320x240 frame, single process.
 
 Stages: geometry (points, normals, gravity), RANSAC planes, SLIC + plane cut/merge, and each
-feature block. Reports median and p90 per frame and the process's peak resident memory.
+feature block. Reports median and p90 per frame and the process's peak resident memory, with numpy and
+OpenCV held to one thread.
 Run: ``python benchmarks/feature_speed.py [--frames 100]``.
 """
 
 from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"  # one core, as the target says; set before numpy loads
 
 import resource
 import sys
 import time
 import warnings
 
+import cv2
 import numpy as np
 
 from common import parser, print_table, save, stats
@@ -27,6 +34,7 @@ def main():
     p.add_argument("--frames", type=int, default=100)
     args = p.parse_args()
     warnings.simplefilter("ignore", RuntimeWarning)
+    cv2.setNumThreads(1)
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
     step = max(1, len(dataset) // args.frames)

@@ -6,6 +6,7 @@ over the 40 classes, and the mean region count. Run: ``python benchmarks/superpi
 
 from __future__ import annotations
 
+import json
 import sys
 import warnings
 
@@ -46,7 +47,10 @@ def main():
     p = parser(__doc__, "superpixel_quality.json")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--limit", type=int, default=None, help="use only the first N test frames")
+    p.add_argument("--variegated", action="append", default=[], metavar="JSON", help='extra variegated parameters to compare, e.g. \'{"merge_colour": 3}\'')
     args = p.parse_args()
+    for extra in args.variegated:
+        CONFIGS[f"variegated {extra}"] = ("variegated", json.loads(extra))
     registry = Registry()
     dataset = open_dataset(args.data, registry.host).subset("test")
     n = len(dataset) if args.limit is None else min(args.limit, len(dataset))

@@ -56,15 +56,16 @@ class TextureBlock:
     Gaussian-smoothed channel, ``cos(theta) Gx + sin(theta) Gy``; each response gets a
     histogram with fixed, symmetric bin edges (``n_orient * 3 * n_bins`` features; the paper's
     240 with the defaults). Lab replaces the paper's HSV because hue is circular and has no
-    meaningful derivative.
+    meaningful derivative. Histograms are taken on every ``stride``-th pixel (filtering is at
+    full resolution).
     """
 
-    def __init__(self, n_orientations: int = 8, n_bins: int = 10, sigma: float = 1.0):
-        self.n_orientations, self.n_bins, self.sigma = int(n_orientations), int(n_bins), float(sigma)
+    def __init__(self, n_orientations: int = 8, n_bins: int = 10, sigma: float = 1.0, stride: int = 2):
+        self.n_orientations, self.n_bins, self.sigma, self.stride = int(n_orientations), int(n_bins), float(sigma), int(stride)
 
     @property
     def config(self) -> dict:
-        return {"n_orientations": self.n_orientations, "n_bins": self.n_bins, "sigma": self.sigma}
+        return {"n_orientations": self.n_orientations, "n_bins": self.n_bins, "sigma": self.sigma, "stride": self.stride}
 
     @property
     def names(self) -> list[str]:
@@ -81,12 +82,12 @@ class TextureBlock:
         out = []
         for c, scale in zip(range(3), (1.0, 0.5, 0.5)):
             smooth = cv2.GaussianBlur(lab[..., c], (0, 0), self.sigma)
-            gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-            gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+            gx = (cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[:: self.stride, :: self.stride]
+            gy = (cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[:: self.stride, :: self.stride]
             edges = self._edges(scale)
             for t in thetas:
                 response = np.cos(t) * gx + np.sin(t) * gy
-                out.append(ctx.histogram(np.searchsorted(edges, response), self.n_bins))
+                out.append(ctx.histogram(np.searchsorted(edges, response), self.n_bins, self.stride))
         return np.hstack(out)
 
 
@@ -126,8 +127,10 @@ class GeometryBlock:
         pts[..., 0] = g.height
         nrm = g.normals @ basis.T
         mean_p = ctx.mean(pts, valid_only=True)
-        second = ctx.mean(np.einsum("hwi,hwj->hwij", pts, pts).reshape(h, w, 9), valid_only=True).reshape(-1, 3, 3)
-        cov = second - np.einsum("ri,rj->rij", mean_p, mean_p)
+        sub = pts[::2, ::2]
+        second = ctx.mean(np.einsum("hwi,hwj->hwij", sub, sub).reshape(*sub.shape[:2], 9), valid_only=True, stride=2).reshape(-1, 3, 3)
+        mean_p2 = ctx.mean(pts, valid_only=True, stride=2)
+        cov = second - np.einsum("ri,rj->rij", mean_p2, mean_p2)
         eig = np.clip(np.linalg.eigvalsh(cov)[:, ::-1], 0, None)  # descending
         total = eig.sum(axis=1) + 1e-12
         mean_n = ctx.mean(nrm, valid_only=True)

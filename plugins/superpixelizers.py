@@ -84,7 +84,7 @@ class VariegatedSuperpixels:
     warning.
     """
 
-    def __init__(self, n_segments: int = 400, compactness: float = 10.0, slic_iterations: int = 5, merge_colour: float = 5.0, min_region_px: int = 20, **plane_params):
+    def __init__(self, n_segments: int = 400, compactness: float = 10.0, slic_iterations: int = 5, merge_colour: float = 3.5, min_region_px: int = 20, **plane_params):
         self.n_segments, self.compactness = int(n_segments), float(compactness)
         self.slic_iterations = int(slic_iterations)
         self.merge_colour, self.min_region_px = float(merge_colour), int(min_region_px)

@@ -2,12 +2,13 @@
 
 Energy of a labelling ``x`` (1 = object) of regions with unary probability ``p``::
 
-    E(x) = w_u * sum_i -log p_i(x_i)
+    E(x) = w_u * sum_i -log q_i(x_i),   q_i = sigmoid(logit(p_i) + bias)
          + w_c * sum_(i,j) b_ij exp(-|c_i - c_j| / s_c) [x_i != x_j]
          + w_s * sum_(i,j) b_ij exp(-|t_i - t_j| / s_s) [x_i != x_j]
 
 with ``c`` the mean Lab colours, ``t`` the mean 3D positions and ``b`` the relative boundary
-lengths. The pairwise weights are non-negative, so the energy is submodular and the minimum
+lengths. ``bias`` is a learned shift of the unary's decision threshold: the boosted unary is
+calibrated on balanced examples, while objects are rare in real frames. The pairwise weights are non-negative, so the energy is submodular and the minimum
 cut gives its exact minimum.
 """
 
@@ -26,6 +27,7 @@ class CRFWeights:
     """Weights of the unary, colour and spatial terms, and the distance scales."""
 
     unary: float = 1.0
+    bias: float = 0.0
     colour: float = 0.0
     spatial: float = 0.0
     colour_scale: float = 10.0
@@ -57,6 +59,8 @@ class RegionGraph:
 def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarray:
     """Exact MAP labelling (bool, True = object) of the binary CRF by a single min cut."""
     p = np.clip(prob, _EPS, 1 - _EPS)
+    if weights.bias:
+        p = np.clip(1.0 / (1.0 + (1 - p) / p * np.exp(-weights.bias)), _EPS, 1 - _EPS)
     n = p.size
     g = maxflow.Graph[float](n, max(len(graph.edges), 1))
     nodes = g.add_nodes(n)

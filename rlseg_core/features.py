@@ -29,6 +29,7 @@ class RegionContext:
         self.frame, self.geometry, self.superpixels = frame, geometry, superpixels
         self.labels = superpixels.labels.ravel()
         self.n = superpixels.n_regions
+        self._grids: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @cached_property
     def count(self) -> np.ndarray:
@@ -53,24 +54,46 @@ class RegionContext:
         """Pixels with geometry per region."""
         return np.bincount(self.labels[self.valid], minlength=self.n).astype(np.float64)
 
-    def mean(self, values: np.ndarray, valid_only: bool = False) -> np.ndarray:
+    def _grid(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
+        """Region labels and validity on every ``stride``-th pixel (both flat)."""
+        if stride == 1:
+            return self.labels, self.valid
+        if stride not in self._grids:
+            labels = self.superpixels.labels[::stride, ::stride].ravel()
+            self._grids[stride] = (labels, self.geometry.valid[::stride, ::stride].ravel())
+        return self._grids[stride]
+
+    def _sample(self, values: np.ndarray, stride: int) -> np.ndarray:
+        """``values`` on the ``stride`` grid; accepts full-resolution or already sampled images."""
+        h, w = self.superpixels.labels.shape
+        if values.shape[:2] == (h, w):
+            return values[::stride, ::stride]
+        if values.shape[:2] == (-(-h // stride), -(-w // stride)):
+            return values
+        raise RlsegError(f"image of shape {values.shape[:2]} fits neither the frame {h}x{w} nor its stride-{stride} grid")
+
+    def mean(self, values: np.ndarray, valid_only: bool = False, stride: int = 1) -> np.ndarray:
         """Per-region mean of an (H, W) or (H, W, C) image; ``(R,)`` or ``(R, C)``.
 
-        With ``valid_only`` only pixels with geometry count (regions without any give 0).
+        With ``valid_only`` only pixels with geometry count (regions without any give 0);
+        ``stride`` samples every ``stride``-th row and column (``values`` may be given sampled
+        already); regions the sample misses give 0.
         """
-        flat = values.reshape(self.labels.size, -1).astype(np.float64)
-        labels, denom = self.labels, self.count
+        labels, valid = self._grid(stride)
+        flat = self._sample(values, stride).reshape(labels.size, -1).astype(np.float64)
         if valid_only:
-            flat, labels, denom = flat[self.valid], labels[self.valid], self.valid_count
+            flat, labels = flat[valid], labels[valid]
+        denom = np.bincount(labels, minlength=self.n)
         sums = np.stack([np.bincount(labels, flat[:, c], self.n) for c in range(flat.shape[1])], axis=1)
         out = sums / np.maximum(denom, 1)[:, None]
         return out[:, 0] if values.ndim == 2 else out
 
-    def histogram(self, bins: np.ndarray, n_bins: int) -> np.ndarray:
+    def histogram(self, bins: np.ndarray, n_bins: int, stride: int = 1) -> np.ndarray:
         """Per-region normalised histogram of an integer (H, W) bin map; ``(R, n_bins)``."""
-        codes = self.labels.astype(np.int64) * n_bins + bins.ravel()
+        labels, _ = self._grid(stride)
+        codes = labels.astype(np.int64) * n_bins + self._sample(bins, stride).ravel()
         hist = np.bincount(codes, minlength=self.n * n_bins).reshape(self.n, n_bins)
-        return hist / np.maximum(self.count, 1)[:, None]
+        return hist / np.maximum(hist.sum(axis=1), 1)[:, None]
 
     def neighbour_mean(self, values: np.ndarray) -> np.ndarray:
         """Boundary-length-weighted mean of a per-region value over each region's neighbours."""

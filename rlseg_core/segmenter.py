@@ -62,7 +62,10 @@ class BoostedCRFSegmenter:
         Fraction of training frames held out to calibrate the sigmoid, learn the CRF weights
         and train the presence classifier.
     crf_grid : sequence of float
-        Candidate colour and spatial weights; the pair with the best held-out Jaccard wins.
+        Candidate colour and spatial weights.
+    bias_grid : sequence of float
+        Candidate unary threshold shifts (logit units). Bias, then the pairwise weights, then
+        the bias again are chosen for the best held-out pooled Jaccard (coordinate search).
     presence_estimators : int
         RUSBoost rounds.
     seed : int
@@ -74,6 +77,7 @@ class BoostedCRFSegmenter:
                  max_depth: int = 2, learning_rate: float = 0.5, feature_blocks: Sequence[str] | None = None,
                  mining: str = "cooccurrence", positive_fraction: float = 0.8, negative_ratio: float = 1.0,
                  max_positives: int = 4000, holdout: float = 0.25, crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+                 bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
                  presence_estimators: int = 50, seed: int = 0):
         if classifier not in ("adaboost", "hgb"):
             raise RlsegError(f"category '{category.name}': unknown classifier '{classifier}'; expected adaboost or hgb")
@@ -82,7 +86,7 @@ class BoostedCRFSegmenter:
                            learning_rate=float(learning_rate), feature_blocks=list(feature_blocks) if feature_blocks else None,
                            mining=mining, positive_fraction=float(positive_fraction), negative_ratio=float(negative_ratio),
                            max_positives=int(max_positives),
-                           holdout=float(holdout), crf_grid=[float(g) for g in crf_grid],
+                           holdout=float(holdout), crf_grid=[float(g) for g in crf_grid], bias_grid=[float(g) for g in bias_grid],
                            presence_estimators=int(presence_estimators), seed=int(seed))
         blocks = self.params["feature_blocks"]
         self.columns_ = np.array([blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names])
@@ -158,20 +162,26 @@ class BoostedCRFSegmenter:
             self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
 
     def _fit_crf(self, hold: Sequence[FrameFeatures]) -> tuple[crf.CRFWeights, dict]:
-        """Grid search of the colour and spatial weights for the best held-out pooled Jaccard."""
+        """Coordinate search of bias, pairwise weights, bias for the best held-out pooled Jaccard."""
         cid = self.category.class_id
         base = crf.CRFWeights()
         if not hold:
             return base, {}
         probs = [self.unary(f) for f in hold]
         graphs = [crf.RegionGraph.from_features(f, base) for f in hold]
+
+        def score(w: crf.CRFWeights) -> float:
+            return pooled_jaccard(hold, [crf.solve(p, g, w) for p, g in zip(probs, graphs)], cid)
+
+        def best_of(candidates):
+            scored = [(score(w), -i, w) for i, w in enumerate(candidates)]
+            return max(scored, key=lambda t: (t[0], t[1]))
+
         unary_j = pooled_jaccard(hold, [p > 0.5 for p in probs], cid)
-        best, best_j = base, -1.0
-        for wc, ws in itertools.product(self.params["crf_grid"], repeat=2):
-            w = crf.CRFWeights(colour=wc, spatial=ws)
-            j = pooled_jaccard(hold, [crf.solve(p, g, w) for p, g in zip(probs, graphs)], cid)
-            if j > best_j + 1e-9:
-                best, best_j = w, j
+        best_j, _, best = best_of([crf.CRFWeights(bias=b) for b in self.params["bias_grid"]])
+        pairs = itertools.product(self.params["crf_grid"], repeat=2)
+        best_j, _, best = best_of([crf.CRFWeights(bias=best.bias, colour=wc, spatial=ws) for wc, ws in pairs])
+        best_j, _, best = best_of([crf.CRFWeights(bias=b, colour=best.colour, spatial=best.spatial) for b in self.params["bias_grid"]])
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
     def _fit_presence(self, hold: Sequence[FrameFeatures]):

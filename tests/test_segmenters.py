@@ -103,11 +103,11 @@ def test_graph_cut_is_the_exact_minimum():
     n = 8
     edges = np.array([(i, j) for i, j in itertools.combinations(range(n), 2) if rng.random() < 0.5])
     graph = crf.RegionGraph(edges, rng.random(len(edges)), rng.random(len(edges)))
-    weights = crf.CRFWeights(colour=0.7, spatial=0.4)
+    weights = crf.CRFWeights(bias=-0.7, colour=0.7, spatial=0.4)
     prob = rng.random(n)
 
     def energy(x):
-        p = np.clip(prob, 1e-6, 1 - 1e-6)
+        p = 1 / (1 + np.exp(-(np.log(prob / (1 - prob)) + weights.bias)))
         unary = -np.log(np.where(x, p, 1 - p)).sum()
         cut = x[edges[:, 0]] != x[edges[:, 1]]
         return unary + (weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity)[cut].sum()

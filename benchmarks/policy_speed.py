@@ -1,0 +1,59 @@
+"""Combination + policy time per frame (K = 9 objects) and LSPI training time per scene.
+
+Needs cached features and trained models (see ``benchmarks/binary_jaccard.py``). The
+per-frame time covers the policy's ordering and laying background and objects with the
+overlap rule; the segmenters' own time is in ``benchmarks/segmenter_speed.py``.
+Run: ``python benchmarks/policy_speed.py --cache CACHE --models MODELS``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from common import parser, print_table, save, stats
+from rlseg_core.cache import FeatureCache
+from rlseg_core.dataset import open_dataset
+from rlseg_core.experiment import make_policy, observe_frames
+from rlseg_core.features import make_extractor
+from rlseg_core.mdp import Episode
+from rlseg_core.pipeline import load_models, run_scenario
+from rlseg_core.registry import Registry
+
+
+def main():
+    p = parser(__doc__, "policy_speed.json")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--models", type=Path, required=True)
+    p.add_argument("--scenes", default="living_room,bedroom,kitchen")
+    args = p.parse_args()
+    registry = Registry()
+    dataset = open_dataset(args.data, registry.host)
+    cache = FeatureCache(args.cache, make_extractor(registry))
+    test = cache.load_all(dataset.subset("test"), progress=False)
+    per_frame, training = [], []
+    for scene in args.scenes.split(","):
+        scenario = run_scenario(registry, scene=scene)
+        models = load_models(registry, args.models, scenario.names, cache.extractor)
+        obs = observe_frames([f for f in test if f.scene == scene], models, progress=False)
+        t = time.perf_counter()
+        lspi = make_policy(registry, "lspi", scenario).fit(obs)
+        training.append({"scene": scene, "frames": len(obs), "lspi_fit_s": time.perf_counter() - t, "iterations": len(lspi.history), "converged": lspi.converged})
+        for name in ("lspi", "fixed", "max-confidence"):
+            policy = lspi if name == "lspi" else make_policy(registry, name, scenario)
+            times = []
+            for o in obs:
+                t0 = time.perf_counter()
+                episode = Episode(o, scenario)
+                for a in policy.order(o):
+                    episode.step(a, scored=False)
+                times.append(1e3 * (time.perf_counter() - t0))
+            per_frame.append({"scene": scene, "policy": name, "k": scenario.k, **{f"{k}_ms": v for k, v in stats(times).items() if k != "n"}, "frames": len(times)})
+    print_table(per_frame, ["scene", "policy", "k", "median_ms", "p90_ms", "mean_ms", "frames"])
+    print_table(training, ["scene", "frames", "lspi_fit_s", "iterations", "converged"])
+    save(args.out, {"combination_ms_per_frame": per_frame, "lspi_training": training}, " ".join(["python"] + sys.argv))
+
+
+if __name__ == "__main__":
+    main()
