@@ -37,6 +37,11 @@ def main():
     summary = mean_row(rows)
     print_table(rows + [summary], ["category", "frames_with_class", "jaccard_unary", "jaccard_crf"])
     command = " ".join(["python"] + sys.argv)
+    recipe = [
+        f"rlseg features {args.data} --cache CACHE --jobs 2",
+        f"rlseg train {args.data} --cache CACHE --models MODELS --all --jobs 2",
+        "python benchmarks/binary_jaccard.py --cache CACHE --models MODELS --markdown docs/binary_jaccard.md",
+    ]
     lines = [
         "# Binary segmenters on the NYUv2 test split",
         "",
@@ -44,7 +49,11 @@ def main():
         "segmenters trained on the 795 train frames. *Unary* thresholds the boosted probability at 0.5; *CRF* is the",
         "graph-cut MAP of the binary CRF with the weights learned on held-out train frames.",
         "",
-        f"Made by: `{command}` (feature config `{cache.extractor.config_hash}`).",
+        f"Made by (feature config `{cache.extractor.config_hash}`):",
+        "",
+        "```",
+        *recipe,
+        "```",
         "",
         "| category | test frames with it | Jaccard unary | Jaccard CRF | CRF - unary |",
         "| --- | ---: | ---: | ---: | ---: |",

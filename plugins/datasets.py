@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import csv
-import json
 import logging
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from rlseg_core.atomic import read_json
 from rlseg_core.dataset import Dataset, FrameRecord
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.frame import Intrinsics, RGBDFrame, read_depth, read_label, read_rgb
@@ -40,7 +40,7 @@ class NYUFolder(Dataset):
         self.root = Path(path)
         self.source = str(self.root)
         self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
-        self.depth_scale = float(json.loads((self.root / "intrinsics.json").read_text()).get("depth_scale", 1000))
+        self.depth_scale = float(read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError).get("depth_scale", 1000))
         classes = self.root / "classes40.txt"
         self.class_names = _read_classes(classes) if classes.is_file() else []
         self.records = self._read_index(self.root / "frames.csv")

@@ -10,7 +10,7 @@ import numpy as np
 from rlseg_core.errors import RlsegError
 from rlseg_core.hookspecs import hookimpl
 from rlseg_core.lspi import greedy, lspi
-from rlseg_core.mdp import Episode, Observation
+from rlseg_core.mdp import Episode, Observation, block_size
 from rlseg_core.policy import Policy, _allowed
 
 
@@ -125,12 +125,12 @@ class LSPIPolicy(Policy):
 
     name = "lspi"
 
-    def __init__(self, scenario, seed: int = 0, gamma: float = 0.9, iterations: int = 10, epsilon: float = 0.5,
-                 epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, test_epsilon: float = 0.0):
+    def __init__(self, scenario, seed: int = 0, gamma: float = 0.5, iterations: int = 10, epsilon: float = 0.5,
+                 epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, bias: bool = False, test_epsilon: float = 0.0):
         super().__init__(scenario, seed)
         self.params = {"gamma": float(gamma), "iterations": int(iterations), "epsilon": float(epsilon), "epsilon_decay": float(epsilon_decay),
-                       "ridge": float(ridge), "tol": float(tol), "test_epsilon": float(test_epsilon)}
-        self.weights = np.zeros(scenario.k * (1 + 2 * scenario.k))
+                       "ridge": float(ridge), "tol": float(tol), "bias": bool(bias), "test_epsilon": float(test_epsilon)}
+        self.weights = np.zeros(scenario.k * block_size(scenario.k, bias))
         self.history: list[dict] = []
 
     def fit(self, observations):
@@ -150,7 +150,7 @@ class LSPIPolicy(Policy):
             if rng.random() < self.params["test_epsilon"]:
                 taken.append(int(rng.choice(left)))
             else:
-                taken.append(greedy(self.weights, obs, self.scenario, taken, idx))
+                taken.append(greedy(self.weights, obs, self.scenario, taken, idx, self.params["bias"]))
         return taken
 
     def state(self):

@@ -1,4 +1,5 @@
-"""Atomic file output: write to a temporary file in the target folder, then rename."""
+"""Atomic file output (write to a temporary file in the target folder, then rename), and the
+matching JSON reader with errors that name the file."""
 
 from __future__ import annotations
 
@@ -62,3 +63,15 @@ def _json_default(obj: Any) -> Any:
     if hasattr(obj, "tolist"):
         return obj.tolist()
     raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+def read_json(path: str | os.PathLike, what: str, error: type[Exception]):
+    """Parse the JSON file ``path`` (a ``what``, e.g. "policy file"); a missing or malformed
+    file raises ``error`` naming it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not a valid {what} ({exc})") from None

@@ -133,7 +133,7 @@ def cmd_superpixels(args) -> int:
     colours = np.where((sp.kinds == PLANE)[:, None], np.array([255, 40, 40], np.uint8), np.array([40, 230, 255], np.uint8))
     n_planes = int((sp.kinds == PLANE).sum())
     save_panels(args.output, [draw_boundaries(frame.rgb, sp.labels, colours)],
-                [f"{frame.frame_id}: {sp.n_regions} regions ({n_planes} planar: red, {sp.n_regions - n_planes} SLIC: cyan)"])
+                [f"{frame.frame_id}: {sp.n_regions} regions ({n_planes} planar: red, {sp.n_regions - n_planes} SLIC: cyan)"], panel_width=7.0)
     print(args.output)
     return 0
 
@@ -386,7 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", choices=["train", "test", "all"], default="test", help="frames of the scene to learn from (NYUv2 has scene types for test frames only)")
     p.add_argument("--policy", default="lspi", help="policy plugin to train")
     p.add_argument("--folds", type=int, default=3, help="cross-validation folds to report (1: none)")
-    p.add_argument("--reward", choices=["total", "improvement"], default="total", help="reward per step: the map's score, or its improvement")
+    p.add_argument("--reward", choices=["total", "improvement"], default="improvement", help="reward per learning step: the map's score's improvement, or the score itself (the paper's)")
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_train_policy)
 

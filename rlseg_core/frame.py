@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .atomic import read_json
 from .errors import FrameError
 
 #: Depth values above this many metres are taken for millimetres passed as metres.
@@ -34,12 +34,7 @@ class Intrinsics:
     def from_json(cls, path: str | Path) -> "Intrinsics":
         """Read ``fx, fy, cx, cy`` from a JSON file such as NYUv2's ``intrinsics.json``."""
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise FrameError(f"{path}: intrinsics file not found") from None
-        except json.JSONDecodeError as exc:
-            raise FrameError(f"{path}: not valid JSON ({exc})") from None
+        data = read_json(path, "intrinsics file", FrameError)
         missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
         if missing:
             raise FrameError(f"{path}: missing intrinsics field(s) {', '.join(missing)}")

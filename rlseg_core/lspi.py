@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .mdp import Episode, Observation, Scenario, block_features
+from .mdp import Episode, Observation, Scenario, block_features, block_size
 
 
 @dataclass
@@ -28,33 +28,35 @@ class LSPIResult:
     converged: bool = False
 
 
-def q_values(weights: np.ndarray, obs: Observation, scenario: Scenario, taken: Sequence[int], allowed: Sequence[int]) -> np.ndarray:
+def q_values(weights: np.ndarray, obs: Observation, scenario: Scenario, taken: Sequence[int], allowed: Sequence[int], bias: bool = False) -> np.ndarray:
     """``Q(s, a)`` of each allowed, untaken action (``-inf`` elsewhere)."""
     q = np.full(scenario.k, -np.inf)
     for a in allowed:
         if a not in taken:
-            q[a] = weights @ block_features(obs, scenario, taken, a)
+            q[a] = weights @ block_features(obs, scenario, taken, a, bias)
     return q
 
 
-def greedy(weights, obs, scenario, taken, allowed) -> int:
+def greedy(weights, obs, scenario, taken, allowed, bias: bool = False) -> int:
     """The action of largest Q (lowest index on ties)."""
-    return int(np.argmax(q_values(weights, obs, scenario, taken, allowed)))
+    return int(np.argmax(q_values(weights, obs, scenario, taken, allowed, bias)))
 
 
-def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random.Generator, gamma: float = 0.9,
-         iterations: int = 10, epsilon: float = 0.5, epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3) -> LSPIResult:
+def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random.Generator, gamma: float = 0.5,
+         iterations: int = 10, epsilon: float = 0.5, epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3,
+         bias: bool = False) -> LSPIResult:
     """Learn ``Q`` weights for ``scenario`` from labelled observations.
 
     Parameters
     ----------
     observations : labelled frames (the reward needs their ground truth).
-    gamma : discount; with the ``total`` reward and ``gamma`` near 1 the policy maximises the
-        area under the reward-vs-actions curve.
+    gamma : discount. With the ``improvement`` reward and ``gamma = 1`` the return is the final
+        score; smaller values favour early gains, i.e. a larger area under the reward curve.
     epsilon, epsilon_decay : exploration at iteration ``i`` is ``epsilon * epsilon_decay**i``.
+    bias : add a constant feature to every action block (see :func:`~rlseg_core.mdp.block_features`).
     """
     k = scenario.k
-    dim = k * (1 + 2 * k)
+    dim = k * block_size(k, bias)
     w = np.zeros(dim)
     result = LSPIResult(w)
     everything = list(range(k))
@@ -71,12 +73,12 @@ def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random
                 if rng.random() < eps:
                     a = int(rng.choice(episode.available))
                 else:
-                    a = greedy(w, obs, scenario, taken, everything)
-                phi = block_features(obs, scenario, taken, a)
+                    a = greedy(w, obs, scenario, taken, everything, bias)
+                phi = block_features(obs, scenario, taken, a, bias)
                 r = episode.step(a)
                 total += r
                 if episode.available:
-                    nxt = block_features(obs, scenario, episode.taken, greedy(w, obs, scenario, episode.taken, everything))
+                    nxt = block_features(obs, scenario, episode.taken, greedy(w, obs, scenario, episode.taken, everything, bias), bias)
                 else:
                     nxt = np.zeros(dim)
                 C += np.outer(phi, phi - gamma * nxt)

@@ -45,11 +45,16 @@ def observe(features: FrameFeatures, models: dict) -> Observation:
 
 @dataclass
 class Scenario:
-    """The background categories (laid first, in order) and the action set of an experiment."""
+    """The background categories (laid first, in order) and the action set of an experiment.
+
+    ``reward`` is what a step earns while learning: ``"improvement"`` (default), the change of the
+    map's frequency-weighted Jaccard, or ``"total"``, the score itself as in the paper's MDP.
+    The improvement gave LSPI policies with larger reward curves on NYUv2 (see README).
+    """
 
     background: list[str]
     actions: list[str]
-    reward: str = "total"
+    reward: str = "improvement"
     names: list[str] = field(init=False)
 
     def __post_init__(self):
@@ -86,19 +91,28 @@ def belief(obs: Observation, scenario: Scenario, taken: Sequence[int]) -> np.nda
     return p
 
 
-def block_features(obs: Observation, scenario: Scenario, taken: Sequence[int], action: int) -> np.ndarray:
+def block_size(k: int, bias: bool = False) -> int:
+    """Length of one action block: ``1 + 2K``, plus 1 with the bias feature."""
+    return 1 + 2 * k + int(bias)
+
+
+def block_features(obs: Observation, scenario: Scenario, taken: Sequence[int], action: int, bias: bool = False) -> np.ndarray:
     """The paper's block featurisation ``psi(s, a)`` of size ``K (1 + 2K)``.
 
     Block ``a`` holds ``[P(B_a prior), P(B_1|O)..P(B_K|O), U(B_1|O)..U(B_K|O)]`` (``U`` the
-    binary entropy); every other block is zero.
+    binary entropy); every other block is zero. With ``bias`` each block ends with a constant
+    1, so ``Q`` can also learn an image-independent preference per action.
     """
     k = scenario.k
     p = belief(obs, scenario, taken)
-    psi = np.zeros(k * (1 + 2 * k))
-    start = action * (1 + 2 * k)
+    size = block_size(k, bias)
+    psi = np.zeros(k * size)
+    start = action * size
     psi[start] = obs.prior[scenario.actions[action]]
     psi[start + 1:start + 1 + k] = p
     psi[start + 1 + k:start + 1 + 2 * k] = binary_entropy(p)
+    if bias:
+        psi[start + 2 * k + 1] = 1.0
     return psi
 
 

@@ -9,7 +9,6 @@ a downloaded model file runs. A folder is written beside its target and renamed 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 import tempfile
@@ -18,7 +17,7 @@ from typing import Any
 
 import skops.io as sio
 
-from .atomic import write_json
+from .atomic import read_json, write_json
 from .errors import ModelError
 
 MANIFEST = "manifest.json"
@@ -79,12 +78,7 @@ def save_model_folder(folder: str | Path, estimators: dict[str, Any], manifest: 
 def read_manifest(folder: str | Path) -> dict:
     """The manifest of a model folder; a missing or malformed one is a :class:`ModelError`."""
     path = Path(folder) / MANIFEST
-    try:
-        manifest = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ModelError(f"{path}: missing model manifest (is {Path(folder).name} a trained category?)") from None
-    except json.JSONDecodeError as exc:
-        raise ModelError(f"{path}: corrupt manifest ({exc})") from None
+    manifest = read_json(path, f"model manifest (is {Path(folder).name} a trained category?)", ModelError)
     if manifest.get("format") != FORMAT:
         raise ModelError(f"{path}: unknown model format {manifest.get('format')!r}, expected {FORMAT}")
     return manifest

@@ -7,13 +7,12 @@ runs when one is loaded, and one made for another action set is refused.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from .atomic import write_json
+from .atomic import read_json, write_json
 from .errors import ModelError, RlsegError
 from .features import stable_int
 from .mdp import Episode, Observation, Scenario
@@ -88,12 +87,7 @@ def save_policy(path: str | Path, policy: Policy, scene: str | None = None, extr
 def load_policy(path: str | Path, host, actions: Sequence[str] | None = None) -> tuple[Policy, dict]:
     """Read a policy file; with ``actions``, refuse a file made for a different action set."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ModelError(f"{path}: policy file not found") from None
-    except json.JSONDecodeError as exc:
-        raise ModelError(f"{path}: not a policy file ({exc})") from None
+    data = read_json(path, "policy file", ModelError)
     if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
         raise ModelError(f"{path}: not a policy file (format {data.get('format') if isinstance(data, dict) else None!r}, expected {POLICY_FORMAT})")
     if actions is not None and list(actions) != data["actions"]:

@@ -172,8 +172,9 @@ class Reproduction:
         return results
 
     def _inputs(self, scenario: Scenario) -> dict:
-        return {"background": scenario.background, "actions": scenario.actions, "folds": self.config.folds, "policies": self.config.policies,
-                "seed": self.registry.config.defaults["seed"], "models": self.trained}
+        params = {name: getattr(make_policy(self.registry, name, scenario), "params", {}) for name in self.config.policies}
+        return {"background": scenario.background, "actions": scenario.actions, "reward": scenario.reward, "folds": self.config.folds,
+                "policies": params, "seed": self.registry.config.defaults["seed"], "models": self.trained, "version": __version__}
 
     def _scenario(self, objects: Sequence[str]) -> Scenario:
         return Scenario([b for b in self.registry.background if b in self.trained], [o for o in objects if o in self.trained])

@@ -19,6 +19,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.tree import DecisionTreeClassifier
 
 from . import __version__, crf
+from .boosting import StackedTrees
 from .errors import ModelError, RlsegError
 from .features import FrameFeatures
 from .model_store import load_estimators, read_manifest, save_model_folder
@@ -101,7 +102,12 @@ class BoostedCRFSegmenter:
         return AdaBoostClassifier(DecisionTreeClassifier(max_depth=p["max_depth"]), n_estimators=p["n_estimators"], learning_rate=p["learning_rate"], random_state=p["seed"])
 
     def _decision(self, X: np.ndarray) -> np.ndarray:
-        return self.classifier_.decision_function(X[:, self.columns_])
+        X = X[:, self.columns_].astype(np.float32, copy=False)
+        if isinstance(self.classifier_, AdaBoostClassifier):
+            if getattr(self, "_stacked", None) is None or self._stacked[0] is not self.classifier_:
+                self._stacked = (self.classifier_, StackedTrees(self.classifier_))
+            return self._stacked[1].decision_function(X)
+        return self.classifier_.decision_function(X)
 
     def unary(self, features: FrameFeatures) -> np.ndarray:
         """Object probability of each region: a sigmoid of the boosted decision value."""

@@ -52,7 +52,7 @@ def draw_boundaries(rgb: np.ndarray, regions: np.ndarray, colour_of_region: np.n
     return out
 
 
-def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence[str], legend: dict[str, np.ndarray] | None = None) -> None:
+def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence[str], legend: dict[str, np.ndarray] | None = None, panel_width: float = 3.6) -> None:
     """Save images side by side with titles, and an optional colour legend, as a PNG (atomically)."""
     import matplotlib
 
@@ -60,7 +60,8 @@ def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
 
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4 if not legend else 4.2))
+    height = panel_width * 0.8 + (0.8 if legend else 0.4)
+    fig, axes = plt.subplots(1, len(panels), figsize=(panel_width * len(panels), height))
     axes = np.atleast_1d(axes)
     for ax, image, title in zip(axes, panels, titles):
         ax.imshow(image)
@@ -82,12 +83,13 @@ def plot_policy_weights(path: str | Path, weights: np.ndarray, actions: Sequence
     import matplotlib.pyplot as plt
 
     k = len(actions)
-    grid = np.asarray(weights).reshape(k, 1 + 2 * k)
+    grid = np.asarray(weights).reshape(k, -1)
     fig, ax = plt.subplots(figsize=(0.35 * (1 + 2 * k) + 2.5, 0.35 * k + 1.5))
     lim = max(float(np.abs(grid).max()), 1e-9)
     im = ax.imshow(grid, cmap="coolwarm", vmin=-lim, vmax=lim)
     ax.set_yticks(range(k), actions, fontsize=8)
-    ax.set_xticks(range(1 + 2 * k), ["prior"] + [f"P{i + 1}" for i in range(k)] + [f"U{i + 1}" for i in range(k)], fontsize=6, rotation=90)
+    names = ["prior"] + [f"P{i + 1}" for i in range(k)] + [f"U{i + 1}" for i in range(k)] + ["bias"] * (grid.shape[1] - 1 - 2 * k)
+    ax.set_xticks(range(grid.shape[1]), names, fontsize=6, rotation=90)
     ax.set_title("LSPI weights by action block", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.04)
     fig.tight_layout()

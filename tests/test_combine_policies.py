@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import install_plugin
 
 from rlseg_core.combine import Canvas, frequency_weighted_jaccard
 from rlseg_core.errors import ModelError, RlsegError
@@ -179,12 +180,7 @@ def rlseg_register_combiners(register):
 
 
 def test_third_party_policy_through_the_cli(tmp_path, sample_path, scene_models, cache):
-    (tmp_path / "rlseg_reverse.py").write_text(THIRD_PARTY_POLICY)
-    info = tmp_path / "rlseg_reverse-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rlseg-reverse\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[rlseg]\nreverse = rlseg_reverse\n")
-    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    env = install_plugin(tmp_path, "rlseg_reverse", THIRD_PARTY_POLICY, "rlseg-reverse", "0.1")
     out = tmp_path / "seg.png"
     cmd = [sys.executable, "-m", "rlseg_core.cli", "segment", "--rgb", sample_path / "rgb" / "0154.jpg", "--depth", sample_path / "depth" / "0154.png",
            "--models", scene_models, "--labels", "wall,floor,sofa,chair,pillow", "--policy", "reverse", "-o", out]

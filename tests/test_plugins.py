@@ -6,6 +6,7 @@ import textwrap
 import types
 
 import pytest
+from conftest import install_plugin
 
 from rlseg_core.errors import PluginError
 from rlseg_core.hookspecs import hookimpl
@@ -38,12 +39,7 @@ def test_builtins_are_loaded_through_entry_points():
 
 def test_installed_third_party_plugin_adds_a_category(tmp_path):
     """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg plugins`."""
-    (tmp_path / "rlseg_whiteboard.py").write_text(THIRD_PARTY)
-    info = tmp_path / "rlseg_whiteboard-1.2.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rlseg-whiteboard\nVersion: 1.2\n")
-    (info / "entry_points.txt").write_text("[rlseg]\nwhiteboard = rlseg_whiteboard\n")
-    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    env = install_plugin(tmp_path, "rlseg_whiteboard", THIRD_PARTY, "rlseg-whiteboard", "1.2")
     out = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True)
     plugins = {p["name"]: p for p in json.loads(out.stdout)}
     assert plugins["whiteboard"]["distribution"] == "rlseg-whiteboard"

@@ -134,3 +134,24 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
             rows = train_categories(registry, cache, train_features, ["floor", "chair"], tmp_path, jobs=2, progress=False)
     assert [r["category"] for r in rows] == ["floor", "chair"]
     assert (tmp_path / "floor" / "manifest.json").is_file() and (tmp_path / "chair" / "manifest.json").is_file()
+
+
+def test_gradient_boosting_unary_saves_and_loads_under_the_allow_list(tmp_path, registry, cache, train_features, test_features):
+    from rlseg_core.segmenter import BoostedCRFSegmenter
+
+    model = BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, classifier="hgb", n_estimators=30)
+    model.fit(train_features, cooccurrence(train_features, 40))
+    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", registry.category("floor"), cache.extractor.feature_names, cache.extractor.config_hash)
+    f = test_features[0]
+    assert np.allclose(loaded.unary(f), model.unary(f))
+
+
+def test_stacked_trees_match_adaboost_decision_values(models, registry, cache, test_features):
+    from rlseg_core.boosting import StackedTrees
+
+    chair = load_segmenter(registry, models, "chair", cache.extractor)
+    stacked = StackedTrees(chair.classifier_)
+    for f in test_features[:5]:
+        X = f.X[:, chair.columns_].astype(np.float32)
+        assert np.allclose(stacked.decision_function(X), chair.classifier_.decision_function(X))
