@@ -12,13 +12,10 @@ import numpy as np
 from rlseg_core.atomic import read_json
 from rlseg_core.dataset import Dataset, FrameRecord
 from rlseg_core.errors import DatasetError, FrameError
-from rlseg_core.frame import Intrinsics, RGBDFrame, read_depth, read_label, read_rgb
+from rlseg_core.frame import NYUV2_INTRINSICS_640, Intrinsics, RGBDFrame, read_depth, read_label, read_rgb
 from rlseg_core.hookspecs import hookimpl
 
 log = logging.getLogger(__name__)
-
-#: NYUv2 colour-camera intrinsics at the native 640x480.
-NYU_INTRINSICS_640 = Intrinsics(fx=518.857901, fy=519.469611, cx=325.582449, cy=253.736166)
 
 
 def _read_classes(path: Path) -> list[str]:
@@ -135,7 +132,7 @@ class NYUMat(Dataset):
         scenes = self._scene_types(n)
         self.records = [FrameRecord(f"{i + 1:04d}", splits.get(i + 1), scenes[i]) for i in range(n)]
         s = self.scale
-        k = NYU_INTRINSICS_640
+        k = NYUV2_INTRINSICS_640
         self.intrinsics = Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
 
     @classmethod

@@ -11,7 +11,7 @@ from rlseg_core.errors import RlsegError
 from rlseg_core.hookspecs import hookimpl
 from rlseg_core.lspi import greedy, lspi
 from rlseg_core.mdp import Episode, Observation, block_size
-from rlseg_core.policy import Policy, _allowed
+from rlseg_core.policy import Policy, allowed_actions
 
 
 def _gt_present(obs: Observation, name: str) -> bool:
@@ -37,7 +37,7 @@ class FixedPolicy(Policy):
         return self
 
     def order(self, obs, allowed=None):
-        keep = set(_allowed(self.scenario, allowed))
+        keep = set(allowed_actions(self.scenario, allowed))
         return [i for i in self.ranking if i in keep]
 
     def state(self):
@@ -53,7 +53,7 @@ class RandomPolicy(Policy):
     name = "random"
 
     def order(self, obs, allowed=None):
-        return [int(i) for i in self.rng(obs).permutation(_allowed(self.scenario, allowed))]
+        return [int(i) for i in self.rng(obs).permutation(allowed_actions(self.scenario, allowed))]
 
 
 class OraclePolicy(FixedPolicy):
@@ -74,7 +74,7 @@ class MaxConfidencePolicy(Policy):
     name = "max-confidence"
 
     def order(self, obs, allowed=None):
-        idx = _allowed(self.scenario, allowed)
+        idx = allowed_actions(self.scenario, allowed)
         return sorted(idx, key=lambda i: (-obs.present[self.scenario.actions[i]], i))
 
 
@@ -97,7 +97,7 @@ class OptimalPolicy(Policy):
             raise RlsegError(f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders per image; refusing more than {max_actions} (pass force=True to insist)")
 
     def order(self, obs, allowed=None):
-        idx = _allowed(self.scenario, allowed)
+        idx = allowed_actions(self.scenario, allowed)
         final_only = self.params["objective"] == "final"
         best: list = [-np.inf, []]
 
@@ -142,7 +142,7 @@ class LSPIPolicy(Policy):
         return self
 
     def order(self, obs, allowed=None):
-        idx = _allowed(self.scenario, allowed)
+        idx = allowed_actions(self.scenario, allowed)
         rng = self.rng(obs)
         taken: list[int] = []
         while len(taken) < len(idx):

@@ -291,12 +291,10 @@ def cmd_demo(args) -> int:
 
 
 def _default_intrinsics(shape):
-    from rlseg_plugins.datasets import NYU_INTRINSICS_640
+    """NYUv2's intrinsics scaled to an image of ``shape``."""
+    from .frame import NYUV2_INTRINSICS_640 as k, Intrinsics
 
     s = shape[1] / 640.0
-    k = NYU_INTRINSICS_640
-    from .frame import Intrinsics
-
     return Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
 
 

@@ -44,6 +44,10 @@ class Intrinsics:
             raise FrameError(f"{path}: intrinsics fields fx, fy, cx, cy must be numbers") from None
 
 
+#: NYUv2 colour-camera intrinsics at the native 640x480 (scale them for other sizes).
+NYUV2_INTRINSICS_640 = Intrinsics(fx=518.857901, fy=519.469611, cx=325.582449, cy=253.736166)
+
+
 @dataclass
 class RGBDFrame:
     """One registered RGB-D frame.

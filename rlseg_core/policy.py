@@ -57,7 +57,8 @@ class Policy:
         """Restore :meth:`state`."""
 
 
-def _allowed(scenario: Scenario, allowed) -> list[int]:
+def allowed_actions(scenario: Scenario, allowed) -> list[int]:
+    """The action indices a policy may order: ``allowed``, or all of the scenario's."""
     return list(range(scenario.k)) if allowed is None else list(allowed)
 
 
