@@ -16,7 +16,7 @@ from rlseg_core.frame import RGBDFrame
 from rlseg_core.geometry import Geometry
 from rlseg_core.hookspecs import hookimpl
 from rlseg_core.planes import PlaneParams, find_planes
-from rlseg_core.superpixels import PLANE, SLIC, Superpixels
+from rlseg_core.superpixels import PLANE, Superpixels
 
 
 def _check_size(frame: RGBDFrame, n_segments: int) -> None:

@@ -168,7 +168,6 @@ def cmd_train(args) -> int:
 
 
 def cmd_eval_binary(args) -> int:
-    from .features import make_extractor
     from .trainer import evaluate_binary, load_segmenter, mean_row
 
     registry = _registry(args)
@@ -240,20 +239,16 @@ def cmd_segment(args) -> int:
         if depth.shape != rgb.shape[:2]:
             raise RlsegError(f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is {rgb.shape[1]}x{rgb.shape[0]}; they must match")
         intrinsics = Intrinsics.from_json(args.intrinsics) if args.intrinsics else _default_intrinsics(rgb.shape)
-        frames = [(Path(args.rgb).stem, RGBDFrame(rgb, depth, intrinsics, frame_id=Path(args.rgb).stem, source=str(args.rgb)))]
-        features = [extractor.extract(frames[0][1])]
-        out_paths = [Path(args.output)]
+        frame = RGBDFrame(rgb, depth, intrinsics, frame_id=Path(args.rgb).stem, source=str(args.rgb))
+        features, out_paths, rgb_of = [extractor.extract(frame)], [Path(args.output)], lambda k: frame.rgb
     else:
         dataset = _dataset(args, registry).subset(args.split, scenes=args.scene_filter)
-        cache = _cache(args, registry)
-        features = cache.load_all(dataset, jobs=args.jobs)
-        frames = [(fid, None) for fid in dataset.ids]
+        features = _cache(args, registry).load_all(dataset, jobs=args.jobs)
         out_paths = [Path(args.output) / f"{fid}.png" for fid in dataset.ids]
-        rgbs = dataset
+        rgb_of = lambda k: dataset[k].rgb  # noqa: E731 - read each frame only when it is drawn
     for k, (f, out) in enumerate(zip(features, out_paths)):
         label, order, _ = segment_features(f, models, policy, played, allowed, args.steps)
-        rgb = frames[k][1].rgb if frames[k][1] is not None else rgbs[k].rgb
-        _write_segmentation(out, label, rgb, registry)
+        _write_segmentation(out, label, rgb_of(k), registry)
         print(f"{out}: {' > '.join(played.background + order)}")
     return 0
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_json, write_text, write_with
-from .viz import colour_labels, label_palette, plot_policy_weights
+from .viz import colour_labels, plot_policy_weights
 
 COLOURS = {"lspi": "tab:green", "fixed": "tab:blue", "random": "tab:red", "oracle": "tab:cyan", "max-confidence": "tab:purple", "optimal": "gold"}
 
@@ -135,7 +135,6 @@ def write_report(reproduction, results: dict) -> None:
 
 def _report_text(reproduction, results, rows, run) -> str:
     policies = reproduction.config.policies
-    k = lambda r: len(r["actions"])  # noqa: E731
     lines = [
         "# Reproduction of Reza & Kosecka, \"Reinforcement Learning for Semantic Segmentation in Indoor Scenes\"",
         "",

@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from . import __version__
-from .atomic import write_json, write_text
+from .atomic import write_json
 from .cache import FeatureCache
 from .dataset import Dataset
 from .errors import RlsegError

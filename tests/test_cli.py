@@ -1,7 +1,6 @@
 import json
 
 import cv2
-import pytest
 
 from rlseg_core.cli import main
 

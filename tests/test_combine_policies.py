@@ -1,6 +1,4 @@
 import itertools
-import json
-import os
 import subprocess
 import sys
 

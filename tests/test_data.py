@@ -1,4 +1,3 @@
-import warnings
 
 import cv2
 import h5py

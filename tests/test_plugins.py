@@ -1,5 +1,4 @@
 import json
-import os
 import subprocess
 import sys
 import textwrap
@@ -9,9 +8,8 @@ import pytest
 from conftest import install_plugin
 
 from rlseg_core.errors import PluginError
-from rlseg_core.hookspecs import hookimpl
 from rlseg_core.plugins import PluginHost
-from rlseg_core.registry import Category, Registry
+from rlseg_core.registry import Registry
 
 THIRD_PARTY = '''
 from rlseg_core.hookspecs import hookimpl

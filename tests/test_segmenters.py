@@ -8,7 +8,7 @@ import pytest
 from rlseg_core import crf
 from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.features import make_extractor
-from rlseg_core.trainer import evaluate_binary, load_segmenter, make_segmenter, train_categories
+from rlseg_core.trainer import evaluate_binary, load_segmenter, train_categories
 from rlseg_core.training import cooccurrence, region_examples
 
 
