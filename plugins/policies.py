@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.hookspecs import hookimpl
 from rlseg_core.lspi import greedy, lspi
 from rlseg_core.mdp import Episode, Observation, block_size
@@ -43,7 +43,10 @@ class FixedPolicy(Policy):
         return {"ranking": self.ranking}
 
     def load_state(self, state):
-        self.ranking = [int(i) for i in state.get("ranking", self.ranking)]
+        ranking = state.get("ranking", self.ranking)
+        if not isinstance(ranking, list) or sorted(ranking) != list(range(self.scenario.k)) or any(isinstance(i, bool) for i in ranking):
+            raise ModelError(f"state 'ranking' must be a permutation of 0..{self.scenario.k - 1}, got {ranking!r:.80}")
+        self.ranking = [int(i) for i in ranking]
 
 
 class RandomPolicy(Policy):
@@ -156,10 +159,16 @@ class LSPIPolicy(Policy):
         return {"weights": self.weights.tolist(), "history": self.history}
 
     def load_state(self, state):
-        weights = np.asarray(state["weights"], np.float64)
+        raw = state.get("weights")
+        if not isinstance(raw, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw):
+            raise ModelError(f"state 'weights' must be a flat list of {self.weights.size} numbers")
+        weights = np.asarray(raw, np.float64)
         if weights.shape != self.weights.shape:
-            raise ValueError(f"weights have {weights.size} entries, expected {self.weights.size}")
-        self.weights, self.history = weights, state.get("history", [])
+            raise ModelError(f"state 'weights' has {weights.size} numbers, expected {self.weights.size} for {self.scenario.k} actions")
+        if not np.isfinite(weights).all():
+            raise ModelError("state 'weights' must be finite numbers")
+        history = state.get("history", [])
+        self.weights, self.history = weights, history if isinstance(history, list) else []
 
 
 @hookimpl

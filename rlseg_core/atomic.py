@@ -31,6 +31,7 @@ def atomic_path(target: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=suffix or target.suffix)
+    os.fchmod(fd, 0o666 & ~current_umask())
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -41,6 +42,21 @@ def atomic_path(target: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
             tmp_path.unlink()
 
 
+def current_umask() -> int:
+    """The process's file-creation mask (read without changing it for long)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def make_temp_dir(target: str | os.PathLike) -> Path:
+    """A new hidden folder beside ``target`` (to be renamed onto it), with the umask's mode."""
+    target = Path(target)
+    tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
+    tmp.chmod(0o777 & ~current_umask())
+    return tmp
+
+
 def write_text(target: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``target`` atomically (UTF-8)."""
     with atomic_path(target) as tmp:
@@ -48,8 +64,8 @@ def write_text(target: str | os.PathLike, text: str) -> None:
 
 
 def write_json(target: str | os.PathLike, obj: Any) -> None:
-    """Write ``obj`` as indented JSON to ``target`` atomically."""
-    write_text(target, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
+    """Write ``obj`` as indented JSON to ``target`` atomically (non-finite numbers are refused)."""
+    write_text(target, json.dumps(obj, indent=2, sort_keys=True, default=_json_default, allow_nan=False) + "\n")
 
 
 def write_with(target: str | os.PathLike, writer: Callable[[Path], Any]) -> None:
@@ -69,9 +85,20 @@ def read_json(path: str | os.PathLike, what: str, error: type[Exception]):
     """Parse the JSON file ``path`` (a ``what``, e.g. "policy file"); a missing or malformed
     file raises ``error`` naming it."""
     path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: is a folder, expected a {what} (a JSON file)")
     try:
-        return json.loads(path.read_text())
+        return json.loads(path.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
     except FileNotFoundError:
         raise error(f"{path}: {what} not found") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: not a valid {what} ({exc})") from None
+    except (ValueError, RecursionError) as exc:
+        raise error(f"{path}: not a valid {what} ({exc})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
+
+
+def _refuse_constant(name: str):
+    """JSON's non-standard NaN and Infinity are refused: every stored number must be finite."""
+    raise ValueError(f"non-finite number {name}; every number must be finite")

@@ -1,14 +1,16 @@
-"""On-disk cache of :class:`~rlseg_core.features.FrameFeatures`, keyed by frame id and config hash.
+"""On-disk cache of :class:`~rlseg_core.features.FrameFeatures`, keyed by content and config.
 
-Layout: ``CACHE_DIR/<config_hash>/<frame_id>.npz`` plus ``config.json`` describing the
-configuration. Files are plain ``.npz`` arrays read with ``allow_pickle=False`` and written
-atomically.
+Layout: ``CACHE_DIR/<config_hash>/<content_hash>.npz`` plus ``config.json`` describing the
+configuration. The key is the frame's :attr:`~rlseg_core.frame.RGBDFrame.content_hash` (rgb,
+depth, labels, intrinsics), so other pixels under a known frame id never get its features and
+a renamed file reuses them. Files are plain ``.npz`` arrays read with ``allow_pickle=False``
+and written atomically.
 """
 
 from __future__ import annotations
 
 import zipfile
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +22,8 @@ from .features import FeatureExtractor, FrameFeatures
 from .frame import RGBDFrame
 from .parallel import parallel_map
 
-_ARRAYS = [f.name for f in fields(FrameFeatures) if f.name not in ("frame_id", "config_hash", "scene")]
+_META = ("frame_id", "config_hash", "scene", "content_key")
+_ARRAYS = [f.name for f in fields(FrameFeatures) if f.name not in _META]
 
 
 class FeatureCache:
@@ -42,28 +45,31 @@ class FeatureCache:
         if not config_file.exists():
             write_json(config_file, extractor.config)
 
-    def path(self, frame_id: str) -> Path:
-        return self.folder / f"{frame_id}.npz"
+    def path(self, key: str) -> Path:
+        """File of the entry with content key ``key``."""
+        return self.folder / f"{key}.npz"
 
-    def has(self, frame_id: str) -> bool:
-        return self.path(frame_id).is_file()
+    def has(self, key: str) -> bool:
+        return self.path(key).is_file()
 
     def get(self, frame: RGBDFrame) -> FrameFeatures:
         """Cached features of ``frame``, computed and stored when missing."""
-        if self.has(frame.frame_id):
-            return self.load(frame.frame_id)
+        key = frame.content_hash
+        if self.has(key):
+            return self.load(key, frame.frame_id, frame.scene)
         features = self.extractor.extract(frame)
         self.save(features)
         return features
 
     def save(self, features: FrameFeatures) -> None:
         arrays = {k: getattr(features, k) for k in _ARRAYS if getattr(features, k) is not None}
-        arrays["meta"] = np.array([features.frame_id, features.config_hash, features.scene or ""])
-        write_with(self.path(features.frame_id), lambda tmp: np.savez_compressed(tmp, **arrays))
+        arrays["meta"] = np.array([features.frame_id, features.config_hash, features.scene or "", features.content_key])
+        write_with(self.path(features.content_key), lambda tmp: np.savez_compressed(tmp, **arrays))
 
-    def load(self, frame_id: str) -> FrameFeatures:
-        """Read a cached entry; a corrupt or foreign file is an error naming it."""
-        path = self.path(frame_id)
+    def load(self, key: str, frame_id: str | None = None, scene: str | None = None) -> FrameFeatures:
+        """Read the entry of content key ``key`` (named ``frame_id`` with ``scene`` in the result,
+        as the caller's dataset knows them); a corrupt or foreign file is an error naming it."""
+        path = self.path(key)
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = [str(m) for m in data["meta"]]
@@ -72,29 +78,42 @@ class FeatureCache:
             raise RlsegError(f"{path}: not in the feature cache") from None
         except (ValueError, KeyError, OSError, zipfile.BadZipFile) as exc:
             raise RlsegError(f"{path}: corrupt feature-cache entry ({exc}); delete it to recompute") from None
+        if len(meta) != len(_META) or meta[3] != key:
+            raise RlsegError(f"{path}: feature-cache entry of another frame or an older format; delete it to recompute")
         if meta[1] != self.extractor.config_hash:
             raise RlsegError(f"{path}: computed with feature config {meta[1]}, expected {self.extractor.config_hash}")
-        return FrameFeatures(frame_id=meta[0], config_hash=meta[1], scene=meta[2] or None, **values)
+        features = FrameFeatures(frame_id=meta[0], config_hash=meta[1], scene=meta[2] or None, content_key=meta[3], **values)
+        if frame_id is not None:
+            features = replace(features, frame_id=frame_id, scene=scene)
+        return features
+
+    def keys(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> tuple[list[str], int]:
+        """Content keys of every frame of ``dataset``, computing and storing missing entries;
+        also returns how many were computed."""
+        done = parallel_map(_ExtractInto(self, dataset), range(len(dataset)), jobs=jobs, desc="features", progress=progress)
+        return [key for key, _ in done], sum(computed for _, computed in done)
 
     def fill(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> int:
         """Compute the features of every frame of ``dataset`` not yet cached; returns how many."""
-        todo = [i for i, fid in enumerate(dataset.ids) if not self.has(fid)]
-        parallel_map(_ExtractInto(self, dataset), todo, jobs=jobs, desc="features", progress=progress)
-        return len(todo)
+        return self.keys(dataset, jobs=jobs, progress=progress)[1]
 
     def load_all(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> list[FrameFeatures]:
         """Features of every frame of ``dataset`` (computing missing ones first)."""
-        self.fill(dataset, jobs=jobs, progress=progress)
-        return [self.load(fid) for fid in dataset.ids]
+        keys, _ = self.keys(dataset, jobs=jobs, progress=progress)
+        return [self.load(key, r.frame_id, r.scene) for key, r in zip(keys, dataset.records)]
 
 
 class _ExtractInto:
-    """Picklable job: extract frame ``i`` of a dataset into the cache."""
+    """Picklable job: make sure frame ``i`` of a dataset is cached; returns its key and whether
+    it was computed."""
 
     def __init__(self, cache: FeatureCache, dataset: Dataset):
         self.cache, self.dataset = cache, dataset
 
-    def __call__(self, i: int) -> str:
+    def __call__(self, i: int) -> tuple[str, bool]:
         frame = self.dataset[i]
+        key = frame.content_hash
+        if self.cache.has(key):
+            return key, False
         self.cache.save(self.cache.extractor.extract(frame))
-        return frame.frame_id
+        return key, True

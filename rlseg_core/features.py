@@ -112,6 +112,8 @@ class FrameFeatures:
     Attributes
     ----------
     frame_id, config_hash : str
+    content_key : str
+        :attr:`~rlseg_core.frame.RGBDFrame.content_hash` of the frame the features describe.
     regions : (H, W) int32 region map; kinds : (R,) uint8
     edges : (E, 2) int32; boundary : (E,) int32
     X : (R, D) float32 features (columns named by the extractor's schema)
@@ -135,6 +137,7 @@ class FrameFeatures:
     up: np.ndarray
     label_hist: np.ndarray | None = None
     scene: str | None = None
+    content_key: str = ""
 
     @property
     def n_regions(self) -> int:
@@ -202,7 +205,7 @@ class FeatureExtractor:
     def superpixels(self, frame: RGBDFrame) -> tuple[Geometry, Superpixels]:
         """Geometry and superpixels of ``frame``."""
         geometry = compute_geometry(frame)
-        rng = np.random.default_rng([self.seed, stable_int(frame.frame_id)])
+        rng = np.random.default_rng([self.seed, stable_int(frame.content_hash)])
         return geometry, self.superpixelizer.segment(frame, geometry, rng)
 
     def extract(self, frame: RGBDFrame) -> FrameFeatures:
@@ -224,7 +227,7 @@ class FeatureExtractor:
             frame_id=frame.frame_id, config_hash=self.config_hash, regions=sp.labels.astype(np.int32), kinds=sp.kinds,
             edges=sp.edges, boundary=sp.boundary, X=X, pixel_count=ctx.count.astype(np.int32),
             lab_mean=ctx.mean(ctx.lab).astype(np.float32), xyz_mean=ctx.mean(geometry.points, valid_only=True).astype(np.float32),
-            up=geometry.up, label_hist=label_hist, scene=frame.scene,
+            up=geometry.up, label_hist=label_hist, scene=frame.scene, content_key=frame.content_hash,
         )
 
 

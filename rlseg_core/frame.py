@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import hashlib
+from dataclasses import astuple, dataclass, field
 from pathlib import Path
 
 import cv2
@@ -65,7 +66,8 @@ class RGBDFrame:
     scene : str, optional
         Scene type (e.g. ``"bedroom"``).
     frame_id : str
-        Identifier, unique within a dataset; used as the feature-cache key.
+        Identifier, unique within a dataset, for messages and reports (caching and seeds use
+        :attr:`content_hash`).
     """
 
     rgb: np.ndarray
@@ -114,6 +116,18 @@ class RGBDFrame:
                 raise FrameError(f"{where}: label must be an integer array, got {label.dtype}")
             self.label = label
         self.rgb, self.depth = rgb, depth
+
+    @property
+    def content_hash(self) -> str:
+        """Hex digest of the pixels, depth, labels and intrinsics: the frame's identity for caching
+        and seeding, so that renaming a file changes no result and other pixels never share one."""
+        digest = hashlib.sha256()
+        digest.update(repr((self.rgb.shape, tuple(float(v) for v in astuple(self.intrinsics)))).encode())
+        digest.update(np.ascontiguousarray(self.rgb).tobytes())
+        digest.update(np.ascontiguousarray(self.depth, np.float32).tobytes())
+        if self.label is not None:
+            digest.update(b"label" + np.ascontiguousarray(self.label, np.int64).tobytes())
+        return digest.hexdigest()[:32]
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -1,70 +1,66 @@
-"""Category model folders: estimators via skops (allow-listed types), arrays as JSON, a manifest.
+"""Category model folders: plain-array tree ensembles, a validated JSON manifest, safe paths.
 
 ``MODELS_DIR/<category>/`` holds ``manifest.json`` (versions, feature-config hash, training
-fingerprint, metrics and the SHA-256 of every part) and one ``.skops`` file per estimator.
-Loading checks the hashes and refuses any type outside :data:`ALLOWED_TYPES`, so no code from
-a downloaded model file runs. A folder is written beside its target and renamed into place.
+fingerprint, metrics, sigmoid and CRF weights, the SHA-256 of every part) and one ``.npz``
+file per fitted tree ensemble (:class:`~rlseg_core.trees.TreeEnsemble`). Nothing is
+deserialised as an object: arrays are read with ``allow_pickle=False`` and validated, so a
+model file cannot run code or crash the process. Every path read or written stays inside
+its folder. A folder is written beside its target and renamed into place.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
-import tempfile
 from pathlib import Path
-from typing import Any
 
-import skops.io as sio
-
-from .atomic import read_json, write_json
+from .atomic import make_temp_dir, read_json, write_json
 from .errors import ModelError
+from .trees import TreeEnsemble
 
 MANIFEST = "manifest.json"
-FORMAT = "rlseg-category/1"
+FORMAT = "rlseg-category/2"
 
-#: The only types a stored estimator may contain (besides skops' own safe defaults).
-ALLOWED_TYPES = frozenset({
-    "sklearn.ensemble._weight_boosting.AdaBoostClassifier",
-    "sklearn.ensemble._hist_gradient_boosting.gradient_boosting.HistGradientBoostingClassifier",
-    "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor",
-    "sklearn.ensemble._hist_gradient_boosting.binning._BinMapper",
-    "sklearn._loss.loss.HalfBinomialLoss",
-    "sklearn._loss.link.LogitLink",
-    "sklearn._loss.link.Interval",
-    "sklearn.tree._classes.DecisionTreeClassifier",
-    "sklearn.tree._tree.Tree",
-    "imblearn.ensemble._weight_boosting.RUSBoostClassifier",
-    "imblearn.under_sampling._prototype_selection._random_under_sampler.RandomUnderSampler",
-    "imblearn.pipeline.Pipeline",
-    "collections.OrderedDict",
-    "builtins.getattr",
-    "numpy.random._mt19937.MT19937",
-    "numpy.random.mtrand.RandomState",
-})
+#: A stored part's file name: a plain name ending in ``.npz`` (no folders, no leading dot).
+_PART_FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*\.npz")
 
 
 def sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def save_model_folder(folder: str | Path, estimators: dict[str, Any], manifest: dict) -> None:
-    """Write estimators and manifest into ``folder`` atomically (replacing an older version)."""
+def category_folder(models_dir: str | Path, name: str) -> Path:
+    """``models_dir/name``, refusing a name that is not a plain folder name inside ``models_dir``."""
+    root = Path(models_dir)
+    if not name or name in (".", "..") or name.startswith(".") or "/" in name or "\\" in name or "\0" in name:
+        raise ModelError(f"category name {name!r} is not a plain folder name (no path separators, no leading dot)")
+    folder = root / name
+    if folder.resolve().parent != root.resolve():
+        raise ModelError(f"{folder}: category folder would leave the models folder {root}")
+    return folder
+
+
+def save_model_folder(folder: str | Path, ensembles: dict[str, TreeEnsemble], manifest: dict) -> None:
+    """Write ensembles and manifest into ``folder`` atomically (replacing an older version)."""
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
+    tmp = make_temp_dir(folder)
     try:
         files = {}
-        for name, est in estimators.items():
-            path = tmp / f"{name}.skops"
-            sio.dump(est, path)
-            untrusted = set(sio.get_untrusted_types(file=path)) - ALLOWED_TYPES
-            if untrusted:
-                raise ModelError(f"{folder}: estimator '{name}' holds types outside the allow-list: {', '.join(sorted(untrusted))}")
+        for name, ensemble in ensembles.items():
+            path = tmp / f"{name}.npz"
+            ensemble.save(path)
             files[name] = {"file": path.name, "sha256": sha256(path)}
         write_json(tmp / MANIFEST, {**manifest, "format": FORMAT, "files": files})
         old = None
+        if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
+            raise ModelError(f"{folder}: exists and is not a model folder; refusing to replace it")
         if folder.exists():
+            if not (folder / MANIFEST).is_file() and any(folder.iterdir()):
+                raise ModelError(f"{folder}: exists, is not empty and holds no {MANIFEST}; refusing to replace it")
             old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
             folder.rename(old)
         tmp.rename(folder)
@@ -79,27 +75,30 @@ def read_manifest(folder: str | Path) -> dict:
     """The manifest of a model folder; a missing or malformed one is a :class:`ModelError`."""
     path = Path(folder) / MANIFEST
     manifest = read_json(path, f"model manifest (is {Path(folder).name} a trained category?)", ModelError)
+    if not isinstance(manifest, dict):
+        raise ModelError(f"{path}: a model manifest must be a JSON object, got {type(manifest).__name__}")
     if manifest.get("format") != FORMAT:
-        raise ModelError(f"{path}: unknown model format {manifest.get('format')!r}, expected {FORMAT}")
+        raise ModelError(f"{path}: unknown model format {manifest.get('format')!r}, expected {FORMAT} (retrain the category)")
     return manifest
 
 
-def load_estimators(folder: str | Path, manifest: dict) -> dict[str, Any]:
-    """Load the estimators a manifest lists, after checking each file's hash and types."""
+def load_ensembles(folder: str | Path, manifest: dict) -> dict[str, TreeEnsemble]:
+    """Load the ensembles a manifest lists, after checking each file's name, place and hash."""
     folder = Path(folder)
+    where = folder / MANIFEST
+    files = manifest.get("files")
+    if not isinstance(files, dict):
+        raise ModelError(f"{where}: key 'files' must be an object of model parts")
     out = {}
-    for name, entry in manifest.get("files", {}).items():
+    for name, entry in files.items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str) or not isinstance(entry.get("sha256"), str):
+            raise ModelError(f"{where}: part '{name}' must be an object with string fields 'file' and 'sha256'")
+        if not _PART_FILE.fullmatch(entry["file"]):
+            raise ModelError(f"{where}: part '{name}' names file {entry['file']!r}; expected a plain name ending in .npz inside the folder")
         path = folder / entry["file"]
-        if not path.is_file():
-            raise ModelError(f"{path}: model part '{name}' is missing")
+        if not path.is_file() or path.is_symlink():
+            raise ModelError(f"{path}: model part '{name}' is missing (or not a regular file)")
         if sha256(path) != entry["sha256"]:
             raise ModelError(f"{path}: content does not match the manifest's SHA-256 (modified or corrupted)")
-        try:
-            untrusted = set(sio.get_untrusted_types(file=path))
-        except Exception as exc:  # noqa: BLE001 - skops raises several types on malformed files
-            raise ModelError(f"{path}: not a readable skops file ({exc})") from None
-        refused = untrusted - ALLOWED_TYPES
-        if refused:
-            raise ModelError(f"{path}: refusing to load types outside the allow-list: {', '.join(sorted(refused))}")
-        out[name] = sio.load(path, trusted=sorted(untrusted))
+        out[name] = TreeEnsemble.load(path)
     return out

@@ -32,7 +32,7 @@ def trained_categories(models_dir: str | Path) -> list[str]:
     folder = Path(models_dir)
     if not folder.is_dir():
         raise RlsegError(f"{folder}: models folder not found")
-    return sorted(p.name for p in folder.iterdir() if (p / "manifest.json").is_file())
+    return sorted(p.name for p in folder.iterdir() if not p.name.startswith(".") and (p / "manifest.json").is_file())
 
 
 def load_models(registry, models_dir, names: Sequence[str], extractor) -> dict:

@@ -39,7 +39,7 @@ class Policy:
         self.scenario, self.seed = scenario, int(seed)
 
     def rng(self, obs: Observation) -> np.random.Generator:
-        return np.random.default_rng([self.seed, stable_int(obs.features.frame_id)])
+        return np.random.default_rng([self.seed, stable_int(obs.features.content_key)])
 
     def fit(self, observations: Sequence[Observation]) -> "Policy":
         """Learn from labelled observations (most baselines need nothing)."""
@@ -91,12 +91,33 @@ def load_policy(path: str | Path, host, actions: Sequence[str] | None = None) ->
     data = read_json(path, "policy file", ModelError)
     if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
         raise ModelError(f"{path}: not a policy file (format {data.get('format') if isinstance(data, dict) else None!r}, expected {POLICY_FORMAT})")
+    _check_policy_fields(path, data)
     if actions is not None and list(actions) != data["actions"]:
         raise ModelError(f"{path}: policy was learned for actions {data['actions']}, not {list(actions)}")
     cls = host.get("combiners", data["policy"])
     try:
-        policy = cls(Scenario(data["background"], data["actions"], data.get("reward", "total")), seed=data.get("seed", 0), **data.get("params", {}))
+        scenario = Scenario(data["background"], data["actions"], data.get("reward", "total"))
+        policy = cls(scenario, seed=data.get("seed", 0), **data.get("params", {}))
         policy.load_state(data.get("state", {}))
-    except (KeyError, TypeError, ValueError) as exc:
+    except (RlsegError, KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"{path}: malformed policy file ({type(exc).__name__}: {exc})") from None
     return policy, data
+
+
+def _check_policy_fields(path: Path, data: dict) -> None:
+    """Types of a policy file's fields; a wrong one is a :class:`ModelError` naming the key."""
+    def names(key):
+        value = data.get(key)
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ModelError(f"{path}: key '{key}' must be a list of category names")
+
+    names("background")
+    names("actions")
+    if not isinstance(data.get("policy"), str):
+        raise ModelError(f"{path}: key 'policy' must be a policy name (string)")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ModelError(f"{path}: key 'seed' must be a non-negative integer, got {seed!r:.40}")
+    for key in ("params", "state"):
+        if not isinstance(data.get(key, {}), dict):
+            raise ModelError(f"{path}: key '{key}' must be an object")

@@ -32,6 +32,17 @@ _DEFAULTS = {
 }
 
 
+def name_problem(name) -> str | None:
+    """Why ``name`` cannot name a category (it becomes a folder name), or None if it can."""
+    if not isinstance(name, str) or not name.strip():
+        return "a category name must be a non-empty string"
+    if name != name.strip() or len(name) > 100:
+        return "a category name must have no leading or trailing space and at most 100 characters"
+    if name.startswith(".") or any(c in name for c in "/\\:") or any(ord(c) < 32 for c in name):
+        return "a category name must be a plain name: no path separators, colons or control characters, no leading dot"
+    return None
+
+
 @dataclass(frozen=True)
 class Category:
     """One binary object/background category.
@@ -77,7 +88,9 @@ class RegistryConfig:
         return f"{self.path}, key '{dotted}'" + (f" (line {line})" if line else "")
 
     def class_id(self, name: str) -> int:
-        """Id of the class called ``name`` (1-based)."""
+        """Id of the class called ``name`` (1-based); an unknown name is a :class:`RegistryError`."""
+        if name not in self.classes:
+            raise RegistryError(f"{self.path}: unknown class {name!r}; classes are {', '.join(self.classes)}")
         return self.classes.index(name) + 1
 
 
@@ -166,6 +179,9 @@ def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
     categories = _expect(data["categories"], dict, fail, "categories")
     seen_ids: dict[int, str] = {}
     for name, spec in categories.items():
+        problem = name_problem(name)
+        if problem:
+            raise fail(f"{problem}, got {name!r}", "categories", name)
         spec = _expect(spec, dict, fail, "categories", name)
         extra = set(spec) - {"class", "segmenter", "params"}
         if extra:
@@ -248,6 +264,9 @@ class Registry:
             def register(category: Category) -> None:
                 if not isinstance(category, Category):
                     raise PluginError(f"plugin '{plugin_name}': rlseg_register_categories must register Category objects, got {type(category).__name__}")
+                problem = name_problem(category.name)
+                if problem:
+                    raise PluginError(f"plugin '{plugin_name}': {problem}, got {category.name!r}")
                 if category.name in table:
                     raise PluginError(
                         f"category '{category.name}' registered by both plugin '{table[category.name].plugin}' and plugin '{plugin_name}'"

@@ -9,23 +9,19 @@ from __future__ import annotations
 
 import itertools
 import platform
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
-from sklearn.linear_model import LogisticRegression
-from sklearn.tree import DecisionTreeClassifier
-
 from . import __version__, crf
-from .boosting import StackedTrees
 from .errors import ModelError, RlsegError
 from .features import FrameFeatures
-from .model_store import load_estimators, read_manifest, save_model_folder
+from .model_store import load_ensembles, read_manifest, save_model_folder
 from .presence import component_features, component_targets, components, prior_probability
 from .registry import Category
 from .training import region_examples
+from .trees import TreeEnsemble
 
 
 def pooled_jaccard(frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int) -> float:
@@ -96,18 +92,16 @@ class BoostedCRFSegmenter:
 
     # -- model parts ------------------------------------------------------------------------
     def _new_classifier(self):
+        from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
+        from sklearn.tree import DecisionTreeClassifier
+
         p = self.params
         if p["classifier"] == "hgb":
             return HistGradientBoostingClassifier(max_iter=p["n_estimators"], max_depth=p["max_depth"] + 1, learning_rate=0.1, random_state=p["seed"])
         return AdaBoostClassifier(DecisionTreeClassifier(max_depth=p["max_depth"]), n_estimators=p["n_estimators"], learning_rate=p["learning_rate"], random_state=p["seed"])
 
     def _decision(self, X: np.ndarray) -> np.ndarray:
-        X = X[:, self.columns_].astype(np.float32, copy=False)
-        if isinstance(self.classifier_, AdaBoostClassifier):
-            if getattr(self, "_stacked", None) is None or self._stacked[0] is not self.classifier_:
-                self._stacked = (self.classifier_, StackedTrees(self.classifier_))
-            return self._stacked[1].decision_function(X)
-        return self.classifier_.decision_function(X)
+        return self.unary_.decision_function(X[:, self.columns_].astype(np.float32, copy=False))
 
     def unary(self, features: FrameFeatures) -> np.ndarray:
         """Object probability of each region: a sigmoid of the boosted decision value."""
@@ -130,7 +124,7 @@ class BoostedCRFSegmenter:
         if self.presence_ is None:  # too few or inseparable held-out components: mean probability instead
             per = component_features(features, comp, prob)[:, -3]
         else:
-            per = self.presence_.predict_proba(component_features(features, comp, prob))[:, 1]
+            per = self.presence_.predict_proba(component_features(features, comp, prob))
         return {"prior": prior, "present": float(per.max()), "components": per.tolist()}
 
     # -- training ---------------------------------------------------------------------------
@@ -148,7 +142,7 @@ class BoostedCRFSegmenter:
         X, y = region_examples(fit_frames, cid, cooc, rng, **example_args)
         if len(np.unique(y)) < 2:
             raise RlsegError(f"category '{self.category.name}': training examples have a single class")
-        self.classifier_ = self._new_classifier().fit(X[:, self.columns_], y)
+        self.unary_ = TreeEnsemble.from_estimator(self._new_classifier().fit(X[:, self.columns_], y))
         self.metrics_ = {"positives": int(y.sum()), "negatives": int((1 - y).sum()), "fit_frames": len(fit_frames), "holdout_frames": len(hold)}
         self._fit_sigmoid([f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args)
         self.crf_weights_, crf_metrics = self._fit_crf(hold)
@@ -164,6 +158,8 @@ class BoostedCRFSegmenter:
         except RlsegError:
             return
         if len(np.unique(y)) == 2 and len(y) >= 10:
+            from sklearn.linear_model import LogisticRegression
+
             lr = LogisticRegression(C=10.0).fit(self._decision(X).reshape(-1, 1), y)
             self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
 
@@ -193,6 +189,7 @@ class BoostedCRFSegmenter:
     def _fit_presence(self, hold: Sequence[FrameFeatures]):
         """RUSBoost on the connected components of the held-out CRF masks (None if one class only)."""
         from imblearn.ensemble import RUSBoostClassifier
+        from sklearn.tree import DecisionTreeClassifier
 
         cid = self.category.class_id
         feats, targets = [], []
@@ -210,26 +207,26 @@ class BoostedCRFSegmenter:
             return None
         model = RUSBoostClassifier(DecisionTreeClassifier(max_depth=2), n_estimators=self.params["presence_estimators"], random_state=self.params["seed"])
         try:
-            return model.fit(X, y)
+            return TreeEnsemble.from_estimator(model.fit(X, y))
         except ValueError as exc:  # a first round no better than chance: no usable classifier
             self.metrics_["presence_fallback"] = str(exc)
             return None
 
     # -- storage ----------------------------------------------------------------------------
     def save(self, folder: str | Path, feature_hash: str, fingerprint: str) -> None:
-        """Write the model folder (estimators via skops, the rest in the manifest), atomically."""
+        """Write the model folder (tree ensembles as ``.npz``, the rest in the manifest), atomically."""
         import sklearn
 
-        estimators = {"unary": self.classifier_}
+        ensembles = {"unary": self.unary_}
         if self.presence_ is not None:
-            estimators["presence"] = self.presence_
+            ensembles["presence"] = self.presence_
         manifest = {
             "category": self.category.name, "class_id": self.category.class_id, "segmenter": self.kind,
             "params": self.params, "feature_hash": feature_hash, "training_fingerprint": fingerprint,
             "sigmoid": list(self.sigmoid_), "crf_weights": asdict(self.crf_weights_), "metrics": self.metrics_,
             "versions": {"rlseg": __version__, "scikit-learn": sklearn.__version__, "numpy": np.__version__, "python": platform.python_version()},
         }
-        save_model_folder(folder, estimators, manifest)
+        save_model_folder(folder, ensembles, manifest)
 
     @classmethod
     def load(cls, folder: str | Path, category: Category, feature_names: Sequence[str], feature_hash: str) -> "BoostedCRFSegmenter":
@@ -243,16 +240,49 @@ class BoostedCRFSegmenter:
             raise ModelError(f"{where}: model of segmenter '{manifest.get('segmenter')}', expected '{cls.kind}'")
         if manifest.get("feature_hash") != feature_hash:
             raise ModelError(f"{where}: trained on feature config {manifest.get('feature_hash')}, but the current config is {feature_hash}; retrain or use the matching feature settings")
+        params = manifest.get("params")
+        if not isinstance(params, dict):
+            raise ModelError(f"{where}: key 'params' must be an object of segmenter parameters")
         try:
-            model = cls(category, feature_names, **manifest["params"])
-            model.sigmoid_ = tuple(float(v) for v in manifest["sigmoid"])
-            model.crf_weights_ = crf.CRFWeights(**manifest["crf_weights"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelError(f"{where}: malformed manifest ({type(exc).__name__}: {exc})") from None
-        parts = load_estimators(folder, manifest)
-        if "unary" not in parts:
-            raise ModelError(f"{where}: no 'unary' estimator listed")
-        model.classifier_, model.presence_ = parts["unary"], parts.get("presence")
-        model.metrics_ = manifest.get("metrics", {})
+            model = cls(category, feature_names, **params)
+        except (RlsegError, TypeError, ValueError) as exc:
+            raise ModelError(f"{where}: key 'params' does not fit segmenter '{cls.kind}' ({exc})") from None
+        model.sigmoid_ = _finite_numbers(manifest.get("sigmoid"), 2, where, "sigmoid")
+        model.crf_weights_ = _crf_weights(manifest.get("crf_weights"), where)
+        parts = load_ensembles(folder, manifest)
+        if "unary" not in parts or set(parts) - {"unary", "presence"}:
+            raise ModelError(f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'")
+        n_columns = int(model.columns_.sum())
+        if parts["unary"].n_features != n_columns:
+            raise ModelError(f"{where}: unary ensemble takes {parts['unary'].n_features} features, the feature config gives {n_columns}")
+        if "presence" in parts and parts["presence"].n_features != len(feature_names) + 4:
+            raise ModelError(f"{where}: presence ensemble takes {parts['presence'].n_features} features, expected {len(feature_names) + 4}")
+        model.unary_, model.presence_ = parts["unary"], parts.get("presence")
+        metrics = manifest.get("metrics", {})
+        model.metrics_ = metrics if isinstance(metrics, dict) else {}
         model.manifest_ = manifest
         return model
+
+
+def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:
+    """``value`` as ``n`` finite floats, or a :class:`ModelError` naming ``key``."""
+    if not isinstance(value, list) or len(value) != n or not all(_is_finite_number(v) for v in value):
+        raise ModelError(f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}")
+    return tuple(float(v) for v in value)
+
+
+def _is_finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
+def _crf_weights(value, where) -> crf.CRFWeights:
+    """The manifest's CRF weights: known keys, finite numbers, non-negative terms, positive scales."""
+    known = {f.name for f in fields(crf.CRFWeights)}
+    if not isinstance(value, dict) or set(value) - known:
+        raise ModelError(f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}")
+    if not all(_is_finite_number(v) for v in value.values()):
+        raise ModelError(f"{where}: key 'crf_weights' must hold finite numbers")
+    weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
+    if min(weights.unary, weights.colour, weights.spatial) < 0 or min(weights.colour_scale, weights.spatial_scale) <= 0:
+        raise ModelError(f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got {value}")
+    return weights

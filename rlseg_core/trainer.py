@@ -11,7 +11,7 @@ import numpy as np
 from .cache import FeatureCache
 from .errors import ModelError, RlsegError
 from .features import FrameFeatures
-from .model_store import read_manifest
+from .model_store import category_folder, read_manifest
 from .parallel import parallel_map
 from .registry import Registry
 from .segmenter import pooled_jaccard
@@ -19,8 +19,8 @@ from .training import cooccurrence
 
 
 def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
-    """Hash of the training frames' ids and feature config: what a model was trained on."""
-    text = ",".join(sorted(f.frame_id for f in frames)) + "|" + (frames[0].config_hash if frames else "")
+    """Hash of the training frames' contents and feature config: what a model was trained on."""
+    text = ",".join(sorted(f.content_key for f in frames)) + "|" + (frames[0].config_hash if frames else "")
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -43,7 +43,7 @@ class _TrainOne:
 
     def __call__(self, model) -> dict:
         model.fit(self.frames, self.cooc)
-        model.save(self.models_dir / model.category.name, self.feature_hash, training_fingerprint(self.frames))
+        model.save(category_folder(self.models_dir, model.category.name), self.feature_hash, training_fingerprint(self.frames))
         return {"category": model.category.name, **model.metrics_}
 
 
@@ -73,7 +73,7 @@ def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequ
     models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
     fingerprint = training_fingerprint(train_frames)
     if reuse:
-        skipped = [m for m in models if is_current(Path(models_dir) / m.category.name, m, cache.extractor.config_hash, fingerprint)]
+        skipped = [m for m in models if is_current(category_folder(models_dir, m.category.name), m, cache.extractor.config_hash, fingerprint)]
         models = [m for m in models if m not in skipped]
     else:
         skipped = []
@@ -86,7 +86,7 @@ def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequ
 def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extractor):
     """Load the trained model of category ``name``; a missing folder is a clear error."""
     category = registry.category(name)
-    folder = Path(models_dir) / name
+    folder = category_folder(models_dir, name)
     if not folder.is_dir():
         raise ModelError(f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories {name}`)")
     cls = registry.host.get("segmenters", category.segmenter)

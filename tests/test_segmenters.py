@@ -64,9 +64,9 @@ def test_tampered_model_file_is_refused(tmp_path, models, registry, cache):
     import shutil
 
     shutil.copytree(models / "chair", tmp_path / "chair")
-    part = tmp_path / "chair" / "unary.skops"
+    part = tmp_path / "chair" / "unary.npz"
     part.write_bytes(part.read_bytes()[:-10] + b"0123456789")
-    with pytest.raises(ModelError, match=r"unary\.skops: content does not match the manifest's SHA-256"):
+    with pytest.raises(ModelError, match=r"unary\.npz: content does not match the manifest's SHA-256"):
         load_segmenter(registry, tmp_path, "chair", cache.extractor)
 
 
@@ -136,7 +136,7 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
     assert (tmp_path / "floor" / "manifest.json").is_file() and (tmp_path / "chair" / "manifest.json").is_file()
 
 
-def test_gradient_boosting_unary_saves_and_loads_under_the_allow_list(tmp_path, registry, cache, train_features, test_features):
+def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(tmp_path, registry, cache, train_features, test_features):
     from rlseg_core.segmenter import BoostedCRFSegmenter
 
     model = BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, classifier="hgb", n_estimators=30)
@@ -147,11 +147,3 @@ def test_gradient_boosting_unary_saves_and_loads_under_the_allow_list(tmp_path, 
     assert np.allclose(loaded.unary(f), model.unary(f))
 
 
-def test_stacked_trees_match_adaboost_decision_values(models, registry, cache, test_features):
-    from rlseg_core.boosting import StackedTrees
-
-    chair = load_segmenter(registry, models, "chair", cache.extractor)
-    stacked = StackedTrees(chair.classifier_)
-    for f in test_features[:5]:
-        X = f.X[:, chair.columns_].astype(np.float32)
-        assert np.allclose(stacked.decision_function(X), chair.classifier_.decision_function(X))
