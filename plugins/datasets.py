@@ -79,6 +79,26 @@ class NYUFolder(Dataset):
             raise FrameError(f"{self.root / 'label40' / f'{fid}.png'}: label is {label.shape[1]}x{label.shape[0]} but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}")
         return RGBDFrame(rgb, depth, self.intrinsics, label, record.scene, fid, source=str(rgb_path))
 
+    def problems(self, record: FrameRecord) -> list[str]:
+        from PIL import Image
+
+        fid = record.frame_id
+        paths = {"rgb": self.root / "rgb" / f"{fid}.jpg", "depth": self.root / "depth" / f"{fid}.png", "label": self.root / "label40" / f"{fid}.png"}
+        found = [f"{kind} file {path} is missing" for kind, path in paths.items() if kind != "label" and not path.is_file()]
+        if found:
+            return found
+        sizes = {}
+        for kind, path in paths.items():
+            if path.is_file():
+                try:
+                    with Image.open(path) as image:
+                        sizes[kind] = image.size
+                except OSError as exc:
+                    found.append(f"{path}: not a readable image ({exc})")
+        found += [f"{kind} is {w}x{h} but rgb is {sizes['rgb'][0]}x{sizes['rgb'][1]}" for kind, (w, h) in sizes.items()
+                  if "rgb" in sizes and kind != "rgb" and (w, h) != sizes["rgb"]]
+        return found
+
     def _load_label(self, record: FrameRecord) -> np.ndarray | None:
         path = self.root / "label40" / f"{record.frame_id}.png"
         if not path.is_file():

@@ -5,16 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
-from importlib import resources
 from pathlib import Path
 
+from .dataset import sample_dataset_path
 from .errors import RlsegError
-
-
-def sample_dataset_path() -> Path:
-    """The NYUv2 sample bundled with rlseg (40 real frames)."""
-    return Path(str(resources.files("rlseg_core").joinpath("sample_data/nyuv2")))
 
 
 def _registry(args):
@@ -58,12 +54,14 @@ def cmd_data_info(args) -> int:
         return 0
     print(f"{info['source']}: {info['frames']} frames ({info['labelled_frames']} labelled)")
     print("splits: " + ", ".join(f"{k} {v}" for k, v in info["splits"].items()))
+    for problem in info["problems"]:
+        print(f"problem: {problem}")
     if info["scenes"]:
         print("scenes: " + ", ".join(f"{k} {v}" for k, v in info["scenes"].items()))
     total = sum(info["class_pixels"].values()) or 1
     top = sorted(info["class_pixels"].items(), key=lambda kv: -kv[1])
     print("pixels per class: " + ", ".join(f"{k} {100 * v / total:.1f}%" for k, v in top if v))
-    return 0
+    return 1 if info["problems"] else 0
 
 
 def cmd_data_show(args) -> int:
@@ -227,12 +225,21 @@ def cmd_segment(args) -> int:
     from .frame import Intrinsics, RGBDFrame, read_depth, read_rgb
     from .pipeline import choose_policy, load_models, run_scenario, segment_features, trained_categories
 
+    if args.policy and args.policy_file:
+        raise RlsegError("give --policy or --policy-file, not both (a policy file names its own policy)")
+    if args.labels and args.scene:
+        raise RlsegError("give --labels or --scene, not both (--scene means the background and that scene's objects)")
+    single = bool(args.rgb or args.depth)
+    if single and args.output.is_dir():
+        raise RlsegError(f"{args.output}: is a folder; with --rgb give an output PNG path")
+    if not single and args.output.exists() and not args.output.is_dir():
+        raise RlsegError(f"{args.output}: is a file; segmenting a dataset writes into an output folder")
     registry = _registry(args)
     extractor = make_extractor(registry)
     scenario = run_scenario(registry, labels=args.labels, scene=args.scene, trained=trained_categories(args.models))
     models = load_models(registry, args.models, scenario.names, extractor)
     policy, allowed, played = choose_policy(registry, scenario, args.policy, args.policy_file)
-    if args.rgb or args.depth:
+    if single:
         if not (args.rgb and args.depth):
             raise RlsegError("give both --rgb and --depth (or a dataset folder)")
         rgb, depth = read_rgb(args.rgb), read_depth(args.depth, args.depth_scale)
@@ -316,12 +323,33 @@ def _frame_by_index(dataset, index):
     raise RlsegError(f"{dataset.source}: no frame with index {index} (ids run {dataset.ids[0]}..{dataset.ids[-1]})")
 
 
+def _number(kind, check, expected):
+    """An argparse type: ``kind(text)`` satisfying ``check``, else an error saying ``expected``."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if not check(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    return parse
+
+
+_positive_int = _number(int, lambda v: v >= 1, "an integer of at least 1")
+_at_least_two = _number(int, lambda v: v >= 2, "an integer of at least 2")
+_non_negative_int = _number(int, lambda v: v >= 0, "an integer of at least 0")
+_positive_float = _number(float, lambda v: math.isfinite(v) and v > 0, "a finite number above 0")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``rlseg`` sub-command."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--registry", help="registry.yaml to use (default: $RLSEG_REGISTRY or the built-in one)")
     common.add_argument("--block", action="append", metavar="PLUGIN", help="do not load this plugin (repeatable)")
     common.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    common.add_argument("--debug", action="store_true", help="show the full traceback of an error")
 
     parser = argparse.ArgumentParser(prog="rlseg", description="Semantic segmentation of indoor RGB-D images by combining per-category binary segmenters.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -338,18 +366,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_data_info)
     p = data.add_parser("show", parents=[common, data_args], help="draw rgb | depth | labels of one frame")
-    p.add_argument("--index", required=True, type=int, help="frame index (1-based, as in the .mat)")
+    p.add_argument("--index", required=True, type=_positive_int, help="frame index (1-based, as in the .mat)")
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_data_show)
     p = sub.add_parser("superpixels", parents=[common, data_args], help="draw the superpixels of one frame")
-    p.add_argument("--index", required=True, type=int)
+    p.add_argument("--index", required=True, type=_positive_int)
     p.add_argument("--superpixelizer", help="superpixelizer plugin (default: the registry's)")
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_superpixels)
 
     work = argparse.ArgumentParser(add_help=False)
     work.add_argument("--cache", help="feature cache folder (default: the registry's cache_dir)")
-    work.add_argument("--jobs", type=int, default=1, help="parallel workers")
+    work.add_argument("--jobs", type=_positive_int, default=1, help="parallel workers (default: %(default)s)")
     work.add_argument("--backend", choices=["loky", "dask"], default="loky", help="joblib backend")
     work.add_argument("--scheduler", help="Dask scheduler address for --backend dask")
 
@@ -378,7 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--labels", help="actions to use instead of the scene's objects (comma-separated)")
     p.add_argument("--split", choices=["train", "test", "all"], default="test", help="frames of the scene to learn from (NYUv2 has scene types for test frames only)")
     p.add_argument("--policy", default="lspi", help="policy plugin to train")
-    p.add_argument("--folds", type=int, default=3, help="cross-validation folds to report (1: none)")
+    p.add_argument("--folds", type=_positive_int, default=3, help="cross-validation folds to report (1: none; default: %(default)s)")
     p.add_argument("--reward", choices=["total", "improvement"], default="improvement", help="reward per learning step: the map's score's improvement, or the score itself (the paper's)")
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_train_policy)
@@ -386,14 +414,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("segment", parents=[common, data_args, work], help="segment one RGB-D frame, or a dataset's frames")
     p.add_argument("--rgb", type=Path, help="colour image (instead of a dataset)")
     p.add_argument("--depth", type=Path, help="16-bit depth PNG (with --rgb)")
-    p.add_argument("--depth-scale", type=float, default=1000.0, help="depth PNG units per metre")
+    p.add_argument("--depth-scale", type=_positive_float, default=1000.0, help="depth PNG units per metre (default: %(default)s)")
     p.add_argument("--intrinsics", type=Path, help="intrinsics.json (default: NYUv2's, scaled to the image width)")
     p.add_argument("--models", required=True, type=Path)
     p.add_argument("--scene", help="segment the background and this scene's objects")
     p.add_argument("--labels", help="segment only these categories (comma-separated)")
     p.add_argument("--policy", help="policy plugin by name (default: the registry's)")
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
-    p.add_argument("--steps", type=int, help="lay only the first K objects")
+    p.add_argument("--steps", type=_non_negative_int, help="lay only the first K objects")
     p.add_argument("--split", choices=["train", "test", "all"], default="test", help="with a dataset: which frames")
     p.add_argument("--scene-filter", help="with a dataset: only frames of this scene")
     p.add_argument("-o", "--output", required=True, type=Path, help="output PNG (single frame) or folder (dataset)")
@@ -402,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder (report.md, plots, tables, steps/)")
     p.add_argument("--models", type=Path, help="models folder (default OUT/models); up-to-date models are reused")
     p.add_argument("--scenes", help="comma-separated scenes (default: the registry's 9)")
-    p.add_argument("--folds", type=int, default=3)
+    p.add_argument("--folds", type=_at_least_two, default=3, help="cross-validation folds (default: %(default)s)")
     p.add_argument("--no-control", action="store_true", help="skip the living-room control sets and the optimal-order comparison")
     p.set_defaults(func=cmd_reproduce)
 
@@ -419,9 +447,24 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print("rlseg: interrupted; finished outputs are kept, nothing half-written was left", file=sys.stderr)
+        return 130
     except RlsegError as exc:
+        if getattr(args, "debug", False):
+            raise
         print(f"rlseg: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if getattr(args, "debug", False):
+            raise
+        print(f"rlseg: error: {exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - one line for the user; --debug shows the traceback
+        if getattr(args, "debug", False):
+            raise
+        print(f"rlseg: internal error: {type(exc).__name__}: {exc} (run again with --debug for the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

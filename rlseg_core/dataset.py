@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Iterator, Sequence
 
 import numpy as np
 
-from .errors import DatasetError
+from .errors import DatasetError, RlsegError
 from .frame import RGBDFrame
+
+
+def sample_dataset_path() -> Path:
+    """The NYUv2 sample bundled with rlseg (40 real frames)."""
+    return Path(str(resources.files("rlseg_core").joinpath("sample_data/nyuv2")))
 
 
 @dataclass(frozen=True)
@@ -44,6 +50,11 @@ class Dataset:
     def _load_label(self, record: FrameRecord) -> np.ndarray | None:
         """The label map of ``record`` alone; readers that can skip rgb and depth override this."""
         return self._load(record).label
+
+    def problems(self, record: FrameRecord) -> list[str]:
+        """What is wrong with ``record``'s files without decoding them (missing, mis-sized); readers
+        with files per frame override this."""
+        return []
 
     def __len__(self) -> int:
         return len(self.records)
@@ -93,9 +104,17 @@ class Dataset:
             if r.scene:
                 per_scene[r.scene] = per_scene.get(r.scene, 0) + 1
         pixels = np.zeros(len(self.class_names) + 1, dtype=np.int64)
-        labelled = 0
+        labelled, problems = 0, []
         for record in self.records:
-            label = self._load_label(record)
+            found = self.problems(record)
+            problems += [f"frame {record.frame_id}: {p}" for p in found]
+            if found:
+                continue
+            try:
+                label = self._load_label(record)
+            except RlsegError as exc:
+                problems.append(f"frame {record.frame_id}: {exc}")
+                continue
             if label is not None:
                 pixels += np.bincount(label.ravel(), minlength=pixels.size)[: pixels.size]
                 labelled += 1
@@ -106,6 +125,7 @@ class Dataset:
             "splits": dict(sorted(per_split.items())),
             "scenes": dict(sorted(per_scene.items(), key=lambda kv: (-kv[1], kv[0]))),
             "class_pixels": {"unlabelled": int(pixels[0]), **{n: int(pixels[i + 1]) for i, n in enumerate(self.class_names)}},
+            "problems": problems,
         }
 
 

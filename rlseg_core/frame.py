@@ -14,6 +14,8 @@ from .errors import FrameError
 
 #: Depth values above this many metres are taken for millimetres passed as metres.
 MAX_PLAUSIBLE_DEPTH_M = 50.0
+#: Range of a plausible median depth of an indoor depth image, in metres.
+PLAUSIBLE_MEDIAN_DEPTH_M = (0.1, 20.0)
 
 
 @dataclass(frozen=True)
@@ -148,7 +150,12 @@ def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
     """Decode an image file; a missing or undecodable file is a :class:`FrameError` naming it."""
     if not path.is_file():
         raise FrameError(f"{path}: {kind} file not found")
-    image = cv2.imread(str(path), flags)
+    data = path.read_bytes()
+    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
+        raise FrameError(f"{path}: truncated JPEG (no end-of-image marker); the file is incomplete")
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
+        raise FrameError(f"{path}: truncated PNG (no IEND chunk); the file is incomplete")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     if image is None:
         raise FrameError(f"{path}: cannot decode as an image")
     return image
@@ -171,9 +178,26 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
         raise FrameError(f"{path}: depth must be single-channel, got {raw.shape[2]} channels")
     if raw.dtype != np.uint16:
         raise FrameError(f"{path}: depth must be a 16-bit PNG of millimetres, got {raw.dtype}")
+    if not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise FrameError(f"depth scale must be a positive number of depth units per metre, got {depth_scale!r}")
     depth = raw.astype(np.float32) / float(depth_scale)
     depth[raw == 0] = np.nan
+    check_depth_units(depth, path, depth_scale)
     return depth
+
+
+def check_depth_units(depth: np.ndarray, path, depth_scale: float) -> None:
+    """Refuse depth whose median is no plausible indoor distance (units off by a factor of 10+)."""
+    finite = depth[np.isfinite(depth) & (depth > 0)]
+    if finite.size < 0.01 * depth.size:
+        return
+    median = float(np.median(finite))
+    low, high = PLAUSIBLE_MEDIAN_DEPTH_M
+    if not low <= median <= high:
+        raise FrameError(
+            f"{path}: median depth is {median:.4g} m with a depth scale of {depth_scale:g} units per metre, "
+            f"outside the plausible {low:g}-{high:g} m; expected millimetres in a 16-bit PNG (--depth-scale 1000), "
+            "or set --depth-scale to the file's units per metre")
 
 
 def read_label(path: str | Path, n_classes: int) -> np.ndarray:

@@ -26,14 +26,14 @@ import numpy as np
 from . import __version__
 from .atomic import write_json
 from .cache import FeatureCache
-from .dataset import Dataset
+from .dataset import Dataset, sample_dataset_path
 from .errors import RlsegError
 from .experiment import confusion, cross_validate, jaccard_per_class, make_policy, observe_frames
 from .features import make_extractor
 from .mdp import Scenario
 from .pipeline import load_models
 from .policy import evaluate
-from .trainer import train_categories
+from .trainer import train_categories, training_fingerprint
 from .training import presence_matrix
 
 log = logging.getLogger(__name__)
@@ -95,7 +95,7 @@ class Reproduction:
         self._observations: dict[str, object] = {}
         self.ran: list[str] = []
         self.skipped: list[str] = []
-        self.command = f"rlseg reproduce {dataset.source} --out {self.out} --jobs {self.config.jobs}"
+        self.command = f"rlseg reproduce {shown_path(dataset.source)} --out {self.out} --jobs {self.config.jobs}"
 
     # -- step bookkeeping ---------------------------------------------------------------------
     def _key(self, name: str, inputs) -> str:
@@ -232,4 +232,17 @@ def describe_run(reproduction: Reproduction) -> dict:
 
     return {"rlseg": __version__, "python": platform.python_version(), "numpy": np.__version__, "scikit-learn": sklearn.__version__,
             "machine": platform.machine(), "config": asdict(reproduction.config), "feature_config": reproduction.cache.extractor.config_hash,
-            "data": reproduction.dataset.source, "frames": len(reproduction.dataset)}
+            "data": shown_path(reproduction.dataset.source), "frames": len(reproduction.dataset),
+            "data_fingerprint": training_fingerprint(reproduction.features("train") + reproduction.features("test"))}
+
+
+def shown_path(path: str) -> str:
+    """``path`` as a report shows it: relative to the working folder when inside it, the bundled
+    sample by name, otherwise as given."""
+    p = Path(path)
+    if p.resolve() == sample_dataset_path().resolve():
+        return "<bundled NYUv2 sample>"
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)

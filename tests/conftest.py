@@ -1,26 +1,13 @@
 """Shared fixtures: the bundled real NYUv2 sample, its registry, cached features, trained models."""
 
-import os
 from pathlib import Path
 
 import pytest
 
 from rlseg_core.cache import FeatureCache
-from rlseg_core.cli import sample_dataset_path
-from rlseg_core.dataset import open_dataset
+from rlseg_core.dataset import open_dataset, sample_dataset_path
 from rlseg_core.features import make_extractor
 from rlseg_core.registry import Registry
-
-
-def install_plugin(folder: Path, module: str, source: str, distribution: str, version: str) -> dict:
-    """Install a plugin module as a distribution with an ``rlseg`` entry point under ``folder``;
-    returns the environment that makes a subprocess see it."""
-    (folder / f"{module}.py").write_text(source)
-    info = folder / f"{distribution.replace('-', '_')}-{version}.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: {version}\n")
-    (info / "entry_points.txt").write_text(f"[rlseg]\n{module.removeprefix('rlseg_')} = {module}\n")
-    return {**os.environ, "PYTHONPATH": str(folder)}
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import install_plugin
+from helpers import install_plugin
 
 from rlseg_core.combine import Canvas, frequency_weighted_jaccard
 from rlseg_core.errors import ModelError, RlsegError

@@ -9,6 +9,7 @@ from rlseg_core.dataset import open_dataset
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.frame import Intrinsics, RGBDFrame
 from rlseg_plugins.datasets import NYUFolder, NYUMat
+from helpers import copy_sample
 
 K = Intrinsics(259.4, 259.7, 162.8, 126.9)
 
@@ -25,21 +26,6 @@ def test_sample_folder(sample):
     assert info["splits"] == {"test": 16, "train": 24}
     assert info["scenes"] == {"bedroom": 8, "living_room": 8}
     assert info["class_pixels"]["bed"] > 0
-
-
-def copy_sample(sample_path, tmp_path, frames=("0003", "0060")):
-    dst = tmp_path / "nyu"
-    for sub in ("rgb", "depth", "label40"):
-        (dst / sub).mkdir(parents=True)
-    for name in ("intrinsics.json", "classes40.txt"):
-        (dst / name).write_bytes((sample_path / name).read_bytes())
-    lines = ["index,split,scene"]
-    for fid in frames:
-        for sub, ext in (("rgb", "jpg"), ("depth", "png"), ("label40", "png")):
-            (dst / sub / f"{fid}.{ext}").write_bytes((sample_path / sub / f"{fid}.{ext}").read_bytes())
-        lines.append(f"{int(fid)},train,")
-    (dst / "frames.csv").write_text("\n".join(lines) + "\n")
-    return dst
 
 
 def test_missing_rgb_file_is_named(sample_path, tmp_path):

@@ -5,7 +5,7 @@ import textwrap
 import types
 
 import pytest
-from conftest import install_plugin
+from helpers import install_plugin
 
 from rlseg_core.errors import PluginError
 from rlseg_core.plugins import PluginHost
