@@ -96,7 +96,7 @@ class OptimalPolicy(Policy):
             raise RlsegError(f"optimal policy: unknown objective '{objective}'; expected sum or final")
         self.params = {"objective": objective, "max_actions": int(max_actions), "force": bool(force)}
         if scenario.k > max_actions and not force:
-            raise RlsegError(f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders per image; refusing more than {max_actions} (pass force=True to insist)")
+            raise RlsegError(f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders per image; refusing more than {max_actions} actions (choose fewer with --labels, or construct OptimalPolicy(..., force=True) from Python)")
 
     def order(self, obs, allowed=None):
         idx = allowed_actions(self.scenario, allowed)

@@ -10,6 +10,7 @@ from functools import cached_property
 import numpy as np
 
 from .colour import to_hsv, to_lab
+from .context import neighbour_mean
 from .errors import RlsegError
 from .frame import RGBDFrame
 from .geometry import Geometry, compute_geometry
@@ -97,12 +98,7 @@ class RegionContext:
 
     def neighbour_mean(self, values: np.ndarray) -> np.ndarray:
         """Boundary-length-weighted mean of a per-region value over each region's neighbours."""
-        e, w = self.superpixels.edges, self.superpixels.boundary.astype(np.float64)
-        if len(e) == 0:
-            return values.copy()
-        num = np.bincount(e[:, 0], w * values[e[:, 1]], self.n) + np.bincount(e[:, 1], w * values[e[:, 0]], self.n)
-        den = np.bincount(e[:, 0], w, self.n) + np.bincount(e[:, 1], w, self.n)
-        return np.where(den > 0, num / np.maximum(den, 1e-12), values)
+        return neighbour_mean(self.superpixels.edges, self.superpixels.boundary, values)
 
 
 @dataclass

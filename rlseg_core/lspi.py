@@ -42,6 +42,41 @@ def greedy(weights, obs, scenario, taken, allowed, bias: bool = False) -> int:
     return int(np.argmax(q_values(weights, obs, scenario, taken, allowed, bias)))
 
 
+def collect_samples(observations: Sequence[Observation], scenario: Scenario, w: np.ndarray, eps: float, rng: np.random.Generator,
+                    bias: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
+    """Play every observation epsilon-greedily under ``w``: the transitions' ``psi(s, a)``, rewards
+    and ``psi(s', pi(s'))`` (zero after the last action), and each episode's return."""
+    k = scenario.k
+    everything = list(range(k))
+    dim = k * block_size(k, bias)
+    phis, rewards, nexts, returns = [], [], [], []
+    for obs in observations:
+        episode = Episode(obs, scenario)
+        total = 0.0
+        while episode.available:
+            taken = list(episode.taken)
+            a = int(rng.choice(episode.available)) if rng.random() < eps else greedy(w, obs, scenario, taken, everything, bias)
+            phis.append(block_features(obs, scenario, taken, a, bias))
+            r = episode.step(a)
+            total += r
+            rewards.append(r)
+            if episode.available:
+                nexts.append(block_features(obs, scenario, episode.taken, greedy(w, obs, scenario, episode.taken, everything, bias), bias))
+            else:
+                nexts.append(np.zeros(dim))
+        returns.append(total)
+    if not phis:
+        return np.zeros((0, dim)), np.zeros(0), np.zeros((0, dim)), returns
+    return np.asarray(phis), np.asarray(rewards, np.float64), np.asarray(nexts), returns
+
+
+def lstdq(phi: np.ndarray, reward: np.ndarray, nxt: np.ndarray, gamma: float, ridge: float) -> np.ndarray:
+    """LSTDQ: the weights ``w`` of the projected Bellman fixed point
+    ``Phi^T (r + gamma Phi' w - Phi w) = ridge w`` over the samples."""
+    A = ridge * np.eye(phi.shape[1]) + phi.T @ (phi - gamma * nxt)
+    return np.linalg.solve(A, phi.T @ reward)
+
+
 def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random.Generator, gamma: float = 0.5,
          iterations: int = 10, epsilon: float = 0.5, epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3,
          bias: bool = False) -> LSPIResult:
@@ -55,36 +90,12 @@ def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random
     epsilon, epsilon_decay : exploration at iteration ``i`` is ``epsilon * epsilon_decay**i``.
     bias : add a constant feature to every action block (see :func:`~rlseg_core.mdp.block_features`).
     """
-    k = scenario.k
-    dim = k * block_size(k, bias)
-    w = np.zeros(dim)
+    w = np.zeros(scenario.k * block_size(scenario.k, bias))
     result = LSPIResult(w)
-    everything = list(range(k))
     for it in range(iterations):
         eps = epsilon * epsilon_decay**it
-        C = ridge * np.eye(dim)
-        b = np.zeros(dim)
-        returns = []
-        for obs in observations:
-            episode = Episode(obs, scenario)
-            total = 0.0
-            while episode.available:
-                taken = list(episode.taken)
-                if rng.random() < eps:
-                    a = int(rng.choice(episode.available))
-                else:
-                    a = greedy(w, obs, scenario, taken, everything, bias)
-                phi = block_features(obs, scenario, taken, a, bias)
-                r = episode.step(a)
-                total += r
-                if episode.available:
-                    nxt = block_features(obs, scenario, episode.taken, greedy(w, obs, scenario, episode.taken, everything, bias), bias)
-                else:
-                    nxt = np.zeros(dim)
-                C += np.outer(phi, phi - gamma * nxt)
-                b += phi * r
-            returns.append(total)
-        w_new = np.linalg.solve(C, b)
+        phi, reward, nxt, returns = collect_samples(observations, scenario, w, eps, rng, bias)
+        w_new = lstdq(phi, reward, nxt, gamma, ridge)
         change = float(np.linalg.norm(w_new - w) / max(np.linalg.norm(w_new), 1e-12))
         w = w_new
         result.history.append({"iteration": it, "epsilon": eps, "weight_change": change, "mean_return": float(np.mean(returns)) if returns else 0.0})

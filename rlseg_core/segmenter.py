@@ -20,6 +20,7 @@ from .features import FrameFeatures
 from .model_store import load_ensembles, read_manifest, save_model_folder
 from .presence import component_features, component_targets, components, prior_probability
 from .registry import Category
+from .context import check_context, design_matrix
 from .training import region_examples
 from .trees import TreeEnsemble
 
@@ -46,15 +47,25 @@ class BoostedCRFSegmenter:
     classifier : {"adaboost", "hgb"}
         Unary classifier: AdaBoost on shallow trees, or histogram gradient boosting.
     n_estimators, max_depth, learning_rate
-        Boosting parameters.
+        Boosting rounds, tree depth (0: unlimited, histogram gradient boosting only) and the
+        AdaBoost learning rate (histogram gradient boosting uses 0.1).
+    max_leaf_nodes : int
+        Leaves per histogram-gradient-boosting tree.
     feature_blocks : list of str, optional
         Use only these feature blocks' columns (default: all).
+    context : list of {"neighbours", "frame"}
+        Context appended to a region's features (:mod:`rlseg_core.context`): the mean of its
+        neighbours' and of the whole frame's ``context_blocks`` columns.
+    context_blocks : list of str
+        Feature blocks whose columns serve as context.
     mining : {"cooccurrence", "random"}
         Negative mining (see :func:`rlseg_core.training.region_examples`).
+    negative_frames : {"with_class", "all"}
+        Frames negatives are drawn from.
     positive_fraction, negative_ratio : float
         Example selection.
-    max_positives : int
-        Cap on positive regions per category (a uniform sample is kept).
+    max_positives : int or None
+        Cap on positive regions per category (a uniform sample is kept); None keeps all.
     holdout : float
         Fraction of training frames held out to calibrate the sigmoid, learn the CRF weights
         and train the presence classifier.
@@ -70,25 +81,37 @@ class BoostedCRFSegmenter:
 
     kind = "boosted_crf"
 
-    def __init__(self, category: Category, feature_names: Sequence[str], classifier: str = "adaboost", n_estimators: int = 100,
-                 max_depth: int = 2, learning_rate: float = 0.5, feature_blocks: Sequence[str] | None = None,
-                 mining: str = "cooccurrence", positive_fraction: float = 0.8, negative_ratio: float = 1.0,
-                 max_positives: int = 4000, holdout: float = 0.25, crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+    def __init__(self, category: Category, feature_names: Sequence[str], *, classifier: str = "adaboost", n_estimators: int = 100,
+                 max_depth: int = 2, learning_rate: float = 0.5, max_leaf_nodes: int = 31, feature_blocks: Sequence[str] | None = None,
+                 context: Sequence[str] = (), context_blocks: Sequence[str] = ("colour", "geometry", "perspective"),
+                 mining: str = "cooccurrence", negative_frames: str = "with_class", positive_fraction: float = 0.8,
+                 negative_ratio: float = 1.0, max_positives: int | None = 4000, holdout: float = 0.25,
+                 crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
                  bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
                  presence_estimators: int = 50, seed: int = 0):
+        where = f"category '{category.name}'"
         if classifier not in ("adaboost", "hgb"):
-            raise RlsegError(f"category '{category.name}': unknown classifier '{classifier}'; expected adaboost or hgb")
+            raise RlsegError(f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb")
         self.category, self.feature_names = category, list(feature_names)
         self.params = dict(classifier=classifier, n_estimators=int(n_estimators), max_depth=int(max_depth),
-                           learning_rate=float(learning_rate), feature_blocks=list(feature_blocks) if feature_blocks else None,
-                           mining=mining, positive_fraction=float(positive_fraction), negative_ratio=float(negative_ratio),
-                           max_positives=int(max_positives),
+                           learning_rate=float(learning_rate), max_leaf_nodes=int(max_leaf_nodes),
+                           feature_blocks=list(feature_blocks) if feature_blocks else None,
+                           context=check_context(context, where), context_blocks=list(context_blocks),
+                           mining=mining, negative_frames=negative_frames, positive_fraction=float(positive_fraction),
+                           negative_ratio=float(negative_ratio), max_positives=None if max_positives is None else int(max_positives),
                            holdout=float(holdout), crf_grid=[float(g) for g in crf_grid], bias_grid=[float(g) for g in bias_grid],
                            presence_estimators=int(presence_estimators), seed=int(seed))
-        blocks = self.params["feature_blocks"]
-        self.columns_ = np.array([blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names])
-        if not self.columns_.any():
-            raise RlsegError(f"category '{category.name}': feature blocks {blocks} select no feature column")
+        if self.params["n_estimators"] < 1 or self.params["max_depth"] < 0 or not 0 < self.params["holdout"] < 1:
+            raise RlsegError(f"{where}: n_estimators must be >= 1, max_depth >= 0 and holdout in (0, 1)")
+        self.columns_ = self._block_mask(self.params["feature_blocks"], where)
+        self.context_columns_ = self._block_mask(self.params["context_blocks"], where)
+
+    def _block_mask(self, blocks, where) -> np.ndarray:
+        """Feature columns of ``blocks`` (all for None)."""
+        mask = np.array([blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names], bool)
+        if not mask.any():
+            raise RlsegError(f"{where}: feature blocks {blocks} select no feature column")
+        return mask
 
     # -- model parts ------------------------------------------------------------------------
     def _new_classifier(self):
@@ -97,15 +120,26 @@ class BoostedCRFSegmenter:
 
         p = self.params
         if p["classifier"] == "hgb":
-            return HistGradientBoostingClassifier(max_iter=p["n_estimators"], max_depth=p["max_depth"] + 1, learning_rate=0.1, random_state=p["seed"])
-        return AdaBoostClassifier(DecisionTreeClassifier(max_depth=p["max_depth"]), n_estimators=p["n_estimators"], learning_rate=p["learning_rate"], random_state=p["seed"])
+            return HistGradientBoostingClassifier(max_iter=p["n_estimators"], max_depth=p["max_depth"] or None, max_leaf_nodes=p["max_leaf_nodes"],
+                                                  learning_rate=0.1, early_stopping=False, random_state=p["seed"])
+        return AdaBoostClassifier(DecisionTreeClassifier(max_depth=p["max_depth"] or None), n_estimators=p["n_estimators"],
+                                  learning_rate=p["learning_rate"], random_state=p["seed"])
 
-    def _decision(self, X: np.ndarray) -> np.ndarray:
-        return self.unary_.decision_function(X[:, self.columns_].astype(np.float32, copy=False))
+    def design(self, features: FrameFeatures) -> np.ndarray:
+        """The unary's ``(R, D)`` input rows of a frame: the selected columns and their context."""
+        return design_matrix(features, self.columns_, self.context_columns_, self.params["context"])
+
+    @property
+    def n_inputs(self) -> int:
+        """Width of :meth:`design`."""
+        return int(self.columns_.sum() + len(self.params["context"]) * self.context_columns_.sum())
+
+    def _decision(self, rows: np.ndarray) -> np.ndarray:
+        return self.unary_.decision_function(rows)
 
     def unary(self, features: FrameFeatures) -> np.ndarray:
         """Object probability of each region: a sigmoid of the boosted decision value."""
-        d = self._decision(features.X)
+        d = self._decision(self.design(features))
         return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
 
     def segment(self, features: FrameFeatures, use_crf: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -138,11 +172,12 @@ class BoostedCRFSegmenter:
         n_hold = int(round(p["holdout"] * len(frames)))
         hold = [frames[i] for i in order[:n_hold]]
         fit_frames = [frames[i] for i in order[n_hold:]]
-        example_args = dict(positive_fraction=p["positive_fraction"], negative_ratio=p["negative_ratio"], mining=p["mining"], max_positives=p["max_positives"])
+        example_args = dict(positive_fraction=p["positive_fraction"], negative_ratio=p["negative_ratio"], mining=p["mining"],
+                            max_positives=p["max_positives"], negative_frames=p["negative_frames"], design=self.design)
         X, y = region_examples(fit_frames, cid, cooc, rng, **example_args)
         if len(np.unique(y)) < 2:
             raise RlsegError(f"category '{self.category.name}': training examples have a single class")
-        self.unary_ = TreeEnsemble.from_estimator(self._new_classifier().fit(X[:, self.columns_], y))
+        self.unary_ = TreeEnsemble.from_estimator(self._new_classifier().fit(X, y))
         self.metrics_ = {"positives": int(y.sum()), "negatives": int((1 - y).sum()), "fit_frames": len(fit_frames), "holdout_frames": len(hold)}
         self._fit_sigmoid([f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args)
         self.crf_weights_, crf_metrics = self._fit_crf(hold)
@@ -252,7 +287,7 @@ class BoostedCRFSegmenter:
         parts = load_ensembles(folder, manifest)
         if "unary" not in parts or set(parts) - {"unary", "presence"}:
             raise ModelError(f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'")
-        n_columns = int(model.columns_.sum())
+        n_columns = model.n_inputs
         if parts["unary"].n_features != n_columns:
             raise ModelError(f"{where}: unary ensemble takes {parts['unary'].n_features} features, the feature config gives {n_columns}")
         if "presence" in parts and parts["presence"].n_features != len(feature_names) + 4:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -22,6 +23,12 @@ def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
     """Hash of the training frames' contents and feature config: what a model was trained on."""
     text = ",".join(sorted(f.content_key for f in frames)) + "|" + (frames[0].config_hash if frames else "")
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def without_pixels(features: FrameFeatures) -> FrameFeatures:
+    """``features`` without the per-pixel region map, which training never reads (it is most of a
+    frame's memory, and every training job receives the frames)."""
+    return replace(features, regions=np.zeros((0, 0), np.int32))
 
 
 def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
@@ -78,7 +85,7 @@ def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequ
     else:
         skipped = []
     cooc = cooccurrence(train_frames, len(registry.class_names))
-    job = _TrainOne(models_dir, list(train_frames), cooc, cache.extractor.config_hash)
+    job = _TrainOne(models_dir, [without_pixels(f) for f in train_frames], cooc, cache.extractor.config_hash)
     rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
     return rows + [{"category": m.category.name, "reused": True, **read_manifest(Path(models_dir) / m.category.name).get("metrics", {})} for m in skipped]
 

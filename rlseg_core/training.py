@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -34,8 +34,10 @@ def region_examples(
     negative_ratio: float = 1.0,
     mining: str = "cooccurrence",
     max_positives: int | None = None,
+    negative_frames: str = "with_class",
+    design: Callable[[FrameFeatures], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Balanced region examples of one category from the frames that contain it.
+    """Region examples of one category: its regions, and negatives mined by co-occurrence.
 
     A region is positive when more than ``positive_fraction`` of its labelled pixels are the
     class, and a candidate negative when less than ``1 - positive_fraction`` are. With
@@ -44,7 +46,10 @@ def region_examples(
     training frames (so *bookshelf* regions are drawn more for *books* than *toilet* regions);
     with ``"random"`` they are drawn uniformly. About ``negative_ratio`` negatives per positive.
     With ``max_positives``, a uniform sample of at most that many positives is kept (large
-    surfaces such as walls give tens of thousands of regions).
+    surfaces such as walls give tens of thousands of regions). Negatives come from the frames
+    that contain the class (``negative_frames="with_class"``, the paper's choice) or from every
+    frame (``"all"``: also scenes the class never appears in). ``design(frame)`` gives a
+    frame's ``(R, D)`` region rows (default: its cached features ``X``).
 
     Returns
     -------
@@ -52,15 +57,20 @@ def region_examples(
     """
     if mining not in ("cooccurrence", "random"):
         raise RlsegError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
+    if negative_frames not in ("with_class", "all"):
+        raise RlsegError(f"unknown negative_frames '{negative_frames}'; expected with_class or all")
+    design = design or (lambda f: f.X)
     pos, neg, neg_class = [], [], []
     for f in frames:
-        if f.label_hist[:, class_id].sum() == 0:
+        has_class = f.label_hist[:, class_id].sum() > 0
+        if not has_class and negative_frames == "with_class":
             continue
+        rows = design(f)
         frac = f.region_fraction(class_id)
         labelled = f.label_hist[:, 1:].sum(axis=1) > 0
-        pos.append(f.X[labelled & (frac > positive_fraction)])
+        pos.append(rows[labelled & (frac > positive_fraction)])
         is_neg = labelled & (frac < 1 - positive_fraction)
-        neg.append(f.X[is_neg])
+        neg.append(rows[is_neg])
         neg_class.append(f.majority_class()[is_neg])
     if not pos or sum(len(p) for p in pos) == 0:
         raise RlsegError(f"class {class_id}: no positive training regions (no region is more than {positive_fraction:.0%} this class)")

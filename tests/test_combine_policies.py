@@ -4,7 +4,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import install_plugin
+from helpers import chain_features, install_plugin, mask
 
 from rlseg_core.combine import Canvas, frequency_weighted_jaccard
 from rlseg_core.errors import ModelError, RlsegError
@@ -13,25 +13,6 @@ from rlseg_core.features import FrameFeatures
 from rlseg_core.mdp import Observation, Scenario, block_features, play
 from rlseg_core.pipeline import choose_policy, load_models, run_scenario
 from rlseg_core.policy import evaluate, load_policy, save_policy
-
-
-def chain_features(gt, sizes=None, frame_id="f"):
-    """Regions 0..R-1 in a row (one pixel row each column block), with ground-truth class per region."""
-    gt = np.asarray(gt)
-    r = gt.size
-    sizes = np.full(r, 100) if sizes is None else np.asarray(sizes)
-    hist = np.zeros((r, 41), np.int32)
-    hist[np.arange(r), gt] = sizes
-    edges = np.stack([np.arange(r - 1), np.arange(1, r)], 1).astype(np.int32)
-    return FrameFeatures(frame_id, "h", np.arange(r, dtype=np.int32)[None, :], np.zeros(r, np.uint8), edges, np.ones(r - 1, np.int32),
-                         np.zeros((r, 1), np.float32), sizes.astype(np.int32), np.zeros((r, 3), np.float32), np.zeros((r, 3), np.float32),
-                         np.array([0, -1.0, 0]), hist)
-
-
-def mask(r, idx):
-    m = np.zeros(r, bool)
-    m[list(idx)] = True
-    return m
 
 
 def test_small_object_on_a_big_one_wins_its_overlap_either_way():
@@ -160,6 +141,8 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
         curve = result[name]["curve"]
         assert len(curve) == 4 and all(0 <= v <= 1 for v in curve)
     assert sorted(i for fold in result["folds"] for i in fold) == sorted(f.frame_id for f in living)
+    auc = {name: sum(result[name]["curve"]) for name in ("lspi", "fixed", "random", "oracle")}
+    assert auc["oracle"] >= auc["random"] and auc["oracle"] >= auc["fixed"]
 
 
 THIRD_PARTY_POLICY = '''
@@ -182,7 +165,7 @@ def test_third_party_policy_through_the_cli(tmp_path, sample_path, scene_models,
     out = tmp_path / "seg.png"
     cmd = [sys.executable, "-m", "rlseg_core.cli", "segment", "--rgb", sample_path / "rgb" / "0154.jpg", "--depth", sample_path / "depth" / "0154.png",
            "--models", scene_models, "--labels", "wall,floor,sofa,chair,pillow", "--policy", "reverse", "-o", out]
-    done = subprocess.run([str(c) for c in cmd], env=env, capture_output=True, text=True)
+    done = subprocess.run([str(c) for c in cmd], env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "wall > floor > pillow > chair > sofa" in done.stdout
     from PIL import Image

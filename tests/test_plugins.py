@@ -38,12 +38,12 @@ def test_builtins_are_loaded_through_entry_points():
 def test_installed_third_party_plugin_adds_a_category(tmp_path):
     """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg plugins`."""
     env = install_plugin(tmp_path, "rlseg_whiteboard", THIRD_PARTY, "rlseg-whiteboard", "1.2")
-    out = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True, timeout=300)
     plugins = {p["name"]: p for p in json.loads(out.stdout)}
     assert plugins["whiteboard"]["distribution"] == "rlseg-whiteboard"
     assert plugins["whiteboard"]["version"] == "1.2"
     assert plugins["whiteboard"]["provides"]["categories"] == ["whiteboard"]
-    blocked = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env={**env, "RLSEG_BLOCK_PLUGINS": "whiteboard"}, capture_output=True, text=True, check=True)
+    blocked = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env={**env, "RLSEG_BLOCK_PLUGINS": "whiteboard"}, capture_output=True, text=True, check=True, timeout=300)
     assert "whiteboard" not in {p["name"] for p in json.loads(blocked.stdout)}
 
 

@@ -1,0 +1,89 @@
+"""Accuracy levers of the category segmenters, measured on a validation split of the train frames.
+
+The 795 train frames are split once (seed 0) into 80% for fitting and 20% for validation; the
+test frames are never read. Each variant overrides segmenter parameters of the measured
+categories, is trained on the fitting frames (which hold out their own calibration frames
+inside ``fit``) and scored by the pooled Jaccard (percent) of its unary (``p > 0.5``) and CRF
+masks on the validation frames.
+Run: ``python benchmarks/accuracy_ablation.py --cache CACHE [--variants a,b] [--jobs 2]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from common import parser, print_table, save
+from rlseg_core.cache import FeatureCache
+from rlseg_core.dataset import open_dataset
+from rlseg_core.features import make_extractor
+from rlseg_core.registry import Registry
+from rlseg_core.trainer import evaluate_binary, load_segmenter, train_categories
+
+BASE = {"classifier": "adaboost", "n_estimators": 100, "max_depth": 2, "max_positives": 4000, "negative_ratio": 1.0,
+        "negative_frames": "with_class", "context": []}
+MORE_DATA = {"max_positives": 12000, "negative_ratio": 3.0, "negative_frames": "all"}
+CONTEXT = {"context": ["neighbours", "frame"]}
+HGB = {"classifier": "hgb", "n_estimators": 300, "max_depth": 6, "max_leaf_nodes": 31}
+
+#: Cumulative levers, each a full parameter override of the measured categories.
+VARIANTS = {
+    "paper: adaboost 100x2, 4000 positives, 1x negatives": BASE,
+    "+ 12000 positives, 3x negatives from all frames": {**BASE, **MORE_DATA},
+    "+ adaboost 150 rounds, depth 3": {**BASE, **MORE_DATA, "n_estimators": 150, "max_depth": 3},
+    "+ neighbour and frame context": {**BASE, **MORE_DATA, "n_estimators": 150, "max_depth": 3, **CONTEXT},
+    "hgb 300x31 leaves, more data": {**BASE, **MORE_DATA, **HGB},
+    "hgb 300x31 leaves, more data, context": {**BASE, **MORE_DATA, **HGB, **CONTEXT},
+}
+
+
+def validation_split(frames, fraction: float = 0.2, seed: int = 0):
+    """A fixed, seeded split of the train frames into fitting and validation frames."""
+    order = np.random.default_rng(seed).permutation(len(frames))
+    n_val = int(round(fraction * len(frames)))
+    return [frames[i] for i in sorted(order[n_val:])], [frames[i] for i in sorted(order[:n_val])]
+
+
+def main():
+    p = parser(__doc__, "accuracy_ablation.json")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--categories", default="wall,floor,ceiling,bed,chair,table,sofa,pillow")
+    p.add_argument("--variants", help="comma-separated indices into the variant list (default: all)")
+    p.add_argument("--jobs", type=int, default=2)
+    args = p.parse_args()
+    registry = Registry()
+    dataset = open_dataset(args.data, registry.host)
+    names = registry.select(args.categories)
+    cache = FeatureCache(args.cache, make_extractor(registry))
+    fit, val = validation_split(cache.load_all(dataset.subset("train"), progress=False))
+    chosen = list(VARIANTS.items())
+    if args.variants:
+        chosen = [chosen[int(i)] for i in args.variants.split(",")]
+    original = {n: registry.categories[n] for n in names}
+    rows, per_category = [], {}
+    for variant, params in chosen:
+        for name in names:
+            registry.categories[name] = replace(original[name], params={**original[name].params, **params})
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            train_categories(registry, cache, fit, names, tmp, jobs=args.jobs, progress=False)
+            seconds = time.perf_counter() - start
+            models = {n: load_segmenter(registry, tmp, n, cache.extractor) for n in names}
+            result = evaluate_binary(models, val)
+        per_category[variant] = result
+        rows.append({"variant": variant, "unary": 100 * float(np.mean([r["jaccard_unary"] for r in result])),
+                     "crf": 100 * float(np.mean([r["jaccard_crf"] for r in result])), "train_s": round(seconds, 1)})
+        print(f"{variant}: " + ", ".join(f"{r['category']} {100 * r['jaccard_crf']:.1f}" for r in result), f"({seconds:.0f} s)", flush=True)
+    registry.categories.update(original)
+    print_table(rows, ["variant", "unary", "crf", "train_s"])
+    save(args.out, {"split": {"fit_frames": len(fit), "validation_frames": len(val), "seed": 0}, "categories": names,
+                    "rows": rows, "per_category": per_category}, " ".join(["python"] + sys.argv))
+
+
+if __name__ == "__main__":
+    main()

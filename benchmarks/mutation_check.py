@@ -1,0 +1,98 @@
+"""Mutation check: plausible one-line bugs put into the code one at a time; the tests must fail.
+
+Each mutant replaces one exact snippet of one file (it must occur exactly once), runs the
+test modules that should notice, and restores the file. A mutant is *killed* when pytest
+fails. Prints a table and writes JSON; it is developer tooling, not part of CI.
+Run: ``python benchmarks/mutation_check.py [--only N,M]`` from the project root.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from common import print_table, save
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: (file, original snippet, mutated snippet, test modules that should catch it)
+MUTANTS = [
+    ("rlseg_core/combine.py", "predicted = np.bincount(label, labelled, minlength=n_classes)",
+     "predicted = np.bincount(label, hist.sum(axis=1), minlength=n_classes)", ["test_pinned_behaviour.py"]),
+    ("rlseg_core/combine.py", "overlap / np.maximum(new_size[b], 1e-9) > overlap", "overlap / np.maximum(new_size[b], 1e-9) < overlap",
+     ["test_combine_policies.py"]),
+    ("rlseg_core/lspi.py", "phi.T @ (phi - gamma * nxt)", "phi.T @ (phi + gamma * nxt)", ["test_pinned_behaviour.py"]),
+    ("rlseg_core/training.py", "weight = cooc[class_id, NC].astype(np.float64)", "weight = 1.0 / np.maximum(cooc[class_id, NC], 1)",
+     ["test_pinned_behaviour.py"]),
+    ("rlseg_core/segmenter.py", "union += labelled[m].sum() + hit[~m].sum()", "union += labelled[m].sum()", ["test_pinned_behaviour.py"]),
+    ("plugins/policies.py", "key=lambda i: (-obs.present[self.scenario.actions[i]], i)", "key=lambda i: (obs.present[self.scenario.actions[i]], i)",
+     ["test_pinned_behaviour.py"]),
+    ("rlseg_core/mdp.py", 'else self.value - previous', 'else self.value', ["test_pinned_behaviour.py"]),
+    ("rlseg_core/cache.py", "if meta[1] != self.extractor.config_hash:", "if False:", ["test_pinned_behaviour.py"]),
+    ("rlseg_core/cache.py", "if len(meta) != len(_META) or meta[3] != key:", "if False:", ["test_pinned_behaviour.py"]),
+    ("rlseg_core/trees.py", "if ((e.left < 0) | (e.left >= width) | (e.right < 0) | (e.right >= width)).any():", "if False:",
+     ["test_model_files.py"]),
+    ("rlseg_core/trees.py", "if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():", "if False:", ["test_model_files.py"]),
+    ("rlseg_core/trees.py", "if ((e.left <= col) & inner).any() or ((e.right <= col) & inner).any():", "if False:", ["test_model_files.py"]),
+    ("rlseg_core/trees.py", "with np.load(path, allow_pickle=False) as data:", "with np.load(path, allow_pickle=True) as data:",
+     ["test_model_files.py"]),
+    ("rlseg_core/model_store.py", 'if not _PART_FILE.fullmatch(entry["file"]):', "if False:", ["test_model_files.py"]),
+    ("rlseg_core/model_store.py", 'if sha256(path) != entry["sha256"]:', "if False:", ["test_segmenters.py"]),
+    ("rlseg_core/model_store.py", "if not (folder / MANIFEST).is_file() and any(folder.iterdir()):", "if False:", ["test_model_files.py"]),
+    ("rlseg_core/registry.py", "    if not isinstance(name, str) or not name.strip():\n        return \"a category name must be a non-empty string\"",
+     "    return None", ["test_model_files.py"]),
+    ("rlseg_core/atomic.py", "parse_constant=_refuse_constant", "parse_constant=float", ["test_model_files.py"]),
+    ("rlseg_core/features.py", "stable_int(frame.content_hash)", "stable_int(frame.frame_id)", ["test_bad_input.py"]),
+    ("rlseg_core/frame.py", 'if data[:2] == b"\\xff\\xd8" and b"\\xff\\xd9" not in data[-64:]:', "if False:", ["test_bad_input.py"]),
+    ("rlseg_core/crf.py", "g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))",
+     "g.add_grid_tedges(nodes, weights.unary * -np.log(p), weights.unary * -np.log1p(-p))", ["test_segmenters.py"]),
+    ("rlseg_core/context.py", "np.add.at(num, j, w[:, None] * flat[i])", "np.add.at(num, j, w[:, None] * flat[j])",
+     ["test_context.py"]),
+]
+
+
+def run_mutant(index: int, file: str, old: str, new: str, tests: list[str], timeout: float) -> dict:
+    path = ROOT / file
+    original = path.read_text()
+    if original.count(old) != 1:
+        return {"mutant": index, "file": file, "status": f"snippet found {original.count(old)} times", "killed": False, "seconds": 0.0}
+    start = time.perf_counter()
+    try:
+        path.write_text(original.replace(old, new))
+        cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *[f"tests/{t}" for t in tests]]
+        try:
+            done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+            killed = done.returncode != 0
+            status = "killed" if killed else "survived"
+        except subprocess.TimeoutExpired:
+            killed, status = True, "killed (timeout)"
+    finally:
+        path.write_text(original)
+    return {"mutant": index, "file": file, "change": f"{old[:60]} -> {new[:60]}", "tests": tests, "status": status, "killed": killed,
+            "seconds": round(time.perf_counter() - start, 1)}
+
+
+def main():
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--only", help="comma-separated mutant indices")
+    p.add_argument("--timeout", type=float, default=900)
+    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "mutation_check.json")
+    args = p.parse_args()
+    chosen = [int(i) for i in args.only.split(",")] if args.only else range(len(MUTANTS))
+    rows = []
+    for i in chosen:
+        row = run_mutant(i, *MUTANTS[i], timeout=args.timeout)
+        rows.append(row)
+        print(f"mutant {i} ({row['file']}): {row['status']} in {row['seconds']} s", flush=True)
+    killed = sum(r["killed"] for r in rows)
+    print_table(rows, ["mutant", "file", "status", "seconds"])
+    print(f"killed {killed} of {len(rows)} ({100 * killed / max(len(rows), 1):.0f}%)")
+    save(args.out, {"killed": killed, "mutants": len(rows), "rows": rows}, " ".join(["python"] + sys.argv))
+
+
+if __name__ == "__main__":
+    main()

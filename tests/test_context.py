@@ -1,0 +1,52 @@
+"""Region context for the unaries: neighbour and frame means, design rows, options."""
+
+import numpy as np
+import pytest
+from helpers import chain_features
+
+from rlseg_core.context import design_matrix, neighbour_mean
+from rlseg_core.errors import RlsegError
+from rlseg_core.segmenter import BoostedCRFSegmenter
+from rlseg_core.training import cooccurrence
+
+
+def test_neighbour_mean_weights_by_boundary_length():
+    edges = np.array([[0, 1], [1, 2]])
+    values = np.array([[1.0, 10.0], [2.0, 20.0], [4.0, 40.0]])
+    out = neighbour_mean(edges, np.array([1.0, 3.0]), values)
+    assert np.allclose(out[0], values[1])  # one neighbour
+    assert np.allclose(out[1], (1 * values[0] + 3 * values[2]) / 4)
+    assert np.allclose(out[2], values[1])
+    lonely = neighbour_mean(np.zeros((0, 2), int), np.zeros(0), values)
+    assert np.array_equal(lonely, values)
+
+
+def test_design_matrix_appends_neighbour_and_frame_context():
+    f = chain_features([1, 1, 2], sizes=[10, 10, 20])
+    f.X = np.array([[1.0, 5.0], [3.0, 6.0], [5.0, 7.0]], np.float32)
+    own, ctx = np.array([True, True]), np.array([True, False])
+    rows = design_matrix(f, own, ctx, ["neighbours", "frame"])
+    assert rows.shape == (3, 4) and rows.dtype == np.float32
+    assert np.allclose(rows[:, :2], f.X)
+    assert np.allclose(rows[:, 2], [3.0, 3.0, 3.0])  # chain 0-1-2 with unit boundaries: (1+5)/2 for the middle
+    assert np.allclose(rows[:, 3], (10 * 1 + 10 * 3 + 20 * 5) / 40)
+    assert np.array_equal(design_matrix(f, own, ctx, []), f.X)
+
+
+def test_context_options_are_checked(registry, cache):
+    with pytest.raises(RlsegError, match=r"category 'chair': unknown context \['above'\]"):
+        BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, context=["above"])
+    with pytest.raises(RlsegError, match="select no feature column"):
+        BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, context_blocks=["nothing"])
+
+
+def test_context_segmenter_trains_saves_and_loads(tmp_path, registry, cache, train_features, test_features):
+    names = cache.extractor.feature_names
+    model = BoostedCRFSegmenter(registry.category("floor"), names, context=["neighbours", "frame"], negative_frames="all",
+                                max_positives=None, negative_ratio=2.0, n_estimators=20)
+    model.fit(train_features, cooccurrence(train_features, 40))
+    assert model.unary_.n_features == model.n_inputs == len(names) + 2 * model.context_columns_.sum()
+    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", registry.category("floor"), names, cache.extractor.config_hash)
+    for f in test_features[:3]:
+        assert np.array_equal(loaded.unary(f), model.unary(f))
