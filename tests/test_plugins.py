@@ -9,7 +9,11 @@ from helpers import install_plugin
 
 from rlseg_core.errors import PluginError
 from rlseg_core.plugins import PluginHost
+from rlseg_core.experiment import make_policy
+from rlseg_core.pipeline import run_scenario, segment_features
 from rlseg_core.registry import Registry
+from rlseg_core.segmenter import pooled_jaccard
+from rlseg_core.trainer import load_segmenter, train_categories
 
 THIRD_PARTY = '''
 from rlseg_core.hookspecs import hookimpl
@@ -47,11 +51,20 @@ def test_installed_third_party_plugin_adds_a_category(tmp_path):
     assert "whiteboard" not in {p["name"] for p in json.loads(blocked.stdout)}
 
 
-def test_third_party_category_is_usable_through_the_registry(train_features, cache):
+def test_third_party_category_is_trained_and_segmented(tmp_path, train_features, cache):
     registry = Registry(extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)])
     cat = registry.category("whiteboard")
     assert (cat.class_id, cat.plugin) == (30, "rlseg_whiteboard")
     assert registry.select("whiteboard,chair") == ["whiteboard", "chair"]
+    models = tmp_path / "models"
+    train_categories(registry, cache, train_features, ["wall", "whiteboard"], models, progress=False)
+    model = load_segmenter(registry, models, "whiteboard", cache.extractor)
+    with_board = [f for f in train_features if f.label_hist[:, 30].sum() > 0]
+    masks = [model.segment(f)[0] for f in with_board]
+    assert pooled_jaccard(with_board, masks, 30) > 0.2
+    scenario = run_scenario(registry, labels="wall,whiteboard")
+    label, order, _ = segment_features(with_board[0], {"wall": load_segmenter(registry, models, "wall", cache.extractor), "whiteboard": model}, make_policy(registry, "fixed", scenario), scenario)
+    assert order == ["whiteboard"] and (label == 30).any()
 
 
 def test_duplicate_category_names_both_plugins():

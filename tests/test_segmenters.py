@@ -8,6 +8,7 @@ import pytest
 from rlseg_core import crf
 from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.features import make_extractor
+from rlseg_core.model_store import load_ensembles, read_manifest
 from rlseg_core.trainer import evaluate_binary, load_segmenter, train_categories
 from rlseg_core.training import cooccurrence, region_examples
 
@@ -44,7 +45,10 @@ def test_manifest_records_provenance(models, cache):
     assert manifest["feature_hash"] == cache.extractor.config_hash
     assert manifest["class_id"] == 5 and manifest["segmenter"] == "boosted_crf"
     assert set(manifest["versions"]) >= {"rlseg", "scikit-learn", "numpy"}
-    assert manifest["crf_weights"]["unary"] == 1.0
+    metrics, weights = manifest["metrics"], manifest["crf_weights"]
+    # the search starts from the unary alone (bias 0, no pairwise term), so it can only improve on it
+    assert metrics["holdout_jaccard_crf"] >= metrics["holdout_jaccard_unary"]
+    assert weights["bias"] in manifest["params"]["bias_grid"] and weights["colour"] in manifest["params"]["crf_grid"]
 
 
 def test_training_is_deterministic(tmp_path, registry, cache, train_features, test_features):
@@ -116,14 +120,20 @@ def test_graph_cut_is_the_exact_minimum():
     assert np.array_equal(crf.solve(prob, graph, weights), best)
 
 
-def test_presence_probabilities(models, registry, cache, test_features):
+def test_presence_is_higher_on_components_that_are_the_object(models, registry, cache, train_features):
+    from rlseg_core.presence import component_targets, components
+
     chair = load_segmenter(registry, models, "chair", cache.extractor)
-    for f in test_features[:4]:
+    scores = {0: [], 1: []}
+    for f in train_features:
         mask, prob = chair.segment(f)
         out = chair.presence(f, mask, prob)
-        assert 0.0 <= out["prior"] <= 1.0 and 0.0 <= out["present"] <= 1.0
         assert out["present"] == (max(out["components"]) if out["components"] else 0.0)
-
+        if out["components"]:
+            for target, p in zip(component_targets(f, components(f, mask), 5), out["components"]):
+                scores[int(target)].append(p)
+    assert scores[0] and scores[1]
+    assert np.mean(scores[1]) > np.mean(scores[0]) + 0.1
 
 def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
     distributed = pytest.importorskip("dask.distributed")
@@ -133,7 +143,14 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
         with parallel_config(backend="dask"):
             rows = train_categories(registry, cache, train_features, ["floor", "chair"], tmp_path, jobs=2, progress=False)
     assert [r["category"] for r in rows] == ["floor", "chair"]
-    assert (tmp_path / "floor" / "manifest.json").is_file() and (tmp_path / "chair" / "manifest.json").is_file()
+    train_categories(registry, cache, train_features, ["floor", "chair"], tmp_path / "serial", jobs=1, progress=False)
+    for name in ("floor", "chair"):
+        on_cluster, serial = read_manifest(tmp_path / name), read_manifest(tmp_path / "serial" / name)
+        assert {k: v for k, v in on_cluster.items() if k != "files"} == {k: v for k, v in serial.items() if k != "files"}
+        a, b = load_ensembles(tmp_path / name, on_cluster), load_ensembles(tmp_path / "serial" / name, serial)
+        assert a.keys() == b.keys()
+        for part in a:
+            assert all(np.array_equal(x, y) for x, y in zip(a[part].arrays().values(), b[part].arrays().values()))
 
 
 def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(tmp_path, registry, cache, train_features, test_features):

@@ -8,6 +8,7 @@ from rlseg_core.errors import FrameError, RlsegError
 from rlseg_core.features import make_extractor
 from rlseg_core.frame import RGBDFrame
 from rlseg_core.geometry import compute_geometry
+from rlseg_core.planes import find_planes
 from rlseg_core.superpixels import PLANE, region_adjacency
 
 
@@ -102,6 +103,15 @@ def test_constant_depth_is_one_fronto_parallel_plane(registry, sample):
         features = make_extractor(registry).extract(frame)
     assert (features.kinds == PLANE).mean() > 0.5
     assert np.isfinite(features.X).all()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        planes = find_planes(compute_geometry(frame), np.random.default_rng(0))
+    assert len(planes) == 1
+    plane, support = planes[0]
+    normal = plane[:3] / np.linalg.norm(plane[:3])
+    assert np.degrees(np.arccos(abs(normal[2]))) < 3.0  # facing the camera: along its optical axis
+    assert abs(plane[3] / np.linalg.norm(plane[:3])) == pytest.approx(2.0, abs=0.05)  # 2 m away
+    assert support.mean() > 0.9
 
 
 def test_frame_smaller_than_the_slic_grid(registry, sample):
