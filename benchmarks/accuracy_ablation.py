@@ -30,6 +30,7 @@ BASE = {"classifier": "adaboost", "n_estimators": 100, "max_depth": 2, "max_posi
 MORE_DATA = {"max_positives": 12000, "negative_ratio": 3.0, "negative_frames": "all"}
 CONTEXT = {"context": ["neighbours", "frame"]}
 HGB = {"classifier": "hgb", "n_estimators": 300, "max_depth": 6, "max_leaf_nodes": 31}
+GATE = {"gate_grid": [0.0, 0.2, 0.3, 0.4, 0.5, 0.6]}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -39,6 +40,11 @@ VARIANTS = {
     "+ neighbour and frame context": {**BASE, **MORE_DATA, "n_estimators": 150, "max_depth": 3, **CONTEXT},
     "hgb 300x31 leaves, more data": {**BASE, **MORE_DATA, **HGB},
     "hgb 300x31 leaves, more data, context": {**BASE, **MORE_DATA, **HGB, **CONTEXT},
+    "hgb, more data, context, presence gate": {**BASE, **MORE_DATA, **HGB, **CONTEXT, **GATE},
+    "adaboost 100x2, context": {**BASE, **CONTEXT},
+    "adaboost 100x2, context, presence gate": {**BASE, **CONTEXT, **GATE},
+    "adaboost 100x3, 8000 positives, 2x negatives from all frames, context, presence gate":
+        {**BASE, **CONTEXT, **GATE, "max_depth": 3, "max_positives": 8000, "negative_ratio": 2.0, "negative_frames": "all"},
 }
 
 

@@ -7,3 +7,15 @@ are registered through the ``rlseg`` entry-point group like any third-party plug
 """
 
 __version__ = "0.1.0"
+
+from .api import Segmentation, Segmenter  # noqa: E402 - the version above is read by the modules below
+from .errors import DatasetError, FrameError, ModelError, PluginError, RegistryError, RlsegError  # noqa: E402
+from .frame import Intrinsics, RGBDFrame  # noqa: E402
+from .hookspecs import hookimpl  # noqa: E402
+from .policy import Policy  # noqa: E402
+from .registry import Category, Registry  # noqa: E402
+
+__all__ = [
+    "Category", "DatasetError", "FrameError", "Intrinsics", "ModelError", "PluginError", "Policy", "RGBDFrame",
+    "Registry", "RegistryError", "RlsegError", "Segmentation", "Segmenter", "hookimpl", "__version__",
+]

@@ -208,7 +208,7 @@ def cmd_train_policy(args) -> int:
     summary = {}
     if args.folds > 1:
         result = cross_validate(registry, scenario, observations, [args.policy] + [p for p in SCENE_POLICIES if p != args.policy], folds=args.folds)
-        print(f"{args.folds}-fold cross-validation on {len(observations)} frames, mean reward after 1..{scenario.k} actions:")
+        print(f"{args.folds}-fold cross-validation on {len(observations)} frames, mean reward after 0 (background only) ..{scenario.k} actions:")
         for name in [p for p in result if p != "folds"]:
             print(f"{name:>15}: " + " ".join(f"{v:.3f}" for v in result[name]["curve"]))
             summary[name] = result[name]["curve"]

@@ -48,7 +48,7 @@ def cross_validate(registry, scenario: Scenario, observations: Sequence[Observat
                    folds: int = 3, params: dict | None = None) -> dict:
     """K-fold cross-validation of each policy: train on the other folds, score the held-out one.
 
-    Returns ``{policy: {"curve": mean score after 1..K actions, "per_fold": [...],
+    Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions, "per_fold": [...],
     "finals": [Episode per frame, in fold order], "frames": [...]}}`` plus ``"folds"``.
     """
     params = params or {}

@@ -63,11 +63,12 @@ def allowed_actions(scenario: Scenario, allowed) -> list[int]:
 
 
 def evaluate(policy: Policy, observations: Sequence[Observation]) -> tuple[np.ndarray, list[Episode]]:
-    """Score curves ``(N, K)`` of the policy (map score after each action) and the final episodes."""
+    """Score curves ``(N, K + 1)`` of the policy (the background-only map's score, then the score
+    after each action) and the final episodes."""
     curves, finals = [], []
     for obs in observations:
         episode = Episode(obs, policy.scenario)
-        row = []
+        row = [episode.value]
         for a in policy.order(obs):
             episode.step(a)
             row.append(episode.value)

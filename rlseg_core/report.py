@@ -38,9 +38,9 @@ def plot_curves(path: Path, panels: dict[str, dict], title: str) -> None:
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
     for ax, (name, curves) in zip(axes.ravel(), panels.items()):
         for policy, curve in curves.items():
-            ax.plot(range(1, len(curve) + 1), curve, marker="o", ms=3, label=policy, color=COLOURS.get(policy))
+            ax.plot(range(len(curve)), curve, marker="o", ms=3, label=policy, color=COLOURS.get(policy))
         ax.set_title(name, fontsize=10)
-        ax.set_xlabel("number of actions", fontsize=8)
+        ax.set_xlabel("number of actions (0: background only)", fontsize=8)
         ax.set_ylabel("mean reward (fw. Jaccard)", fontsize=8)
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[n:]:
@@ -148,9 +148,13 @@ def _report_text(reproduction, results, rows, run) -> str:
     ]
     if results["untrainable"]:
         lines += ["", f"Categories without a positive training region, left out of the action sets: {', '.join(results['untrainable'])}."]
-    lines += ["", "## Mean reward after all actions, per scene", "", "| scene | frames | " + " | ".join(policies) + " |", "| --- | ---: |" + " ---: |" * len(policies)]
+    lines += ["", "## Mean reward after all actions, per scene", "",
+              "Step 0 is the background-only map (the same for every policy); `lspi after 1` the map after LSPI's first object.", "",
+              "| scene | frames | background only | lspi after 1 | " + " | ".join(policies) + " |", "| --- | ---: | ---: | ---: |" + " ---: |" * len(policies)]
     for scene, r in results["scenes"].items():
-        lines.append(f"| {scene} | {r['frames']} | " + " | ".join(f"{r['policies'][p]['curve'][-1]:.3f}" for p in policies) + " |")
+        first = r["policies"][policies[0]]["curve"]
+        lines.append(f"| {scene} | {r['frames']} | {first[0]:.3f} | {r['policies'].get('lspi', r['policies'][policies[0]])['curve'][1]:.3f} | "
+                     + " | ".join(f"{r['policies'][p]['curve'][-1]:.3f}" for p in policies) + " |")
     lines += ["", "## Mean reward summed over the action steps (area under the curve), per scene", "", "| scene | " + " | ".join(policies) + " |", "| --- |" + " ---: |" * len(policies)]
     for scene, r in results["scenes"].items():
         lines.append(f"| {scene} | " + " | ".join(f"{sum(r['policies'][p]['curve']):.3f}" for p in policies) + " |")
@@ -167,7 +171,7 @@ def _report_text(reproduction, results, rows, run) -> str:
         o = results["optimal"]
         lines += ["", "## Optimal order", "", f"The {len(o['objects'])} most frequent living-room objects ({', '.join(o['objects'])}); every one of the {o['orders_per_image']} orders per image, "
                   "keeping the one with the largest summed reward. Mean reward after each action:", "",
-                  "| policy | " + " | ".join(str(i + 1) for i in range(len(o['objects']))) + " |", "| --- |" + " ---: |" * len(o["objects"])]
+                  "| policy | " + " | ".join(str(i) for i in range(len(o['objects']) + 1)) + " |", "| --- |" + " ---: |" * (len(o["objects"]) + 1)]
         for p, r in o["policies"].items():
             lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in r["curve"]) + " |")
         lines += ["", "![optimal](optimal.png)"]

@@ -76,6 +76,9 @@ class BoostedCRFSegmenter:
         the bias again are chosen for the best held-out pooled Jaccard (coordinate search).
     presence_estimators : int
         RUSBoost rounds.
+    gate_grid : sequence of float
+        Candidate presence thresholds: components of the CRF mask with ``P(B | CC)`` below the
+        one with the best held-out pooled Jaccard are dropped (``(0.0,)``: keep every component).
     seed : int
     """
 
@@ -88,7 +91,7 @@ class BoostedCRFSegmenter:
                  negative_ratio: float = 1.0, max_positives: int | None = 4000, holdout: float = 0.25,
                  crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
                  bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
-                 presence_estimators: int = 50, seed: int = 0):
+                 presence_estimators: int = 50, gate_grid: Sequence[float] = (0.0,), seed: int = 0):
         where = f"category '{category.name}'"
         if classifier not in ("adaboost", "hgb"):
             raise RlsegError(f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb")
@@ -100,7 +103,7 @@ class BoostedCRFSegmenter:
                            mining=mining, negative_frames=negative_frames, positive_fraction=float(positive_fraction),
                            negative_ratio=float(negative_ratio), max_positives=None if max_positives is None else int(max_positives),
                            holdout=float(holdout), crf_grid=[float(g) for g in crf_grid], bias_grid=[float(g) for g in bias_grid],
-                           presence_estimators=int(presence_estimators), seed=int(seed))
+                           presence_estimators=int(presence_estimators), gate_grid=[float(g) for g in gate_grid], seed=int(seed))
         if self.params["n_estimators"] < 1 or self.params["max_depth"] < 0 or not 0 < self.params["holdout"] < 1:
             raise RlsegError(f"{where}: n_estimators must be >= 1, max_depth >= 0 and holdout in (0, 1)")
         self.columns_ = self._block_mask(self.params["feature_blocks"], where)
@@ -142,12 +145,30 @@ class BoostedCRFSegmenter:
         d = self._decision(self.design(features))
         return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
 
-    def segment(self, features: FrameFeatures, use_crf: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """``(mask, prob)``: region mask (CRF MAP, or ``prob > 0.5`` without it) and unary probabilities."""
+    def segment(self, features: FrameFeatures, use_crf: bool = True, gate: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(mask, prob)``: region mask and unary probabilities.
+
+        The mask is the CRF's MAP labelling (``prob > 0.5`` without it) without the connected
+        components whose presence ``P(B | CC)`` is below the learned ``presence_threshold_``
+        (with ``gate``).
+        """
         prob = self.unary(features)
         if not use_crf:
             return prob > 0.5, prob
-        return crf.solve(prob, crf.RegionGraph.from_features(features, self.crf_weights_), self.crf_weights_), prob
+        mask = crf.solve(prob, crf.RegionGraph.from_features(features, self.crf_weights_), self.crf_weights_)
+        if gate and self.presence_threshold_ > 0:
+            comp = components(features, mask)
+            if comp.max() >= 0:
+                keep = self._component_presence(features, comp, prob) >= self.presence_threshold_
+                mask = mask & keep[np.maximum(comp, 0)]
+        return mask, prob
+
+    def _component_presence(self, features: FrameFeatures, comp: np.ndarray, prob: np.ndarray) -> np.ndarray:
+        """``P(B | CC_j)`` of each component (at least one)."""
+        cf = component_features(features, comp, prob)
+        if self.presence_ is None:  # too few or inseparable held-out components: mean probability instead
+            return cf[:, -3].astype(np.float64)
+        return self.presence_.predict_proba(cf)
 
     def presence(self, features: FrameFeatures, mask: np.ndarray, prob: np.ndarray) -> dict:
         """``{"prior": P(B_prior), "present": P(B | O), "components": [P(B | CC_j)]}`` of one frame."""
@@ -155,10 +176,7 @@ class BoostedCRFSegmenter:
         prior = prior_probability(features, comp, prob)
         if comp.max() < 0:
             return {"prior": prior, "present": 0.0, "components": []}
-        if self.presence_ is None:  # too few or inseparable held-out components: mean probability instead
-            per = component_features(features, comp, prob)[:, -3]
-        else:
-            per = self.presence_.predict_proba(component_features(features, comp, prob))
+        per = self._component_presence(features, comp, prob)
         return {"prior": prior, "present": float(per.max()), "components": per.tolist()}
 
     # -- training ---------------------------------------------------------------------------
@@ -181,9 +199,27 @@ class BoostedCRFSegmenter:
         self.metrics_ = {"positives": int(y.sum()), "negatives": int((1 - y).sum()), "fit_frames": len(fit_frames), "holdout_frames": len(hold)}
         self._fit_sigmoid([f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args)
         self.crf_weights_, crf_metrics = self._fit_crf(hold)
+        self.presence_threshold_ = 0.0
         self.presence_ = self._fit_presence(hold)
         self.metrics_.update(crf_metrics)
+        self.presence_threshold_ = self._fit_gate(hold)
         return self
+
+    def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:
+        """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on ties)."""
+        cid, grid = self.category.class_id, self.params["gate_grid"]
+        if not hold or len(grid) <= 1:
+            return float(grid[0]) if grid else 0.0
+        cut = [self.segment(f, gate=False) for f in hold]
+        comps = [components(f, m) for f, (m, _) in zip(hold, cut)]
+        presence = [self._component_presence(f, c, p) if c.max() >= 0 else np.zeros(0) for f, c, (_, p) in zip(hold, comps, cut)]
+        scores = []
+        for t in grid:
+            masks = [m & (per >= t)[np.maximum(c, 0)] if c.max() >= 0 else m for (m, _), c, per in zip(cut, comps, presence)]
+            scores.append(pooled_jaccard(hold, masks, cid))
+        best = int(np.argmax(scores))
+        self.metrics_["holdout_jaccard_gated"] = scores[best]
+        return float(grid[best])
 
     def _fit_sigmoid(self, hold_frames, cooc, rng, example_args) -> None:
         """Platt scaling of the decision value on held-out examples (a fixed slope if too few)."""
@@ -258,7 +294,7 @@ class BoostedCRFSegmenter:
         manifest = {
             "category": self.category.name, "class_id": self.category.class_id, "segmenter": self.kind,
             "params": self.params, "feature_hash": feature_hash, "training_fingerprint": fingerprint,
-            "sigmoid": list(self.sigmoid_), "crf_weights": asdict(self.crf_weights_), "metrics": self.metrics_,
+            "sigmoid": list(self.sigmoid_), "crf_weights": asdict(self.crf_weights_), "presence_threshold": self.presence_threshold_, "metrics": self.metrics_,
             "versions": {"rlseg": __version__, "scikit-learn": sklearn.__version__, "numpy": np.__version__, "python": platform.python_version()},
         }
         save_model_folder(folder, ensembles, manifest)
@@ -284,6 +320,9 @@ class BoostedCRFSegmenter:
             raise ModelError(f"{where}: key 'params' does not fit segmenter '{cls.kind}' ({exc})") from None
         model.sigmoid_ = _finite_numbers(manifest.get("sigmoid"), 2, where, "sigmoid")
         model.crf_weights_ = _crf_weights(manifest.get("crf_weights"), where)
+        (model.presence_threshold_,) = _finite_numbers([manifest.get("presence_threshold")], 1, where, "presence_threshold")
+        if not 0 <= model.presence_threshold_ <= 1:
+            raise ModelError(f"{where}: key 'presence_threshold' must lie in [0, 1], got {model.presence_threshold_}")
         parts = load_ensembles(folder, manifest)
         if "unary" not in parts or set(parts) - {"unary", "presence"}:
             raise ModelError(f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'")

@@ -88,9 +88,9 @@ def test_lspi_learns_the_known_best_order(registry):
     fixed_curve, _ = evaluate(make_policy(registry, "fixed", scenario), test)
     # the state tells which object is really there, so LSPI lays it first, as the optimum does;
     # which false alarm comes next is invisible in the state, so later steps may differ a little
-    assert lspi_curve.mean(0)[0] == pytest.approx(optimal_curve.mean(0)[0])
+    assert lspi_curve.mean(0)[1] == pytest.approx(optimal_curve.mean(0)[1])
     assert lspi_curve.sum(1).mean() > 0.97 * optimal_curve.sum(1).mean()
-    assert lspi_curve.mean(0)[0] > fixed_curve.mean(0)[0] + 0.1
+    assert lspi_curve.mean(0)[1] > fixed_curve.mean(0)[1] + 0.1
     firsts = [lspi.order(o)[0] for o in test]
     assert firsts == [int(np.argmax([o.prior[a] for a in scenario.actions])) for o in test]
 
@@ -139,7 +139,7 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
     result = cross_validate(registry, scenario, observations, ["lspi", "fixed", "random", "oracle"], folds=2)
     for name in ("lspi", "fixed", "random", "oracle"):
         curve = result[name]["curve"]
-        assert len(curve) == 4 and all(0 <= v <= 1 for v in curve)
+        assert len(curve) == 5 and all(0 <= v <= 1 for v in curve)
     assert sorted(i for fold in result["folds"] for i in fold) == sorted(f.frame_id for f in living)
     auc = {name: sum(result[name]["curve"]) for name in ("lspi", "fixed", "random", "oracle")}
     assert auc["oracle"] >= auc["random"] and auc["oracle"] >= auc["fixed"]

@@ -35,7 +35,8 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(tmp_pat
         assert (out / name).is_file(), name
     saved = json.loads((out / "results.json").read_text())
     curve = saved["scenes"]["living_room"]["policies"]["lspi"]["curve"]
-    assert len(curve) == len(results["scenes"]["living_room"]["actions"]) and all(0 <= v <= 1 for v in curve)
+    assert len(curve) == len(results["scenes"]["living_room"]["actions"]) + 1 and all(0 <= v <= 1 for v in curve)
+    assert len({saved["scenes"]["living_room"]["policies"][p]["curve"][0] for p in ("lspi", "fixed", "random")}) == 1  # step 0: background only
     assert "| living_room | wall |" in (out / "jaccard.md").read_text()
 
     again = Reproduction(registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models")

@@ -1,0 +1,55 @@
+"""The Python API: load once, segment numpy frames of any size."""
+
+import cv2
+import numpy as np
+import pytest
+
+import rlseg_core
+from rlseg_core import FrameError, Segmenter
+
+
+@pytest.fixture(scope="module")
+def frame(sample):
+    return sample.frame("0060")
+
+
+def test_public_api_is_exported():
+    assert set(rlseg_core.__all__) >= {"Segmenter", "Registry", "Category", "hookimpl", "Policy", "RGBDFrame", "RlsegError"}
+    for name in rlseg_core.__all__:
+        assert hasattr(rlseg_core, name)
+
+
+def test_segment_numpy_frame_in_metres_and_millimetres(scene_models, frame):
+    seg = Segmenter.load(scene_models, labels="wall,floor,ceiling,sofa,table,chair")
+    result = seg.segment(frame.rgb, frame.depth)
+    assert result.label.shape == (240, 320) and result.label.dtype == np.uint8
+    assert result.order[:3] == ["wall", "floor", "ceiling"] and set(result.order[3:]) == {"sofa", "table", "chair"}
+    assert len(result.steps) == 3 and np.array_equal(result.steps[-1], result.label)
+    assert set(result.probabilities) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
+    assert result.class_names[0] == "wall" and (result.label == 1).mean() > 0.05
+    millimetres = np.nan_to_num(frame.depth * 1000).round().astype(np.uint16)
+    again = seg.segment(frame.rgb, millimetres, depth_scale=1000)
+    assert (again.label == result.label).mean() > 0.95  # the same frame up to millimetre rounding
+
+
+def test_frames_of_another_size_come_back_at_their_size(scene_models, frame):
+    seg = Segmenter.load(scene_models, labels="wall,floor")
+    big_rgb = cv2.resize(frame.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
+    big_depth = cv2.resize(frame.depth, (640, 480), interpolation=cv2.INTER_NEAREST)
+    big = seg.segment(big_rgb, big_depth)
+    small = seg.segment(frame.rgb, frame.depth)
+    assert big.label.shape == (480, 640) and big.probabilities["wall"].shape == (480, 640)
+    assert (cv2.resize(big.label, (320, 240), interpolation=cv2.INTER_NEAREST) == small.label).mean() > 0.8
+
+
+def test_steps_and_bad_arrays(scene_models, frame):
+    seg = Segmenter.load(scene_models, labels="wall,floor,sofa,chair")
+    assert seg.segment(frame.rgb, frame.depth, steps=0).order == ["wall", "floor"]
+    with pytest.raises(FrameError, match="steps must be a non-negative integer"):
+        seg.segment(frame.rgb, frame.depth, steps=-1)
+    with pytest.raises(FrameError, match="rgb must be an HxWx3 uint8 array"):
+        seg.segment(frame.rgb.astype(np.float32), frame.depth)
+    with pytest.raises(FrameError, match="median depth .* outside the plausible"):
+        seg.segment(frame.rgb, frame.depth * 1000)
+    with pytest.raises(FrameError, match="give labels or scene, not both"):
+        Segmenter.load(scene_models, labels="wall", scene="bedroom")
