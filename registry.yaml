@@ -44,6 +44,19 @@ categories:
   lamp:           {class: lamp, segmenter: boosted_crf}
   bathtub:        {class: bathtub, segmenter: boosted_crf}
   bag:            {class: bag, segmenter: boosted_crf}
+  # The other NYUv2 classes, so that `--labels all` can make a 40-class map. otherprop has no
+  # labelled pixel in the train split (it is merged with unlabelled there), so training skips it.
+  door:           {class: door, segmenter: boosted_crf}
+  window:         {class: window, segmenter: boosted_crf}
+  picture:        {class: picture, segmenter: boosted_crf}
+  blinds:         {class: blinds, segmenter: boosted_crf}
+  mirror:         {class: mirror, segmenter: boosted_crf}
+  floor mat:      {class: floor mat, segmenter: boosted_crf}
+  paper:          {class: paper, segmenter: boosted_crf}
+  whiteboard:     {class: whiteboard, segmenter: boosted_crf}
+  otherstructure: {class: otherstructure, segmenter: boosted_crf}
+  otherfurniture: {class: otherfurniture, segmenter: boosted_crf}
+  otherprop:      {class: otherprop, segmenter: boosted_crf}
 
 # The 9 most frequent objects of each scene, in the paper's order (its scene table).
 scenes:
@@ -60,6 +73,11 @@ scenes:
 defaults:
   superpixelizer: variegated
   superpixelizer_params: {}
+  # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen on a
+  # seeded 20% validation split of the train frames (benchmarks/accuracy_ablation.py): histogram
+  # gradient boosting on up to 12000 positives and 3x negatives from every train frame.
+  segmenter_params: {classifier: hgb, n_estimators: 300, max_depth: 6, max_leaf_nodes: 31,
+                     max_positives: 12000, negative_ratio: 3.0, negative_frames: all}
   feature_blocks: [colour, texture, geometry, perspective]
   policy: lspi
   seed: 0

@@ -61,7 +61,12 @@ def main():
     p.add_argument("--categories", default="wall,floor,ceiling,bed,chair,table,sofa,pillow")
     p.add_argument("--variants", help="comma-separated indices into the variant list (default: all)")
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--markdown", type=Path, help="instead of measuring: write this table from --results files")
+    p.add_argument("--results", type=Path, nargs="*", default=[], help="ablation JSON files for --markdown")
+    p.add_argument("--test", type=Path, help="binary_jaccard.json of the chosen configuration, for --markdown")
     args = p.parse_args()
+    if args.markdown:
+        return markdown(args.results, args.markdown, args.test)
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
     names = registry.select(args.categories)
@@ -85,10 +90,39 @@ def main():
         rows.append({"variant": variant, "unary": 100 * float(np.mean([r["jaccard_unary"] for r in result])),
                      "crf": 100 * float(np.mean([r["jaccard_crf"] for r in result])), "train_s": round(seconds, 1)})
         print(f"{variant}: " + ", ".join(f"{r['category']} {100 * r['jaccard_crf']:.1f}" for r in result), f"({seconds:.0f} s)", flush=True)
+        save(args.out, {"split": {"fit_frames": len(fit), "validation_frames": len(val), "seed": 0}, "categories": names,
+                        "rows": rows, "per_category": per_category}, " ".join(["python"] + sys.argv))  # after every variant
     registry.categories.update(original)
     print_table(rows, ["variant", "unary", "crf", "train_s"])
-    save(args.out, {"split": {"fit_frames": len(fit), "validation_frames": len(val), "seed": 0}, "categories": names,
-                    "rows": rows, "per_category": per_category}, " ".join(["python"] + sys.argv))
+
+
+def markdown(results: list[Path], target: Path, test: Path | None) -> None:
+    """``target``: the validation rows of every results file, and the chosen configuration's test numbers."""
+    from rlseg_core.atomic import read_json, write_text
+
+    runs = [read_json(p, "ablation results", ValueError) for p in results]
+    names = runs[0]["categories"]
+    split = runs[0]["split"]
+    lines = ["# Accuracy levers of the category segmenters", "",
+             f"Validation: a seeded split of the 795 train frames, {split['fit_frames']} to fit and {split['validation_frames']} to validate",
+             f"(seed {split['seed']}); the test frames are not read. Pooled Jaccard (percent) of {', '.join(names)}, unary (`p > 0.5`)",
+             "and after the CRF; training time for the 8 categories with 2 jobs. Made by:", "", "```",
+             *[r["command"] for r in runs], "```", "",
+             "| variant | unary | CRF | " + " | ".join(names) + " | train s |", "| --- | ---: | ---: |" + " ---: |" * len(names) + " ---: |"]
+    for run in runs:
+        for row in run["rows"]:
+            per = {r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]}
+            lines.append(f"| {row['variant']} | {row['unary']:.1f} | {row['crf']:.1f} | " + " | ".join(f"{per[n]:.1f}" for n in names)
+                         + f" | {row['train_s']:.0f} |")
+    if test is not None:
+        t = read_json(test, "binary Jaccard results", ValueError)
+        by = {r["category"]: r for r in t["rows"]}
+        lines += ["", "Test split, the chosen configuration (all 29 categories trained on the 795 train frames; see",
+                  "[binary_jaccard.md](binary_jaccard.md)):", "",
+                  "| | mean of 29 | " + " | ".join(names) + " |", "| --- | ---: |" + " ---: |" * len(names),
+                  f"| CRF | {100 * t['mean']['jaccard_crf']:.1f} | " + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in names if n in by) + " |"]
+    write_text(target, "\n".join(lines) + "\n")
+    print(f"wrote {target}")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
-"""Achievable accuracy of superpixels on the NYUv2 test frames: variegated vs SLIC-only.
+"""Achievable accuracy of superpixels on the NYUv2 train frames: variegated vs SLIC-only.
 
 Each region takes its majority ground-truth label; reported are pixel accuracy and mean IoU
-over the 40 classes, and the mean region count. Run: ``python benchmarks/superpixel_quality.py``.
+over the 40 classes, and the mean region count. The choice is made on the train split (the
+test split is for the final report only). Run: ``python benchmarks/superpixel_quality.py``.
 """
 
 from __future__ import annotations
@@ -46,13 +47,13 @@ class Score:
 def main():
     p = parser(__doc__, "superpixel_quality.json")
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--limit", type=int, default=None, help="use only the first N test frames")
+    p.add_argument("--limit", type=int, default=None, help="use only the first N frames")
     p.add_argument("--variegated", action="append", default=[], metavar="JSON", help='extra variegated parameters to compare, e.g. \'{"merge_colour": 3}\'')
     args = p.parse_args()
     for extra in args.variegated:
         CONFIGS[f"variegated {extra}"] = ("variegated", json.loads(extra))
     registry = Registry()
-    dataset = open_dataset(args.data, registry.host).subset("test")
+    dataset = open_dataset(args.data, registry.host).subset("train")
     n = len(dataset) if args.limit is None else min(args.limit, len(dataset))
     rows = []
     for name, (sp_name, params) in CONFIGS.items():
@@ -63,7 +64,7 @@ def main():
         union = conf.sum(0)[1:] + conf.sum(1)[1:] - inter
         rows.append({"superpixels": name, "pixel_accuracy": float(np.trace(conf) / conf.sum()),
                      "mean_iou": float(np.mean(inter[union > 0] / union[union > 0])),
-                     "mean_regions": float(np.mean([r[1] for r in results])), "mean_planar_regions": float(np.mean([r[2] for r in results])), "frames": n})
+                     "mean_regions": float(np.mean([r[1] for r in results])), "mean_planar_regions": float(np.mean([r[2] for r in results])), "frames": n, "split": "train"})
     print_table(rows, ["superpixels", "pixel_accuracy", "mean_iou", "mean_regions", "mean_planar_regions", "frames"])
     save(args.out, {"rows": rows}, " ".join(["python"] + sys.argv))
 

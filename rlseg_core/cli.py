@@ -147,7 +147,7 @@ def _categories(args, registry) -> list[str]:
 
 
 def cmd_train(args) -> int:
-    from .trainer import train_categories
+    from .trainer import train_categories, trainable_categories
 
     registry = _registry(args)
     names = _categories(args, registry)
@@ -155,6 +155,10 @@ def cmd_train(args) -> int:
     cache = _cache(args, registry)
     with _backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs)
+        if args.all:
+            names, untrainable = trainable_categories(registry, frames, names)
+            for name in untrainable:
+                print(f"{name:>16}: skipped, no labelled pixel of its class in the training frames")
         rows = train_categories(registry, cache, frames, names, args.models, jobs=args.jobs, reuse=not args.retrain)
     for r in rows:
         if r.get("reused"):
@@ -184,6 +188,50 @@ def cmd_eval_binary(args) -> int:
     print(f"{'category':>16} {'frames':>6} {'unary':>7} {'crf':>7}")
     for r in rows + [summary]:
         print(f"{r['category']:>16} {r.get('frames_with_class', ''):>6} {r['jaccard_unary']:7.3f} {r['jaccard_crf']:7.3f}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    import numpy as np
+
+    from .experiment import observe_frames
+    from .metrics import region_confusion, scores
+    from .pipeline import choose_policy, load_models, play_policy, run_scenario, trained_categories
+
+    if args.labels and args.scene:
+        raise RlsegError("give --labels or --scene, not both")
+    if args.policy and args.policy_file:
+        raise RlsegError("give --policy or --policy-file, not both")
+    registry = _registry(args)
+    cache = _cache(args, registry)
+    scenario = run_scenario(registry, labels=args.labels, scene=args.scene, trained=trained_categories(args.models))
+    models = load_models(registry, args.models, scenario.names, cache.extractor)
+    policy, allowed, played = choose_policy(registry, scenario, args.policy or ("fixed" if not args.policy_file else None), args.policy_file)
+    dataset = _dataset(args, registry).subset(args.split, scenes=args.scene_filter)
+    observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)
+    n = len(registry.class_names)
+    conf = np.zeros((n + 1, n + 1), np.int64)
+    for obs in observations:
+        if obs.features.label_hist is None:
+            raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
+        episode, _ = play_policy(obs, policy, played, allowed)
+        conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
+    ids = [registry.category(name).class_id for name in scenario.names]
+    result = scores(conf, ids)
+    result = {"split": args.split, "frames": len(observations), "policy": policy.name, "categories": scenario.names, **result,
+              "per_class_iou": {registry.class_names[c - 1]: v for c, v in result["per_class_iou"].items()}}
+    if args.confusion:
+        from .viz import plot_confusion
+
+        plot_confusion(args.confusion, conf, ids, registry.class_names)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{result['frames']} frames, {len(ids)} classes, policy {policy.name} (percent):")
+    print(f"pixel accuracy {result['pixel_accuracy']:.1f}, mean accuracy {result['mean_accuracy']:.1f}, "
+          f"mIoU {result['mean_iou']:.1f}, fwIoU {result['fw_iou']:.1f}")
+    for name, v in result["per_class_iou"].items():
+        print(f"{name:>16}: IoU {'-' if v is None else f'{v:.1f}'}")
     return 0
 
 
@@ -400,6 +448,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--categories", help="comma-separated (default: every trained category)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_eval_binary)
+    p = sub.add_parser("evaluate", parents=[common, data_args, work], help="pixel accuracy, mean accuracy, mIoU, fwIoU of the combined map")
+    p.add_argument("--models", required=True, type=Path)
+    p.add_argument("--labels", help="categories to lay (comma-separated, or 'all': every trained one)")
+    p.add_argument("--scene", help="the background and this scene's objects")
+    p.add_argument("--policy", help="policy plugin by name (default: fixed)")
+    p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
+    p.add_argument("--split", choices=["train", "test", "all"], default="test")
+    p.add_argument("--scene-filter", help="only frames of this scene")
+    p.add_argument("--confusion", type=Path, help="write the confusion matrix as a PNG here")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_evaluate)
     p = sub.add_parser("train-policy", parents=[common, data_args, work], help="learn a combination policy for a scene (cross-validated)")
     p.add_argument("--models", required=True, type=Path)
     p.add_argument("--scene", required=True, help="scene whose frames train the policy and whose objects are the actions")

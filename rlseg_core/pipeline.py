@@ -14,8 +14,11 @@ from .trainer import load_segmenter
 
 
 def run_scenario(registry, labels: str | Sequence[str] | None = None, scene: str | None = None, trained: Sequence[str] = ()) -> Scenario:
-    """The background and actions of a run: a label subset, a scene's objects, or every trained category."""
-    if labels is not None:
+    """The background and actions of a run: a label subset (``"all"``: every trained category in
+    registry order), a scene's objects, or every trained category."""
+    if isinstance(labels, str) and labels.strip() == "all":
+        names = [n for n in registry.categories if n in set(trained)]
+    elif labels is not None:
         names = registry.select(labels)
     elif scene is not None:
         names = registry.background + registry.scene_objects(scene)
@@ -60,22 +63,31 @@ def choose_policy(registry, scenario: Scenario, policy: str | None = None, polic
     return cls(scenario, seed=registry.config.defaults["seed"]), None, scenario
 
 
-def segment_observation(obs: Observation, policy: Policy, scenario: Scenario, allowed=None, steps: int | None = None) -> tuple[np.ndarray, list[str], list[np.ndarray]]:
-    """Label map (H, W) after laying the background and the policy's first ``steps`` objects.
-
-    Returns the map, the objects in the order laid, and the map after each step.
-    """
+def play_policy(obs: Observation, policy: Policy, scenario: Scenario, allowed=None, steps: int | None = None,
+                on_step=None) -> tuple[Episode, list[str]]:
+    """Lay the background and the policy's first ``steps`` objects; returns the episode and the
+    objects in the order laid. ``on_step(episode)`` is called after each object."""
     if obs.features.label_hist is None and policy.name in ("oracle", "optimal"):
         raise RlsegError(f"policy '{policy.name}' needs ground-truth labels, which frame {obs.features.frame_id} does not have")
     order = policy.order(obs, allowed)
     if steps is not None:
         order = order[:steps]
     episode = Episode(obs, scenario)
-    maps = []
     for a in order:
         episode.step(a, scored=obs.features.label_hist is not None)
-        maps.append(episode.canvas.pixels())
-    return episode.canvas.pixels(), [scenario.actions[a] for a in order], maps
+        if on_step is not None:
+            on_step(episode)
+    return episode, [scenario.actions[a] for a in order]
+
+
+def segment_observation(obs: Observation, policy: Policy, scenario: Scenario, allowed=None, steps: int | None = None) -> tuple[np.ndarray, list[str], list[np.ndarray]]:
+    """Label map (H, W) after laying the background and the policy's first ``steps`` objects.
+
+    Returns the map, the objects in the order laid, and the map after each step.
+    """
+    maps: list[np.ndarray] = []
+    episode, order = play_policy(obs, policy, scenario, allowed, steps, on_step=lambda ep: maps.append(ep.canvas.pixels()))
+    return episode.canvas.pixels(), order, maps
 
 
 def segment_features(features, models: dict, policy: Policy, scenario: Scenario, allowed=None, steps=None):

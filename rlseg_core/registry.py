@@ -24,6 +24,7 @@ REGISTRY_ENV = "RLSEG_REGISTRY"
 _DEFAULTS = {
     "superpixelizer": "variegated",
     "superpixelizer_params": {},
+    "segmenter_params": {},
     "feature_blocks": ["colour", "texture", "geometry", "perspective"],
     "policy": "lspi",
     "seed": 0,

@@ -10,28 +10,19 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_json, write_text, write_with
-from .viz import colour_labels, plot_policy_weights
+from .viz import colour_labels, plot_policy_weights, pyplot
 
 COLOURS = {"lspi": "tab:green", "fixed": "tab:blue", "random": "tab:red", "oracle": "tab:cyan", "max-confidence": "tab:purple", "optimal": "gold"}
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, path: Path) -> None:
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    _plt().close(fig)
+    pyplot().close(fig)
 
 
 def plot_curves(path: Path, panels: dict[str, dict], title: str) -> None:
     """A grid of reward-vs-actions plots, one per panel (``{name: {policy: curve}}``)."""
-    plt = _plt()
+    plt = pyplot()
     n = len(panels)
     cols = min(3, n)
     rows = math.ceil(n / cols)
@@ -53,7 +44,7 @@ def plot_curves(path: Path, panels: dict[str, dict], title: str) -> None:
 
 def plot_qualitative(path: Path, reproduction, scene_result: dict, policies: list[str]) -> None:
     """rgb, ground truth and each policy's final map for the scene's qualitative frames."""
-    plt = _plt()
+    plt = pyplot()
     n_classes = len(reproduction.registry.class_names)
     first = scene_result["policies"][policies[0]]["qualitative"]
     ids = list(first)

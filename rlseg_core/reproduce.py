@@ -33,8 +33,7 @@ from .features import make_extractor
 from .mdp import Scenario
 from .pipeline import load_models
 from .policy import evaluate
-from .trainer import train_categories, training_fingerprint
-from .training import presence_matrix
+from .trainer import make_segmenter, train_categories, trainable_categories, training_fingerprint
 
 log = logging.getLogger(__name__)
 
@@ -152,7 +151,7 @@ class Reproduction:
         self.step("features", {"frames": ids}, lambda: {"computed": self.cache.fill(self.dataset, jobs=self.config.jobs)})
         names = self.needed_categories()
         train_ids = self.dataset.subset("train").ids
-        models = self.step("models", {"categories": names, "train": train_ids, "params": {n: self.registry.category(n).params for n in names}},
+        models = self.step("models", {"categories": names, "train": train_ids, "params": {n: make_segmenter(self.registry, n, self.cache.extractor.feature_names).params for n in names}},
                            lambda: self._train(names))
         self.trained = models["trained"]
         results = {"scenes": {}, "control": {}, "optimal": None, "untrainable": models["untrainable"]}
@@ -181,9 +180,7 @@ class Reproduction:
 
     def _train(self, names: list[str]) -> dict:
         train = self.features("train")
-        present = presence_matrix(train, len(self.registry.class_names)).any(axis=0)
-        trainable = [n for n in names if present[self.registry.category(n).class_id]]
-        untrainable = [n for n in names if n not in trainable]
+        trainable, untrainable = trainable_categories(self.registry, train, names)
         rows = train_categories(self.registry, self.cache, train, trainable, self.models_dir, jobs=self.config.jobs, reuse=True)
         return {"trained": trainable, "untrainable": untrainable, "metrics": rows}
 

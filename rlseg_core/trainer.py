@@ -16,7 +16,7 @@ from .model_store import category_folder, read_manifest
 from .parallel import parallel_map
 from .registry import Registry
 from .segmenter import pooled_jaccard
-from .training import cooccurrence
+from .training import cooccurrence, presence_matrix
 
 
 def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
@@ -32,10 +32,11 @@ def without_pixels(features: FrameFeatures) -> FrameFeatures:
 
 
 def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
-    """A fresh segmenter instance for category ``name`` (its registered kind and params)."""
+    """A fresh segmenter instance for category ``name``: its registered kind, with the registry's
+    ``defaults.segmenter_params`` overridden by the category's own ``params``."""
     category = registry.category(name)
     cls = registry.host.get("segmenters", category.segmenter)
-    params = {"seed": registry.config.defaults["seed"], **category.params}
+    params = {"seed": registry.config.defaults["seed"], **registry.config.defaults["segmenter_params"], **category.params}
     try:
         return cls(category, feature_names, **params)
     except TypeError as exc:
@@ -88,6 +89,13 @@ def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequ
     job = _TrainOne(models_dir, [without_pixels(f) for f in train_frames], cooc, cache.extractor.config_hash)
     rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
     return rows + [{"category": m.category.name, "reused": True, **read_manifest(Path(models_dir) / m.category.name).get("metrics", {})} for m in skipped]
+
+
+def trainable_categories(registry: Registry, frames: Sequence[FrameFeatures], names: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``names`` split into those whose class is labelled in ``frames`` and those never labelled."""
+    present = presence_matrix(frames, len(registry.class_names)).any(axis=0)
+    trainable = [n for n in names if present[registry.category(n).class_id]]
+    return trainable, [n for n in names if n not in trainable]
 
 
 def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extractor):

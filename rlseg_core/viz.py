@@ -10,6 +10,16 @@ import numpy as np
 from .atomic import write_with
 
 
+def pyplot():
+    """matplotlib's pyplot on the non-interactive Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def label_palette(n_classes: int, seed: int = 7) -> np.ndarray:
     """``(n_classes + 1, 3)`` uint8 colours; class 0 (unlabelled) is black. Deterministic."""
     rng = np.random.default_rng(seed)
@@ -54,11 +64,9 @@ def draw_boundaries(rgb: np.ndarray, regions: np.ndarray, colour_of_region: np.n
 
 def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence[str], legend: dict[str, np.ndarray] | None = None, panel_width: float = 3.6) -> None:
     """Save images side by side with titles, and an optional colour legend, as a PNG (atomically)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
+
+    plt = pyplot()
 
     height = panel_width * 0.8 + (0.8 if legend else 0.4)
     fig, axes = plt.subplots(1, len(panels), figsize=(panel_width * len(panels), height))
@@ -77,10 +85,7 @@ def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence
 
 def plot_policy_weights(path: str | Path, weights: np.ndarray, actions: Sequence[str]) -> None:
     """The LSPI weight vector reshaped by action block (one row per action), as in the paper's figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k = len(actions)
     grid = np.asarray(weights).reshape(k, -1)
@@ -94,4 +99,25 @@ def plot_policy_weights(path: str | Path, weights: np.ndarray, actions: Sequence
     fig.colorbar(im, ax=ax, fraction=0.04)
     fig.tight_layout()
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def plot_confusion(path, conf: np.ndarray, class_ids, class_names) -> None:
+    """A row-normalised confusion matrix (ground truth rows, prediction columns) as a PNG."""
+    plt = pyplot()
+    ids = list(class_ids)
+    cols = [0] + ids
+    sub = conf[np.ix_(ids, cols)].astype(np.float64)
+    sub = sub / np.maximum(sub.sum(axis=1, keepdims=True), 1)
+    names = [class_names[c - 1] for c in ids]
+    size = 3 + 0.22 * len(ids)
+    fig, ax = plt.subplots(figsize=(size + 1, size))
+    im = ax.imshow(100 * sub, cmap="viridis", vmin=0, vmax=100)
+    ax.set_xticks(range(len(cols)), ["(none)"] + names, rotation=90, fontsize=7)
+    ax.set_yticks(range(len(ids)), names, fontsize=7)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("ground truth")
+    fig.colorbar(im, ax=ax, label="% of the ground-truth class")
+    fig.tight_layout()
+    write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     plt.close(fig)

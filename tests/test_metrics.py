@@ -1,0 +1,42 @@
+"""Segmentation metrics against scikit-learn's, and `rlseg evaluate` on the sample."""
+
+import json
+
+import numpy as np
+import pytest
+from sklearn.metrics import accuracy_score, jaccard_score, recall_score
+
+from rlseg_core.cli import main
+from rlseg_core.metrics import region_confusion, scores
+
+
+def test_metrics_equal_sklearn_on_small_arrays():
+    rng = np.random.default_rng(0)
+    n = 5
+    gt = rng.integers(0, n + 1, 400)  # 0 = unlabelled, ignored
+    gt[gt == 4] = 0  # class 4 absent from the ground truth: left out of the means
+    pred = np.where(rng.random(400) < 0.6, gt, rng.integers(0, n + 1, 400))
+    hist = np.zeros((400, n + 1), np.int64)
+    hist[np.arange(400), gt] = 1  # one pixel per region
+    conf = region_confusion(hist, pred, n)
+    got = scores(conf, range(1, n + 1))
+    m = gt > 0
+    present = [c for c in range(1, n + 1) if (gt[m] == c).any()]
+    assert got["pixel_accuracy"] == pytest.approx(100 * accuracy_score(gt[m], pred[m]))
+    iou = jaccard_score(gt[m], pred[m], labels=present, average=None, zero_division=0)
+    assert got["mean_iou"] == pytest.approx(100 * iou.mean())
+    assert got["mean_accuracy"] == pytest.approx(100 * recall_score(gt[m], pred[m], labels=present, average=None).mean())
+    freq = np.array([(gt[m] == c).sum() for c in present]) / m.sum()
+    assert got["fw_iou"] == pytest.approx(100 * (freq * iou).sum())
+    assert got["per_class_iou"][4] is None or got["per_class_iou"][4] == pytest.approx(0.0)
+
+
+def test_evaluate_command_reports_the_standard_metrics(capsys, tmp_path, sample_path, scene_models, cache):
+    code = main(["evaluate", str(sample_path), "--models", str(scene_models), "--cache", str(cache.folder.parent),
+                 "--labels", "wall,floor,ceiling,sofa,table,chair", "--json", "--confusion", str(tmp_path / "conf.png")])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["frames"] == 16
+    assert 0 < out["mean_iou"] <= out["fw_iou"] + 50 and 0 < out["pixel_accuracy"] <= 100
+    assert set(out["per_class_iou"]) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
+    assert out["per_class_iou"]["floor"] > 30
+    assert (tmp_path / "conf.png").stat().st_size > 1000
