@@ -36,15 +36,12 @@ GATE = {"gate_grid": [0.0, 0.2, 0.3, 0.4, 0.5, 0.6]}
 VARIANTS = {
     "paper: adaboost 100x2, 4000 positives, 1x negatives": BASE,
     "+ 12000 positives, 3x negatives from all frames": {**BASE, **MORE_DATA},
-    "+ adaboost 150 rounds, depth 3": {**BASE, **MORE_DATA, "n_estimators": 150, "max_depth": 3},
-    "+ neighbour and frame context": {**BASE, **MORE_DATA, "n_estimators": 150, "max_depth": 3, **CONTEXT},
     "hgb 300x31 leaves, more data": {**BASE, **MORE_DATA, **HGB},
     "hgb 300x31 leaves, more data, context": {**BASE, **MORE_DATA, **HGB, **CONTEXT},
     "hgb, more data, context, presence gate": {**BASE, **MORE_DATA, **HGB, **CONTEXT, **GATE},
     "adaboost 100x2, context": {**BASE, **CONTEXT},
     "adaboost 100x2, context, presence gate": {**BASE, **CONTEXT, **GATE},
-    "adaboost 100x3, 8000 positives, 2x negatives from all frames, context, presence gate":
-        {**BASE, **CONTEXT, **GATE, "max_depth": 3, "max_positives": 8000, "negative_ratio": 2.0, "negative_frames": "all"},
+    "hgb, more data, random negatives": {**BASE, **MORE_DATA, **HGB, "mining": "random"},
 }
 
 

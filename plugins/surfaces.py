@@ -2,9 +2,9 @@
 
 It is the boosted-CRF model restricted to the cues that separate surfaces in indoor scenes:
 plane membership, height above the floor, orientation to gravity, metric extent, vanishing
-directions and colour, without the texture histograms (which mostly describe objects). Its
-default is gradient boosting on those few dozen cues, chosen for these categories because
-they are large and well separated by geometry.
+directions and colour, without the texture histograms (which mostly describe objects): these
+categories are large and well separated by geometry. Its classifier and example settings
+come, as for every category, from the registry's ``defaults.segmenter_params``.
 """
 
 from rlseg_core.hookspecs import hookimpl

@@ -320,9 +320,10 @@ class BoostedCRFSegmenter:
             raise ModelError(f"{where}: key 'params' does not fit segmenter '{cls.kind}' ({exc})") from None
         model.sigmoid_ = _finite_numbers(manifest.get("sigmoid"), 2, where, "sigmoid")
         model.crf_weights_ = _crf_weights(manifest.get("crf_weights"), where)
-        (model.presence_threshold_,) = _finite_numbers([manifest.get("presence_threshold")], 1, where, "presence_threshold")
-        if not 0 <= model.presence_threshold_ <= 1:
-            raise ModelError(f"{where}: key 'presence_threshold' must lie in [0, 1], got {model.presence_threshold_}")
+        threshold = manifest.get("presence_threshold")
+        if not _is_finite_number(threshold) or not 0 <= threshold <= 1:
+            raise ModelError(f"{where}: key 'presence_threshold' must be a number in [0, 1], got {threshold!r:.40}")
+        model.presence_threshold_ = float(threshold)
         parts = load_ensembles(folder, manifest)
         if "unary" not in parts or set(parts) - {"unary", "presence"}:
             raise ModelError(f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'")
