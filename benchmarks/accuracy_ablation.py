@@ -61,9 +61,10 @@ def main():
     p.add_argument("--markdown", type=Path, help="instead of measuring: write this table from --results files")
     p.add_argument("--results", type=Path, nargs="*", default=[], help="ablation JSON files for --markdown")
     p.add_argument("--test", type=Path, help="binary_jaccard.json of the chosen configuration, for --markdown")
+    p.add_argument("--before", type=Path, help="binary_jaccard.json of the earlier configuration, for --markdown")
     args = p.parse_args()
     if args.markdown:
-        return markdown(args.results, args.markdown, args.test)
+        return markdown(args.results, args.markdown, args.test, args.before)
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
     names = registry.select(args.categories)
@@ -93,7 +94,7 @@ def main():
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 
 
-def markdown(results: list[Path], target: Path, test: Path | None) -> None:
+def markdown(results: list[Path], target: Path, test: Path | None, before: Path | None = None) -> None:
     """``target``: the validation rows of every results file, and the chosen configuration's test numbers."""
     from rlseg_core.atomic import read_json, write_text
 
@@ -103,7 +104,10 @@ def markdown(results: list[Path], target: Path, test: Path | None) -> None:
     lines = ["# Accuracy levers of the category segmenters", "",
              f"Validation: a seeded split of the 795 train frames, {split['fit_frames']} to fit and {split['validation_frames']} to validate",
              f"(seed {split['seed']}); the test frames are not read. Pooled Jaccard (percent) of {', '.join(names)}, unary (`p > 0.5`)",
-             "and after the CRF; training time for the 8 categories with 2 jobs. Made by:", "", "```",
+             "and after the CRF; training time for the 8 categories with 2 jobs. One seed and one split: differences under about",
+             "2 points are noise (sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices into",
+             "the script's list; `5,4` was run while two AdaBoost-capacity variants were still listed (they are 3,2 now). Made by:",
+             "", "```",
              *[r["command"] for r in runs], "```", "",
              "| variant | unary | CRF | " + " | ".join(names) + " | train s |", "| --- | ---: | ---: |" + " ---: |" * len(names) + " ---: |"]
     for run in runs:
@@ -117,7 +121,12 @@ def markdown(results: list[Path], target: Path, test: Path | None) -> None:
         lines += ["", "Test split, the chosen configuration (all 29 categories trained on the 795 train frames; see",
                   "[binary_jaccard.md](binary_jaccard.md)):", "",
                   "| | mean of 29 | " + " | ".join(names) + " |", "| --- | ---: |" + " ---: |" * len(names),
-                  f"| CRF | {100 * t['mean']['jaccard_crf']:.1f} | " + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in names if n in by) + " |"]
+                  f"| chosen, CRF | {100 * t['mean']['jaccard_crf']:.1f} | " + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in names) + " |"]
+        if before is not None:
+            b = read_json(before, "binary Jaccard results", ValueError)
+            old = {r["category"]: r for r in b["rows"]}
+            lines.append(f"| before (AdaBoost 100x2, 4000 positives), CRF | {100 * b['mean']['jaccard_crf']:.1f} | "
+                         + " | ".join(f"{100 * old[n]['jaccard_crf']:.1f}" for n in names) + " |")
     write_text(target, "\n".join(lines) + "\n")
     print(f"wrote {target}")
 

@@ -10,7 +10,7 @@ from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.hookspecs import hookimpl
 from rlseg_core.lspi import greedy, lspi
 from rlseg_core.mdp import Episode, Observation, block_size
-from rlseg_core.policy import Policy, allowed_actions
+from rlseg_core.policy import Policy, allowed_actions, evaluate
 
 
 def _gt_present(obs: Observation, name: str) -> bool:
@@ -122,26 +122,47 @@ class LSPIPolicy(Policy):
     """The policy learned by least-squares policy iteration over the block state features.
 
     Parameters are those of :func:`rlseg_core.lspi.lspi`, plus ``test_epsilon``: the chance of a
-    random action at test time (the paper uses 0.005; 0 is greedy).
+    random action at test time (the paper uses 0.005; 0 is greedy), and ``select_bias``: choose
+    ``bias`` by a 2-fold cross-validation inside the frames given to :meth:`fit` (the larger
+    summed reward), so the choice never sees the frames the policy is scored on.
     """
 
     name = "lspi"
 
     def __init__(self, scenario, seed: int = 0, gamma: float = 0.5, iterations: int = 10, epsilon: float = 0.5,
-                 epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, bias: bool = False, test_epsilon: float = 0.0):
+                 epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, bias: bool = False, test_epsilon: float = 0.0,
+                 select_bias: bool = True):
         super().__init__(scenario, seed)
         self.params = {"gamma": float(gamma), "iterations": int(iterations), "epsilon": float(epsilon), "epsilon_decay": float(epsilon_decay),
-                       "ridge": float(ridge), "tol": float(tol), "bias": bool(bias), "test_epsilon": float(test_epsilon)}
+                       "ridge": float(ridge), "tol": float(tol), "bias": bool(bias), "test_epsilon": float(test_epsilon),
+                       "select_bias": bool(select_bias)}
+        if not 0 <= self.params["test_epsilon"] <= 1 or not 0 <= self.params["gamma"] <= 1 or self.params["iterations"] < 1:
+            raise RlsegError("lspi policy: gamma and test_epsilon must lie in [0, 1] and iterations be at least 1")
         self.weights = np.zeros(scenario.k * block_size(scenario.k, bias))
         self.history: list[dict] = []
 
     def fit(self, observations):
         if not observations:
             raise RlsegError("lspi policy: no training frames")
-        p = {k: v for k, v in self.params.items() if k != "test_epsilon"}
+        if self.params["select_bias"] and len(observations) >= 4:
+            self.params["bias"] = self._select_bias(observations)
+        p = {k: v for k, v in self.params.items() if k not in ("test_epsilon", "select_bias")}
         result = lspi(observations, self.scenario, np.random.default_rng(self.seed), **p)
         self.weights, self.history, self.converged = result.weights, result.history, result.converged
         return self
+
+    def _select_bias(self, observations) -> bool:
+        """Whether the bias feature gives the larger summed reward in a 2-fold split of ``observations``."""
+        parts = np.array_split(np.random.default_rng(self.seed).permutation(len(observations)), 2)
+        summed = {}
+        for bias in (False, True):
+            summed[bias] = 0.0
+            for k in range(2):
+                fit = [observations[i] for i in parts[1 - k]]
+                held = [observations[i] for i in parts[k]]
+                candidate = LSPIPolicy(self.scenario, self.seed, **{**self.params, "bias": bias, "select_bias": False}).fit(fit)
+                summed[bias] += float(evaluate(candidate, held)[0].sum())
+        return summed[True] > summed[False]
 
     def order(self, obs, allowed=None):
         idx = allowed_actions(self.scenario, allowed)

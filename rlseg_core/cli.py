@@ -400,6 +400,9 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--debug", action="store_true", help="show the full traceback of an error")
 
     parser = argparse.ArgumentParser(prog="rlseg", description="Semantic segmentation of indoor RGB-D images by combining per-category binary segmenters.")
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"rlseg {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plugins", parents=[common], help="list installed plugins and what they register")

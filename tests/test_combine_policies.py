@@ -193,3 +193,17 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
     assert "depth is 160x120 but" in capsys.readouterr().err
     assert main(base + ["--labels", "wall,sofa"]) == 2
     assert "policy 'lspi' must be learned first" in capsys.readouterr().err
+
+
+def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
+    from rlseg_core.mdp import block_size
+
+    scenario, observations = synthetic_scenario(24)
+    policy = make_policy(registry, "lspi", scenario).fit(observations[:16])
+    assert policy.weights.size == scenario.k * block_size(scenario.k, policy.params["bias"])
+    save_policy(tmp_path / "p.json", policy)
+    loaded, _ = load_policy(tmp_path / "p.json", registry.host)
+    assert loaded.params["bias"] == policy.params["bias"]
+    assert [loaded.order(o) for o in observations[16:]] == [policy.order(o) for o in observations[16:]]
+    fixed = make_policy(registry, "lspi", scenario, {"select_bias": False}).fit(observations[:16])
+    assert fixed.params["bias"] is False
