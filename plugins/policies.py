@@ -131,7 +131,7 @@ class LSPIPolicy(Policy):
 
     def __init__(self, scenario, seed: int = 0, gamma: float = 0.5, iterations: int = 10, epsilon: float = 0.5,
                  epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, bias: bool = False, test_epsilon: float = 0.0,
-                 select_bias: bool = True):
+                 select_bias: bool = False):
         super().__init__(scenario, seed)
         self.params = {"gamma": float(gamma), "iterations": int(iterations), "epsilon": float(epsilon), "epsilon_decay": float(epsilon_decay),
                        "ridge": float(ridge), "tol": float(tol), "bias": bool(bias), "test_epsilon": float(test_epsilon),

@@ -216,7 +216,8 @@ def cmd_evaluate(args) -> int:
             raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
         episode, _ = play_policy(obs, policy, played, allowed)
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
-    ids = [registry.category(name).class_id for name in scenario.names]
+    every = isinstance(args.labels, str) and args.labels.strip() == "all"
+    ids = list(range(1, n + 1)) if every else [registry.category(name).class_id for name in scenario.names]
     result = scores(conf, ids)
     result = {"split": args.split, "frames": len(observations), "policy": policy.name, "categories": scenario.names, **result,
               "per_class_iou": {registry.class_names[c - 1]: v for c, v in result["per_class_iou"].items()}}
@@ -453,7 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_eval_binary)
     p = sub.add_parser("evaluate", parents=[common, data_args, work], help="pixel accuracy, mean accuracy, mIoU, fwIoU of the combined map")
     p.add_argument("--models", required=True, type=Path)
-    p.add_argument("--labels", help="categories to lay (comma-separated, or 'all': every trained one)")
+    p.add_argument("--labels", help="categories to lay (comma-separated, or 'all': every trained one, scored over every class)")
     p.add_argument("--scene", help="the background and this scene's objects")
     p.add_argument("--policy", help="policy plugin by name (default: fixed)")
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
