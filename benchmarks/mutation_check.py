@@ -83,6 +83,11 @@ def main():
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "mutation_check.json")
     args = p.parse_args()
     chosen = [int(i) for i in args.only.split(",")] if args.only else range(len(MUTANTS))
+    modules = sorted({t for i in chosen for t in MUTANTS[i][3]})
+    baseline = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *[f"tests/{t}" for t in modules]],
+                              cwd=ROOT, capture_output=True, text=True, timeout=args.timeout)
+    if baseline.returncode != 0:
+        sys.exit(f"the unmutated code fails {', '.join(modules)}; fix that first:\n{baseline.stdout[-2000:]}")
     rows = []
     for i in chosen:
         row = run_mutant(i, *MUTANTS[i], timeout=args.timeout)

@@ -136,13 +136,14 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
     scenario = run_scenario(registry, labels="wall,floor,ceiling,sofa,table,chair,pillow")
     models = load_models(registry, scene_models, scenario.names, cache.extractor)
     observations = observe_frames(living, models, progress=False)
-    result = cross_validate(registry, scenario, observations, ["lspi", "fixed", "random", "oracle"], folds=2)
-    for name in ("lspi", "fixed", "random", "oracle"):
+    result = cross_validate(registry, scenario, observations, ["lspi", "fixed", "random", "oracle", "optimal"], folds=2)
+    for name in ("lspi", "fixed", "random", "oracle", "optimal"):
         curve = result[name]["curve"]
         assert len(curve) == 5 and all(0 <= v <= 1 for v in curve)
     assert sorted(i for fold in result["folds"] for i in fold) == sorted(f.frame_id for f in living)
-    auc = {name: sum(result[name]["curve"]) for name in ("lspi", "fixed", "random", "oracle")}
-    assert auc["oracle"] >= auc["random"] and auc["oracle"] >= auc["fixed"]
+    auc = {name: sum(result[name]["curve"]) for name in ("lspi", "fixed", "random", "oracle", "optimal")}
+    assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)  # the best order of every frame bounds every policy
+    assert auc["optimal"] > auc["random"] + 0.01
 
 
 THIRD_PARTY_POLICY = '''

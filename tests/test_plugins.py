@@ -5,13 +5,14 @@ import textwrap
 import types
 
 import pytest
+import yaml
 from helpers import install_plugin
 
 from rlseg_core.errors import PluginError
 from rlseg_core.plugins import PluginHost
 from rlseg_core.experiment import make_policy
 from rlseg_core.pipeline import run_scenario, segment_features
-from rlseg_core.registry import Registry
+from rlseg_core.registry import Registry, default_registry_path
 from rlseg_core.segmenter import pooled_jaccard
 from rlseg_core.trainer import load_segmenter, train_categories
 
@@ -39,9 +40,19 @@ def test_builtins_are_loaded_through_entry_points():
     assert sorted(host.tables["superpixelizers"]) == ["slic", "variegated"]
 
 
+def registry_without(tmp_path, name: str):
+    """A copy of the built-in registry without category ``name`` (for a plugin to provide it)."""
+    data = yaml.safe_load(default_registry_path().read_text())
+    del data["categories"][name]
+    path = tmp_path / "registry.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
 def test_installed_third_party_plugin_adds_a_category(tmp_path):
     """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg plugins`."""
     env = install_plugin(tmp_path, "rlseg_whiteboard", THIRD_PARTY, "rlseg-whiteboard", "1.2")
+    env["RLSEG_REGISTRY"] = str(registry_without(tmp_path, "whiteboard"))
     out = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True, timeout=300)
     plugins = {p["name"]: p for p in json.loads(out.stdout)}
     assert plugins["whiteboard"]["distribution"] == "rlseg-whiteboard"
@@ -52,7 +63,7 @@ def test_installed_third_party_plugin_adds_a_category(tmp_path):
 
 
 def test_third_party_category_is_trained_and_segmented(tmp_path, train_features, cache):
-    registry = Registry(extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)])
+    registry = Registry(registry_without(tmp_path, "whiteboard"), extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)])
     cat = registry.category("whiteboard")
     assert (cat.class_id, cat.plugin) == (30, "rlseg_whiteboard")
     assert registry.select("whiteboard,chair") == ["whiteboard", "chair"]
