@@ -356,7 +356,7 @@ def _write_segmentation(path: Path, label, rgb, registry) -> None:
     import numpy as np
     from PIL import Image
 
-    from .atomic import write_with
+    from .atomic import write_json, write_with
     from .viz import colour_labels, label_palette
 
     n = len(registry.class_names)
@@ -365,6 +365,10 @@ def _write_segmentation(path: Path, label, rgb, registry) -> None:
     write_with(path, lambda tmp: image.save(tmp, format="PNG"))
     overlay = (0.45 * rgb + 0.55 * colour_labels(label, n)).astype(np.uint8)
     write_with(path.with_name(path.stem + "_overlay.png"), lambda tmp: Image.fromarray(overlay).save(tmp, format="PNG"))
+    palette = label_palette(n)
+    legend = {int(c): {"name": registry.class_names[c - 1] if c else "(none)", "rgb": [int(v) for v in palette[c]]}
+              for c in np.unique(label)}
+    write_json(path.with_name(path.stem + "_legend.json"), legend)
 
 
 def _frame_by_index(dataset, index):

@@ -53,3 +53,19 @@ def test_steps_and_bad_arrays(scene_models, frame):
         seg.segment(frame.rgb, frame.depth * 1000)
     with pytest.raises(FrameError, match="give labels or scene, not both"):
         Segmenter.load(scene_models, labels="wall", scene="bedroom")
+
+
+def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
+    import json
+
+    from rlseg_core.cli import main
+
+    out = tmp_path / "o.png"
+    code = main(["segment", "--rgb", str(sample_path / "rgb" / "0060.jpg"), "--depth", str(sample_path / "depth" / "0060.png"),
+                 "--models", str(scene_models), "--labels", "wall,floor,chair", "--policy", "fixed", "-o", str(out)])
+    legend = json.loads((tmp_path / "o_legend.json").read_text())
+    from PIL import Image
+
+    label = np.array(Image.open(out))
+    assert code == 0 and {int(k) for k in legend} == set(np.unique(label).tolist())
+    assert legend["1"]["name"] == "wall" and len(legend["1"]["rgb"]) == 3
