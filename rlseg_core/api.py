@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import FrameError
 from .features import FeatureExtractor, make_extractor
-from .frame import NYUV2_INTRINSICS_640, Intrinsics, RGBDFrame, check_depth_units
+from .frame import Intrinsics, RGBDFrame, check_depth_units, depth_to_metres, nyuv2_intrinsics
 from .mdp import Scenario, observe
 from .pipeline import choose_policy, load_models, run_scenario, segment_observation, trained_categories
 from .registry import Registry
@@ -124,7 +124,7 @@ class Segmenter:
             size = (WORKING_WIDTH, max(1, int(round(h * scale))))
             rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
             depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
-            k = Intrinsics(k.fx * scale, k.fy * scale, k.cx * scale, k.cy * scale)
+            k = k.scaled(scale)
         features = self.extractor.extract(RGBDFrame(rgb, depth, k))
         obs = observe(features, self.models)
         label, order, maps = segment_observation(obs, self.policy, self.scenario, self.allowed, steps)
@@ -139,25 +139,19 @@ def _metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     if depth.ndim != 2:
         raise FrameError(f"depth must be an HxW array, got shape {depth.shape}")
     if np.issubdtype(depth.dtype, np.integer):
-        if not (np.isfinite(depth_scale) and depth_scale > 0):
-            raise FrameError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale!r}")
-        out = depth.astype(np.float32) / float(depth_scale)
-        out[depth == 0] = np.nan
-    elif np.issubdtype(depth.dtype, np.floating):
-        out = depth.astype(np.float32)
-        out[out == 0] = np.nan
-    else:
+        return depth_to_metres(depth, depth_scale, "depth")
+    if not np.issubdtype(depth.dtype, np.floating):
         raise FrameError(f"depth must be float metres or an integer array with depth_scale, got {depth.dtype}")
-    check_depth_units(out, "depth", depth_scale if np.issubdtype(depth.dtype, np.integer) else 1.0)
+    out = depth.astype(np.float32)
+    out[out == 0] = np.nan
+    check_depth_units(out, "depth", 1.0)
     return out
 
 
 def _intrinsics(intrinsics, width: int) -> Intrinsics:
     """``intrinsics`` as :class:`Intrinsics`; None means NYUv2's scaled to ``width``."""
     if intrinsics is None:
-        s = width / 640.0
-        k = NYUV2_INTRINSICS_640
-        return Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
+        return nyuv2_intrinsics(width)
     if isinstance(intrinsics, Intrinsics):
         return intrinsics
     if isinstance(intrinsics, dict):

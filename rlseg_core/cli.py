@@ -193,6 +193,14 @@ def cmd_eval_binary(args) -> int:
     return 0
 
 
+def _refuse_conflicting_choices(args) -> None:
+    """Refuse options of ``segment`` and ``evaluate`` that would silently override one another."""
+    if args.policy and args.policy_file:
+        raise RlsegError("give --policy or --policy-file, not both (a policy file names its own policy)")
+    if args.labels and args.scene:
+        raise RlsegError("give --labels or --scene, not both (--scene means the background and that scene's objects)")
+
+
 def cmd_evaluate(args) -> int:
     import numpy as np
 
@@ -200,10 +208,7 @@ def cmd_evaluate(args) -> int:
     from .metrics import region_confusion, scores
     from .pipeline import choose_policy, load_models, play_policy, run_scenario, trained_categories
 
-    if args.labels and args.scene:
-        raise RlsegError("give --labels or --scene, not both")
-    if args.policy and args.policy_file:
-        raise RlsegError("give --policy or --policy-file, not both")
+    _refuse_conflicting_choices(args)
     registry = _registry(args)
     cache = _cache(args, registry)
     scenario = run_scenario(registry, labels=args.labels, scene=args.scene, trained=trained_categories(args.models))
@@ -273,13 +278,10 @@ def cmd_train_policy(args) -> int:
 
 def cmd_segment(args) -> int:
     from .features import make_extractor
-    from .frame import Intrinsics, RGBDFrame, read_depth, read_rgb
+    from .frame import Intrinsics, RGBDFrame, nyuv2_intrinsics, read_depth, read_rgb
     from .pipeline import choose_policy, load_models, run_scenario, segment_features, trained_categories
 
-    if args.policy and args.policy_file:
-        raise RlsegError("give --policy or --policy-file, not both (a policy file names its own policy)")
-    if args.labels and args.scene:
-        raise RlsegError("give --labels or --scene, not both (--scene means the background and that scene's objects)")
+    _refuse_conflicting_choices(args)
     single = bool(args.rgb or args.depth)
     if single and args.output.is_dir():
         raise RlsegError(f"{args.output}: is a folder; with --rgb give an output PNG path")
@@ -296,7 +298,7 @@ def cmd_segment(args) -> int:
         rgb, depth = read_rgb(args.rgb), read_depth(args.depth, args.depth_scale)
         if depth.shape != rgb.shape[:2]:
             raise RlsegError(f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is {rgb.shape[1]}x{rgb.shape[0]}; they must match")
-        intrinsics = Intrinsics.from_json(args.intrinsics) if args.intrinsics else _default_intrinsics(rgb.shape)
+        intrinsics = Intrinsics.from_json(args.intrinsics) if args.intrinsics else nyuv2_intrinsics(rgb.shape[1])
         frame = RGBDFrame(rgb, depth, intrinsics, frame_id=Path(args.rgb).stem, source=str(args.rgb))
         features, out_paths, rgb_of = [extractor.extract(frame)], [Path(args.output)], lambda k: frame.rgb
     else:
@@ -341,14 +343,6 @@ def cmd_demo(args) -> int:
 
     config = ReproduceConfig(scenes=["bedroom", "living_room"], folds=2, jobs=args.jobs, qualitative_frames=3)
     return _reproduce(args, config, sample_dataset_path())
-
-
-def _default_intrinsics(shape):
-    """NYUv2's intrinsics scaled to an image of ``shape``."""
-    from .frame import NYUV2_INTRINSICS_640 as k, Intrinsics
-
-    s = shape[1] / 640.0
-    return Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
 
 
 def _write_segmentation(path: Path, label, rgb, registry) -> None:

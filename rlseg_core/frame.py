@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import astuple, dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -33,6 +34,10 @@ class Intrinsics:
             if not np.isfinite(value) or value <= 0:
                 raise FrameError(f"intrinsics field '{name}' must be a positive number, got {value!r}")
 
+    def scaled(self, factor: float) -> "Intrinsics":
+        """The intrinsics of the same camera with images resized by ``factor``."""
+        return Intrinsics(self.fx * factor, self.fy * factor, self.cx * factor, self.cy * factor)
+
     @classmethod
     def from_json(cls, path: str | Path) -> "Intrinsics":
         """Read ``fx, fy, cx, cy`` from a JSON file such as NYUv2's ``intrinsics.json``."""
@@ -49,6 +54,11 @@ class Intrinsics:
 
 #: NYUv2 colour-camera intrinsics at the native 640x480 (scale them for other sizes).
 NYUV2_INTRINSICS_640 = Intrinsics(fx=518.857901, fy=519.469611, cx=325.582449, cy=253.736166)
+
+
+def nyuv2_intrinsics(width: int) -> Intrinsics:
+    """NYUv2's colour-camera intrinsics for an image ``width`` pixels wide."""
+    return NYUV2_INTRINSICS_640.scaled(width / 640.0)
 
 
 @dataclass
@@ -119,7 +129,7 @@ class RGBDFrame:
             self.label = label
         self.rgb, self.depth = rgb, depth
 
-    @property
+    @cached_property
     def content_hash(self) -> str:
         """Hex digest of the pixels, depth, labels and intrinsics: the frame's identity for caching
         and seeding, so that renaming a file changes no result and other pixels never share one."""
@@ -178,11 +188,17 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
         raise FrameError(f"{path}: depth must be single-channel, got {raw.shape[2]} channels")
     if raw.dtype != np.uint16:
         raise FrameError(f"{path}: depth must be a 16-bit PNG of millimetres, got {raw.dtype}")
+    return depth_to_metres(raw, depth_scale, path)
+
+
+def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
+    """Integer depth (``depth_scale`` units per metre, 0 = missing) as float32 metres with NaN
+    for missing values, checked for plausible units (:func:`check_depth_units`)."""
     if not (np.isfinite(depth_scale) and depth_scale > 0):
         raise FrameError(f"depth scale must be a positive number of depth units per metre, got {depth_scale!r}")
     depth = raw.astype(np.float32) / float(depth_scale)
     depth[raw == 0] = np.nan
-    check_depth_units(depth, path, depth_scale)
+    check_depth_units(depth, where, depth_scale)
     return depth
 
 

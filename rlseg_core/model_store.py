@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .atomic import make_temp_dir, read_json, write_json
 from .errors import ModelError
+from .registry import name_problem
 from .trees import TreeEnsemble
 
 MANIFEST = "manifest.json"
@@ -35,8 +36,9 @@ def sha256(path: Path) -> str:
 def category_folder(models_dir: str | Path, name: str) -> Path:
     """``models_dir/name``, refusing a name that is not a plain folder name inside ``models_dir``."""
     root = Path(models_dir)
-    if not name or name in (".", "..") or name.startswith(".") or "/" in name or "\\" in name or "\0" in name:
-        raise ModelError(f"category name {name!r} is not a plain folder name (no path separators, no leading dot)")
+    problem = name_problem(name)
+    if problem:
+        raise ModelError(f"category name {name!r} is not a plain folder name: {problem}")
     folder = root / name
     if folder.resolve().parent != root.resolve():
         raise ModelError(f"{folder}: category folder would leave the models folder {root}")

@@ -159,8 +159,7 @@ class BoostedCRFSegmenter:
         if gate and self.presence_threshold_ > 0:
             comp = components(features, mask)
             if comp.max() >= 0:
-                keep = self._component_presence(features, comp, prob) >= self.presence_threshold_
-                mask = mask & keep[np.maximum(comp, 0)]
+                mask = _gated(mask, comp, self._component_presence(features, comp, prob), self.presence_threshold_)
         return mask, prob
 
     def _component_presence(self, features: FrameFeatures, comp: np.ndarray, prob: np.ndarray) -> np.ndarray:
@@ -215,7 +214,7 @@ class BoostedCRFSegmenter:
         presence = [self._component_presence(f, c, p) if c.max() >= 0 else np.zeros(0) for f, c, (_, p) in zip(hold, comps, cut)]
         scores = []
         for t in grid:
-            masks = [m & (per >= t)[np.maximum(c, 0)] if c.max() >= 0 else m for (m, _), c, per in zip(cut, comps, presence)]
+            masks = [_gated(m, c, per, t) if c.max() >= 0 else m for (m, _), c, per in zip(cut, comps, presence)]
             scores.append(pooled_jaccard(hold, masks, cid))
         best = int(np.argmax(scores))
         self.metrics_["holdout_jaccard_gated"] = scores[best]
@@ -337,6 +336,11 @@ class BoostedCRFSegmenter:
         model.metrics_ = metrics if isinstance(metrics, dict) else {}
         model.manifest_ = manifest
         return model
+
+
+def _gated(mask: np.ndarray, comp: np.ndarray, presence: np.ndarray, threshold: float) -> np.ndarray:
+    """``mask`` without the components (ids ``comp``, -1 outside) whose presence is below ``threshold``."""
+    return mask & (presence >= threshold)[np.maximum(comp, 0)]
 
 
 def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:
