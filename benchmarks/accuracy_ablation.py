@@ -17,13 +17,17 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-
 from common import parser, print_table, save
-from rlseg_core.cache import FeatureCache
-from rlseg_core.dataset import open_dataset
-from rlseg_core.features import make_extractor
-from rlseg_core.registry import Registry
-from rlseg_core.trainer import evaluate_binary, load_segmenter, train_categories
+
+from rlseg_core.config.registry import Registry
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.training import (
+    evaluate_binary,
+    load_segmenter,
+    train_categories,
+)
 
 BASE = {"classifier": "adaboost", "n_estimators": 100, "max_depth": 2, "max_positives": 4000, "negative_ratio": 1.0,
         "negative_frames": "with_class", "context": []}
@@ -96,7 +100,7 @@ def main():
 
 def markdown(results: list[Path], target: Path, test: Path | None, before: Path | None = None) -> None:
     """``target``: the validation rows of every results file, and the chosen configuration's test numbers."""
-    from rlseg_core.atomic import read_json, write_text
+    from rlseg_core.io.atomic import read_json, write_text
 
     runs = [read_json(p, "ablation results", ValueError) for p in results]
     names = runs[0]["categories"]

@@ -14,12 +14,13 @@ import sys
 from pathlib import Path
 
 from common import parser, print_table, save
-from rlseg_core.atomic import write_text
-from rlseg_core.cache import FeatureCache
-from rlseg_core.dataset import open_dataset
-from rlseg_core.features import make_extractor
-from rlseg_core.registry import Registry
-from rlseg_core.trainer import evaluate_binary, load_segmenter, mean_row
+
+from rlseg_core.config.registry import Registry
+from rlseg_core.io.atomic import write_text
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.training import evaluate_binary, load_segmenter, mean_row
 
 
 def main():

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlseg_core.atomic import write_json
+from rlseg_core.io.atomic import write_json
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "nyuv2"
 

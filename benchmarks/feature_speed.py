@@ -20,13 +20,13 @@ import warnings
 
 import cv2
 import numpy as np
-
 from common import parser, print_table, save, stats
-from rlseg_core.dataset import open_dataset
-from rlseg_core.features import RegionContext, make_extractor
-from rlseg_core.geometry import compute_geometry
-from rlseg_core.planes import find_planes
-from rlseg_core.registry import Registry
+
+from rlseg_core.config.registry import Registry
+from rlseg_core.geometry.gravity import compute_geometry
+from rlseg_core.geometry.planes import find_planes
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.regions.features import RegionContext, make_extractor
 
 
 def main():

@@ -13,13 +13,16 @@ import time
 from pathlib import Path
 
 from common import parser, print_table, save, stats
-from rlseg_core.cache import FeatureCache
-from rlseg_core.dataset import open_dataset
-from rlseg_core.experiment import make_policy, observe_frames
-from rlseg_core.features import make_extractor
-from rlseg_core.mdp import Episode
-from rlseg_core.pipeline import load_models, run_scenario
-from rlseg_core.registry import Registry
+
+from rlseg_core.combine.mdp import Episode
+from rlseg_core.combine.policy import make_policy
+from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.config.registry import Registry
+from rlseg_core.experiments.scenes import observe_frames
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.training import load_models
 
 
 def main():
@@ -34,7 +37,7 @@ def main():
     test = cache.load_all(dataset.subset("test"), progress=False)
     per_frame, training = [], []
     for scene in args.scenes.split(","):
-        scenario = run_scenario(registry, scene=scene)
+        scenario = scenario_for(registry, registry.choose(scene=scene))
         models = load_models(registry, args.models, scenario.names, cache.extractor)
         obs = observe_frames([f for f in test if f.scene == scene], models, progress=False)
         t = time.perf_counter()

@@ -12,12 +12,12 @@ import sys
 import warnings
 
 import numpy as np
-
 from common import parser, print_table, save
-from rlseg_core.dataset import open_dataset
-from rlseg_core.features import make_extractor
+
+from rlseg_core.config.registry import Registry
+from rlseg_core.io.dataset import open_dataset
 from rlseg_core.parallel import parallel_map
-from rlseg_core.registry import Registry
+from rlseg_core.regions.features import make_extractor
 
 CONFIGS = {
     "variegated (default)": ("variegated", {}),

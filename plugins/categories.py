@@ -1,12 +1,12 @@
 """The generic boosted-CRF segmenter kind, and every category listed in ``registry.yaml``."""
 
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.segmenter import BoostedCRFSegmenter
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 
 
 @hookimpl
 def rlseg_register_segmenters(register):
-    register(BoostedCRFSegmenter.kind, BoostedCRFSegmenter)
+    register(BoostedCRFSegmenter.name, BoostedCRFSegmenter)
 
 
 @hookimpl

@@ -9,11 +9,18 @@ from pathlib import Path
 
 import numpy as np
 
-from rlseg_core.atomic import read_json
-from rlseg_core.dataset import Dataset, FrameRecord
 from rlseg_core.errors import DatasetError, FrameError
-from rlseg_core.frame import NYUV2_INTRINSICS_640, Intrinsics, RGBDFrame, read_depth, read_label, read_rgb
-from rlseg_core.hookspecs import hookimpl
+from rlseg_core.io.atomic import read_json
+from rlseg_core.io.dataset import Dataset, FrameRecord
+from rlseg_core.io.frame import (
+    NYUV2_INTRINSICS_640,
+    Intrinsics,
+    RGBDFrame,
+    read_depth,
+    read_label,
+    read_rgb,
+)
+from rlseg_core.plugin.spec import hookimpl
 
 log = logging.getLogger(__name__)
 

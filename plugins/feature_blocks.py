@@ -2,7 +2,7 @@
 
 Each block is a class with ``names`` (its feature names), ``config`` (what determines its
 output) and ``compute(ctx) -> (R, len(names))`` over a
-:class:`rlseg_core.features.RegionContext`. Everything is whole-image filtering followed by
+:class:`rlseg_core.regions.features.RegionContext`. Everything is whole-image filtering followed by
 ``bincount`` reductions per region; nothing loops over pixels.
 """
 
@@ -12,9 +12,9 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from rlseg_core.features import RegionContext
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.superpixels import PLANE
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.regions.features import RegionContext
+from rlseg_core.regions.superpixels import PLANE
 
 
 def _binned(values: np.ndarray, lo: float, hi: float, n_bins: int) -> np.ndarray:

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
+from rlseg_core.combine.lspi import greedy, lspi
+from rlseg_core.combine.mdp import Episode, Observation, block_size
+from rlseg_core.combine.policy import Policy, allowed_actions, evaluate
 from rlseg_core.errors import ModelError, RlsegError
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.lspi import greedy, lspi
-from rlseg_core.mdp import Episode, Observation, block_size
-from rlseg_core.policy import Policy, allowed_actions, evaluate
+from rlseg_core.plugin.spec import hookimpl
 
 
 def _gt_present(obs: Observation, name: str) -> bool:
@@ -62,6 +62,7 @@ class OraclePolicy(FixedPolicy):
     """The objects present in the ground truth first (in the fixed order), then the others."""
 
     name = "oracle"
+    needs_ground_truth = True
 
     def order(self, obs, allowed=None):
         base = super().order(obs, allowed)
@@ -89,6 +90,7 @@ class OptimalPolicy(Policy):
     """
 
     name = "optimal"
+    needs_ground_truth = True
 
     def __init__(self, scenario, seed: int = 0, objective: str = "sum", max_actions: int = 7, force: bool = False):
         super().__init__(scenario, seed)
@@ -121,13 +123,14 @@ class OptimalPolicy(Policy):
 class LSPIPolicy(Policy):
     """The policy learned by least-squares policy iteration over the block state features.
 
-    Parameters are those of :func:`rlseg_core.lspi.lspi`, plus ``test_epsilon``: the chance of a
+    Parameters are those of :func:`rlseg_core.combine.lspi.lspi`, plus ``test_epsilon``: the chance of a
     random action at test time (the paper uses 0.005; 0 is greedy), and ``select_bias``: choose
     ``bias`` by a 2-fold cross-validation inside the frames given to :meth:`fit` (the larger
     summed reward), so the choice never sees the frames the policy is scored on.
     """
 
     name = "lspi"
+    needs_fitting = True
 
     def __init__(self, scenario, seed: int = 0, gamma: float = 0.5, iterations: int = 10, epsilon: float = 0.5,
                  epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, bias: bool = False, test_epsilon: float = 0.0,
@@ -193,6 +196,6 @@ class LSPIPolicy(Policy):
 
 
 @hookimpl
-def rlseg_register_combiners(register):
+def rlseg_register_policies(register):
     for cls in (LSPIPolicy, FixedPolicy, RandomPolicy, OraclePolicy, OptimalPolicy, MaxConfidencePolicy):
         register(cls.name, cls)

@@ -6,17 +6,16 @@ import warnings
 from dataclasses import asdict
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from skimage.segmentation import slic
 
-from rlseg_core.colour import to_lab
 from rlseg_core.errors import FrameError
-from rlseg_core.frame import RGBDFrame
-from rlseg_core.geometry import Geometry
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.planes import PlaneParams, find_planes
-from rlseg_core.superpixels import PLANE, Superpixels
+from rlseg_core.geometry.gravity import Geometry
+from rlseg_core.geometry.planes import PlaneParams, find_planes
+from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.regions.colour import to_lab
+from rlseg_core.regions.reductions import connected_groups, group_mean
+from rlseg_core.regions.superpixels import PLANE, Superpixels
 
 
 def _check_size(frame: RGBDFrame, n_segments: int) -> None:
@@ -78,7 +77,7 @@ class VariegatedSuperpixels:
     min_region_px : int
         Regions smaller than this are merged into a neighbour.
     **plane_params
-        Fields of :class:`rlseg_core.planes.PlaneParams`.
+        Fields of :class:`rlseg_core.geometry.planes.PlaneParams`.
 
     When the frame has too little depth for any plane, it falls back to SLIC alone with a
     warning.
@@ -115,15 +114,13 @@ class VariegatedSuperpixels:
         sp = Superpixels.from_labels(pieces.astype(np.int64) * n_keys + plane_of_pixel)
         region_plane = _region_values(sp.labels, (pieces.astype(np.int64) * n_keys + plane_of_pixel), sp.n_regions) % n_keys
         lab = to_lab(frame.rgb).reshape(-1, 3)
-        counts = np.bincount(sp.labels.ravel(), minlength=sp.n_regions)
-        mean_lab = np.stack([np.bincount(sp.labels.ravel(), lab[:, c], sp.n_regions) for c in range(3)], 1) / counts[:, None]
+        mean_lab, counts = group_mean(sp.labels.ravel(), lab, sp.n_regions)
         i, j = sp.edges[:, 0], sp.edges[:, 1]
         merge = (region_plane[i] == region_plane[j]) & (region_plane[i] > 0)
         merge &= np.linalg.norm(mean_lab[i] - mean_lab[j], axis=1) < self.merge_colour
         small = counts < self.min_region_px
         merge |= _edges_to_best_neighbour(sp, small)
-        graph = coo_matrix((np.ones(merge.sum()), (i[merge], j[merge])), shape=(sp.n_regions, sp.n_regions))
-        _, group = connected_components(graph, directed=False)
+        group = connected_groups(sp.n_regions, sp.edges[merge])
         kinds = np.zeros(group.max() + 1, np.uint8)
         kinds[group[region_plane > 0]] = PLANE
         return Superpixels.from_labels(group[sp.labels], kinds)

@@ -7,14 +7,14 @@ categories are large and well separated by geometry. Its classifier and example 
 come, as for every category, from the registry's ``defaults.segmenter_params``.
 """
 
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.segmenter import BoostedCRFSegmenter
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 
 
 class GeometricSurfaceSegmenter(BoostedCRFSegmenter):
     """Boosted-CRF segmenter on the geometry, perspective and colour blocks only."""
 
-    kind = "geometric_surface"
+    name = "geometric_surface"
 
     def __init__(self, category, feature_names, feature_blocks=("geometry", "perspective", "colour"), **params):
         super().__init__(category, feature_names, feature_blocks=feature_blocks, **params)
@@ -22,4 +22,4 @@ class GeometricSurfaceSegmenter(BoostedCRFSegmenter):
 
 @hookimpl
 def rlseg_register_segmenters(register):
-    register(GeometricSurfaceSegmenter.kind, GeometricSurfaceSegmenter)
+    register(GeometricSurfaceSegmenter.name, GeometricSurfaceSegmenter)

@@ -1,21 +1,45 @@
 """rlseg: semantic segmentation of indoor RGB-D images by independent binary segmenters
 combined sequentially by a (learned) policy.
 
-The framework lives in :mod:`rlseg_core`; the built-in plugins (datasets, superpixelizers,
-feature blocks, category segmenters, combination policies) live in :mod:`rlseg_plugins` and
-are registered through the ``rlseg`` entry-point group like any third-party plugin.
+The framework lives in :mod:`rlseg_core`, in subpackages that follow the data flow:
+:mod:`~rlseg_core.io` (frames, datasets, caches, model folders), :mod:`~rlseg_core.geometry`,
+:mod:`~rlseg_core.regions` (superpixels and features), :mod:`~rlseg_core.segmenter` (one binary
+segmenter per category), :mod:`~rlseg_core.combine` (policies that lay the masks),
+:mod:`~rlseg_core.experiments` and :mod:`~rlseg_core.cli`; :mod:`~rlseg_core.plugin` and
+:mod:`~rlseg_core.config` tie them together. The built-in plugins (datasets, superpixelizers,
+feature blocks, category segmenters, policies) live in :mod:`rlseg_plugins` and are registered
+through the ``rlseg`` entry-point group like any third-party plugin.
 """
 
-__version__ = "0.1.0"
-
-from .api import Segmentation, Segmenter  # noqa: E402 - the version above is read by the modules below
-from .errors import DatasetError, FrameError, ModelError, PluginError, RegistryError, RlsegError  # noqa: E402
-from .frame import Intrinsics, RGBDFrame  # noqa: E402
-from .hookspecs import hookimpl  # noqa: E402
-from .policy import Policy  # noqa: E402
-from .registry import Category, Registry  # noqa: E402
+from rlseg_core.combine.policy import Policy
+from rlseg_core.config.registry import Category, Registry
+from rlseg_core.errors import (
+    DatasetError,
+    FrameError,
+    ModelError,
+    PluginError,
+    RegistryError,
+    RlsegError,
+)
+from rlseg_core.inference import Segmentation, Segmenter
+from rlseg_core.io.frame import Intrinsics, RGBDFrame
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.version import __version__
 
 __all__ = [
-    "Category", "DatasetError", "FrameError", "Intrinsics", "ModelError", "PluginError", "Policy", "RGBDFrame",
-    "Registry", "RegistryError", "RlsegError", "Segmentation", "Segmenter", "hookimpl", "__version__",
+    "Category",
+    "DatasetError",
+    "FrameError",
+    "Intrinsics",
+    "ModelError",
+    "PluginError",
+    "Policy",
+    "RGBDFrame",
+    "Registry",
+    "RegistryError",
+    "RlsegError",
+    "Segmentation",
+    "Segmenter",
+    "__version__",
+    "hookimpl",
 ]

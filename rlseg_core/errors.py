@@ -1,25 +1,74 @@
-"""Exceptions raised by rlseg. Every one carries a message that names the offending input."""
+"""Exceptions raised by rlseg. Every one carries a message that names the offending input.
+
+Each also subclasses the built-in exception a Python user would catch for it: bad values and
+malformed files are :class:`ValueError`, unknown names :class:`KeyError`, missing files and
+folders :class:`FileNotFoundError`, so ``except ValueError`` works as well as
+``except RlsegError``.
+"""
 
 
 class RlsegError(Exception):
     """Base class of every error rlseg raises on bad input or bad configuration."""
 
-
-class RegistryError(RlsegError):
-    """``registry.yaml`` (or a dict in its shape) is malformed."""
-
-
-class FrameError(RlsegError):
-    """An RGB-D frame or one of its files is missing, unreadable or inconsistent."""
+    def __str__(self) -> str:  # KeyError would show its message quoted
+        return str(self.args[0]) if len(self.args) == 1 else super().__str__()
 
 
-class DatasetError(RlsegError):
+class RegistryError(RlsegError, ValueError):
+    """``registry.yaml`` (or a dict in its shape) is malformed, or a name in it is unknown."""
+
+
+class UnknownNameError(RegistryError, KeyError):
+    """A category, class or scene name that the registry does not know."""
+
+
+class FrameError(RlsegError, ValueError):
+    """An RGB-D frame or one of its files is unreadable or inconsistent."""
+
+
+class DatasetError(RlsegError, ValueError):
     """A dataset folder or file cannot be opened as the layout it claims to be."""
 
 
-class PluginError(RlsegError):
+class PluginError(RlsegError, RuntimeError):
     """A plugin failed to load, registered something invalid, or raised in a hook."""
 
 
-class ModelError(RlsegError):
-    """A stored model or policy is missing, tampered with, or does not fit the current config."""
+class UnknownPluginError(PluginError, KeyError):
+    """No installed plugin registered the dataset reader, superpixelizer, feature block,
+    segmenter or policy of that name."""
+
+
+class ModelError(RlsegError, ValueError):
+    """A stored model or policy is tampered with or does not fit the current config."""
+
+
+class MissingFileError(RlsegError, FileNotFoundError):
+    """A file or folder named as input does not exist."""
+
+
+class MissingFrameFileError(FrameError, MissingFileError):
+    """A frame's colour, depth, label or intrinsics file does not exist."""
+
+
+class MissingDatasetError(DatasetError, MissingFileError):
+    """A dataset path does not exist."""
+
+
+class MissingModelError(ModelError, MissingFileError):
+    """A models folder, a category's model folder or a policy file does not exist."""
+
+
+class MissingRegistryError(RegistryError, MissingFileError):
+    """A registry file does not exist."""
+
+
+def missing_error(family: type[RlsegError]) -> type[RlsegError]:
+    """The "does not exist" error of an error family (e.g. :class:`MissingModelError` of
+    :class:`ModelError`)."""
+    return {
+        RegistryError: MissingRegistryError,
+        FrameError: MissingFrameFileError,
+        DatasetError: MissingDatasetError,
+        ModelError: MissingModelError,
+    }.get(family, MissingFileError)

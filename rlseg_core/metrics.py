@@ -1,15 +1,24 @@
-"""The semantic-segmentation metrics the field reports, from a pixel confusion matrix.
+"""Every score rlseg computes, in one place.
 
-Pixel accuracy, mean class accuracy, mean IoU and frequency-weighted IoU (weights from the
-ground truth, as in Long et al.'s FCN paper), in percent. Row ``0`` of the confusion matrix
-(unlabelled ground truth) is ignored; column ``0`` (nothing laid) counts as a wrong label.
+Region masks and maps are scored at pixel level through each region's ground-truth class
+histogram (``label_hist``), so the scores are exact without the pixel map:
+:func:`pooled_jaccard` (one category's binary masks over frames),
+:func:`frequency_weighted_jaccard` (the paper's reward for a label map), and, from a pixel
+confusion matrix (:func:`region_confusion`), the per-class Jaccard (IoU) and the metrics the
+field reports (:func:`scores`: pixel accuracy, mean class accuracy, mean IoU and
+frequency-weighted IoU with weights from the ground truth, as in Long et al.'s FCN paper, in
+percent). Unlabelled ground truth (class 0, row 0 of a confusion matrix) is ignored; nothing
+laid (column 0) counts as a wrong label.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from rlseg_core.regions.features import FrameFeatures
 
 
 def region_confusion(label_hist: np.ndarray, predicted: np.ndarray, n_classes: int) -> np.ndarray:
@@ -20,15 +29,38 @@ def region_confusion(label_hist: np.ndarray, predicted: np.ndarray, n_classes: i
     return conf
 
 
+def summed_confusion(episodes, n_classes: int) -> np.ndarray:
+    """The :func:`region_confusion` of the final maps of ``episodes``, summed."""
+    conf = np.zeros((n_classes + 1, n_classes + 1), np.int64)
+    for ep in episodes:
+        conf += region_confusion(ep.obs.features.label_hist, ep.canvas.label, n_classes)
+    return conf
+
+
+def _class_counts(conf: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per class of ``ids``: labelled ground-truth pixels, correct pixels, and their union with
+    the pixels predicted as the class (over labelled ground truth)."""
+    gt = conf[ids, :].sum(axis=1).astype(np.float64)
+    hit = conf[ids, ids].astype(np.float64)
+    pred = conf[1:, ids].sum(axis=0).astype(np.float64)
+    return gt, hit, gt + pred - hit
+
+
+def class_iou(conf: np.ndarray, class_ids: Sequence[int]) -> dict[int, float]:
+    """Jaccard (IoU, a fraction) of each class of a confusion matrix; NaN for a class neither
+    labelled nor predicted."""
+    ids = np.asarray(list(class_ids), np.int64)
+    _, hit, union = _class_counts(conf, ids)
+    iou = np.where(union > 0, hit / np.maximum(union, 1), np.nan)
+    return {int(c): float(v) for c, v in zip(ids, iou, strict=True)}
+
+
 def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
     """Metrics (percent) of a confusion matrix over ``class_ids`` (classes absent from the ground
     truth of every frame are left out of the means, as is customary)."""
     ids = np.asarray(list(class_ids), np.int64)
     labelled = conf[1:, :]
-    gt = conf[ids, :].sum(axis=1).astype(np.float64)
-    hit = conf[ids, ids].astype(np.float64)
-    pred = conf[1:, ids].sum(axis=0).astype(np.float64)
-    union = gt + pred - hit
+    gt, hit, union = _class_counts(conf, ids)
     present = gt > 0
     iou = np.where(union > 0, hit / np.maximum(union, 1), np.nan)
     acc = np.where(present, hit / np.maximum(gt, 1), np.nan)
@@ -40,3 +72,32 @@ def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
         "fw_iou": 100 * float(np.nansum(gt[present] / max(gt.sum(), 1) * iou[present])),
         "per_class_iou": {int(c): (100 * float(v) if np.isfinite(v) else None) for c, v in zip(ids, iou)},
     }
+
+
+def pooled_jaccard(frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int) -> float:
+    """Pixel Jaccard of region masks against the labels, pooled over frames (unlabelled pixels ignored)."""
+    inter = union = 0.0
+    for f, m in zip(frames, masks, strict=True):
+        labelled = f.label_hist[:, 1:].sum(axis=1)
+        hit = f.label_hist[:, class_id]
+        inter += hit[m].sum()
+        union += labelled[m].sum() + hit[~m].sum()
+    return float(inter / union) if union > 0 else 0.0
+
+
+def frequency_weighted_jaccard(features, label: np.ndarray, class_ids) -> float:
+    """The paper's reward: ``sum_c w_c * JI_c`` over ``class_ids``, for a region label map.
+
+    ``w_c`` is the fraction of the image's pixels predicted as ``c`` and ``JI_c`` the pixel
+    Jaccard of class ``c`` against the ground truth; unlabelled ground truth is ignored.
+    """
+    hist = features.label_hist
+    n_classes = hist.shape[1]
+    labelled = hist[:, 1:].sum(axis=1)
+    inter = np.bincount(label, hist[np.arange(label.size), label], minlength=n_classes)
+    predicted = np.bincount(label, labelled, minlength=n_classes)
+    union = predicted + hist.sum(axis=0) - inter
+    weight = np.bincount(label, features.pixel_count, minlength=n_classes) / float(features.pixel_count.sum())
+    ids = np.asarray([c for c in class_ids if c > 0], np.int64)
+    jaccard = np.where(union[ids] > 0, inter[ids] / np.maximum(union[ids], 1), 0.0)
+    return float(np.sum(weight[ids] * jaccard))

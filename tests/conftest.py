@@ -4,10 +4,10 @@ from pathlib import Path
 
 import pytest
 
-from rlseg_core.cache import FeatureCache
-from rlseg_core.dataset import open_dataset, sample_dataset_path
-from rlseg_core.features import make_extractor
-from rlseg_core.registry import Registry
+from rlseg_core.config.registry import Registry
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset, sample_dataset_path
+from rlseg_core.regions.features import make_extractor
 
 
 @pytest.fixture(scope="session")
@@ -43,7 +43,7 @@ def test_features(cache, sample):
 @pytest.fixture(scope="session")
 def scene_models(tmp_path_factory, registry, cache, train_features):
     """Models of the background and a few living-room objects trained on the sample."""
-    from rlseg_core.trainer import train_categories
+    from rlseg_core.segmenter.training import train_categories
 
     folder = tmp_path_factory.mktemp("scene_models")
     train_categories(registry, cache, train_features, ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"], folder, progress=False)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlseg_core.features import FrameFeatures
+from rlseg_core.regions.features import FrameFeatures
 
 
 def copy_sample(sample_path, tmp_path, frames=("0003", "0060"), rename=None):

@@ -10,14 +10,14 @@ import time
 import cv2
 import numpy as np
 import pytest
-
-from rlseg_core.cache import FeatureCache
-from rlseg_core.cli import main
-from rlseg_core.dataset import open_dataset
-from rlseg_core.errors import FrameError
-from rlseg_core.features import make_extractor
-from rlseg_core.frame import read_depth, read_rgb
 from helpers import copy_sample
+
+from rlseg_core.cli import main
+from rlseg_core.errors import FrameError
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.io.frame import read_depth, read_rgb
+from rlseg_core.regions.features import make_extractor
 
 
 def run(capsys, *argv):

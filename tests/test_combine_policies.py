@@ -6,13 +6,20 @@ import numpy as np
 import pytest
 from helpers import chain_features, install_plugin, mask
 
-from rlseg_core.combine import Canvas, frequency_weighted_jaccard
+from rlseg_core.combine.canvas import Canvas
+from rlseg_core.combine.mdp import Observation, block_features, play
+from rlseg_core.combine.policy import (
+    choose_policy,
+    evaluate,
+    load_policy,
+    make_policy,
+    save_policy,
+)
+from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.errors import ModelError, RlsegError
-from rlseg_core.experiment import cross_validate, make_policy, observe_frames
-from rlseg_core.features import FrameFeatures
-from rlseg_core.mdp import Observation, Scenario, block_features, play
-from rlseg_core.pipeline import choose_policy, load_models, run_scenario
-from rlseg_core.policy import evaluate, load_policy, save_policy
+from rlseg_core.experiments.scenes import cross_validate, observe_frames
+from rlseg_core.metrics import frequency_weighted_jaccard
+from rlseg_core.segmenter.training import load_models
 
 
 def test_small_object_on_a_big_one_wins_its_overlap_either_way():
@@ -115,11 +122,11 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
     scenario, observations = synthetic_scenario(20)
     lspi = make_policy(registry, "lspi", scenario).fit(observations)
     save_policy(tmp_path / "p.json", lspi, scene="living_room")
-    loaded, data = load_policy(tmp_path / "p.json", registry.host, actions=["sofa", "table", "chair"])
+    loaded, data = load_policy(tmp_path / "p.json", registry, actions=["sofa", "table", "chair"])
     assert np.array_equal(loaded.weights, lspi.weights) and data["scene"] == "living_room"
     with pytest.raises(ModelError, match=r"p\.json: policy was learned for actions \['sofa', 'table', 'chair'\], not \['sofa', 'bed'\]"):
-        load_policy(tmp_path / "p.json", registry.host, actions=["sofa", "bed"])
-    other = run_scenario(registry, labels="wall,sofa,bed")
+        load_policy(tmp_path / "p.json", registry, actions=["sofa", "bed"])
+    other = scenario_for(registry, registry.choose(labels="wall,sofa,bed"))
     with pytest.raises(RlsegError, match=r"cannot order \['bed'\]"):
         choose_policy(registry, other, policy_file=tmp_path / "p.json")
 
@@ -127,13 +134,13 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
 def test_unknown_policy_name(registry):
     from rlseg_core.errors import PluginError
 
-    with pytest.raises(PluginError, match="unknown combiner 'greedy-ish'; installed: fixed, lspi, max-confidence, optimal, oracle, random"):
+    with pytest.raises(PluginError, match="unknown policy 'greedy-ish'; installed: fixed, lspi, max-confidence, optimal, oracle, random"):
         choose_policy(registry, Scenario([], ["sofa"]), policy="greedy-ish")
 
 
 def test_cross_validation_on_real_frames(registry, cache, scene_models, test_features):
     living = [f for f in test_features if f.scene == "living_room"]
-    scenario = run_scenario(registry, labels="wall,floor,ceiling,sofa,table,chair,pillow")
+    scenario = scenario_for(registry, registry.choose(labels="wall,floor,ceiling,sofa,table,chair,pillow"))
     models = load_models(registry, scene_models, scenario.names, cache.extractor)
     observations = observe_frames(living, models, progress=False)
     result = cross_validate(registry, scenario, observations, ["lspi", "fixed", "random", "oracle", "optimal"], folds=2)
@@ -147,8 +154,8 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
 
 
 THIRD_PARTY_POLICY = '''
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.policy import Policy
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.combine.policy import Policy
 
 class ReversePolicy(Policy):
     name = "reverse"
@@ -156,7 +163,7 @@ class ReversePolicy(Policy):
         return list(reversed(range(self.scenario.k) if allowed is None else allowed))
 
 @hookimpl
-def rlseg_register_combiners(register):
+def rlseg_register_policies(register):
     register("reverse", ReversePolicy)
 '''
 
@@ -185,7 +192,7 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
     assert main(base + ["--labels", "wall,bed"]) == 2
     assert "category 'bed' has no trained model" in capsys.readouterr().err
     assert main(base + ["--labels", "wall,sofa", "--policy", "nope"]) == 2
-    assert "unknown combiner 'nope'" in capsys.readouterr().err
+    assert "unknown policy 'nope'" in capsys.readouterr().err
     import cv2
 
     small = tmp_path / "small.png"
@@ -197,13 +204,13 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
 
 
 def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
-    from rlseg_core.mdp import block_size
+    from rlseg_core.combine.mdp import block_size
 
     scenario, observations = synthetic_scenario(24)
     policy = make_policy(registry, "lspi", scenario).fit(observations[:16])
     assert policy.weights.size == scenario.k * block_size(scenario.k, policy.params["bias"])
     save_policy(tmp_path / "p.json", policy)
-    loaded, _ = load_policy(tmp_path / "p.json", registry.host)
+    loaded, _ = load_policy(tmp_path / "p.json", registry)
     assert loaded.params["bias"] == policy.params["bias"]
     assert [loaded.order(o) for o in observations[16:]] == [policy.order(o) for o in observations[16:]]
     fixed = make_policy(registry, "lspi", scenario, {"select_bias": False}).fit(observations[:16])

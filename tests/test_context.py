@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from helpers import chain_features
 
-from rlseg_core.context import design_matrix, neighbour_mean
 from rlseg_core.errors import RlsegError
-from rlseg_core.segmenter import BoostedCRFSegmenter
-from rlseg_core.training import cooccurrence
+from rlseg_core.regions.context import design_matrix, neighbour_mean
+from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
+from rlseg_core.segmenter.examples import cooccurrence
 
 
 def test_neighbour_mean_weights_by_boundary_length():

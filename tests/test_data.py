@@ -3,13 +3,13 @@ import cv2
 import h5py
 import numpy as np
 import pytest
+from helpers import copy_sample
+from rlseg_plugins.datasets import NYUFolder, NYUMat
 from scipy.io import savemat
 
-from rlseg_core.dataset import open_dataset
 from rlseg_core.errors import DatasetError, FrameError
-from rlseg_core.frame import Intrinsics, RGBDFrame
-from rlseg_plugins.datasets import NYUFolder, NYUMat
-from helpers import copy_sample
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.io.frame import Intrinsics, RGBDFrame
 
 K = Intrinsics(259.4, 259.7, 162.8, 126.9)
 
@@ -98,7 +98,7 @@ def test_official_mat_file(tmp_path):
     images, depths, labels = write_official_mat(tmp_path / "nyu.mat", (24, 32))
     mapping = np.array([[1, 2, 5, 5, 40]])  # raw class k -> mapping[k-1]
     savemat(tmp_path / "classMapping40.mat", {"mapClass": mapping})
-    from rlseg_core.plugins import PluginHost
+    from rlseg_core.plugin.manager import PluginHost
 
     ds = open_dataset(tmp_path / "nyu.mat", PluginHost(), class_mapping=tmp_path / "classMapping40.mat")
     assert isinstance(ds, NYUMat) and len(ds) == 3
@@ -127,7 +127,7 @@ def test_official_mat_bad_mapping(tmp_path):
 
 
 def test_unrecognised_dataset(tmp_path):
-    from rlseg_core.plugins import PluginHost
+    from rlseg_core.plugin.manager import PluginHost
 
     (tmp_path / "empty").mkdir()
     with pytest.raises(DatasetError, match="not a dataset layout any installed reader recognises"):

@@ -7,13 +7,13 @@ import shutil
 import numpy as np
 import pytest
 import yaml
-
-from rlseg_core.errors import RlsegError
-from rlseg_core.mdp import Scenario
-from rlseg_core.policy import load_policy, save_policy
-from rlseg_core.registry import Registry, config_from_dict, default_registry_path
-from rlseg_core.trainer import load_segmenter
 from rlseg_plugins.policies import FixedPolicy, LSPIPolicy
+
+from rlseg_core.combine.policy import load_policy, save_policy
+from rlseg_core.combine.scenario import Scenario
+from rlseg_core.config.registry import Registry, config_from_dict, default_registry_path
+from rlseg_core.errors import RlsegError
+from rlseg_core.segmenter.training import load_segmenter
 
 JUNK = [None, True, -1, 0, 10**30, 1e308, -1e308, "x", "", [], {}, [[{}]], {"a": [1, {"b": None}]}, "NaN", [1.5] * 3]
 
@@ -73,7 +73,7 @@ def test_mutated_policy_files(tmp_path, registry, policy_cls):
     seen = set()
     for _ in range(120):
         (tmp_path / "p.json").write_text(json.dumps(mutate(valid, rng)))
-        seen.add(_outcome(lambda: load_policy(tmp_path / "p.json", registry.host)))
+        seen.add(_outcome(lambda: load_policy(tmp_path / "p.json", registry)))
     assert seen == {"loaded", "refused"}
 
 

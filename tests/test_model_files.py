@@ -6,12 +6,18 @@ import shutil
 import numpy as np
 import pytest
 
+from rlseg_core.config.registry import config_from_dict
 from rlseg_core.errors import ModelError, RegistryError
-from rlseg_core.model_store import category_folder, load_ensembles, read_manifest, save_model_folder, sha256
-from rlseg_core.registry import config_from_dict
-from rlseg_core.trainer import load_segmenter
-from rlseg_core.training import cooccurrence, region_examples
-from rlseg_core.trees import TreeEnsemble
+from rlseg_core.io.model_store import (
+    category_folder,
+    load_ensembles,
+    read_manifest,
+    save_model_folder,
+    sha256,
+)
+from rlseg_core.segmenter.examples import cooccurrence, region_examples
+from rlseg_core.segmenter.training import load_segmenter
+from rlseg_core.segmenter.trees import TreeEnsemble
 
 
 @pytest.fixture(scope="module")

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from helpers import chain_features, mask
 
-from rlseg_core.cache import FeatureCache
-from rlseg_core.combine import frequency_weighted_jaccard
+from rlseg_core.combine.lspi import lstdq
+from rlseg_core.combine.mdp import Episode, Observation
+from rlseg_core.combine.policy import make_policy
+from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
-from rlseg_core.experiment import make_policy
-from rlseg_core.lspi import lstdq
-from rlseg_core.mdp import Episode, Observation, Scenario
-from rlseg_core.segmenter import pooled_jaccard
-from rlseg_core.training import cooccurrence, region_examples
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.metrics import frequency_weighted_jaccard, pooled_jaccard
+from rlseg_core.segmenter.examples import cooccurrence, region_examples
 
 
 def _with_unlabelled(f, region, unlabelled):

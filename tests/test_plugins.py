@@ -8,17 +8,18 @@ import pytest
 import yaml
 from helpers import install_plugin
 
+from rlseg_core.combine.play import segment_features
+from rlseg_core.combine.policy import make_policy
+from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.config.registry import Registry, default_registry_path
 from rlseg_core.errors import PluginError
-from rlseg_core.plugins import PluginHost
-from rlseg_core.experiment import make_policy
-from rlseg_core.pipeline import run_scenario, segment_features
-from rlseg_core.registry import Registry, default_registry_path
-from rlseg_core.segmenter import pooled_jaccard
-from rlseg_core.trainer import load_segmenter, train_categories
+from rlseg_core.metrics import pooled_jaccard
+from rlseg_core.plugin.manager import PluginHost
+from rlseg_core.segmenter.training import load_segmenter, train_categories
 
 THIRD_PARTY = '''
-from rlseg_core.hookspecs import hookimpl
-from rlseg_core.registry import Category
+from rlseg_core.plugin.spec import hookimpl
+from rlseg_core.config.registry import Category
 
 @hookimpl
 def rlseg_register_categories(register, config):
@@ -73,15 +74,15 @@ def test_third_party_category_is_trained_and_segmented(tmp_path, train_features,
     with_board = [f for f in train_features if f.label_hist[:, 30].sum() > 0]
     masks = [model.segment(f)[0] for f in with_board]
     assert pooled_jaccard(with_board, masks, 30) > 0.2
-    scenario = run_scenario(registry, labels="wall,whiteboard")
+    scenario = scenario_for(registry, registry.choose(labels="wall,whiteboard"))
     label, order, _ = segment_features(with_board[0], {"wall": load_segmenter(registry, models, "wall", cache.extractor), "whiteboard": model}, make_policy(registry, "fixed", scenario), scenario)
     assert order == ["whiteboard"] and (label == 30).any()
 
 
 def test_duplicate_category_names_both_plugins():
     dup = module("dup_plugin", '''
-    from rlseg_core.hookspecs import hookimpl
-    from rlseg_core.registry import Category
+    from rlseg_core.plugin.spec import hookimpl
+    from rlseg_core.config.registry import Category
     @hookimpl
     def rlseg_register_categories(register, config):
         register(Category(name="chair", class_id=31, segmenter="boosted_crf"))
@@ -92,9 +93,9 @@ def test_duplicate_category_names_both_plugins():
 
 def test_unknown_hook_argument():
     bad = module("bad_args", '''
-    from rlseg_core.hookspecs import hookimpl
+    from rlseg_core.plugin.spec import hookimpl
     @hookimpl
-    def rlseg_register_combiners(register, colour):
+    def rlseg_register_policies(register, colour):
         pass
     ''')
     with pytest.raises(PluginError, match="bad_args"):
@@ -103,7 +104,7 @@ def test_unknown_hook_argument():
 
 def test_unknown_hook_is_rejected():
     bad = module("typo_plugin", '''
-    from rlseg_core.hookspecs import hookimpl
+    from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_combinerz(register):
         pass
@@ -114,7 +115,7 @@ def test_unknown_hook_is_rejected():
 
 def test_hook_that_raises_is_reported_with_its_plugin():
     boom = module("boom_plugin", '''
-    from rlseg_core.hookspecs import hookimpl
+    from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_superpixelizers(register):
         raise RuntimeError("cannot find my weights")
@@ -125,7 +126,7 @@ def test_hook_that_raises_is_reported_with_its_plugin():
 
 def test_duplicate_superpixelizer_name():
     dup = module("dup_sp", '''
-    from rlseg_core.hookspecs import hookimpl
+    from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_superpixelizers(register):
         register("slic", object)

@@ -3,8 +3,8 @@ import textwrap
 import numpy as np
 import pytest
 
+from rlseg_core.config.registry import Registry, load_config
 from rlseg_core.errors import RegistryError
-from rlseg_core.registry import Registry, load_config
 
 
 def write(tmp_path, text):

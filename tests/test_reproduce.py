@@ -2,7 +2,8 @@ import json
 
 import pytest
 
-from rlseg_core.reproduce import ReproduceConfig, Reproduction, paper_table
+from rlseg_core.experiments.paper import paper_table
+from rlseg_core.experiments.reproduce import ReproduceConfig, Reproduction
 
 
 def test_paper_table_matches_the_papers_cells():

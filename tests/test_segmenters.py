@@ -5,12 +5,16 @@ import json
 import numpy as np
 import pytest
 
-from rlseg_core import crf
 from rlseg_core.errors import ModelError, RlsegError
-from rlseg_core.features import make_extractor
-from rlseg_core.model_store import load_ensembles, read_manifest
-from rlseg_core.trainer import evaluate_binary, load_segmenter, train_categories
-from rlseg_core.training import cooccurrence, region_examples
+from rlseg_core.io.model_store import load_ensembles, read_manifest
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter import crf
+from rlseg_core.segmenter.examples import cooccurrence, region_examples
+from rlseg_core.segmenter.training import (
+    evaluate_binary,
+    load_segmenter,
+    train_categories,
+)
 
 
 def same_tree(a, b):
@@ -121,7 +125,8 @@ def test_graph_cut_is_the_exact_minimum():
 
 
 def test_presence_is_higher_on_components_that_are_the_object(models, registry, cache, train_features):
-    from rlseg_core.presence import component_targets, components
+    from rlseg_core.regions.reductions import components
+    from rlseg_core.segmenter.presence import component_targets
 
     chair = load_segmenter(registry, models, "chair", cache.extractor)
     scores = {0: [], 1: []}
@@ -154,7 +159,7 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
 
 
 def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(tmp_path, registry, cache, train_features, test_features):
-    from rlseg_core.segmenter import BoostedCRFSegmenter
+    from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 
     model = BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, classifier="hgb", n_estimators=30)
     model.fit(train_features, cooccurrence(train_features, 40))

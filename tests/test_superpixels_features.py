@@ -3,13 +3,13 @@ import warnings
 import numpy as np
 import pytest
 
-from rlseg_core.cache import FeatureCache
 from rlseg_core.errors import FrameError, RlsegError
-from rlseg_core.features import make_extractor
-from rlseg_core.frame import RGBDFrame
-from rlseg_core.geometry import compute_geometry
-from rlseg_core.planes import find_planes
-from rlseg_core.superpixels import PLANE, region_adjacency
+from rlseg_core.geometry.gravity import compute_geometry
+from rlseg_core.geometry.planes import find_planes
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.regions.superpixels import PLANE, region_adjacency
 
 
 def achievable_accuracy(regions, label):

@@ -1,0 +1,69 @@
+"""The ``rlseg`` command line: one module per command group (:mod:`.data`, :mod:`.train`,
+:mod:`.segment`, :mod:`.reproduce`) over the shared options of :mod:`.common`; :func:`main` is
+the console script. Every error on bad input is one line naming the input; ``--debug`` shows
+the traceback."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+
+from rlseg_core.cli import data, reproduce, segment, train
+from rlseg_core.cli.common import make_parents
+from rlseg_core.errors import RlsegError
+from rlseg_core.version import __version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every ``rlseg`` sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="rlseg",
+        description="Semantic segmentation of indoor RGB-D images by combining "
+        "per-category binary segmenters.",
+    )
+    parser.add_argument("--version", action="version", version=f"rlseg {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    parents = make_parents()
+    for group in (data, train, segment, reproduce):
+        group.add_commands(sub, parents)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``rlseg`` console script."""
+    args = build_parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C interrupts even where the shell ignored it
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    level = logging.INFO if args.verbose else logging.WARNING
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(
+            "rlseg: interrupted; finished outputs are kept, nothing half-written was left",
+            file=sys.stderr,
+        )
+        return 130
+    except Exception as exc:
+        if getattr(args, "debug", False):
+            raise
+        message, code = describe_error(exc)
+        print(f"rlseg: {message}", file=sys.stderr)
+        return code
+
+
+def describe_error(exc: Exception) -> tuple[str, int]:
+    """The one line shown for ``exc`` and the exit code: 2 for bad input, 1 for a bug."""
+    if isinstance(exc, RlsegError):
+        return f"error: {exc}", 2
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"error: {where}{exc.strerror or exc}", 2
+    return (
+        f"internal error: {type(exc).__name__}: {exc} (run again with --debug for the traceback)",
+        1,
+    )

@@ -1,0 +1,158 @@
+"""What every ``rlseg`` command shares: the common options, opening the registry, dataset and
+feature cache they name, the joblib backend, and option types that check their range."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from rlseg_core.errors import RlsegError
+from rlseg_core.io.dataset import sample_dataset_path
+
+
+@dataclass(frozen=True)
+class Parents:
+    """Option groups shared by sub-commands (argparse parent parsers).
+
+    ``common``: registry, plugins to block, verbosity; ``data``: the dataset argument;
+    ``work``: feature cache and parallel workers.
+    """
+
+    common: argparse.ArgumentParser
+    data: argparse.ArgumentParser
+    work: argparse.ArgumentParser
+
+
+def make_parents() -> Parents:
+    """The shared option groups."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--registry", help="registry.yaml to use (default: $RLSEG_REGISTRY or the built-in one)"
+    )
+    common.add_argument(
+        "--block", action="append", metavar="PLUGIN", help="do not load this plugin (repeatable)"
+    )
+    common.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    common.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    data = argparse.ArgumentParser(add_help=False)
+    data.add_argument(
+        "data",
+        type=Path,
+        nargs="?",
+        default=None,
+        help="dataset folder or nyu_depth_v2_labeled.mat (default: the bundled 40-frame NYUv2 sample)",
+    )
+    data.add_argument(
+        "--class-mapping", type=Path, help="classMapping40.mat for the official .mat file"
+    )
+    work = argparse.ArgumentParser(add_help=False)
+    work.add_argument("--cache", help="feature cache folder (default: the registry's cache_dir)")
+    work.add_argument(
+        "--jobs", type=positive_int, default=1, help="parallel workers (default: %(default)s)"
+    )
+    work.add_argument("--backend", choices=["loky", "dask"], default="loky", help="joblib backend")
+    work.add_argument("--scheduler", help="Dask scheduler address for --backend dask")
+    return Parents(common, data, work)
+
+
+def open_registry(args):
+    """The registry of ``--registry`` with the ``--block`` plugins left out."""
+    from rlseg_core.config.registry import Registry
+
+    return Registry(args.registry, blocked=args.block or ())
+
+
+def open_data(args, registry):
+    """The dataset of the ``data`` argument (the bundled sample when it is not given)."""
+    from rlseg_core.io.dataset import open_dataset
+
+    mapping = getattr(args, "class_mapping", None)
+    options = {"class_mapping": mapping} if mapping else {}
+    return open_dataset(args.data or sample_dataset_path(), registry.host, **options)
+
+
+def open_cache(args, registry):
+    """The feature cache of ``--cache`` (default: the registry's ``cache_dir``)."""
+    from rlseg_core.io.cache import FeatureCache
+    from rlseg_core.regions.features import make_extractor
+
+    folder = args.cache or registry.config.defaults["cache_dir"]
+    return FeatureCache(folder, make_extractor(registry))
+
+
+def backend(args):
+    """A joblib ``parallel_config`` for ``--backend`` (a Dask client is made for ``dask``)."""
+    from joblib import parallel_config
+
+    if getattr(args, "backend", "loky") != "dask":
+        return parallel_config(backend="loky")
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise RlsegError("--backend dask needs the 'dask' extra: pip install 'rlseg[dask]'") from None
+    if not args.scheduler:
+        raise RlsegError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    args._client = Client(args.scheduler)
+    return parallel_config(backend="dask")
+
+
+def frame_by_index(dataset, index):
+    """The frame of a 1-based NYUv2 index, or an error naming the ids there are."""
+    fid = f"{int(index):04d}"
+    if fid in dataset.ids:
+        return dataset.frame(fid)
+    raise RlsegError(
+        f"{dataset.source}: no frame with index {index} "
+        f"(ids run {dataset.ids[0]}..{dataset.ids[-1]})"
+    )
+
+
+def refuse_conflicting_choices(args) -> None:
+    """Refuse options of ``segment`` and ``evaluate`` that would silently override one another."""
+    if args.policy and args.policy_file:
+        raise RlsegError(
+            "give --policy or --policy-file, not both (a policy file names its own policy)"
+        )
+    if args.labels and args.scene:
+        raise RlsegError(
+            "give --labels or --scene, not both "
+            "(--scene means the background and that scene's objects)"
+        )
+
+
+def add_models_option(parser, required: bool = True) -> None:
+    """``--models``: the folder holding one trained model folder per category."""
+    parser.add_argument(
+        "--models",
+        required=required,
+        type=Path,
+        help="models folder (one subfolder per category)",
+    )
+
+
+def add_split_option(parser, default: str, help: str = "frames of this split") -> None:
+    """``--split``: train, test or all frames."""
+    parser.add_argument("--split", choices=["train", "test", "all"], default=default, help=help)
+
+
+def number(kind, check, expected):
+    """An argparse type: ``kind(text)`` satisfying ``check``, else an error saying ``expected``."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if not check(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    return parse
+
+
+positive_int = number(int, lambda v: v >= 1, "an integer of at least 1")
+at_least_two = number(int, lambda v: v >= 2, "an integer of at least 2")
+non_negative_int = number(int, lambda v: v >= 0, "an integer of at least 0")
+positive_float = number(float, lambda v: math.isfinite(v) and v > 0, "a finite number above 0")

@@ -1,0 +1,150 @@
+"""Commands that look at what is installed and at a dataset: ``plugins``, ``data info``,
+``data show``, ``superpixels`` and ``features`` (fill the feature cache)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rlseg_core.cli.common import (
+    add_split_option,
+    backend,
+    frame_by_index,
+    open_cache,
+    open_data,
+    open_registry,
+    positive_int,
+)
+
+
+def cmd_plugins(args) -> int:
+    registry = open_registry(args)
+    plugins = registry.host.plugins()
+    by_plugin: dict[str, list[str]] = {}
+    for cat in registry.categories.values():
+        by_plugin.setdefault(cat.plugin, []).append(cat.name)
+    for p in plugins:
+        if p["name"] in by_plugin:
+            p["provides"]["categories"] = sorted(by_plugin[p["name"]])
+    if args.json:
+        print(json.dumps(plugins, indent=2))
+        return 0
+    for p in plugins:
+        origin = f"{p['distribution']} {p['version']}" if p["distribution"] else "(registered directly)"
+        print(f"{p['name']}  [{p['module']}, {origin}]")
+        for what, names in p["provides"].items():
+            print(f"    {what}: {', '.join(names)}")
+    return 0
+
+
+def cmd_data_info(args) -> int:
+    registry = open_registry(args)
+    info = open_data(args, registry).info()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{info['source']}: {info['frames']} frames ({info['labelled_frames']} labelled)")
+    print("splits: " + ", ".join(f"{k} {v}" for k, v in info["splits"].items()))
+    for problem in info["problems"]:
+        print(f"problem: {problem}")
+    if info["scenes"]:
+        print("scenes: " + ", ".join(f"{k} {v}" for k, v in info["scenes"].items()))
+    total = sum(info["class_pixels"].values()) or 1
+    top = sorted(info["class_pixels"].items(), key=lambda kv: -kv[1])
+    shares = ", ".join(f"{k} {100 * v / total:.1f}%" for k, v in top if v)
+    print(f"pixels per class: {shares}")
+    return 1 if info["problems"] else 0
+
+
+def cmd_data_show(args) -> int:
+    from rlseg_core.experiments.figures import (
+        colour_depth,
+        colour_labels,
+        label_palette,
+        save_panels,
+    )
+
+    registry = open_registry(args)
+    frame = frame_by_index(open_data(args, registry), args.index)
+    n = len(registry.class_names)
+    panels, titles = [frame.rgb, colour_depth(frame.depth)], [f"rgb {frame.frame_id}", "depth (m)"]
+    legend = None
+    if frame.label is not None:
+        panels.append(colour_labels(frame.label, n))
+        titles.append("labels")
+        palette = label_palette(n)
+        present = [int(c) for c in sorted(set(frame.label.ravel().tolist())) if c]
+        legend = {registry.class_names[c - 1]: palette[c] for c in present}
+    save_panels(args.output, panels, titles, legend)
+    print(args.output)
+    return 0
+
+
+def cmd_superpixels(args) -> int:
+    import numpy as np
+
+    from rlseg_core.experiments.figures import draw_boundaries, save_panels
+    from rlseg_core.regions.features import make_extractor
+    from rlseg_core.regions.superpixels import PLANE
+
+    registry = open_registry(args)
+    frame = frame_by_index(open_data(args, registry), args.index)
+    extractor = make_extractor(registry, superpixelizer=args.superpixelizer)
+    _, sp = extractor.superpixels(frame)
+    planar = sp.kinds == PLANE
+    colours = np.where(planar[:, None], np.uint8([255, 40, 40]), np.uint8([40, 230, 255]))
+    n_planes = int(planar.sum())
+    title = (
+        f"{frame.frame_id}: {sp.n_regions} regions "
+        f"({n_planes} planar: red, {sp.n_regions - n_planes} SLIC: cyan)"
+    )
+    save_panels(args.output, [draw_boundaries(frame.rgb, sp.labels, colours)], [title], panel_width=7.0)
+    print(args.output)
+    return 0
+
+
+def cmd_features(args) -> int:
+    registry = open_registry(args)
+    dataset = open_data(args, registry).subset(args.split)
+    cache = open_cache(args, registry)
+    with backend(args):
+        done = cache.fill(dataset, jobs=args.jobs)
+    cached = len(dataset) - done
+    print(f"{cache.folder}: {len(dataset)} frames, {done} computed, {cached} already cached")
+    return 0
+
+
+def add_commands(sub, parents) -> None:
+    """Register this module's sub-commands on ``sub``."""
+    p = sub.add_parser(
+        "plugins", parents=[parents.common], help="list installed plugins and what they register"
+    )
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plugins)
+
+    data = sub.add_parser("data", help="inspect a dataset")
+    data_sub = data.add_subparsers(dest="data_command", required=True)
+    on_data = [parents.common, parents.data]
+    p = data_sub.add_parser(
+        "info", parents=on_data, help="frame counts per split and scene, pixels per class"
+    )
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_data_info)
+    p = data_sub.add_parser("show", parents=on_data, help="draw rgb | depth | labels of one frame")
+    p.add_argument(
+        "--index", required=True, type=positive_int, help="frame index (1-based, as in the .mat)"
+    )
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.set_defaults(func=cmd_data_show)
+
+    p = sub.add_parser("superpixels", parents=on_data, help="draw the superpixels of one frame")
+    p.add_argument("--index", required=True, type=positive_int)
+    p.add_argument("--superpixelizer", help="superpixelizer plugin (default: the registry's)")
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.set_defaults(func=cmd_superpixels)
+
+    p = sub.add_parser(
+        "features", parents=[*on_data, parents.work], help="compute and cache per-region features"
+    )
+    add_split_option(p, "all")
+    p.set_defaults(func=cmd_features)

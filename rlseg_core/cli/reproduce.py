@@ -1,0 +1,84 @@
+"""Commands that run the paper's experiments: ``reproduce`` (on a dataset, resumable) and
+``demo`` (on the bundled sample, a few minutes)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from rlseg_core.cli.common import at_least_two, backend, open_registry
+from rlseg_core.io.dataset import sample_dataset_path
+
+
+def _run(args, config, data) -> int:
+    from rlseg_core.experiments.reproduce import Reproduction
+    from rlseg_core.io.dataset import open_dataset
+
+    registry = open_registry(args)
+    dataset = open_dataset(data, registry.host)
+    start = time.perf_counter()
+    with backend(args):
+        run = Reproduction(registry, dataset, args.out, config, args.cache, args.models)
+        if Path(sys.argv[0]).name == "rlseg":
+            run.command = "rlseg " + " ".join(sys.argv[1:])
+        else:
+            run.command = f"rlseg {args.command}"
+        results = run.run()
+    seconds = time.perf_counter() - start
+    steps = ", ".join(results["steps_run"]) or "none"
+    print(f"report: {Path(args.out) / 'report.md'} ({seconds:.0f} s; steps run: {steps})")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from rlseg_core.experiments.reproduce import ReproduceConfig
+
+    scenes = [s.strip() for s in args.scenes.split(",")] if args.scenes else None
+    config = ReproduceConfig(
+        scenes=scenes, folds=args.folds, jobs=args.jobs, control_sets=not args.no_control
+    )
+    return _run(args, config, args.data or sample_dataset_path())
+
+
+def cmd_demo(args) -> int:
+    from rlseg_core.experiments.reproduce import ReproduceConfig
+
+    config = ReproduceConfig(
+        scenes=["bedroom", "living_room"], folds=2, jobs=args.jobs, qualitative_frames=3
+    )
+    return _run(args, config, sample_dataset_path())
+
+
+def add_commands(sub, parents) -> None:
+    """Register this module's sub-commands on ``sub``."""
+    p = sub.add_parser(
+        "reproduce",
+        parents=[parents.common, parents.data, parents.work],
+        help="the paper's experiments end to end (resumable)",
+    )
+    p.add_argument(
+        "--out", required=True, type=Path, help="output folder (report.md, plots, tables, steps/)"
+    )
+    p.add_argument(
+        "--models", type=Path, help="models folder (default OUT/models); up-to-date ones are reused"
+    )
+    p.add_argument("--scenes", help="comma-separated scenes (default: the registry's 9)")
+    p.add_argument(
+        "--folds", type=at_least_two, default=3, help="cross-validation folds (default: %(default)s)"
+    )
+    p.add_argument(
+        "--no-control",
+        action="store_true",
+        help="skip the living-room control sets and the optimal-order comparison",
+    )
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "demo",
+        parents=[parents.common, parents.work],
+        help="train, learn a policy and report on the bundled sample (a few minutes)",
+    )
+    p.add_argument("--out", type=Path, default=Path("rlseg-demo"), help="output folder")
+    p.add_argument("--models", type=Path, help="models folder (default OUT/models)")
+    p.set_defaults(func=cmd_demo, cache=None)

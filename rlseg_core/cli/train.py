@@ -1,0 +1,170 @@
+"""Commands that learn: ``train`` (category segmenters), ``eval-binary`` (their Jaccard) and
+``train-policy`` (a combination policy for a scene, cross-validated)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rlseg_core.cli.common import (
+    add_models_option,
+    add_split_option,
+    backend,
+    open_cache,
+    open_data,
+    open_registry,
+    positive_int,
+)
+from rlseg_core.errors import RlsegError
+
+#: Policies cross-validated beside the one ``train-policy`` learns.
+SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
+
+
+def cmd_train(args) -> int:
+    from rlseg_core.segmenter.training import train_categories, trainable_categories
+
+    registry = open_registry(args)
+    if not (args.all or args.scene or args.categories):
+        raise RlsegError("choose what to train: --categories a,b,... | --scene S | --all")
+    names = registry.choose(labels="all" if args.all else args.categories, scene=args.scene)
+    dataset = open_data(args, registry).subset("train")
+    cache = open_cache(args, registry)
+    with backend(args):
+        frames = cache.load_all(dataset, jobs=args.jobs)
+        if args.all:
+            names, untrainable = trainable_categories(registry, frames, names)
+            for name in untrainable:
+                print(f"{name:>16}: skipped, no labelled pixel of its class in the training frames")
+        rows = train_categories(
+            registry, cache, frames, names, args.models, jobs=args.jobs, reuse=not args.retrain
+        )
+    for r in rows:
+        print(f"{r['category']:>16}: {_trained_line(r)}")
+    print(f"models in {args.models}")
+    return 0
+
+
+def _trained_line(row: dict) -> str:
+    if row.get("reused"):
+        return "up to date (same frames, features and parameters), kept"
+    unary, crf = row.get("holdout_jaccard_unary", 0), row.get("holdout_jaccard_crf", 0)
+    return (
+        f"{row['positives']} positive / {row['negatives']} negative regions, "
+        f"held-out Jaccard unary {unary:.3f} -> CRF {crf:.3f}"
+    )
+
+
+def cmd_eval_binary(args) -> int:
+    from rlseg_core.segmenter.training import (
+        evaluate_binary,
+        load_models,
+        mean_row,
+        trained_categories,
+    )
+
+    registry = open_registry(args)
+    dataset = open_data(args, registry).subset(args.split)
+    cache = open_cache(args, registry)
+    names = registry.choose(labels=args.categories, trained=trained_categories(args.models))
+    models = load_models(registry, args.models, names, cache.extractor)
+    frames = cache.load_all(dataset, jobs=args.jobs)
+    rows = evaluate_binary(models, frames)
+    summary = mean_row(rows)
+    if args.json:
+        result = {"split": args.split, "frames": len(frames), "categories": rows, "mean": summary}
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{'category':>16} {'frames':>6} {'unary':>7} {'crf':>7}")
+    for r in rows + [summary]:
+        frames_with = r.get("frames_with_class", "")
+        print(f"{r['category']:>16} {frames_with:>6} {r['jaccard_unary']:7.3f} {r['jaccard_crf']:7.3f}")
+    return 0
+
+
+def cmd_train_policy(args) -> int:
+    from rlseg_core.combine.policy import make_policy, save_policy
+    from rlseg_core.combine.scenario import scenario_for
+    from rlseg_core.experiments.figures import plot_policy_weights
+    from rlseg_core.experiments.scenes import cross_validate, observe_frames
+    from rlseg_core.segmenter.training import load_models
+
+    registry = open_registry(args)
+    scenario = scenario_for(registry, registry.choose(labels=args.labels, scene=args.scene))
+    scenario.reward = args.reward
+    dataset = open_data(args, registry).subset(args.split, scenes=args.scene)
+    if len(dataset) == 0:
+        raise RlsegError(f"no {args.split} frames of scene '{args.scene}' in {dataset.source}")
+    cache = open_cache(args, registry)
+    models = load_models(registry, args.models, scenario.names, cache.extractor)
+    observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)
+    summary = {}
+    if args.folds > 1:
+        others = [p for p in SCENE_POLICIES if p != args.policy]
+        result = cross_validate(registry, scenario, observations, [args.policy, *others], folds=args.folds)
+        print(
+            f"{args.folds}-fold cross-validation on {len(observations)} frames, mean reward "
+            f"after 0 (background only) ..{scenario.k} actions:"
+        )
+        for name in [args.policy, *others]:
+            print(f"{name:>15}: " + " ".join(f"{v:.3f}" for v in result[name]["curve"]))
+            summary[name] = result[name]["curve"]
+    policy = make_policy(registry, args.policy, scenario).fit(observations)
+    frame_ids = [o.features.frame_id for o in observations]
+    extra = {"cross_validation": summary, "frames": frame_ids}
+    save_policy(args.output, policy, scene=args.scene, extra=extra)
+    if policy.weights is not None:
+        plot_policy_weights(Path(args.output).with_suffix(".png"), policy.weights, scenario.actions)
+    print(f"policy '{args.policy}' for {scenario.actions} written to {args.output}")
+    return 0
+
+
+def add_commands(sub, parents) -> None:
+    """Register this module's sub-commands on ``sub``."""
+    on_work = [parents.common, parents.data, parents.work]
+    p = sub.add_parser("train", parents=on_work, help="train category segmenters on the train split")
+    add_models_option(p)
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--categories", help="comma-separated category names")
+    which.add_argument("--scene", help="the background classes and the scene's objects")
+    which.add_argument("--all", action="store_true", help="every registered category")
+    p.add_argument(
+        "--retrain", action="store_true", help="retrain categories whose model is up to date"
+    )
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser(
+        "eval-binary", parents=on_work, help="per-category Jaccard, unary only vs CRF"
+    )
+    add_models_option(p)
+    add_split_option(p, "test")
+    p.add_argument("--categories", help="comma-separated (default: every trained category)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_eval_binary)
+
+    p = sub.add_parser(
+        "train-policy", parents=on_work, help="learn a combination policy for a scene"
+    )
+    add_models_option(p)
+    p.add_argument(
+        "--scene", required=True, help="scene whose frames train the policy and whose objects act"
+    )
+    p.add_argument("--labels", help="actions to use instead of the scene's objects")
+    add_split_option(
+        p, "test", "frames of the scene to learn from (NYUv2 has scene types of test frames only)"
+    )
+    p.add_argument("--policy", default="lspi", help="policy plugin to train (default: %(default)s)")
+    p.add_argument(
+        "--folds",
+        type=positive_int,
+        default=3,
+        help="cross-validation folds to report (1: none; default: %(default)s)",
+    )
+    p.add_argument(
+        "--reward",
+        choices=["total", "improvement"],
+        default="improvement",
+        help="reward per learning step: the score's improvement, or the score (the paper's)",
+    )
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.set_defaults(func=cmd_train_policy)

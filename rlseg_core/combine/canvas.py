@@ -1,0 +1,69 @@
+"""Sequential combination of binary masks into one label map, with the segment-size-ratio rule.
+
+Masks are sets of regions of one superpixel map, so the combination works on regions
+(weighted by their pixel counts) and is exact at pixel level. Background categories are laid
+first, then objects in a policy's order. A new segment ``B`` (a connected component of the
+new mask) takes the free regions it covers; for every existing segment ``A`` it overlaps, the
+overlap ``C`` goes to the label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small
+object lying on a large one (a pillow on a bed) wins its overlap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rlseg_core.regions.reductions import components
+
+
+class Canvas:
+    """The label map being built, at region level.
+
+    Parameters
+    ----------
+    features : FrameFeatures
+        Supplies the region graph and pixel counts.
+    """
+
+    def __init__(self, features):
+        self.features = features
+        self.size = features.pixel_count.astype(np.float64)
+        self.label = np.zeros(features.n_regions, np.int64)
+        self.segment = np.full(features.n_regions, -1, np.int64)
+        self._next_segment = 0
+
+    def add(self, class_id: int, mask: np.ndarray) -> None:
+        """Lay the connected components of region ``mask`` as segments of ``class_id``."""
+        comp = components(self.features, mask)
+        n_new = comp.max() + 1
+        if n_new <= 0:
+            return
+        new_ids = np.where(comp >= 0, comp + self._next_segment, -1)
+        self._next_segment += n_new
+        inside = comp >= 0
+        free = inside & (self.segment < 0)
+        clash = inside & (self.segment >= 0)
+        if clash.any():
+            old, new = self.segment[clash], new_ids[clash]
+            seg_size = np.bincount(self.segment[self.segment >= 0], self.size[self.segment >= 0], minlength=self._next_segment)
+            new_size = np.bincount(new_ids[inside], self.size[inside], minlength=self._next_segment)
+            pair = old * self._next_segment + new
+            uniq, inverse = np.unique(pair, return_inverse=True)
+            overlap = np.bincount(inverse, self.size[clash])
+            a, b = uniq // self._next_segment, uniq % self._next_segment
+            new_wins = overlap / np.maximum(new_size[b], 1e-9) > overlap / np.maximum(seg_size[a], 1e-9)
+            take = np.zeros(self.label.size, bool)
+            take[np.flatnonzero(clash)[new_wins[inverse]]] = True
+            free |= take
+        self.label[free] = class_id
+        self.segment[free] = new_ids[free]
+
+    def fork(self) -> "Canvas":
+        """An independent copy (for search over orders)."""
+        twin = Canvas.__new__(Canvas)
+        twin.features, twin.size = self.features, self.size
+        twin.label, twin.segment, twin._next_segment = self.label.copy(), self.segment.copy(), self._next_segment
+        return twin
+
+    def pixels(self) -> np.ndarray:
+        """The label map at pixel level (H, W)."""
+        return self.label[self.features.regions].astype(np.uint8)

@@ -1,0 +1,133 @@
+"""The MDP of sequential combination: observations, episodes, rewards and state features.
+
+An episode is one image. The state holds the presence probabilities ``P(B_i | O)`` of the
+``K`` actions (objects) and the set ``O`` of actions taken; an action adds one object's mask
+(no repeats). ``P(B_i | O)`` is the presence classifier's ``P(B_i | CC)`` maximised over the
+mask's components once ``i`` has been taken, and its prior ``P(B_i^prior)`` before.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from rlseg_core.combine.canvas import Canvas
+from rlseg_core.combine.scenario import Scenario
+from rlseg_core.errors import RlsegError
+from rlseg_core.metrics import frequency_weighted_jaccard
+from rlseg_core.regions.features import FrameFeatures
+
+
+@dataclass
+class Observation:
+    """What the binary segmenters say about one frame, per category name."""
+
+    features: FrameFeatures
+    masks: dict[str, np.ndarray]
+    probs: dict[str, np.ndarray]
+    prior: dict[str, float]
+    present: dict[str, float]
+    class_ids: dict[str, int]
+
+
+def observe(features: FrameFeatures, models: dict) -> Observation:
+    """Run every model (unary, CRF, presence) on one frame's features."""
+    masks, probs, prior, present, ids = {}, {}, {}, {}, {}
+    for name, model in models.items():
+        mask, prob = model.segment(features)
+        p = model.presence(features, mask, prob)
+        masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
+        ids[name] = model.category.class_id
+    return Observation(features, masks, probs, prior, present, ids)
+
+
+def binary_entropy(p: np.ndarray) -> np.ndarray:
+    """Entropy in bits of Bernoulli(p)."""
+    p = np.clip(p, 1e-9, 1 - 1e-9)
+    return -(p * np.log2(p) + (1 - p) * np.log2(1 - p))
+
+
+def belief(obs: Observation, scenario: Scenario, taken: Sequence[int]) -> np.ndarray:
+    """``P(B_i | O)`` of each action: the observed presence if taken, else the prior."""
+    p = np.array([obs.prior[a] for a in scenario.actions], np.float64)
+    for i in taken:
+        p[i] = obs.present[scenario.actions[i]]
+    return p
+
+
+def block_size(k: int, bias: bool = False) -> int:
+    """Length of one action block: ``1 + 2K``, plus 1 with the bias feature."""
+    return 1 + 2 * k + int(bias)
+
+
+def block_features(obs: Observation, scenario: Scenario, taken: Sequence[int], action: int, bias: bool = False) -> np.ndarray:
+    """The paper's block featurisation ``psi(s, a)`` of size ``K (1 + 2K)``.
+
+    Block ``a`` holds ``[P(B_a prior), P(B_1|O)..P(B_K|O), U(B_1|O)..U(B_K|O)]`` (``U`` the
+    binary entropy); every other block is zero. With ``bias`` each block ends with a constant
+    1, so ``Q`` can also learn an image-independent preference per action.
+    """
+    k = scenario.k
+    p = belief(obs, scenario, taken)
+    size = block_size(k, bias)
+    psi = np.zeros(k * size)
+    start = action * size
+    psi[start] = obs.prior[scenario.actions[action]]
+    psi[start + 1:start + 1 + k] = p
+    psi[start + 1 + k:start + 1 + 2 * k] = binary_entropy(p)
+    if bias:
+        psi[start + 2 * k + 1] = 1.0
+    return psi
+
+
+class Episode:
+    """One image played step by step: lays the background, then one action at a time."""
+
+    def __init__(self, obs: Observation, scenario: Scenario):
+        scenario.check(obs)
+        self.obs, self.scenario = obs, scenario
+        self.canvas = Canvas(obs.features)
+        for name in scenario.background:
+            self.canvas.add(obs.class_ids[name], obs.masks[name])
+        self.class_ids = [obs.class_ids[n] for n in scenario.background]
+        self.taken: list[int] = []
+        self.value = self._score() if obs.features.label_hist is not None else 0.0
+
+    def _score(self) -> float:
+        return frequency_weighted_jaccard(self.obs.features, self.canvas.label, self.class_ids)
+
+    def fork(self) -> "Episode":
+        """An independent copy of the episode in its current state."""
+        twin = Episode.__new__(Episode)
+        twin.obs, twin.scenario, twin.canvas = self.obs, self.scenario, self.canvas.fork()
+        twin.class_ids, twin.taken, twin.value = list(self.class_ids), list(self.taken), self.value
+        return twin
+
+    @property
+    def available(self) -> list[int]:
+        return [i for i in range(self.scenario.k) if i not in self.taken]
+
+    def step(self, action: int, scored: bool = True) -> float:
+        """Take ``action``; return the reward (the map's score, or its improvement)."""
+        if action in self.taken:
+            raise RlsegError(f"action {self.scenario.actions[action]!r} was already taken")
+        name = self.scenario.actions[action]
+        self.canvas.add(self.obs.class_ids[name], self.obs.masks[name])
+        self.class_ids.append(self.obs.class_ids[name])
+        self.taken.append(action)
+        if not scored:
+            return 0.0
+        previous, self.value = self.value, self._score()
+        return self.value if self.scenario.reward == "total" else self.value - previous
+
+
+def play(obs: Observation, scenario: Scenario, order: Sequence[int]) -> np.ndarray:
+    """Scores of the map (frequency-weighted Jaccard) after each action of ``order``."""
+    episode = Episode(obs, scenario)
+    out = []
+    for a in order:
+        episode.step(a)
+        out.append(episode.value)
+    return np.asarray(out)

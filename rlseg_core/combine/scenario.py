@@ -1,0 +1,54 @@
+"""The scenario of a run: which categories are laid first as background, which are the
+objects a policy orders, and the reward a learning step earns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+from rlseg_core.errors import RlsegError
+
+REWARDS = ("total", "improvement")
+
+
+@dataclass
+class Scenario:
+    """The background categories (laid first, in order) and the action set of an experiment.
+
+    ``reward`` is what a step earns while learning: ``"improvement"`` (default), the change of the
+    map's frequency-weighted Jaccard, or ``"total"``, the score itself as in the paper's MDP.
+    The improvement gave LSPI policies with larger reward curves on NYUv2 (see README).
+    """
+
+    background: list[str]
+    actions: list[str]
+    reward: str = "improvement"
+    names: list[str] = field(init=False)
+
+    def __post_init__(self):
+        if self.reward not in REWARDS:
+            raise RlsegError(f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}")
+        overlap = set(self.background) & set(self.actions)
+        if overlap:
+            raise RlsegError(f"categories {sorted(overlap)} are both background and actions")
+        if len(set(self.actions)) != len(self.actions):
+            raise RlsegError("the action set lists a category twice")
+        self.names = self.background + self.actions
+
+    @property
+    def k(self) -> int:
+        """Number of actions."""
+        return len(self.actions)
+
+    def check(self, obs) -> None:
+        """Refuse an observation without a mask for every category of the scenario."""
+        missing = [n for n in self.names if n not in obs.masks]
+        if missing:
+            raise RlsegError(f"frame {obs.features.frame_id}: no segmentation for {', '.join(missing)}")
+
+
+def scenario_for(registry, names: Sequence[str]) -> Scenario:
+    """The scenario laying ``names``: the registry's background categories among them first (in
+    the registry's order), the others as actions (in the given order)."""
+    background = [b for b in registry.background if b in names]
+    return Scenario(background, [n for n in names if n not in background])

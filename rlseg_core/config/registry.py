@@ -1,0 +1,392 @@
+"""``registry.yaml``: the label space, the categories, the scenes and the run defaults.
+
+:func:`load_config` parses and checks the file on its own; :class:`Registry` joins it with
+the loaded plugins (which may add categories) and checks every cross-reference.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import yaml
+
+from rlseg_core.errors import (
+    MissingRegistryError,
+    PluginError,
+    RegistryError,
+    UnknownNameError,
+)
+from rlseg_core.plugin.manager import PluginHost
+
+#: Environment variable naming the registry file to use when none is given.
+REGISTRY_ENV = "RLSEG_REGISTRY"
+
+_DEFAULTS = {
+    "superpixelizer": "variegated",
+    "superpixelizer_params": {},
+    "segmenter_params": {},
+    "feature_blocks": ["colour", "texture", "geometry", "perspective"],
+    "policy": "lspi",
+    "seed": 0,
+    "models_dir": "models",
+    "cache_dir": ".rlseg_cache",
+}
+
+
+def name_problem(name) -> str | None:
+    """Why ``name`` cannot name a category (it becomes a folder name), or None if it can."""
+    if not isinstance(name, str) or not name.strip():
+        return "a category name must be a non-empty string"
+    if name != name.strip() or len(name) > 100:
+        return "a category name must have no leading or trailing space and at most 100 characters"
+    if name.startswith(".") or any(c in name for c in "/\\:") or any(ord(c) < 32 for c in name):
+        return "a category name must be a plain name: no path separators, colons or control characters, no leading dot"
+    return None
+
+
+@dataclass(frozen=True)
+class Category:
+    """One binary object/background category.
+
+    Attributes
+    ----------
+    name : str
+        Category name (unique).
+    class_id : int
+        Dataset class id the segmenter separates from everything else.
+    segmenter : str
+        Name of the registered segmenter plugin that serves this category.
+    params : dict
+        Parameters passed to the segmenter, overriding its defaults.
+    plugin : str
+        Plugin that registered the category (filled in by the registry).
+    """
+
+    name: str
+    class_id: int
+    segmenter: str
+    params: dict = field(default_factory=dict)
+    plugin: str = ""
+
+
+@dataclass
+class RegistryConfig:
+    """The parsed, structurally valid content of a registry file."""
+
+    path: str
+    classes: list[str]
+    background: list[str]
+    categories: dict[str, Category]
+    scenes: dict[str, list[str]]
+    defaults: dict[str, Any]
+    blocked_plugins: list[str]
+    lines: dict[tuple, int] = field(default_factory=dict, repr=False)
+
+    def where(self, *key) -> str:
+        """``"registry.yaml, key a.b (line N)"`` for error messages."""
+        line = self.lines.get(tuple(key))
+        dotted = ".".join(str(k) for k in key)
+        return f"{self.path}, key '{dotted}'" + (f" (line {line})" if line else "")
+
+    def class_id(self, name: str) -> int:
+        """Id of the class called ``name`` (1-based); an unknown name is a :class:`RegistryError`."""
+        if name not in self.classes:
+            raise UnknownNameError(f"{self.path}: unknown class {name!r}; classes are {', '.join(self.classes)}")
+        return self.classes.index(name) + 1
+
+
+def default_registry_path() -> Path:
+    """The registry to use: ``$RLSEG_REGISTRY`` if set, else the one shipped with rlseg."""
+    env = os.environ.get(REGISTRY_ENV)
+    if env:
+        return Path(env)
+    return Path(str(resources.files("rlseg_core").joinpath("registry.yaml")))
+
+
+def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
+    """Read and check a registry file.
+
+    Raises
+    ------
+    RegistryError
+        On a YAML syntax error, a missing section, a wrong type, a duplicated class, a
+        category naming an unknown class, or a scene naming an unknown category. The message
+        names the file, the key and its line.
+    """
+    path = Path(path) if path is not None else default_registry_path()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissingRegistryError(f"{path}: registry file not found") from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise RegistryError(f"{path}: not valid YAML: {exc}") from None
+    lines = _key_lines(node)
+    return _parse(data, str(path), lines)
+
+
+def config_from_dict(data: dict, name: str = "<dict>") -> RegistryConfig:
+    """Check a registry given as a dict (same schema as the file)."""
+    return _parse(data, name, {})
+
+
+def _key_lines(node, prefix=()) -> dict[tuple, int]:
+    """Map each key path of a composed YAML document to its 1-based line number."""
+    out: dict[tuple, int] = {}
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            key = prefix + (key_node.value,)
+            out[key] = key_node.start_mark.line + 1
+            out.update(_key_lines(value_node, key))
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            out[prefix + (i,)] = item.start_mark.line + 1
+            out.update(_key_lines(item, prefix + (i,)))
+    return out
+
+
+def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
+    cfg = RegistryConfig(path, [], [], {}, {}, dict(_DEFAULTS), [], lines)
+
+    def fail(msg: str, *key) -> RegistryError:
+        return RegistryError(f"{cfg.where(*key)}: {msg}" if key else f"{path}: {msg}")
+
+    if not isinstance(data, dict):
+        raise fail("the registry must be a mapping with sections dataset, background, categories, scenes")
+    unknown = set(data) - {"dataset", "background", "categories", "scenes", "defaults", "plugins"}
+    if unknown:
+        raise fail(f"unknown section '{sorted(unknown)[0]}'", sorted(unknown)[0])
+    for section in ("dataset", "background", "categories", "scenes"):
+        if section not in data:
+            raise fail(f"missing section '{section}'")
+
+    dataset = _expect(data["dataset"], dict, fail, "dataset")
+    classes = _expect(dataset.get("classes"), list, fail, "dataset", "classes")
+    for i, name in enumerate(classes):
+        if not isinstance(name, str) or not name.strip():
+            raise fail(f"class {i + 1} must be a non-empty string, got {name!r}", "dataset", "classes", i)
+        if name in classes[:i]:
+            raise fail(f"class '{name}' is listed twice (ids {classes.index(name) + 1} and {i + 1})", "dataset", "classes", i)
+    cfg.classes = list(classes)
+
+    background = _expect(data["background"], list, fail, "background")
+    for i, name in enumerate(background):
+        if name not in cfg.classes:
+            raise fail(f"unknown class '{name}'", "background", i)
+    cfg.background = list(background)
+
+    categories = _expect(data["categories"], dict, fail, "categories")
+    seen_ids: dict[int, str] = {}
+    for name, spec in categories.items():
+        problem = name_problem(name)
+        if problem:
+            raise fail(f"{problem}, got {name!r}", "categories", name)
+        spec = _expect(spec, dict, fail, "categories", name)
+        extra = set(spec) - {"class", "segmenter", "params"}
+        if extra:
+            raise fail(f"unknown field '{sorted(extra)[0]}' (expected class, segmenter, params)", "categories", name)
+        cls = spec.get("class")
+        if isinstance(cls, bool) or not isinstance(cls, (str, int)):
+            raise fail(f"field 'class' must be a class name or id, got {cls!r}", "categories", name, "class")
+        if isinstance(cls, int):
+            if not 1 <= cls <= len(cfg.classes):
+                raise fail(f"class id {cls} is outside 1..{len(cfg.classes)}", "categories", name, "class")
+            class_id = cls
+        elif cls in cfg.classes:
+            class_id = cfg.class_id(cls)
+        else:
+            raise fail(f"unknown class '{cls}'", "categories", name, "class")
+        if class_id in seen_ids:
+            raise fail(f"class id {class_id} is already used by category '{seen_ids[class_id]}'", "categories", name, "class")
+        seen_ids[class_id] = name
+        segmenter = spec.get("segmenter")
+        if not isinstance(segmenter, str):
+            raise fail(f"field 'segmenter' must be a plugin name (string), got {segmenter!r}", "categories", name, "segmenter")
+        params = _expect(spec.get("params", {}) or {}, dict, fail, "categories", name, "params")
+        cfg.categories[name] = Category(name, class_id, segmenter, dict(params))
+
+    scenes = _expect(data["scenes"], dict, fail, "scenes")
+    for scene, objects in scenes.items():
+        objects = _expect(objects, list, fail, "scenes", scene)
+        for i, obj in enumerate(objects):
+            if not isinstance(obj, str):
+                raise fail(f"scene objects must be category names, got {obj!r}", "scenes", scene, i)
+        if len(set(objects)) != len(objects):
+            raise fail("a category is listed twice", "scenes", scene)
+        cfg.scenes[scene] = list(objects)
+
+    defaults = _expect(data.get("defaults", {}) or {}, dict, fail, "defaults")
+    for key, value in defaults.items():
+        if key not in _DEFAULTS:
+            raise fail(f"unknown default '{key}' (known: {', '.join(_DEFAULTS)})", "defaults", key)
+        expected = type(_DEFAULTS[key])
+        if not isinstance(value, expected) or isinstance(value, bool) and expected is int:
+            raise fail(f"must be of type {expected.__name__}, got {type(value).__name__}", "defaults", key)
+        cfg.defaults[key] = value
+
+    plugins = _expect(data.get("plugins", {}) or {}, dict, fail, "plugins")
+    cfg.blocked_plugins = [str(p) for p in _expect(plugins.get("block", []) or [], list, fail, "plugins", "block")]
+    return cfg
+
+
+def _expect(value, typ, fail, *key):
+    if not isinstance(value, typ):
+        kind = {dict: "a mapping", list: "a list"}[typ]
+        raise fail(f"must be {kind}, got {type(value).__name__}", *key)
+    return value
+
+
+class Registry:
+    """A checked registry joined with the installed plugins.
+
+    Parameters
+    ----------
+    config : RegistryConfig or path-like, optional
+        The registry file or its parsed form; the default registry when omitted.
+    extra_plugins : iterable, optional
+        Plugins registered besides the entry points (see :class:`PluginHost`).
+    blocked : iterable of str, optional
+        Plugin names not to load, besides the registry's ``plugins.block`` list.
+    """
+
+    def __init__(self, config: RegistryConfig | str | os.PathLike | None = None, extra_plugins: Iterable = (), blocked: Iterable[str] = ()):
+        self.config = config if isinstance(config, RegistryConfig) else load_config(config)
+        self.host = PluginHost(extra_plugins, blocked=set(blocked) | set(self.config.blocked_plugins))
+        self.categories = self._collect_categories()
+        self._check_references()
+
+    def _collect_categories(self) -> dict[str, Category]:
+        """Every registered category: those listed in ``registry.yaml`` in its order, then the
+        others in hook call order."""
+        table: dict[str, Category] = {}
+        n_classes = len(self.config.classes)
+
+        def on_register(plugin_name: str, args: tuple) -> None:
+            if len(args) != 1:
+                raise PluginError(f"plugin '{plugin_name}': rlseg_register_categories must call register(Category(...)), got {len(args)} arguments")
+            category = _checked_category(plugin_name, args[0], table, n_classes)
+            table[category.name] = category
+
+        self.host.call_hook("rlseg_register_categories", on_register, config=self.config)
+        listed = [n for n in self.config.categories if n in table]
+        return {n: table[n] for n in listed + [n for n in table if n not in listed]}
+
+    def _check_references(self) -> None:
+        cfg, segmenters = self.config, self.host.tables["segmenters"]
+        for cat in self.categories.values():
+            if cat.segmenter not in segmenters:
+                where = cfg.where("categories", cat.name, "segmenter") if cat.name in cfg.categories else f"plugin '{cat.plugin}'"
+                raise RegistryError(
+                    f"{where}: category '{cat.name}' names unknown segmenter plugin '{cat.segmenter}'; installed: {', '.join(sorted(segmenters)) or 'none'}"
+                )
+        for name in cfg.background:
+            if not any(c.class_id == cfg.class_id(name) for c in self.categories.values()):
+                raise RegistryError(f"{cfg.where('background')}: background class '{name}' has no category")
+        for scene, objects in cfg.scenes.items():
+            for i, obj in enumerate(objects):
+                if obj not in self.categories:
+                    raise RegistryError(f"{cfg.where('scenes', scene, i)}: unknown category '{obj}' in scene '{scene}'")
+        for key, table in (("policy", "policies"), ("superpixelizer", "superpixelizers")):
+            if cfg.defaults[key] not in self.host.tables[table]:
+                raise RegistryError(f"{cfg.where('defaults', key)}: unknown {key} plugin '{cfg.defaults[key]}'; installed: {', '.join(sorted(self.host.tables[table])) or 'none'}")
+        for block in cfg.defaults["feature_blocks"]:
+            if block not in self.host.tables["feature_blocks"]:
+                raise RegistryError(f"{cfg.where('defaults', 'feature_blocks')}: unknown feature block '{block}'; installed: {', '.join(sorted(self.host.tables['feature_blocks']))}")
+
+    # -- queries ---------------------------------------------------------------------------
+    @property
+    def class_names(self) -> list[str]:
+        """The dataset's class names; class ``k`` is ``class_names[k - 1]``."""
+        return self.config.classes
+
+    @property
+    def background(self) -> list[str]:
+        """Background category names, in the order they are laid."""
+        by_id = {c.class_id: c.name for c in self.categories.values()}
+        return [by_id[self.config.class_id(n)] for n in self.config.background]
+
+    def category(self, name: str) -> Category:
+        """The category called ``name``."""
+        if name not in self.categories:
+            raise UnknownNameError(f"unknown category '{name}'; known: {', '.join(sorted(self.categories))}")
+        return self.categories[name]
+
+    def scene_objects(self, scene: str) -> list[str]:
+        """The object categories of ``scene``, in the registry's order."""
+        if scene not in self.config.scenes:
+            raise UnknownNameError(f"unknown scene '{scene}'; known: {', '.join(sorted(self.config.scenes))}")
+        return list(self.config.scenes[scene])
+
+    def select(self, labels: str | Sequence[str] | None) -> list[str]:
+        """Parse a task's label subset (``"chair,table"`` or a list) into category names.
+
+        ``None`` selects every category. Unknown names raise :class:`RegistryError`.
+        """
+        if labels is None:
+            return list(self.categories)
+        names = [n.strip() for n in labels.split(",")] if isinstance(labels, str) else [str(n).strip() for n in labels]
+        names = [n for n in names if n]
+        if not names:
+            raise RegistryError("the label subset is empty")
+        unknown = [n for n in names if n not in self.categories]
+        if unknown:
+            raise UnknownNameError(f"unknown categor{'y' if len(unknown) == 1 else 'ies'} {', '.join(repr(u) for u in unknown)} in the label subset; known: {', '.join(sorted(self.categories))}")
+        return list(dict.fromkeys(names))
+
+    def choose(self, labels: str | Sequence[str] | None = None, scene: str | None = None,
+               trained: Sequence[str] | None = None) -> list[str]:
+        """The categories a run works on, from the options a user gives.
+
+        ``labels`` (a label subset; ``"all"``: every category, or every trained one), else
+        ``scene`` (the background and the scene's objects), else every ``trained`` category.
+        With ``trained`` (the categories that have a model), ``"all"`` keeps only those.
+        """
+        if isinstance(labels, str) and labels.strip() == "all":
+            return [n for n in self.categories if trained is None or n in set(trained)]
+        if labels is not None:
+            return self.select(labels)
+        if scene is not None:
+            return self.background + self.scene_objects(scene)
+        if not trained:
+            raise RegistryError("no categories to work on: give a label subset or a scene, or train some models")
+        return list(trained)
+
+    def label_map(self, categories: Iterable[str]) -> np.ndarray:
+        """Lookup table ``lut`` such that ``lut[label]`` keeps the selected classes and sets the rest to 0."""
+        lut = np.zeros(len(self.config.classes) + 1, dtype=np.uint8)
+        for name in categories:
+            cid = self.category(name).class_id
+            lut[cid] = cid
+        return lut
+
+    def restrict_labels(self, label: np.ndarray, categories: Iterable[str]) -> np.ndarray:
+        """``label`` with every class outside ``categories`` set to 0 (unlabelled)."""
+        return self.label_map(categories)[label]
+
+
+def _checked_category(plugin_name: str, category, table: dict[str, Category], n_classes: int) -> Category:
+    """``category`` as registered by ``plugin_name``, refused if it is not a valid new category."""
+    where = f"plugin '{plugin_name}'"
+    if not isinstance(category, Category):
+        raise PluginError(f"{where}: rlseg_register_categories must register Category objects, got {type(category).__name__}")
+    problem = name_problem(category.name)
+    if problem:
+        raise PluginError(f"{where}: {problem}, got {category.name!r}")
+    if category.name in table:
+        first, second = sorted((table[category.name].plugin, plugin_name))
+        raise PluginError(f"category '{category.name}' registered by both plugin '{first}' and plugin '{second}'")
+    if not 1 <= category.class_id <= n_classes:
+        raise PluginError(f"{where}: category '{category.name}' has class id {category.class_id} outside 1..{n_classes}")
+    clash = [c for c in table.values() if c.class_id == category.class_id]
+    if clash:
+        raise PluginError(
+            f"{where}: category '{category.name}' uses class id {category.class_id}, already served by category '{clash[0].name}' (plugin '{clash[0].plugin}')"
+        )
+    return Category(category.name, category.class_id, category.segmenter, dict(category.params), plugin_name)

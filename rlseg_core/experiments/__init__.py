@@ -1,0 +1,4 @@
+"""The paper's experiments: policies cross-validated on a scene's frames (:mod:`.scenes`),
+the paper's published numbers (:mod:`.paper`), the resumable end-to-end reproduction
+(:mod:`.reproduce`), its report (:mod:`.report`) and figures (:mod:`.figures`).
+"""

@@ -1,0 +1,215 @@
+"""The paper's experiments end to end, as resumable steps writing plots, tables and a report.
+
+Steps, each recorded under ``OUT/steps/<name>.json`` and skipped when already done with the
+same inputs: ``features`` (cache every frame), ``models`` (train every needed category on
+the train split, reusing up-to-date model folders), ``scene-<s>`` (k-fold cross-validation
+of every policy on the scene's test frames), ``control-I``/``control-II`` (the living-room
+control sets), ``optimal`` (every order of the most frequent living-room objects), then
+the figures, ``jaccard.md``/``.csv``, ``results.json`` and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from rlseg_core.combine.policy import evaluate, make_policy
+from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.errors import RlsegError
+from rlseg_core.experiments.paper import CONTROL_OBJECTS, CONTROL_PAIRS
+from rlseg_core.experiments.report import shown_path, write_report
+from rlseg_core.experiments.scenes import cross_validate, observe_frames
+from rlseg_core.io.atomic import write_json
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import Dataset
+from rlseg_core.metrics import class_iou, summed_confusion
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.training import (
+    load_models,
+    make_segmenter,
+    train_categories,
+    trainable_categories,
+)
+from rlseg_core.version import __version__
+
+log = logging.getLogger(__name__)
+
+@dataclass
+class ReproduceConfig:
+    """What to run. The defaults are the paper's protocol."""
+
+    scenes: list[str] | None = None
+    folds: int = 3
+    policies: list[str] = field(default_factory=lambda: ["lspi", "fixed", "random", "oracle", "max-confidence"])
+    control_sets: bool = True
+    optimal_objects: int = 5
+    qualitative_frames: int = 4
+    jobs: int = 1
+
+
+class Reproduction:
+    """One run of the experiments into ``out``.
+
+    Parameters
+    ----------
+    registry : Registry
+    dataset : Dataset
+        The NYUv2 set (train split for the segmenters, scene-typed test frames for policies).
+    out : path-like
+        Output folder; ``steps/`` inside it makes the run resumable.
+    config : ReproduceConfig
+    cache_dir, models_dir : path-like, optional
+        Feature cache and models (default ``OUT/cache`` and ``OUT/models``).
+    """
+
+    def __init__(self, registry, dataset: Dataset, out, config: ReproduceConfig | None = None, cache_dir=None, models_dir=None):
+        self.registry, self.dataset, self.out = registry, dataset, Path(out)
+        self.config = config or ReproduceConfig()
+        self.scenes = self.config.scenes or list(registry.config.scenes)
+        for scene in self.scenes:
+            registry.scene_objects(scene)
+        self.cache = FeatureCache(cache_dir or self.out / "cache", make_extractor(registry))
+        self.models_dir = Path(models_dir or self.out / "models")
+        self.steps_dir = self.out / "steps"
+        self._features: dict[str, object] = {}
+        self._observations: dict[str, object] = {}
+        self.ran: list[str] = []
+        self.skipped: list[str] = []
+        self.command = f"rlseg reproduce {shown_path(dataset.source)} --out {self.out} --jobs {self.config.jobs}"
+
+    # -- step bookkeeping ---------------------------------------------------------------------
+    def _key(self, name: str, inputs) -> str:
+        text = json.dumps({"step": name, "inputs": inputs, "features": self.cache.extractor.config_hash}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def step(self, name: str, inputs, compute) -> dict:
+        """Run ``compute()`` unless a record of step ``name`` with the same inputs exists."""
+        path = self.steps_dir / f"{name}.json"
+        key = self._key(name, inputs)
+        if path.is_file():
+            record = json.loads(path.read_text())
+            if record.get("key") == key:
+                self.skipped.append(name)
+                return record["result"]
+        t = time.perf_counter()
+        result = compute()
+        write_json(path, {"key": key, "seconds": time.perf_counter() - t, "result": result})
+        self.ran.append(name)
+        return result
+
+    # -- data -------------------------------------------------------------------------------
+    def features(self, split: str) -> list:
+        if split not in self._features:
+            self._features[split] = self.cache.load_all(self.dataset.subset(split), jobs=self.config.jobs)
+        return self._features[split]
+
+    def scene_categories(self, scene: str) -> list[str]:
+        """The categories of a scene's experiments (the living room's include the control objects)."""
+        names = self.registry.choose(scene=scene)
+        if scene == "living_room" and self.config.control_sets:
+            names += CONTROL_OBJECTS
+        return list(dict.fromkeys(names))
+
+    def needed_categories(self) -> list[str]:
+        """Every category some experiment of the run lays."""
+        names = list(self.registry.background)
+        for scene in self.scenes:
+            names += self.registry.scene_objects(scene)
+        if self.config.control_sets and "living_room" in self.scenes:
+            names += CONTROL_OBJECTS
+        return list(dict.fromkeys(names))
+
+    def observations(self, scene: str):
+        """What every model of the scene's experiments says about each of its test frames (memoised)."""
+        if scene not in self._observations:
+            frames = [f for f in self.features("test") if f.scene == scene]
+            if not frames:
+                raise RlsegError(f"{self.dataset.source}: no test frames of scene '{scene}'")
+            names = [n for n in self.scene_categories(scene) if n in self.trained]
+            models = load_models(self.registry, self.models_dir, names, self.cache.extractor)
+            self._observations[scene] = observe_frames(frames, models, jobs=self.config.jobs)
+        return self._observations[scene]
+
+    # -- steps ------------------------------------------------------------------------------
+    def run(self) -> dict:
+        """Run (or resume) every step and write the figures, tables and report."""
+        start = time.perf_counter()
+        ids = self.dataset.ids
+        self.step("features", {"frames": ids}, lambda: {"computed": self.cache.fill(self.dataset, jobs=self.config.jobs)})
+        names = self.needed_categories()
+        train_ids = self.dataset.subset("train").ids
+        models = self.step("models", {"categories": names, "train": train_ids, "params": {n: make_segmenter(self.registry, n, self.cache.extractor.feature_names).params for n in names}},
+                           lambda: self._train(names))
+        self.trained = models["trained"]
+        results = {"scenes": {}, "control": {}, "optimal": None, "untrainable": models["untrainable"]}
+        for scene in self.scenes:
+            scenario = self._scenario(self.registry.scene_objects(scene))
+            results["scenes"][scene] = self.step(f"scene-{scene}", self._inputs(scenario), lambda: self._cross_validate(scene, scenario))
+        if self.config.control_sets and "living_room" in self.scenes:
+            for tag, pair in CONTROL_PAIRS.items():
+                scenario = self._scenario(CONTROL_OBJECTS)
+                results["control"][tag] = self.step(f"control-{tag}", {**self._inputs(scenario), "pair": pair}, lambda: self._control(scenario, pair))
+            results["optimal"] = self.step("optimal", {"k": self.config.optimal_objects, **self._inputs(self._scenario(CONTROL_OBJECTS))}, self._optimal)
+        results["seconds_this_run"] = time.perf_counter() - start
+        results["steps_run"], results["steps_skipped"] = self.ran, self.skipped
+        write_report(self, results)
+        return results
+
+    def _inputs(self, scenario: Scenario) -> dict:
+        params = {name: make_policy(self.registry, name, scenario).params for name in self.config.policies}
+        return {"background": scenario.background, "actions": scenario.actions, "reward": scenario.reward, "folds": self.config.folds,
+                "policies": params, "seed": self.registry.config.defaults["seed"], "models": self.trained, "version": __version__}
+
+    def _scenario(self, objects: Sequence[str]) -> Scenario:
+        return scenario_for(self.registry, [n for n in self.registry.background + list(objects) if n in self.trained])
+
+    def _train(self, names: list[str]) -> dict:
+        train = self.features("train")
+        trainable, untrainable = trainable_categories(self.registry, train, names)
+        rows = train_categories(self.registry, self.cache, train, trainable, self.models_dir, jobs=self.config.jobs, reuse=True)
+        return {"trained": trainable, "untrainable": untrainable, "metrics": rows}
+
+    def _cross_validate(self, scene: str, scenario: Scenario) -> dict:
+        obs = self.observations(scene)
+        cv = cross_validate(self.registry, scenario, obs, self.config.policies, folds=self.config.folds)
+        n_classes = len(self.registry.class_names)
+        ids = [self.registry.category(n).class_id for n in scenario.names]
+        out = {"frames": len(obs), "folds": cv["folds"], "background": scenario.background, "actions": scenario.actions, "policies": {}}
+        qualitative = cv["folds"][0][: self.config.qualitative_frames]
+        for name in self.config.policies:
+            res = cv[name]
+            conf = summed_confusion(res["finals"], n_classes)
+            out["policies"][name] = {
+                "curve": res["curve"], "per_fold": res["per_fold"],
+                "jaccard": {self.registry.class_names[c - 1]: v for c, v in class_iou(conf, ids).items()},
+                "weights": res["weights"][:1],
+                "qualitative": {ep.obs.features.frame_id: ep.canvas.label.tolist() for ep in res["finals"] if ep.obs.features.frame_id in qualitative},
+            }
+        return out
+
+    def _control(self, scenario: Scenario, pair) -> dict:
+        obs = self.observations("living_room")
+        a, b = (self.registry.category(n).class_id for n in pair)
+        chosen = [o for o in obs if not (o.features.label_hist[:, a].sum() > 0 and o.features.label_hist[:, b].sum() > 0)]
+        cv = cross_validate(self.registry, scenario, chosen, self.config.policies, folds=self.config.folds)
+        return {"pair": list(pair), "frames": len(chosen), "of": len(obs), "actions": scenario.actions,
+                "rule": "living-room test frames that do not contain both objects of the pair",
+                "policies": {name: {"curve": cv[name]["curve"], "per_fold": cv[name]["per_fold"]} for name in self.config.policies}}
+
+    def _optimal(self) -> dict:
+        obs_all = self.observations("living_room")
+        counts = {n: sum(o.features.label_hist[:, self.registry.category(n).class_id].sum() > 0 for o in obs_all) for n in CONTROL_OBJECTS if n in self.trained}
+        top = sorted(counts, key=lambda n: (-counts[n], CONTROL_OBJECTS.index(n)))[: self.config.optimal_objects]
+        scenario = self._scenario(top)
+        cv = cross_validate(self.registry, scenario, obs_all, self.config.policies, folds=self.config.folds)
+        optimal_curve, _ = evaluate(make_policy(self.registry, "optimal", scenario), obs_all)
+        return {"objects": top, "frames_with_object": {n: int(counts[n]) for n in top}, "orders_per_image": int(np.prod(range(1, len(top) + 1))),
+                "policies": {**{name: {"curve": cv[name]["curve"]} for name in self.config.policies},
+                             "optimal": {"curve": optimal_curve.mean(axis=0).tolist()}}}

@@ -1,0 +1,63 @@
+"""Scene experiments: observations of a scene's frames, policy cross-validation, Jaccard tables."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from rlseg_core.combine.mdp import Observation, observe
+from rlseg_core.combine.policy import evaluate, make_policy
+from rlseg_core.combine.scenario import Scenario
+from rlseg_core.errors import RlsegError
+from rlseg_core.parallel import parallel_map
+from rlseg_core.regions.features import FrameFeatures
+
+
+class _Observe:
+    """Picklable job: observations of a list of frames under the given models."""
+
+    def __init__(self, models):
+        self.models = models
+
+    def __call__(self, features: FrameFeatures) -> Observation:
+        return observe(features, self.models)
+
+
+def observe_frames(frames: Sequence[FrameFeatures], models: dict, jobs: int = 1, progress: bool = True) -> list[Observation]:
+    """Run every model on every frame (in parallel through joblib)."""
+    return parallel_map(_Observe(models), list(frames), jobs=jobs, desc="segmenting", progress=progress)
+
+
+def folds_of(n: int, folds: int, seed: int) -> list[np.ndarray]:
+    """A seeded split of ``range(n)`` into ``folds`` nearly equal parts."""
+    if folds < 2 or n < folds:
+        raise RlsegError(f"cannot make {folds} folds of {n} frames")
+    return np.array_split(np.random.default_rng(seed).permutation(n), folds)
+
+
+def cross_validate(registry, scenario: Scenario, observations: Sequence[Observation], policies: Sequence[str],
+                   folds: int = 3, params: dict | None = None) -> dict:
+    """K-fold cross-validation of each policy: train on the other folds, score the held-out one.
+
+    Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions, "per_fold": [...],
+    "finals": [Episode per frame, in fold order], "frames": [...]}}`` plus ``"folds"``.
+    """
+    params = params or {}
+    parts = folds_of(len(observations), folds, registry.config.defaults["seed"])
+    out: dict = {"folds": [[observations[i].features.frame_id for i in part] for part in parts]}
+    for name in policies:
+        curves, per_fold, finals, weights = [], [], [], []
+        for k, part in enumerate(parts):
+            train = [observations[i] for j, p in enumerate(parts) if j != k for i in p]
+            test = [observations[i] for i in part]
+            policy = make_policy(registry, name, scenario, params.get(name)).fit(train)
+            c, episodes = evaluate(policy, test)
+            curves.append(c)
+            per_fold.append(c.mean(axis=0).tolist())
+            finals += episodes
+            if policy.weights is not None:
+                weights.append(policy.weights.tolist())
+        all_curves = np.concatenate(curves)
+        out[name] = {"curve": all_curves.mean(axis=0).tolist(), "per_fold": per_fold, "finals": finals, "weights": weights}
+    return out

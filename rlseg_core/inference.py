@@ -1,0 +1,171 @@
+"""The inference entry point: one object that turns numpy RGB-D arrays into a label map.
+
+``Segmenter.load(models, labels=..., scene=..., policy=...)`` reads the trained categories
+once; ``segment(rgb, depth, intrinsics=None)`` then runs superpixels, features, the binary
+segmenters and the combination policy on any frame. Frames of another size are processed at
+the models' working width and the label map is returned at the input's size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from rlseg_core.combine.mdp import observe
+from rlseg_core.combine.play import segment_observation
+from rlseg_core.combine.policy import choose_policy
+from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.config.registry import Registry
+from rlseg_core.errors import FrameError
+from rlseg_core.io.frame import (
+    Intrinsics,
+    RGBDFrame,
+    check_depth_units,
+    depth_to_metres,
+    nyuv2_intrinsics,
+)
+from rlseg_core.regions.features import FeatureExtractor, make_extractor
+from rlseg_core.segmenter.training import load_models, trained_categories
+
+#: Width (pixels) of the frames the built-in models are trained on (NYUv2 at 320x240).
+WORKING_WIDTH = 320
+
+
+@dataclass
+class Segmentation:
+    """What :meth:`Segmenter.segment` returns.
+
+    Attributes
+    ----------
+    label : (H, W) uint8
+        Class ids at the input's size (0 = nothing laid).
+    order : list of str
+        The background categories, then the objects in the order laid.
+    steps : list of (H, W) uint8
+        The map after each laid object (at the input's size).
+    class_names : list of str
+        ``class_names[k - 1]`` names class id ``k``.
+    probabilities : dict of str to (H, W) float32
+        Each category's unary object probability per pixel (at the input's size).
+    """
+
+    label: np.ndarray
+    order: list[str]
+    steps: list[np.ndarray]
+    class_names: list[str]
+    probabilities: dict[str, np.ndarray] = field(repr=False)
+
+
+class Segmenter:
+    """Trained category segmenters and a combination policy, ready for frame after frame.
+
+    Use :meth:`load` to build one.
+    """
+
+    def __init__(self, registry: Registry, extractor: FeatureExtractor, models: dict, policy, allowed, scenario: Scenario):
+        self.registry, self.extractor, self.models = registry, extractor, models
+        self.policy, self.allowed, self.scenario = policy, allowed, scenario
+
+    @classmethod
+    def load(cls, models: str | Path, labels: str | Sequence[str] | None = None, scene: str | None = None,
+             policy: str | None = None, policy_file: str | Path | None = None, registry: Registry | str | Path | None = None) -> "Segmenter":
+        """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
+        trained one, and a policy by name or from a policy file.
+
+        Parameters
+        ----------
+        models : path-like
+            Models folder (one subfolder per category, from ``rlseg train``).
+        labels : str or list of str, optional
+            Categories to segment, e.g. ``"wall,floor,chair"``; excludes ``scene``.
+        scene : str, optional
+            Segment the background and this scene's objects.
+        policy : str, optional
+            A registered policy that needs no training (default: ``fixed`` without a policy file).
+        policy_file : path-like, optional
+            A policy learned by ``rlseg train-policy``.
+        registry : Registry or path, optional
+            Default: ``$RLSEG_REGISTRY`` or the built-in registry.
+        """
+        if labels is not None and scene is not None:
+            raise FrameError("give labels or scene, not both")
+        if policy is not None and policy_file is not None:
+            raise FrameError("give policy or policy_file, not both")
+        if not isinstance(registry, Registry):
+            registry = Registry(registry)
+        extractor = make_extractor(registry)
+        scenario = scenario_for(registry, registry.choose(labels, scene, trained=trained_categories(models)))
+        loaded = load_models(registry, models, scenario.names, extractor)
+        if policy is None and policy_file is None:
+            policy = "fixed"
+        chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
+        return cls(registry, extractor, loaded, chosen, allowed, played)
+
+    def segment(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics | dict | None = None,
+                depth_scale: float = 1000.0, steps: int | None = None) -> Segmentation:
+        """Segment one frame.
+
+        Parameters
+        ----------
+        rgb : (H, W, 3) uint8
+            Colour image, RGB order.
+        depth : (H, W) float (metres; NaN or 0 = missing) or uint16 (``depth_scale`` units per metre)
+        intrinsics : Intrinsics or dict with fx, fy, cx, cy, optional
+            Of the input frame; default NYUv2's colour camera scaled to the input width.
+        steps : int, optional
+            Lay only the first ``steps`` objects.
+        """
+        rgb, depth = np.asarray(rgb), _metres(np.asarray(depth), depth_scale)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise FrameError(f"rgb must be an HxWx3 uint8 array, got {rgb.dtype} {rgb.shape}")
+        if depth.shape != rgb.shape[:2]:
+            raise FrameError(f"depth is {depth.shape} but rgb is {rgb.shape[:2]}; they must match")
+        if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0):
+            raise FrameError(f"steps must be a non-negative integer, got {steps!r}")
+        h, w = depth.shape
+        k = _intrinsics(intrinsics, w)
+        scale = WORKING_WIDTH / w
+        if scale != 1.0:
+            size = (WORKING_WIDTH, max(1, int(round(h * scale))))
+            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+            depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
+            k = k.scaled(scale)
+        features = self.extractor.extract(RGBDFrame(rgb, depth, k))
+        obs = observe(features, self.models)
+        label, order, maps = segment_observation(obs, self.policy, self.scenario, self.allowed, steps)
+        back = (lambda a: a) if scale == 1.0 else (lambda a: cv2.resize(a, (w, h), interpolation=cv2.INTER_NEAREST))
+        probabilities = {n: back(p[features.regions].astype(np.float32)) for n, p in obs.probs.items()}
+        return Segmentation(back(label), self.scenario.background + order, [back(m) for m in maps],
+                            list(self.registry.class_names), probabilities)
+
+
+def _metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """Depth as float32 metres with NaN for missing values."""
+    if depth.ndim != 2:
+        raise FrameError(f"depth must be an HxW array, got shape {depth.shape}")
+    if np.issubdtype(depth.dtype, np.integer):
+        return depth_to_metres(depth, depth_scale, "depth")
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise FrameError(f"depth must be float metres or an integer array with depth_scale, got {depth.dtype}")
+    out = depth.astype(np.float32)
+    out[out == 0] = np.nan
+    check_depth_units(out, "depth", 1.0)
+    return out
+
+
+def _intrinsics(intrinsics, width: int) -> Intrinsics:
+    """``intrinsics`` as :class:`Intrinsics`; None means NYUv2's scaled to ``width``."""
+    if intrinsics is None:
+        return nyuv2_intrinsics(width)
+    if isinstance(intrinsics, Intrinsics):
+        return intrinsics
+    if isinstance(intrinsics, dict):
+        missing = [f for f in ("fx", "fy", "cx", "cy") if f not in intrinsics]
+        if missing:
+            raise FrameError(f"intrinsics miss field(s) {', '.join(missing)}")
+        return Intrinsics(*(float(intrinsics[f]) for f in ("fx", "fy", "cx", "cy")))
+    raise FrameError(f"intrinsics must be an Intrinsics, a dict with fx, fy, cx, cy, or None; got {type(intrinsics).__name__}")

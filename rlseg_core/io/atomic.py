@@ -1,0 +1,106 @@
+"""Atomic file output (write to a temporary file in the target folder, then rename), and the
+matching JSON reader with errors that name the file."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from rlseg_core.errors import missing_error
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
+
+    Parameters
+    ----------
+    target : path-like
+        Final location. Its parent folder is created when missing.
+    suffix : str
+        Suffix of the temporary file (some writers, e.g. ``cv2.imwrite`` and ``np.savez``,
+        choose the format from it).
+
+    Notes
+    -----
+    On an exception the temporary file is removed and ``target`` is left untouched, so a
+    reader never sees a half-written file.
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=suffix or target.suffix)
+    os.fchmod(fd, 0o666 & ~current_umask())
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, target)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def current_umask() -> int:
+    """The process's file-creation mask (read without changing it for long)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def make_temp_dir(target: str | os.PathLike) -> Path:
+    """A new hidden folder beside ``target`` (to be renamed onto it), with the umask's mode."""
+    target = Path(target)
+    tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
+    tmp.chmod(0o777 & ~current_umask())
+    return tmp
+
+
+def write_text(target: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``target`` atomically (UTF-8)."""
+    with atomic_path(target) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_json(target: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as indented JSON to ``target`` atomically (non-finite numbers are refused)."""
+    write_text(target, json.dumps(obj, indent=2, sort_keys=True, default=_json_default, allow_nan=False) + "\n")
+
+
+def write_with(target: str | os.PathLike, writer: Callable[[Path], Any]) -> None:
+    """Call ``writer(tmp_path)`` and rename the result onto ``target`` atomically."""
+    with atomic_path(target) as tmp:
+        writer(tmp)
+
+
+def _json_default(obj: Any) -> Any:
+    """Convert numpy scalars and arrays for :func:`json.dumps`."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+def read_json(path: str | os.PathLike, what: str, error: type[Exception]):
+    """Parse the JSON file ``path`` (a ``what``, e.g. "policy file"); a missing or malformed
+    file raises ``error`` naming it."""
+    path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: is a folder, expected a {what} (a JSON file)")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
+    except FileNotFoundError:
+        raise missing_error(error)(f"{path}: {what} not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not a valid {what} ({exc})") from None
+    except (ValueError, RecursionError) as exc:
+        raise error(f"{path}: not a valid {what} ({exc})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
+
+
+def _refuse_constant(name: str):
+    """JSON's non-standard NaN and Infinity are refused: every stored number must be finite."""
+    raise ValueError(f"non-finite number {name}; every number must be finite")

@@ -1,0 +1,119 @@
+"""On-disk cache of :class:`~rlseg_core.regions.features.FrameFeatures`, keyed by content and config.
+
+Layout: ``CACHE_DIR/<config_hash>/<content_hash>.npz`` plus ``config.json`` describing the
+configuration. The key is the frame's :attr:`~rlseg_core.io.frame.RGBDFrame.content_hash` (rgb,
+depth, labels, intrinsics), so other pixels under a known frame id never get its features and
+a renamed file reuses them. Files are plain ``.npz`` arrays read with ``allow_pickle=False``
+and written atomically.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.errors import RlsegError
+from rlseg_core.io.atomic import write_json, write_with
+from rlseg_core.io.dataset import Dataset
+from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.parallel import parallel_map
+from rlseg_core.regions.features import FeatureExtractor, FrameFeatures
+
+_META = ("frame_id", "config_hash", "scene", "content_key")
+_ARRAYS = [f.name for f in fields(FrameFeatures) if f.name not in _META]
+
+
+class FeatureCache:
+    """Features of frames computed once and reused by every category.
+
+    Parameters
+    ----------
+    root : path-like
+        Cache folder.
+    extractor : FeatureExtractor
+        Computes missing entries; its :attr:`~FeatureExtractor.config_hash` names the subfolder.
+    """
+
+    def __init__(self, root: str | Path, extractor: FeatureExtractor):
+        self.extractor = extractor
+        self.folder = Path(root) / extractor.config_hash
+        self.folder.mkdir(parents=True, exist_ok=True)
+        config_file = self.folder / "config.json"
+        if not config_file.exists():
+            write_json(config_file, extractor.config)
+
+    def path(self, key: str) -> Path:
+        """File of the entry with content key ``key``."""
+        return self.folder / f"{key}.npz"
+
+    def has(self, key: str) -> bool:
+        return self.path(key).is_file()
+
+    def get(self, frame: RGBDFrame) -> FrameFeatures:
+        """Cached features of ``frame``, computed and stored when missing."""
+        key = frame.content_hash
+        if self.has(key):
+            return self.load(key, frame.frame_id, frame.scene)
+        features = self.extractor.extract(frame)
+        self.save(features)
+        return features
+
+    def save(self, features: FrameFeatures) -> None:
+        arrays = {k: getattr(features, k) for k in _ARRAYS if getattr(features, k) is not None}
+        arrays["meta"] = np.array([features.frame_id, features.config_hash, features.scene or "", features.content_key])
+        write_with(self.path(features.content_key), lambda tmp: np.savez_compressed(tmp, **arrays))
+
+    def load(self, key: str, frame_id: str | None = None, scene: str | None = None) -> FrameFeatures:
+        """Read the entry of content key ``key`` (named ``frame_id`` with ``scene`` in the result,
+        as the caller's dataset knows them); a corrupt or foreign file is an error naming it."""
+        path = self.path(key)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = [str(m) for m in data["meta"]]
+                values = {k: data[k] for k in _ARRAYS if k in data.files}
+        except FileNotFoundError:
+            raise RlsegError(f"{path}: not in the feature cache") from None
+        except (ValueError, KeyError, OSError, zipfile.BadZipFile) as exc:
+            raise RlsegError(f"{path}: corrupt feature-cache entry ({exc}); delete it to recompute") from None
+        if len(meta) != len(_META) or meta[3] != key:
+            raise RlsegError(f"{path}: feature-cache entry of another frame or an older format; delete it to recompute")
+        if meta[1] != self.extractor.config_hash:
+            raise RlsegError(f"{path}: computed with feature config {meta[1]}, expected {self.extractor.config_hash}")
+        features = FrameFeatures(frame_id=meta[0], config_hash=meta[1], scene=meta[2] or None, content_key=meta[3], **values)
+        if frame_id is not None:
+            features = replace(features, frame_id=frame_id, scene=scene)
+        return features
+
+    def keys(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> tuple[list[str], int]:
+        """Content keys of every frame of ``dataset``, computing and storing missing entries;
+        also returns how many were computed."""
+        done = parallel_map(_ExtractInto(self, dataset), range(len(dataset)), jobs=jobs, desc="features", progress=progress)
+        return [key for key, _ in done], sum(computed for _, computed in done)
+
+    def fill(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> int:
+        """Compute the features of every frame of ``dataset`` not yet cached; returns how many."""
+        return self.keys(dataset, jobs=jobs, progress=progress)[1]
+
+    def load_all(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> list[FrameFeatures]:
+        """Features of every frame of ``dataset`` (computing missing ones first)."""
+        keys, _ = self.keys(dataset, jobs=jobs, progress=progress)
+        return [self.load(key, r.frame_id, r.scene) for key, r in zip(keys, dataset.records)]
+
+
+class _ExtractInto:
+    """Picklable job: make sure frame ``i`` of a dataset is cached; returns its key and whether
+    it was computed."""
+
+    def __init__(self, cache: FeatureCache, dataset: Dataset):
+        self.cache, self.dataset = cache, dataset
+
+    def __call__(self, i: int) -> tuple[str, bool]:
+        frame = self.dataset[i]
+        key = frame.content_hash
+        if self.cache.has(key):
+            return key, False
+        self.cache.save(self.cache.extractor.extract(frame))
+        return key, True

@@ -1,0 +1,227 @@
+"""The RGB-D frame every stage of rlseg consumes, with its validation and file readers."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import astuple, dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rlseg_core.errors import FrameError, MissingFrameFileError
+from rlseg_core.io.atomic import read_json
+
+#: Depth values above this many metres are taken for millimetres passed as metres.
+MAX_PLAUSIBLE_DEPTH_M = 50.0
+#: Range of a plausible median depth of an indoor depth image, in metres.
+PLAUSIBLE_MEDIAN_DEPTH_M = (0.1, 20.0)
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of the colour camera, in pixels of the stored frame."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self):
+        for name in ("fx", "fy"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise FrameError(f"intrinsics field '{name}' must be a positive number, got {value!r}")
+
+    def scaled(self, factor: float) -> "Intrinsics":
+        """The intrinsics of the same camera with images resized by ``factor``."""
+        return Intrinsics(self.fx * factor, self.fy * factor, self.cx * factor, self.cy * factor)
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> "Intrinsics":
+        """Read ``fx, fy, cx, cy`` from a JSON file such as NYUv2's ``intrinsics.json``."""
+        path = Path(path)
+        data = read_json(path, "intrinsics file", FrameError)
+        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
+        if missing:
+            raise FrameError(f"{path}: missing intrinsics field(s) {', '.join(missing)}")
+        try:
+            return cls(*(float(data[k]) for k in ("fx", "fy", "cx", "cy")))
+        except (TypeError, ValueError):
+            raise FrameError(f"{path}: intrinsics fields fx, fy, cx, cy must be numbers") from None
+
+
+#: NYUv2 colour-camera intrinsics at the native 640x480 (scale them for other sizes).
+NYUV2_INTRINSICS_640 = Intrinsics(fx=518.857901, fy=519.469611, cx=325.582449, cy=253.736166)
+
+
+def nyuv2_intrinsics(width: int) -> Intrinsics:
+    """NYUv2's colour-camera intrinsics for an image ``width`` pixels wide."""
+    return NYUV2_INTRINSICS_640.scaled(width / 640.0)
+
+
+@dataclass
+class RGBDFrame:
+    """One registered RGB-D frame.
+
+    Attributes
+    ----------
+    rgb : ndarray, (H, W, 3) uint8
+        Colour image, RGB channel order.
+    depth : ndarray, (H, W) float32
+        Depth along the optical axis in metres; ``NaN`` marks missing depth.
+    intrinsics : Intrinsics
+        Camera intrinsics at this resolution.
+    label : ndarray, (H, W) uint8, optional
+        Class ids, 0 = unlabelled.
+    scene : str, optional
+        Scene type (e.g. ``"bedroom"``).
+    frame_id : str
+        Identifier, unique within a dataset, for messages and reports (caching and seeds use
+        :attr:`content_hash`).
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    intrinsics: Intrinsics
+    label: np.ndarray | None = None
+    scene: str | None = None
+    frame_id: str = "frame"
+    source: str = field(default="<arrays>", repr=False)
+
+    def __post_init__(self):
+        where = self.source
+        rgb, depth = np.asarray(self.rgb), np.asarray(self.depth)
+        if rgb.ndim == 2 or (rgb.ndim == 3 and rgb.shape[2] != 3):
+            channels = 1 if rgb.ndim == 2 else rgb.shape[2]
+            hint = " (RGBA? drop the alpha channel)" if channels == 4 else " (grayscale? stack it to 3 channels)"
+            raise FrameError(f"{where}: rgb has {channels} channel(s); expected 3{hint}")
+        if rgb.ndim != 3:
+            raise FrameError(f"{where}: rgb must be an HxWx3 array, got shape {rgb.shape}")
+        if rgb.dtype != np.uint8:
+            raise FrameError(f"{where}: rgb must be uint8, got {rgb.dtype}")
+        if depth.ndim != 2:
+            raise FrameError(f"{where}: depth must be an HxW array, got shape {depth.shape}")
+        if depth.shape != rgb.shape[:2]:
+            raise FrameError(f"{where}: depth is {_hw(depth.shape)} but rgb is {_hw(rgb.shape)}; they must match")
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise FrameError(
+                f"{where}: depth must be float metres, got {depth.dtype} (divide integer millimetres by 1000)"
+            )
+        depth = depth.astype(np.float32, copy=False)
+        if np.isinf(depth).any():
+            raise FrameError(f"{where}: depth contains infinite values; use NaN to mark missing depth")
+        finite = depth[np.isfinite(depth)]
+        if finite.size and finite.min() < 0:
+            raise FrameError(f"{where}: depth contains negative values (min {finite.min():.3f})")
+        if finite.size and np.median(finite) > MAX_PLAUSIBLE_DEPTH_M:
+            raise FrameError(
+                f"{where}: depth median is {np.median(finite):.0f}, which looks like millimetres; "
+                "depth must be in metres"
+            )
+        if self.label is not None:
+            label = np.asarray(self.label)
+            if label.shape != rgb.shape[:2]:
+                raise FrameError(f"{where}: label is {_hw(label.shape)} but rgb is {_hw(rgb.shape)}; they must match")
+            if not np.issubdtype(label.dtype, np.integer):
+                raise FrameError(f"{where}: label must be an integer array, got {label.dtype}")
+            self.label = label
+        self.rgb, self.depth = rgb, depth
+
+    @cached_property
+    def content_hash(self) -> str:
+        """Hex digest of the pixels, depth, labels and intrinsics: the frame's identity for caching
+        and seeding, so that renaming a file changes no result and other pixels never share one."""
+        digest = hashlib.sha256()
+        digest.update(repr((self.rgb.shape, tuple(float(v) for v in astuple(self.intrinsics)))).encode())
+        digest.update(np.ascontiguousarray(self.rgb).tobytes())
+        digest.update(np.ascontiguousarray(self.depth, np.float32).tobytes())
+        if self.label is not None:
+            digest.update(b"label" + np.ascontiguousarray(self.label, np.int64).tobytes())
+        return digest.hexdigest()[:32]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)`` of the frame."""
+        return self.rgb.shape[:2]
+
+    @property
+    def valid_depth(self) -> np.ndarray:
+        """Boolean mask of pixels with measured depth."""
+        return np.isfinite(self.depth) & (self.depth > 0)
+
+
+def _hw(shape) -> str:
+    return f"{shape[1]}x{shape[0]}" if len(shape) >= 2 else str(shape)
+
+
+def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
+    """Decode an image file; a missing or undecodable file is a :class:`FrameError` naming it."""
+    if not path.is_file():
+        raise MissingFrameFileError(f"{path}: {kind} file not found")
+    data = path.read_bytes()
+    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
+        raise FrameError(f"{path}: truncated JPEG (no end-of-image marker); the file is incomplete")
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
+        raise FrameError(f"{path}: truncated PNG (no IEND chunk); the file is incomplete")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    if image is None:
+        raise FrameError(f"{path}: cannot decode as an image")
+    return image
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """Read a colour image as ``(H, W, 3)`` uint8 RGB.
+
+    Grayscale files are expanded to three channels and an alpha channel is dropped, as
+    OpenCV's ``IMREAD_COLOR`` does.
+    """
+    return cv2.cvtColor(_imread(Path(path), "rgb", cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
+    """Read a 16-bit depth PNG (``value / depth_scale`` = metres, 0 = missing) as float32 metres."""
+    path = Path(path)
+    raw = _imread(path, "depth", cv2.IMREAD_UNCHANGED)
+    if raw.ndim != 2:
+        raise FrameError(f"{path}: depth must be single-channel, got {raw.shape[2]} channels")
+    if raw.dtype != np.uint16:
+        raise FrameError(f"{path}: depth must be a 16-bit PNG of millimetres, got {raw.dtype}")
+    return depth_to_metres(raw, depth_scale, path)
+
+
+def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
+    """Integer depth (``depth_scale`` units per metre, 0 = missing) as float32 metres with NaN
+    for missing values, checked for plausible units (:func:`check_depth_units`)."""
+    if not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise FrameError(f"depth scale must be a positive number of depth units per metre, got {depth_scale!r}")
+    depth = raw.astype(np.float32) / float(depth_scale)
+    depth[raw == 0] = np.nan
+    check_depth_units(depth, where, depth_scale)
+    return depth
+
+
+def check_depth_units(depth: np.ndarray, path, depth_scale: float) -> None:
+    """Refuse depth whose median is no plausible indoor distance (units off by a factor of 10+)."""
+    finite = depth[np.isfinite(depth) & (depth > 0)]
+    if finite.size < 0.01 * depth.size:
+        return
+    median = float(np.median(finite))
+    low, high = PLAUSIBLE_MEDIAN_DEPTH_M
+    if not low <= median <= high:
+        raise FrameError(
+            f"{path}: median depth is {median:.4g} m with a depth scale of {depth_scale:g} units per metre, "
+            f"outside the plausible {low:g}-{high:g} m; expected millimetres in a 16-bit PNG (--depth-scale 1000), "
+            "or set --depth-scale to the file's units per metre")
+
+
+def read_label(path: str | Path, n_classes: int) -> np.ndarray:
+    """Read an 8-bit label PNG (0 = unlabelled, 1..n_classes) and check its value range."""
+    path = Path(path)
+    label = _imread(path, "label", cv2.IMREAD_UNCHANGED)
+    if label.ndim != 2 or label.dtype != np.uint8:
+        raise FrameError(f"{path}: label must be a single-channel 8-bit PNG, got {label.dtype} {label.shape}")
+    if label.max() > n_classes:
+        raise FrameError(f"{path}: label value {int(label.max())} exceeds the {n_classes} classes")
+    return label

@@ -1,0 +1,52 @@
+"""Region context for the unary classifiers: what surrounds a region and the frame it lies in.
+
+A region's own features say little about a pillow or a bed on their own; the regions around
+it and the frame as a whole say more. :func:`design_matrix` appends, to a region's own
+feature columns, the boundary-length-weighted mean of its neighbours' context columns
+(``"neighbours"``) and the pixel-weighted mean over the whole frame (``"frame"``). It reads
+only a frame's cached :class:`~rlseg_core.regions.features.FrameFeatures`, so it costs no feature
+recomputation and keeps every category independent.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from rlseg_core.errors import RlsegError
+from rlseg_core.regions.reductions import neighbour_mean
+
+#: The kinds of context a segmenter may ask for.
+CONTEXT_KINDS = ("neighbours", "frame")
+
+
+def check_context(kinds: Sequence[str], where: str) -> list[str]:
+    """``kinds`` as a list, refusing unknown ones with a message naming ``where``."""
+    kinds = list(kinds or [])
+    unknown = [k for k in kinds if k not in CONTEXT_KINDS]
+    if unknown:
+        raise RlsegError(f"{where}: unknown context {unknown}; expected a subset of {list(CONTEXT_KINDS)}")
+    return kinds
+
+
+def design_matrix(features, own: np.ndarray, context: np.ndarray, kinds: Sequence[str]) -> np.ndarray:
+    """``(R, D)`` float32: the ``own`` feature columns, then each context kind of the ``context`` columns.
+
+    Parameters
+    ----------
+    features : FrameFeatures
+    own, context : (D,) bool
+        Masks of the feature columns used as they are and as context.
+    kinds : sequence of {"neighbours", "frame"}
+    """
+    X = features.X
+    parts = [X[:, own]]
+    if kinds:
+        C = X[:, context].astype(np.float64)
+        if "neighbours" in kinds:
+            parts.append(neighbour_mean(features.edges, features.boundary, C))
+        if "frame" in kinds:
+            w = features.pixel_count.astype(np.float64)
+            parts.append(np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape))
+    return np.concatenate(parts, axis=1).astype(np.float32, copy=False) if len(parts) > 1 else parts[0].astype(np.float32, copy=False)

@@ -1,0 +1,245 @@
+"""Per-region features of a frame: the region context, the extractor and its schema hash."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from rlseg_core.errors import RlsegError
+from rlseg_core.geometry.gravity import Geometry, compute_geometry
+from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.regions.colour import to_hsv, to_lab
+from rlseg_core.regions.reductions import group_mean, neighbour_mean
+from rlseg_core.regions.superpixels import Superpixels
+
+#: Bump when the meaning of stored features changes without a config change.
+FEATURE_FORMAT_VERSION = 1
+
+
+class RegionContext:
+    """A frame with its geometry and superpixels, and vectorised per-region reductions.
+
+    Feature blocks read what they need from here; shared images (Lab, HSV) are computed once.
+    """
+
+    def __init__(self, frame: RGBDFrame, geometry: Geometry, superpixels: Superpixels):
+        self.frame, self.geometry, self.superpixels = frame, geometry, superpixels
+        self.labels = superpixels.labels.ravel()
+        self.n = superpixels.n_regions
+        self._grids: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    @cached_property
+    def count(self) -> np.ndarray:
+        """Pixels per region."""
+        return np.bincount(self.labels, minlength=self.n).astype(np.float64)
+
+    @cached_property
+    def lab(self) -> np.ndarray:
+        return to_lab(self.frame.rgb)
+
+    @cached_property
+    def hsv(self) -> np.ndarray:
+        return to_hsv(self.frame.rgb)
+
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """Flat mask of pixels with geometry."""
+        return self.geometry.valid.ravel()
+
+    @cached_property
+    def valid_count(self) -> np.ndarray:
+        """Pixels with geometry per region."""
+        return np.bincount(self.labels[self.valid], minlength=self.n).astype(np.float64)
+
+    def _grid(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
+        """Region labels and validity on every ``stride``-th pixel (both flat)."""
+        if stride == 1:
+            return self.labels, self.valid
+        if stride not in self._grids:
+            labels = self.superpixels.labels[::stride, ::stride].ravel()
+            self._grids[stride] = (labels, self.geometry.valid[::stride, ::stride].ravel())
+        return self._grids[stride]
+
+    def _sample(self, values: np.ndarray, stride: int) -> np.ndarray:
+        """``values`` on the ``stride`` grid; accepts full-resolution or already sampled images."""
+        h, w = self.superpixels.labels.shape
+        if values.shape[:2] == (h, w):
+            return values[::stride, ::stride]
+        if values.shape[:2] == (-(-h // stride), -(-w // stride)):
+            return values
+        raise RlsegError(f"image of shape {values.shape[:2]} fits neither the frame {h}x{w} nor its stride-{stride} grid")
+
+    def mean(self, values: np.ndarray, valid_only: bool = False, stride: int = 1) -> np.ndarray:
+        """Per-region mean of an (H, W) or (H, W, C) image; ``(R,)`` or ``(R, C)``.
+
+        With ``valid_only`` only pixels with geometry count (regions without any give 0);
+        ``stride`` samples every ``stride``-th row and column (``values`` may be given sampled
+        already); regions the sample misses give 0.
+        """
+        labels, valid = self._grid(stride)
+        flat = self._sample(values, stride).reshape(labels.size, -1).astype(np.float64)
+        if valid_only:
+            flat, labels = flat[valid], labels[valid]
+        out, _ = group_mean(labels, flat, self.n)
+        return out[:, 0] if values.ndim == 2 else out
+
+    def histogram(self, bins: np.ndarray, n_bins: int, stride: int = 1) -> np.ndarray:
+        """Per-region normalised histogram of an integer (H, W) bin map; ``(R, n_bins)``."""
+        labels, _ = self._grid(stride)
+        codes = labels.astype(np.int64) * n_bins + self._sample(bins, stride).ravel()
+        hist = np.bincount(codes, minlength=self.n * n_bins).reshape(self.n, n_bins)
+        return hist / np.maximum(hist.sum(axis=1), 1)[:, None]
+
+    def neighbour_mean(self, values: np.ndarray) -> np.ndarray:
+        """Boundary-length-weighted mean of a per-region value over each region's neighbours."""
+        return neighbour_mean(self.superpixels.edges, self.superpixels.boundary, values)
+
+
+@dataclass
+class FrameFeatures:
+    """Everything the segmenters need of one frame, as stored in the feature cache.
+
+    Attributes
+    ----------
+    frame_id, config_hash : str
+    content_key : str
+        :attr:`~rlseg_core.io.frame.RGBDFrame.content_hash` of the frame the features describe.
+    regions : (H, W) int32 region map; kinds : (R,) uint8
+    edges : (E, 2) int32; boundary : (E,) int32
+    X : (R, D) float32 features (columns named by the extractor's schema)
+    pixel_count : (R,) int32
+    lab_mean, xyz_mean : (R, 3) float32 mean Lab colour and 3D position (for the CRF)
+    up : (3,) float64 up direction
+    label_hist : (R, C + 1) int32 ground-truth class histogram per region, or None
+    scene : str or None
+    """
+
+    frame_id: str
+    config_hash: str
+    regions: np.ndarray
+    kinds: np.ndarray
+    edges: np.ndarray
+    boundary: np.ndarray
+    X: np.ndarray
+    pixel_count: np.ndarray
+    lab_mean: np.ndarray
+    xyz_mean: np.ndarray
+    up: np.ndarray
+    label_hist: np.ndarray | None = None
+    scene: str | None = None
+    content_key: str = ""
+
+    @property
+    def n_regions(self) -> int:
+        return int(self.kinds.size)
+
+    def region_fraction(self, class_id: int) -> np.ndarray:
+        """Fraction of each region's *labelled* pixels that belong to ``class_id``."""
+        if self.label_hist is None:
+            raise RlsegError(f"frame {self.frame_id} has no labels")
+        labelled = self.label_hist[:, 1:].sum(axis=1)
+        return self.label_hist[:, class_id] / np.maximum(labelled, 1)
+
+    def majority_class(self) -> np.ndarray:
+        """Majority labelled class of each region (0 where a region has no labelled pixel)."""
+        if self.label_hist is None:
+            raise RlsegError(f"frame {self.frame_id} has no labels")
+        hist = self.label_hist.copy()
+        hist[:, 0] = 0
+        out = hist.argmax(axis=1)
+        out[hist.sum(axis=1) == 0] = 0
+        return out
+
+
+class FeatureExtractor:
+    """Superpixelizer plus feature blocks, with a schema and a hash of their configuration.
+
+    Parameters
+    ----------
+    superpixelizer : object
+        A registered superpixelizer instance (``segment`` and ``config``).
+    blocks : list of (name, block)
+        Registered feature-block instances (``names``, ``config``, ``compute``).
+    n_classes : int
+        Number of dataset classes (for the per-region label histograms).
+    seed : int
+        Seed of the superpixelizer's random draws (RANSAC); features are deterministic given it.
+    """
+
+    def __init__(self, superpixelizer, blocks, n_classes: int, seed: int = 0):
+        self.superpixelizer, self.blocks, self.n_classes, self.seed = superpixelizer, list(blocks), int(n_classes), int(seed)
+
+    @property
+    def feature_names(self) -> list[str]:
+        """Column names of ``X``, ``"block.feature"``."""
+        return [f"{name}.{f}" for name, block in self.blocks for f in block.names]
+
+    @property
+    def config(self) -> dict:
+        """Everything that determines the stored features."""
+        return {
+            "format": FEATURE_FORMAT_VERSION,
+            "superpixelizer": self.superpixelizer.config,
+            "blocks": [{"name": name, **block.config} for name, block in self.blocks],
+            "seed": self.seed,
+            "n_classes": self.n_classes,
+            "names": self.feature_names,
+        }
+
+    @property
+    def config_hash(self) -> str:
+        """Short stable hash of :attr:`config`: the feature-cache and model-compatibility key."""
+        text = json.dumps(self.config, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def superpixels(self, frame: RGBDFrame) -> tuple[Geometry, Superpixels]:
+        """Geometry and superpixels of ``frame``."""
+        geometry = compute_geometry(frame)
+        rng = np.random.default_rng([self.seed, stable_int(frame.content_hash)])
+        return geometry, self.superpixelizer.segment(frame, geometry, rng)
+
+    def extract(self, frame: RGBDFrame) -> FrameFeatures:
+        """Compute the :class:`FrameFeatures` of ``frame``."""
+        geometry, sp = self.superpixels(frame)
+        ctx = RegionContext(frame, geometry, sp)
+        columns = []
+        for name, block in self.blocks:
+            values = np.asarray(block.compute(ctx), dtype=np.float32)
+            if values.shape != (sp.n_regions, len(block.names)):
+                raise RlsegError(f"feature block '{name}' returned shape {values.shape}, expected ({sp.n_regions}, {len(block.names)})")
+            columns.append(values)
+        X = np.nan_to_num(np.concatenate(columns, axis=1), nan=0.0, posinf=0.0, neginf=0.0)
+        label_hist = None
+        if frame.label is not None:
+            codes = ctx.labels.astype(np.int64) * (self.n_classes + 1) + np.clip(frame.label.ravel(), 0, self.n_classes)
+            label_hist = np.bincount(codes, minlength=sp.n_regions * (self.n_classes + 1)).reshape(sp.n_regions, -1).astype(np.int32)
+        return FrameFeatures(
+            frame_id=frame.frame_id, config_hash=self.config_hash, regions=sp.labels.astype(np.int32), kinds=sp.kinds,
+            edges=sp.edges, boundary=sp.boundary, X=X, pixel_count=ctx.count.astype(np.int32),
+            lab_mean=ctx.mean(ctx.lab).astype(np.float32), xyz_mean=ctx.mean(geometry.points, valid_only=True).astype(np.float32),
+            up=geometry.up, label_hist=label_hist, scene=frame.scene, content_key=frame.content_hash,
+        )
+
+
+def make_extractor(registry, superpixelizer: str | None = None, superpixelizer_params: dict | None = None, blocks: list[str] | None = None, seed: int | None = None) -> FeatureExtractor:
+    """The :class:`FeatureExtractor` a registry's defaults describe (each part overridable)."""
+    defaults = registry.config.defaults
+    sp_name = superpixelizer or defaults["superpixelizer"]
+    params = defaults["superpixelizer_params"] if superpixelizer_params is None else superpixelizer_params
+    sp_cls = registry.host.get("superpixelizers", sp_name)
+    try:
+        sp = sp_cls(**params)
+    except TypeError as exc:
+        raise RlsegError(f"superpixelizer '{sp_name}': bad parameters {params}: {exc}") from None
+    names = blocks or defaults["feature_blocks"]
+    made = [(name, registry.host.get("feature_blocks", name)()) for name in names]
+    return FeatureExtractor(sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed)
+
+
+def stable_int(text: str) -> int:
+    """A process-independent integer from a string (Python's ``hash`` is salted)."""
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")

@@ -1,0 +1,88 @@
+"""Reductions over the regions of a frame: weighted means of per-item values by group, means
+over each region's neighbours in the region graph, and connected groups of regions.
+
+Every per-region or per-component statistic in rlseg goes through these, so a mean over
+pixels, over regions weighted by their pixel counts, or over a component's regions is computed
+one way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+
+def group_mean(
+    groups: np.ndarray, values: np.ndarray, n_groups: int, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean of ``values`` (``(N,)`` or ``(N, C)``) within each of ``n_groups`` groups.
+
+    Parameters
+    ----------
+    groups : (N,) int
+        Group id of each item, in ``0..n_groups-1``.
+    values : (N,) or (N, C)
+        Per-item values.
+    weights : (N,), optional
+        Weight of each item (default 1).
+
+    Returns
+    -------
+    mean : (n_groups,) or (n_groups, C) float64
+        0 in a group without weight.
+    total : (n_groups,) float64
+        Summed weight of each group.
+    """
+    flat = values[:, None] if values.ndim == 1 else values
+    if weights is None:
+        total = np.bincount(groups, minlength=n_groups).astype(np.float64)
+        sums = [np.bincount(groups, flat[:, c], n_groups) for c in range(flat.shape[1])]
+    else:
+        total = np.bincount(groups, weights, n_groups)
+        sums = [np.bincount(groups, weights * flat[:, c], n_groups) for c in range(flat.shape[1])]
+    mean = np.stack(sums, axis=1) / np.maximum(total, 1)[:, None]
+    return (mean[:, 0] if values.ndim == 1 else mean), total
+
+
+def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Weighted mean of ``values`` (``(R,)`` or ``(R, C)``) over each region's neighbours.
+
+    ``edges`` is ``(E, 2)`` (each adjacent pair once) with ``weights`` ``(E,)``; a region
+    without neighbours keeps its own value.
+    """
+    values = np.asarray(values, np.float64)
+    if len(edges) == 0:
+        return values.copy()
+    flat = values.reshape(len(values), -1)
+    i, j, w = edges[:, 0], edges[:, 1], np.asarray(weights, np.float64)
+    n = len(values)
+    num = np.zeros_like(flat)
+    np.add.at(num, i, w[:, None] * flat[j])
+    np.add.at(num, j, w[:, None] * flat[i])
+    den = np.bincount(i, w, n) + np.bincount(j, w, n)
+    out = np.where(den[:, None] > 0, num / np.maximum(den, 1e-12)[:, None], flat)
+    return out.reshape(values.shape)
+
+
+def connected_groups(n: int, edges: np.ndarray) -> np.ndarray:
+    """Group id of each of ``n`` nodes: the connected components of the undirected ``edges``."""
+    edges = np.asarray(edges).reshape(-1, 2)
+    ones = np.ones(len(edges))
+    graph = coo_matrix((ones, (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
+
+
+def components(features, mask: np.ndarray) -> np.ndarray:
+    """Component id (``0..K-1``) of each region of a frame's region ``mask``; -1 outside it.
+
+    Two masked regions are in one component when a chain of adjacent masked regions joins them.
+    """
+    e = features.edges
+    keep = mask[e[:, 0]] & mask[e[:, 1]] if len(e) else np.zeros(0, bool)
+    group = connected_groups(features.n_regions, e[keep])
+    out = np.full(features.n_regions, -1)
+    if mask.any():
+        _, dense = np.unique(group[mask], return_inverse=True)
+        out[mask] = dense
+    return out

@@ -1,0 +1,76 @@
+"""Binary region CRF solved exactly by graph cut (PyMaxflow).
+
+Energy of a labelling ``x`` (1 = object) of regions with unary probability ``p``::
+
+    E(x) = w_u * sum_i -log q_i(x_i),   q_i = sigmoid(logit(p_i) + bias)
+         + w_c * sum_(i,j) b_ij exp(-|c_i - c_j| / s_c) [x_i != x_j]
+         + w_s * sum_(i,j) b_ij exp(-|t_i - t_j| / s_s) [x_i != x_j]
+
+with ``c`` the mean Lab colours, ``t`` the mean 3D positions and ``b`` the relative boundary
+lengths. ``bias`` is a learned shift of the unary's decision threshold: the boosted unary is
+calibrated on balanced examples, while objects are rare in real frames. The pairwise weights are non-negative, so the energy is submodular and the minimum
+cut gives its exact minimum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import maxflow
+import numpy as np
+
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class CRFWeights:
+    """Weights of the unary, colour and spatial terms, and the distance scales."""
+
+    unary: float = 1.0
+    bias: float = 0.0
+    colour: float = 0.0
+    spatial: float = 0.0
+    colour_scale: float = 10.0
+    spatial_scale: float = 0.3
+
+
+@dataclass
+class RegionGraph:
+    """What the CRF needs of a frame's regions: edges and their pairwise affinities."""
+
+    edges: np.ndarray
+    colour_affinity: np.ndarray
+    spatial_affinity: np.ndarray
+
+    @classmethod
+    def from_features(cls, features, weights: CRFWeights) -> "RegionGraph":
+        """Build from :class:`~rlseg_core.regions.features.FrameFeatures` (Lab and 3D means, boundaries)."""
+        e = features.edges
+        if len(e) == 0:
+            empty = np.zeros(0)
+            return cls(e, empty, empty)
+        i, j = e[:, 0], e[:, 1]
+        b = features.boundary / max(float(np.median(features.boundary)), 1.0)
+        dc = np.linalg.norm(features.lab_mean[i] - features.lab_mean[j], axis=1)
+        ds = np.linalg.norm(features.xyz_mean[i] - features.xyz_mean[j], axis=1)
+        return cls(e, b * np.exp(-dc / weights.colour_scale), b * np.exp(-ds / weights.spatial_scale))
+
+
+def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarray:
+    """Exact MAP labelling (bool, True = object) of the binary CRF by a single min cut."""
+    p = np.clip(prob, _EPS, 1 - _EPS)
+    if weights.bias:
+        p = np.clip(1.0 / (1.0 + (1 - p) / p * np.exp(-weights.bias)), _EPS, 1 - _EPS)
+    n = p.size
+    g = maxflow.Graph[float](n, max(len(graph.edges), 1))
+    nodes = g.add_nodes(n)
+    # source side = object: cutting the sink edge costs the object label, the source edge the background
+    g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))
+    if len(graph.edges):
+        pair = weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity
+        keep = pair > 0
+        if keep.any():
+            e = graph.edges[keep]
+            g.add_edges(nodes[e[:, 0]], nodes[e[:, 1]], pair[keep], pair[keep])
+    g.maxflow()
+    return ~g.get_grid_segments(nodes)

@@ -1,0 +1,91 @@
+"""Training examples for one binary category: positives, and negatives mined by co-occurrence."""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from rlseg_core.errors import RlsegError
+from rlseg_core.regions.features import FrameFeatures
+
+
+def presence_matrix(frames: Sequence[FrameFeatures], n_classes: int, min_pixels: int = 1) -> np.ndarray:
+    """``(F, C + 1)`` bool: frame ``f`` contains class ``c`` (at least ``min_pixels`` pixels)."""
+    out = np.zeros((len(frames), n_classes + 1), bool)
+    for k, f in enumerate(frames):
+        out[k] = f.label_hist.sum(axis=0)[: n_classes + 1] >= min_pixels
+    out[:, 0] = False
+    return out
+
+
+def cooccurrence(frames: Sequence[FrameFeatures], n_classes: int) -> np.ndarray:
+    """``(C + 1, C + 1)`` count of frames in which classes ``a`` and ``b`` both appear."""
+    present = presence_matrix(frames, n_classes).astype(np.int64)
+    return present.T @ present
+
+
+def region_examples(
+    frames: Sequence[FrameFeatures],
+    class_id: int,
+    cooc: np.ndarray,
+    rng: np.random.Generator,
+    positive_fraction: float = 0.8,
+    negative_ratio: float = 1.0,
+    mining: str = "cooccurrence",
+    max_positives: int | None = None,
+    negative_frames: str = "with_class",
+    design: Callable[[FrameFeatures], np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Region examples of one category: its regions, and negatives mined by co-occurrence.
+
+    A region is positive when more than ``positive_fraction`` of its labelled pixels are the
+    class, and a candidate negative when less than ``1 - positive_fraction`` are. With
+    ``mining="cooccurrence"``, negatives are drawn from each other class (by the region's
+    majority class) in proportion to how often that class co-occurs with this one in the
+    training frames (so *bookshelf* regions are drawn more for *books* than *toilet* regions);
+    with ``"random"`` they are drawn uniformly. About ``negative_ratio`` negatives per positive.
+    With ``max_positives``, a uniform sample of at most that many positives is kept (large
+    surfaces such as walls give tens of thousands of regions). Negatives come from the frames
+    that contain the class (``negative_frames="with_class"``, the paper's choice) or from every
+    frame (``"all"``: also scenes the class never appears in). ``design(frame)`` gives a
+    frame's ``(R, D)`` region rows (default: its cached features ``X``).
+
+    Returns
+    -------
+    X : (N, D) float32, y : (N,) int (1 = positive)
+    """
+    if mining not in ("cooccurrence", "random"):
+        raise RlsegError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
+    if negative_frames not in ("with_class", "all"):
+        raise RlsegError(f"unknown negative_frames '{negative_frames}'; expected with_class or all")
+    design = design or (lambda f: f.X)
+    pos, neg, neg_class = [], [], []
+    for f in frames:
+        has_class = f.label_hist[:, class_id].sum() > 0
+        if not has_class and negative_frames == "with_class":
+            continue
+        rows = design(f)
+        frac = f.region_fraction(class_id)
+        labelled = f.label_hist[:, 1:].sum(axis=1) > 0
+        pos.append(rows[labelled & (frac > positive_fraction)])
+        is_neg = labelled & (frac < 1 - positive_fraction)
+        neg.append(rows[is_neg])
+        neg_class.append(f.majority_class()[is_neg])
+    if not pos or sum(len(p) for p in pos) == 0:
+        raise RlsegError(f"class {class_id}: no positive training regions (no region is more than {positive_fraction:.0%} this class)")
+    P, N, NC = np.concatenate(pos), np.concatenate(neg), np.concatenate(neg_class)
+    if max_positives is not None and len(P) > max_positives:
+        P = P[np.sort(rng.choice(len(P), size=max_positives, replace=False))]
+    n_neg = min(len(N), int(round(negative_ratio * len(P))))
+    if mining == "cooccurrence":
+        weight = cooc[class_id, NC].astype(np.float64)
+        counts = np.bincount(NC, minlength=cooc.shape[0]).astype(np.float64)
+        weight = weight / np.maximum(counts[NC], 1)  # class share follows co-occurrence, not region count
+        weight = weight + 1e-3 * weight.max() if weight.max() > 0 else np.ones_like(weight)
+        chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
+    else:
+        chosen = rng.choice(len(N), size=n_neg, replace=False)
+    X = np.concatenate([P, N[chosen]]).astype(np.float32)
+    y = np.concatenate([np.ones(len(P), int), np.zeros(n_neg, int)])
+    return X, y

@@ -1,0 +1,141 @@
+"""Training, loading and evaluating category segmenters, one model folder per category."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from rlseg_core.config.registry import Registry
+from rlseg_core.errors import MissingModelError, ModelError, RlsegError
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.model_store import category_folder, read_manifest
+from rlseg_core.metrics import pooled_jaccard
+from rlseg_core.parallel import parallel_map
+from rlseg_core.regions.features import FrameFeatures
+from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
+
+
+def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
+    """Hash of the training frames' contents and feature config: what a model was trained on."""
+    text = ",".join(sorted(f.content_key for f in frames)) + "|" + (frames[0].config_hash if frames else "")
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def without_pixels(features: FrameFeatures) -> FrameFeatures:
+    """``features`` without the per-pixel region map, which training never reads (it is most of a
+    frame's memory, and every training job receives the frames)."""
+    return replace(features, regions=np.zeros((0, 0), np.int32))
+
+
+def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
+    """A fresh segmenter instance for category ``name``: its registered kind, with the registry's
+    ``defaults.segmenter_params`` overridden by the category's own ``params``."""
+    category = registry.category(name)
+    cls = registry.host.get("segmenters", category.segmenter)
+    params = {"seed": registry.config.defaults["seed"], **registry.config.defaults["segmenter_params"], **category.params}
+    try:
+        return cls(category, feature_names, **params)
+    except TypeError as exc:
+        raise RlsegError(f"category '{name}': bad segmenter parameters {category.params}: {exc}") from None
+
+
+class _TrainOne:
+    """Picklable job: fit one (unfitted) segmenter and write its folder."""
+
+    def __init__(self, models_dir, frames, cooc, feature_hash):
+        self.models_dir, self.frames, self.cooc, self.feature_hash = Path(models_dir), frames, cooc, feature_hash
+
+    def __call__(self, model) -> dict:
+        model.fit(self.frames, self.cooc)
+        model.save(category_folder(self.models_dir, model.category.name), self.feature_hash, training_fingerprint(self.frames))
+        return {"category": model.category.name, **model.metrics_}
+
+
+def is_current(folder: Path, model, feature_hash: str, fingerprint: str) -> bool:
+    """Whether ``folder`` already holds this model trained on the same frames and features."""
+    try:
+        manifest = read_manifest(folder)
+    except ModelError:
+        return False
+    return (manifest.get("segmenter") == model.name and manifest.get("params") == model.params and manifest.get("feature_hash") == feature_hash
+            and manifest.get("training_fingerprint") == fingerprint and manifest.get("class_id") == model.category.class_id)
+
+
+def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequence[FrameFeatures], names: Sequence[str],
+                     models_dir: str | Path, jobs: int = 1, progress: bool = True, reuse: bool = False) -> list[dict]:
+    """Train each category in ``names`` on ``train_frames`` and store it under ``models_dir/<name>``.
+
+    Categories are independent jobs (joblib, so ``parallel_config`` can send them to a Dask
+    cluster); folders of categories not named are never touched. With ``reuse``, a category
+    whose folder already holds the same model trained on the same frames and features is
+    skipped.
+    """
+    if not train_frames:
+        raise RlsegError("no training frames: the dataset selection is empty")
+    if any(f.label_hist is None for f in train_frames):
+        raise RlsegError("training frames must carry labels")
+    models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
+    fingerprint = training_fingerprint(train_frames)
+    if reuse:
+        skipped = [m for m in models if is_current(category_folder(models_dir, m.category.name), m, cache.extractor.config_hash, fingerprint)]
+        models = [m for m in models if m not in skipped]
+    else:
+        skipped = []
+    cooc = cooccurrence(train_frames, len(registry.class_names))
+    job = _TrainOne(models_dir, [without_pixels(f) for f in train_frames], cooc, cache.extractor.config_hash)
+    rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
+    return rows + [{"category": m.category.name, "reused": True, **read_manifest(Path(models_dir) / m.category.name).get("metrics", {})} for m in skipped]
+
+
+def trainable_categories(registry: Registry, frames: Sequence[FrameFeatures], names: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``names`` split into those whose class is labelled in ``frames`` and those never labelled."""
+    present = presence_matrix(frames, len(registry.class_names)).any(axis=0)
+    trainable = [n for n in names if present[registry.category(n).class_id]]
+    return trainable, [n for n in names if n not in trainable]
+
+
+def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extractor):
+    """Load the trained model of category ``name``; a missing folder is a clear error."""
+    category = registry.category(name)
+    folder = category_folder(models_dir, name)
+    if not folder.is_dir():
+        raise MissingModelError(f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories {name}`)")
+    cls = registry.host.get("segmenters", category.segmenter)
+    return cls.load(folder, category, extractor.feature_names, extractor.config_hash)
+
+
+def trained_categories(models_dir: str | Path) -> list[str]:
+    """Names of the category folders under ``models_dir`` that hold a manifest."""
+    folder = Path(models_dir)
+    if not folder.is_dir():
+        raise MissingModelError(f"{folder}: models folder not found")
+    return sorted(p.name for p in folder.iterdir() if not p.name.startswith(".") and (p / "manifest.json").is_file())
+
+
+def load_models(registry: Registry, models_dir: str | Path, names: Sequence[str], extractor) -> dict:
+    """Trained segmenters of ``names`` (each refused if missing or of another feature config)."""
+    return {n: load_segmenter(registry, models_dir, n, extractor) for n in names}
+
+
+def evaluate_binary(models: dict, frames: Sequence[FrameFeatures]) -> list[dict]:
+    """Pooled test Jaccard of each category, unary only (``p > 0.5``) and with the CRF."""
+    rows = []
+    for name, model in models.items():
+        cid = model.category.class_id
+        unary, crf_masks = [], []
+        for f in frames:
+            mask, prob = model.segment(f)
+            unary.append(prob > 0.5)
+            crf_masks.append(mask)
+        rows.append({"category": name, "class_id": cid, "frames_with_class": int(sum(f.label_hist[:, cid].sum() > 0 for f in frames)),
+                     "jaccard_unary": pooled_jaccard(frames, unary, cid), "jaccard_crf": pooled_jaccard(frames, crf_masks, cid)})
+    return rows
+
+
+def mean_row(rows: Sequence[dict]) -> dict:
+    """Mean of the Jaccard columns over rows."""
+    return {"category": "mean", "jaccard_unary": float(np.mean([r["jaccard_unary"] for r in rows])), "jaccard_crf": float(np.mean([r["jaccard_crf"] for r in rows]))}

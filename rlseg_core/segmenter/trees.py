@@ -1,0 +1,229 @@
+"""Boosted tree ensembles as plain, validated arrays: what a model file stores of an estimator.
+
+A fitted binary :class:`~sklearn.ensemble.AdaBoostClassifier` (the unary and, through
+imbalanced-learn's RUSBoost, the presence classifier) or
+:class:`~sklearn.ensemble.HistGradientBoostingClassifier` is converted once, after training,
+into a :class:`TreeEnsemble`: per tree and node the split feature, threshold, children, the
+side taken by missing values, and the leaf contribution. Its decision value is the bias plus
+the sum of the reached leaves' values, equal to the estimator's ``decision_function``; all
+trees are walked together, level by level.
+
+Stored as ``.npz`` and read with ``allow_pickle=False``, a tree ensemble holds numbers only:
+loading validates shapes, dtypes, finiteness and that every index is in range and every child
+lies after its parent (so every walk ends at a leaf), and nothing in it can choose code to run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.errors import ModelError
+from rlseg_core.io.atomic import write_with
+
+#: Array names of a stored ensemble, with the dtype each is read as.
+ARRAYS = {
+    "feature": np.int32, "threshold": np.float64, "left": np.int32, "right": np.int32,
+    "missing_left": np.bool_, "value": np.float64, "bias": np.float64, "n_features": np.int64,
+}
+
+
+@dataclass(frozen=True, eq=False)
+class TreeEnsemble:
+    """An additive ensemble of binary decision trees, padded to a common node count.
+
+    Attributes
+    ----------
+    feature : (T, W) int32
+        Split feature of each node (0 at leaves).
+    threshold : (T, W) float64
+        A sample goes left when ``x[feature] <= threshold``.
+    left, right : (T, W) int32
+        Children; a leaf points to itself on both sides.
+    missing_left : (T, W) bool
+        Side taken by a NaN feature value.
+    value : (T, W) float64
+        Contribution of each leaf to the decision value (0 at inner nodes).
+    bias : float
+        Constant added to the decision value.
+    n_features : int
+        Number of input columns.
+    """
+
+    feature: np.ndarray
+    threshold: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    missing_left: np.ndarray
+    value: np.ndarray
+    bias: float
+    n_features: int
+
+    def __post_init__(self):
+        object.__setattr__(self, "depth", _validated_depth(self, "tree ensemble"))
+
+    # -- conversion from fitted estimators ----------------------------------------------------
+    @classmethod
+    def from_estimator(cls, model) -> "TreeEnsemble":
+        """Convert a fitted binary AdaBoost (or RUSBoost) or histogram gradient boosting model."""
+        from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
+
+        if len(model.classes_) != 2:
+            raise ModelError(f"{type(model).__name__}: only binary ensembles can be stored, got classes {list(model.classes_)}")
+        if isinstance(model, HistGradientBoostingClassifier):
+            return cls._from_hgb(model)
+        if isinstance(model, AdaBoostClassifier):
+            return cls._from_adaboost(model)
+        raise ModelError(f"cannot store a {type(model).__name__}; expected AdaBoost or histogram gradient boosting")
+
+    @classmethod
+    def _from_adaboost(cls, model) -> "TreeEnsemble":
+        """SAMME's binary decision value: each tree votes ``+-2`` times its normalised weight."""
+        trees = [est.tree_ for est in model.estimators_]
+        weights = np.asarray(model.estimator_weights_[: len(trees)], np.float64)
+        weights = weights / weights.sum()
+        nodes = []
+        for t, w in zip(trees, weights):
+            c = t.node_count
+            positive = t.value[:c, 0, :].argmax(axis=1) == 1
+            missing = getattr(t, "missing_go_to_left", np.ones(c, np.uint8))[:c].astype(bool)
+            nodes.append((t.feature[:c], t.threshold[:c], t.children_left[:c], t.children_right[:c], missing,
+                          np.where(positive, 2.0 * w, -2.0 * w)))
+        return cls._padded(nodes, 0.0, model.n_features_in_)
+
+    @classmethod
+    def _from_hgb(cls, model) -> "TreeEnsemble":
+        """Baseline plus the leaf values of every iteration's tree (numeric splits only)."""
+        nodes = []
+        for (predictor,) in model._predictors:
+            n = predictor.nodes
+            if n["is_categorical"].any():
+                raise ModelError("histogram gradient boosting with categorical splits cannot be stored")
+            leaf = n["is_leaf"].astype(bool)
+            left, right = n["left"].astype(np.int64), n["right"].astype(np.int64)
+            nodes.append((n["feature_idx"], n["num_threshold"], np.where(leaf, -1, left), np.where(leaf, -1, right),
+                          n["missing_go_to_left"].astype(bool), n["value"]))
+        return cls._padded(nodes, float(np.ravel(model._baseline_prediction)[0]), model.n_features_in_)
+
+    @classmethod
+    def _padded(cls, nodes, bias: float, n_features: int) -> "TreeEnsemble":
+        """Stack per-tree node arrays (children ``-1`` at leaves) into padded ``(T, W)`` arrays."""
+        width = max(len(n[0]) for n in nodes)
+        shape = (len(nodes), width)
+        out = {k: np.zeros(shape, dtype) for k, dtype in ARRAYS.items() if k not in ("bias", "n_features")}
+        out["left"][:] = out["right"][:] = np.arange(width)
+        for k, (feature, threshold, left, right, missing, value) in enumerate(nodes):
+            c = len(feature)
+            leaf = np.asarray(left) < 0
+            out["feature"][k, :c] = np.where(leaf, 0, feature)
+            out["threshold"][k, :c] = np.where(leaf, 0.0, threshold)
+            out["left"][k, :c] = np.where(leaf, np.arange(c), left)
+            out["right"][k, :c] = np.where(leaf, np.arange(c), right)
+            out["missing_left"][k, :c] = missing
+            out["value"][k, :c] = np.where(leaf, value, 0.0)
+        return cls(**out, bias=float(bias), n_features=int(n_features))
+
+    # -- evaluation -----------------------------------------------------------------------------
+    def decision_function(self, X: np.ndarray) -> np.ndarray:
+        """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's."""
+        X = np.asarray(X)
+        if X.ndim != 2 or X.shape[1] != self.n_features:
+            raise ModelError(f"tree ensemble expects {self.n_features} feature columns, got an array of shape {X.shape}")
+        t, width = self.feature.shape
+        flat = {k: getattr(self, k).ravel() for k in ("feature", "threshold", "left", "right", "missing_left", "value")}
+        offset = (np.arange(t) * width)[None, :]
+        row_start = (np.arange(X.shape[0]) * X.shape[1])[:, None]
+        values = X.ravel()
+        node = np.broadcast_to(offset, (X.shape[0], t))
+        for _ in range(self.depth):
+            x = values[row_start + flat["feature"][node]]
+            go_left = np.where(np.isnan(x), flat["missing_left"][node], x <= flat["threshold"][node])
+            node = offset + np.where(go_left, flat["left"][node], flat["right"][node])
+        return self.bias + flat["value"][node].sum(axis=1)
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """Probability of the positive class, ``sigmoid(decision)`` (both ensembles' binary rule)."""
+        return 1.0 / (1.0 + np.exp(-self.decision_function(X)))
+
+    # -- storage ------------------------------------------------------------------------------
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The plain arrays a model file stores."""
+        return {k: np.asarray(getattr(self, k), dtype) for k, dtype in ARRAYS.items()}
+
+    def save(self, path: str | Path) -> None:
+        """Write the ensemble as an ``.npz`` file, atomically."""
+        write_with(path, lambda tmp: np.savez_compressed(tmp, **self.arrays()))
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TreeEnsemble":
+        """Read and validate an ensemble written by :meth:`save`; anything else is a :class:`ModelError`."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                names = set(data.files)
+                if names != set(ARRAYS):
+                    missing, extra = sorted(set(ARRAYS) - names), sorted(names - set(ARRAYS))
+                    raise ModelError(f"{path}: not a tree ensemble (missing arrays {missing}, unexpected {extra})")
+                raw = {k: data[k] for k in ARRAYS}
+        except ModelError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - zipfile, numpy and OS errors of a damaged file
+            raise ModelError(f"{path}: not a readable .npz tree ensemble ({type(exc).__name__}: {exc})") from None
+        return cls(**_checked_arrays(raw, path))
+
+
+def _checked_arrays(raw: dict, where) -> dict:
+    """Cast the stored arrays to their dtypes after checking kinds and shapes."""
+    out = {}
+    for name, dtype in ARRAYS.items():
+        a = raw[name]
+        kind = np.dtype(dtype).kind
+        allowed = {"i": "iu", "f": "fiu", "b": "b"}[kind]
+        if a.dtype.kind not in allowed:
+            raise ModelError(f"{where}: array '{name}' has dtype {a.dtype}, expected {np.dtype(dtype).name}")
+        if kind == "i" and a.size and (a.min() < np.iinfo(dtype).min or a.max() > np.iinfo(dtype).max):
+            raise ModelError(f"{where}: array '{name}' holds values outside the {np.dtype(dtype).name} range")
+        out[name] = a.astype(dtype)
+    for name in ("bias", "n_features"):
+        if out[name].shape != ():
+            raise ModelError(f"{where}: '{name}' must be a scalar, got shape {out[name].shape}")
+        out[name] = out[name].item()
+    return out
+
+
+def _validated_depth(e: TreeEnsemble, where) -> int:
+    """Check every array of ``e``; return the number of levels a walk needs to reach a leaf."""
+    shape = np.shape(e.feature)
+    if len(shape) != 2 or shape[0] < 1 or shape[1] < 1:
+        raise ModelError(f"{where}: node arrays must be (trees, nodes) with at least one of each, got shape {shape}")
+    for name in ("threshold", "left", "right", "missing_left", "value"):
+        if np.shape(getattr(e, name)) != shape:
+            raise ModelError(f"{where}: array '{name}' has shape {np.shape(getattr(e, name))}, expected {shape}")
+    if not (isinstance(e.n_features, (int, np.integer)) and 1 <= e.n_features <= 10**7):
+        raise ModelError(f"{where}: n_features must be a positive integer, got {e.n_features!r}")
+    if not np.isfinite(e.bias) or not np.isfinite(e.value).all():
+        raise ModelError(f"{where}: leaf values and bias must be finite numbers")
+    if np.isnan(e.threshold).any():
+        raise ModelError(f"{where}: thresholds must not be NaN")
+    width = shape[1]
+    col = np.broadcast_to(np.arange(width), shape)
+    leaf = (e.left == col) & (e.right == col)
+    inner = ~leaf
+    if ((e.left < 0) | (e.left >= width) | (e.right < 0) | (e.right >= width)).any():
+        raise ModelError(f"{where}: child indices must lie in [0, {width})")
+    if ((e.left <= col) & inner).any() or ((e.right <= col) & inner).any():
+        raise ModelError(f"{where}: every inner node's children must come after it (no cycles)")
+    if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():
+        raise ModelError(f"{where}: split features must lie in [0, {e.n_features})")
+    if (e.value[inner] != 0).any():
+        raise ModelError(f"{where}: inner nodes must carry no leaf value")
+    level = np.zeros(shape, np.int64)
+    rows = np.arange(shape[0])
+    for i in range(width):
+        has = inner[:, i]
+        for child in (e.left, e.right):
+            c = child[has, i]
+            level[rows[has], c] = np.maximum(level[rows[has], c], level[has, i] + 1)
+    return int(level.max())
