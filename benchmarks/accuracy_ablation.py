@@ -29,8 +29,15 @@ from rlseg_core.segmenter.training import (
     train_categories,
 )
 
-BASE = {"classifier": "adaboost", "n_estimators": 100, "max_depth": 2, "max_positives": 4000, "negative_ratio": 1.0,
-        "negative_frames": "with_class", "context": []}
+BASE = {
+    "classifier": "adaboost",
+    "n_estimators": 100,
+    "max_depth": 2,
+    "max_positives": 4000,
+    "negative_ratio": 1.0,
+    "negative_frames": "with_class",
+    "context": [],
+}
 MORE_DATA = {"max_positives": 12000, "negative_ratio": 3.0, "negative_frames": "all"}
 CONTEXT = {"context": ["neighbours", "frame"]}
 HGB = {"classifier": "hgb", "n_estimators": 300, "max_depth": 6, "max_leaf_nodes": 31}
@@ -60,12 +67,24 @@ def main():
     p = parser(__doc__, "accuracy_ablation.json")
     p.add_argument("--cache", type=Path, required=True)
     p.add_argument("--categories", default="wall,floor,ceiling,bed,chair,table,sofa,pillow")
-    p.add_argument("--variants", help="comma-separated indices into the variant list (default: all)")
+    p.add_argument(
+        "--variants", help="comma-separated indices into the variant list (default: all)"
+    )
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--markdown", type=Path, help="instead of measuring: write this table from --results files")
-    p.add_argument("--results", type=Path, nargs="*", default=[], help="ablation JSON files for --markdown")
-    p.add_argument("--test", type=Path, help="binary_jaccard.json of the chosen configuration, for --markdown")
-    p.add_argument("--before", type=Path, help="binary_jaccard.json of the earlier configuration, for --markdown")
+    p.add_argument(
+        "--markdown", type=Path, help="instead of measuring: write this table from --results files"
+    )
+    p.add_argument(
+        "--results", type=Path, nargs="*", default=[], help="ablation JSON files for --markdown"
+    )
+    p.add_argument(
+        "--test", type=Path, help="binary_jaccard.json of the chosen configuration, for --markdown"
+    )
+    p.add_argument(
+        "--before",
+        type=Path,
+        help="binary_jaccard.json of the earlier configuration, for --markdown",
+    )
     args = p.parse_args()
     if args.markdown:
         return markdown(args.results, args.markdown, args.test, args.before)
@@ -81,7 +100,9 @@ def main():
     rows, per_category = [], {}
     for variant, params in chosen:
         for name in names:
-            registry.categories[name] = replace(original[name], params={**original[name].params, **params})
+            registry.categories[name] = replace(
+                original[name], params={**original[name].params, **params}
+            )
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
             train_categories(registry, cache, fit, names, tmp, jobs=args.jobs, progress=False)
@@ -89,48 +110,99 @@ def main():
             models = {n: load_segmenter(registry, tmp, n, cache.extractor) for n in names}
             result = evaluate_binary(models, val)
         per_category[variant] = result
-        rows.append({"variant": variant, "unary": 100 * float(np.mean([r["jaccard_unary"] for r in result])),
-                     "crf": 100 * float(np.mean([r["jaccard_crf"] for r in result])), "train_s": round(seconds, 1)})
-        print(f"{variant}: " + ", ".join(f"{r['category']} {100 * r['jaccard_crf']:.1f}" for r in result), f"({seconds:.0f} s)", flush=True)
-        save(args.out, {"split": {"fit_frames": len(fit), "validation_frames": len(val), "seed": 0}, "categories": names,
-                        "rows": rows, "per_category": per_category}, " ".join(["python"] + sys.argv))  # after every variant
+        rows.append(
+            {
+                "variant": variant,
+                "unary": 100 * float(np.mean([r["jaccard_unary"] for r in result])),
+                "crf": 100 * float(np.mean([r["jaccard_crf"] for r in result])),
+                "train_s": round(seconds, 1),
+            }
+        )
+        print(
+            f"{variant}: "
+            + ", ".join(f"{r['category']} {100 * r['jaccard_crf']:.1f}" for r in result),
+            f"({seconds:.0f} s)",
+            flush=True,
+        )
+        save(
+            args.out,
+            {
+                "split": {"fit_frames": len(fit), "validation_frames": len(val), "seed": 0},
+                "categories": names,
+                "rows": rows,
+                "per_category": per_category,
+            },
+            " ".join(["python"] + sys.argv),
+        )  # after every variant
     registry.categories.update(original)
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 
 
-def markdown(results: list[Path], target: Path, test: Path | None, before: Path | None = None) -> None:
-    """``target``: the validation rows of every results file, and the chosen configuration's test numbers."""
+def markdown(
+    results: list[Path], target: Path, test: Path | None, before: Path | None = None
+) -> None:
+    """``target``: the validation rows of every results file, and the chosen configuration's test
+    numbers."""
     from rlseg_core.io.atomic import read_json, write_text
 
     runs = [read_json(p, "ablation results", ValueError) for p in results]
     names = runs[0]["categories"]
     split = runs[0]["split"]
-    lines = ["# Accuracy levers of the category segmenters", "",
-             f"Validation: a seeded split of the 795 train frames, {split['fit_frames']} to fit and {split['validation_frames']} to validate",
-             f"(seed {split['seed']}); the test frames are not read. Pooled Jaccard (percent) of {', '.join(names)}, unary (`p > 0.5`)",
-             "and after the CRF; training time for the 8 categories with 2 jobs. One seed and one split: differences under about",
-             "2 points are noise (sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices into",
-             "the script's list; `5,4` was run while two AdaBoost-capacity variants were still listed (they are 3,2 now). Made by:",
-             "", "```",
-             *[r["command"] for r in runs], "```", "",
-             "| variant | unary | CRF | " + " | ".join(names) + " | train s |", "| --- | ---: | ---: |" + " ---: |" * len(names) + " ---: |"]
+    lines = [
+        "# Accuracy levers of the category segmenters",
+        "",
+        f"Validation: a seeded split of the 795 train frames, {split['fit_frames']} to fit and "
+        f"{split['validation_frames']} to validate",
+        f"(seed {split['seed']}); the test frames are not read. Pooled Jaccard (percent) of "
+        f"{', '.join(names)}, unary (`p > 0.5`)",
+        "and after the CRF; training time for the 8 categories with 2 jobs. One seed and one "
+        "split: differences under about",
+        "2 points are noise (sofa alone moves by 18 points between neighbouring variants). "
+        "`--variants` takes indices into",
+        "the script's list; `5,4` was run while two AdaBoost-capacity variants were still listed "
+        "(they are 3,2 now). Made by:",
+        "",
+        "```",
+        *[r["command"] for r in runs],
+        "```",
+        "",
+        "| variant | unary | CRF | " + " | ".join(names) + " | train s |",
+        "| --- | ---: | ---: |" + " ---: |" * len(names) + " ---: |",
+    ]
     for run in runs:
         for row in run["rows"]:
-            per = {r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]}
-            lines.append(f"| {row['variant']} | {row['unary']:.1f} | {row['crf']:.1f} | " + " | ".join(f"{per[n]:.1f}" for n in names)
-                         + f" | {row['train_s']:.0f} |")
+            per = {
+                r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]
+            }
+            lines.append(
+                f"| {row['variant']} | {row['unary']:.1f} | {row['crf']:.1f} | "
+                + " | ".join(f"{per[n]:.1f}" for n in names)
+                + f" | {row['train_s']:.0f} |"
+            )
     if test is not None:
         t = read_json(test, "binary Jaccard results", ValueError)
         by = {r["category"]: r for r in t["rows"]}
-        lines += ["", "Test split, the chosen configuration (all 29 categories trained on the 795 train frames; see",
-                  "[binary_jaccard.md](binary_jaccard.md)):", "",
-                  "| | mean of 29 | " + " | ".join(names) + " |", "| --- | ---: |" + " ---: |" * len(names),
-                  f"| chosen, CRF | {100 * t['mean']['jaccard_crf']:.1f} | " + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in names) + " |"]
+        lines += [
+            "",
+            "Test split, the chosen configuration (all 29 categories trained on the 795 train "
+            "frames; see",
+            "[binary_jaccard.md](binary_jaccard.md)):",
+            "",
+            "| | mean of 29 | " + " | ".join(names) + " |",
+            "| --- | ---: |" + " ---: |" * len(names),
+            f"| chosen, CRF | {100 * t['mean']['jaccard_crf']:.1f} | "
+            + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in names)
+            + " |",
+        ]
         if before is not None:
             b = read_json(before, "binary Jaccard results", ValueError)
             old = {r["category"]: r for r in b["rows"]}
-            lines.append(f"| before (AdaBoost 100x2, 4000 positives), CRF | {100 * b['mean']['jaccard_crf']:.1f} | "
-                         + " | ".join(f"{100 * old[n]['jaccard_crf']:.1f}" for n in names) + " |")
+            lines.append(
+                f"| before (AdaBoost 100x2, 4000 positives), CRF | "
+                f"{100 * b['mean']['jaccard_crf']:.1f} | "
+                + " | ".join(f"{100 * old[n]['jaccard_crf']:.1f}" for n in names)
+                + " |"
+            )
     write_text(target, "\n".join(lines) + "\n")
     print(f"wrote {target}")
 

@@ -5,7 +5,8 @@ and trained models::
 
     rlseg features ../shared/data/nyuv2 --cache CACHE --jobs 2
     rlseg train ../shared/data/nyuv2 --cache CACHE --models MODELS --all
-    python benchmarks/binary_jaccard.py --cache CACHE --models MODELS --markdown docs/binary_jaccard.md
+    python benchmarks/binary_jaccard.py --cache CACHE --models MODELS --markdown
+    docs/binary_jaccard.md
 """
 
 from __future__ import annotations
@@ -30,7 +31,12 @@ def main():
     p.add_argument("--markdown", type=Path, default=Path("docs/binary_jaccard.md"))
     args = p.parse_args()
     registry = Registry()
-    names = list(dict.fromkeys(registry.background + [o for s in registry.config.scenes for o in registry.scene_objects(s)]))
+    names = list(
+        dict.fromkeys(
+            registry.background
+            + [o for s in registry.config.scenes for o in registry.scene_objects(s)]
+        )
+    )
     cache = FeatureCache(args.cache, make_extractor(registry))
     frames = cache.load_all(open_dataset(args.data, registry.host).subset("test"), progress=False)
     models = {n: load_segmenter(registry, args.models, n, cache.extractor) for n in names}
@@ -41,13 +47,16 @@ def main():
     recipe = [
         f"rlseg features {args.data} --cache CACHE --jobs 2",
         f"rlseg train {args.data} --cache CACHE --models MODELS --all --jobs 2",
-        "python benchmarks/binary_jaccard.py --cache CACHE --models MODELS --markdown docs/binary_jaccard.md",
+        "python benchmarks/binary_jaccard.py --cache CACHE --models MODELS --markdown "
+        "docs/binary_jaccard.md",
     ]
     lines = [
         "# Binary segmenters on the NYUv2 test split",
         "",
-        f"Pixel Jaccard of each category's binary mask, pooled over the {len(frames)} test frames (unlabelled pixels ignored);",
-        "segmenters trained on the 795 train frames. *Unary* thresholds the boosted probability at 0.5; *CRF* is the",
+        f"Pixel Jaccard of each category's binary mask, pooled over the {len(frames)} test frames "
+        f"(unlabelled pixels ignored);",
+        "segmenters trained on the 795 train frames. *Unary* thresholds the boosted probability at "
+        "0.5; *CRF* is the",
         "graph-cut MAP of the binary CRF with the weights learned on held-out train frames.",
         "",
         f"Made by (feature config `{cache.extractor.config_hash}`):",
@@ -60,11 +69,22 @@ def main():
         "| --- | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
-        lines.append(f"| {r['category']} | {r['frames_with_class']} | {100 * r['jaccard_unary']:.1f} | {100 * r['jaccard_crf']:.1f} | {100 * (r['jaccard_crf'] - r['jaccard_unary']):+.1f} |")
-    lines.append(f"| **mean** | | **{100 * summary['jaccard_unary']:.1f}** | **{100 * summary['jaccard_crf']:.1f}** | **{100 * (summary['jaccard_crf'] - summary['jaccard_unary']):+.1f}** |")
+        lines.append(
+            f"| {r['category']} | {r['frames_with_class']} | {100 * r['jaccard_unary']:.1f} | "
+            f"{100 * r['jaccard_crf']:.1f} | {100 * (r['jaccard_crf'] - r['jaccard_unary']):+.1f} |"
+        )
+    lines.append(
+        f"| **mean** | | **{100 * summary['jaccard_unary']:.1f}** | "
+        f"**{100 * summary['jaccard_crf']:.1f}** | "
+        f"**{100 * (summary['jaccard_crf'] - summary['jaccard_unary']):+.1f}** |"
+    )
     write_text(args.markdown, "\n".join(lines) + "\n")
     print(f"wrote {args.markdown}")
-    save(args.out, {"rows": rows, "mean": summary, "feature_hash": cache.extractor.config_hash}, command)
+    save(
+        args.out,
+        {"rows": rows, "mean": summary, "feature_hash": cache.extractor.config_hash},
+        command,
+    )
 
 
 if __name__ == "__main__":

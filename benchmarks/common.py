@@ -16,21 +16,33 @@ DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 
 def parser(description: str, default_out: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description)
-    p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="NYUv2 folder (default: ../shared/data/nyuv2)")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results") / default_out, help="JSON output")
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=DEFAULT_DATA,
+        help="NYUv2 folder (default: ../shared/data/nyuv2)",
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("benchmarks/results") / default_out, help="JSON output"
+    )
     return p
 
 
 def stats(values) -> dict:
     v = np.asarray(values, dtype=np.float64)
-    return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "mean": float(v.mean()), "n": int(v.size)}
+    return {
+        "median": float(np.median(v)),
+        "p90": float(np.percentile(v, 90)),
+        "mean": float(v.mean()),
+        "n": int(v.size),
+    }
 
 
 def print_table(rows: list[dict], columns: list[str]) -> None:
     widths = [max(len(c), *(len(_fmt(r.get(c))) for r in rows)) for c in columns]
-    print("  ".join(c.rjust(w) for c, w in zip(columns, widths)))
+    print("  ".join(c.rjust(w) for c, w in zip(columns, widths, strict=True)))
     for r in rows:
-        print("  ".join(_fmt(r.get(c)).rjust(w) for c, w in zip(columns, widths)))
+        print("  ".join(_fmt(r.get(c)).rjust(w) for c, w in zip(columns, widths, strict=True)))
 
 
 def _fmt(v) -> str:
@@ -38,6 +50,16 @@ def _fmt(v) -> str:
 
 
 def save(path: Path, payload: dict, command: str) -> None:
-    write_json(path, {"command": command, "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
-                      "date": time.strftime("%Y-%m-%d %H:%M:%S"), **payload})
+    write_json(
+        path,
+        {
+            "command": command,
+            "machine": {
+                "python": platform.python_version(),
+                "processor": platform.processor() or platform.machine(),
+            },
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+            **payload,
+        },
+    )
     print(f"wrote {path}")

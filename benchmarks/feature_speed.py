@@ -1,7 +1,8 @@
 """Time each stage of the superpixel + feature pipeline per 320x240 frame, single process.
 
 Stages: geometry (points, normals, gravity), RANSAC planes, SLIC + plane cut/merge, and each
-feature block. Reports median and p90 per frame and the process's peak resident memory, with numpy and
+feature block. Reports median and p90 per frame and the process's peak resident memory, with numpy
+and
 OpenCV held to one thread.
 Run: ``python benchmarks/feature_speed.py [--frames 100]``.
 """
@@ -52,21 +53,42 @@ def main():
         frame = dataset[i]
         t0 = time.perf_counter()
         geometry = timed("geometry", compute_geometry, frame)
-        timed("ransac planes (alone)", find_planes, geometry, np.random.default_rng(0), extractor.superpixelizer.plane_params)
+        timed(
+            "ransac planes (alone)",
+            find_planes,
+            geometry,
+            np.random.default_rng(0),
+            extractor.superpixelizer.plane_params,
+        )
         rng = np.random.default_rng(0)
-        sp = timed("superpixels (planes + SLIC + merge)", extractor.superpixelizer.segment, frame, geometry, rng)
+        sp = timed(
+            "superpixels (planes + SLIC + merge)",
+            extractor.superpixelizer.segment,
+            frame,
+            geometry,
+            rng,
+        )
         ctx = RegionContext(frame, geometry, sp)
         for name, block in extractor.blocks:
             timed(f"block {name}", block.compute, ctx)
-        times.setdefault("total per frame (excl. 'alone')", []).append(1e3 * (time.perf_counter() - t0) - times["ransac planes (alone)"][-1])
+        times.setdefault("total per frame (excl. 'alone')", []).append(
+            1e3 * (time.perf_counter() - t0) - times["ransac planes (alone)"][-1]
+        )
         t1 = time.perf_counter()
         extractor.extract(frame)
         times.setdefault("FeatureExtractor.extract", []).append(1e3 * (time.perf_counter() - t1))
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    rows = [{"stage": k, **{f"{m}_ms": v for m, v in stats(t).items() if m != "n"}, "frames": len(t)} for k, t in times.items()]
+    rows = [
+        {"stage": k, **{f"{m}_ms": v for m, v in stats(t).items() if m != "n"}, "frames": len(t)}
+        for k, t in times.items()
+    ]
     print_table(rows, ["stage", "median_ms", "p90_ms", "mean_ms", "frames"])
     print(f"peak resident memory: {peak_mb:.0f} MB")
-    save(args.out, {"rows": rows, "peak_rss_mb": peak_mb, "superpixelizer": extractor.superpixelizer.config}, " ".join(["python"] + sys.argv))
+    save(
+        args.out,
+        {"rows": rows, "peak_rss_mb": peak_mb, "superpixelizer": extractor.superpixelizer.config},
+        " ".join(["python"] + sys.argv),
+    )
 
 
 if __name__ == "__main__":

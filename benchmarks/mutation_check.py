@@ -19,37 +19,139 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: (file, original snippet, mutated snippet, test modules that should catch it)
 MUTANTS = [
-    ("rlseg_core/combine/canvas.py", "predicted = np.bincount(label, labelled, minlength=n_classes)",
-     "predicted = np.bincount(label, hist.sum(axis=1), minlength=n_classes)", ["test_pinned_behaviour.py"]),
-    ("rlseg_core/combine/canvas.py", "overlap / np.maximum(new_size[b], 1e-9) > overlap", "overlap / np.maximum(new_size[b], 1e-9) < overlap",
-     ["test_combine_policies.py"]),
-    ("rlseg_core/combine/lspi.py", "phi.T @ (phi - gamma * nxt)", "phi.T @ (phi + gamma * nxt)", ["test_pinned_behaviour.py"]),
-    ("rlseg_core/segmenter/examples.py", "weight = cooc[class_id, NC].astype(np.float64)", "weight = 1.0 / np.maximum(cooc[class_id, NC], 1)",
-     ["test_pinned_behaviour.py"]),
-    ("rlseg_core/segmenter/boosted_crf.py", "union += labelled[m].sum() + hit[~m].sum()", "union += labelled[m].sum()", ["test_pinned_behaviour.py"]),
-    ("plugins/policies.py", "key=lambda i: (-obs.present[self.scenario.actions[i]], i)", "key=lambda i: (obs.present[self.scenario.actions[i]], i)",
-     ["test_pinned_behaviour.py"]),
-    ("rlseg_core/combine/mdp.py", 'else self.value - previous', 'else self.value', ["test_pinned_behaviour.py"]),
-    ("rlseg_core/io/cache.py", "if meta[1] != self.extractor.config_hash:", "if False:", ["test_pinned_behaviour.py"]),
-    ("rlseg_core/io/cache.py", "if len(meta) != len(_META) or meta[3] != key:", "if False:", ["test_pinned_behaviour.py"]),
-    ("rlseg_core/segmenter/trees.py", "if ((e.left < 0) | (e.left >= width) | (e.right < 0) | (e.right >= width)).any():", "if False:",
-     ["test_model_files.py"]),
-    ("rlseg_core/segmenter/trees.py", "if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():", "if False:", ["test_model_files.py"]),
-    ("rlseg_core/segmenter/trees.py", "if ((e.left <= col) & inner).any() or ((e.right <= col) & inner).any():", "if False:", ["test_model_files.py"]),
-    ("rlseg_core/segmenter/trees.py", "with np.load(path, allow_pickle=False) as data:", "with np.load(path, allow_pickle=True) as data:",
-     ["test_model_files.py"]),
-    ("rlseg_core/io/model_store.py", 'if not _PART_FILE.fullmatch(entry["file"]):', "if False:", ["test_model_files.py"]),
-    ("rlseg_core/io/model_store.py", 'if sha256(path) != entry["sha256"]:', "if False:", ["test_segmenters.py"]),
-    ("rlseg_core/io/model_store.py", "if not (folder / MANIFEST).is_file() and any(folder.iterdir()):", "if False:", ["test_model_files.py"]),
-    ("rlseg_core/config/registry.py", "    if not isinstance(name, str) or not name.strip():\n        return \"a category name must be a non-empty string\"",
-     "    return None", ["test_model_files.py"]),
-    ("rlseg_core/io/atomic.py", "parse_constant=_refuse_constant", "parse_constant=float", ["test_model_files.py"]),
-    ("rlseg_core/regions/features.py", "stable_int(frame.content_hash)", "stable_int(frame.frame_id)", ["test_bad_input.py"]),
-    ("rlseg_core/io/frame.py", 'if data[:2] == b"\\xff\\xd8" and b"\\xff\\xd9" not in data[-64:]:', "if False:", ["test_bad_input.py"]),
-    ("rlseg_core/segmenter/crf.py", "g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))",
-     "g.add_grid_tedges(nodes, weights.unary * -np.log(p), weights.unary * -np.log1p(-p))", ["test_segmenters.py"]),
-    ("rlseg_core/regions/context.py", "np.add.at(num, j, w[:, None] * flat[i])", "np.add.at(num, j, w[:, None] * flat[j])",
-     ["test_context.py"]),
+    (
+        "rlseg_core/combine/canvas.py",
+        "predicted = np.bincount(label, labelled, minlength=n_classes)",
+        "predicted = np.bincount(label, hist.sum(axis=1), minlength=n_classes)",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/combine/canvas.py",
+        "overlap / np.maximum(new_size[b], 1e-9) > overlap",
+        "overlap / np.maximum(new_size[b], 1e-9) < overlap",
+        ["test_combine_policies.py"],
+    ),
+    (
+        "rlseg_core/combine/lspi.py",
+        "phi.T @ (phi - gamma * nxt)",
+        "phi.T @ (phi + gamma * nxt)",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/segmenter/examples.py",
+        "weight = cooc[class_id, NC].astype(np.float64)",
+        "weight = 1.0 / np.maximum(cooc[class_id, NC], 1)",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "union += labelled[m].sum() + hit[~m].sum()",
+        "union += labelled[m].sum()",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "plugins/policies.py",
+        "key=lambda i: (-obs.present[self.scenario.actions[i]], i)",
+        "key=lambda i: (obs.present[self.scenario.actions[i]], i)",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/combine/mdp.py",
+        "else self.value - previous",
+        "else self.value",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/io/cache.py",
+        "if meta[1] != self.extractor.config_hash:",
+        "if False:",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/io/cache.py",
+        "if len(meta) != len(_META) or meta[3] != key:",
+        "if False:",
+        ["test_pinned_behaviour.py"],
+    ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "if ((e.left < 0) | (e.left >= width) | (e.right < 0) | (e.right >= width)).any():",
+        "if False:",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():",
+        "if False:",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "if ((e.left <= col) & inner).any() or ((e.right <= col) & inner).any():",
+        "if False:",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "with np.load(path, allow_pickle=False) as data:",
+        "with np.load(path, allow_pickle=True) as data:",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/io/model_store.py",
+        'if not _PART_FILE.fullmatch(entry["file"]):',
+        "if False:",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/io/model_store.py",
+        'if sha256(path) != entry["sha256"]:',
+        "if False:",
+        ["test_segmenters.py"],
+    ),
+    (
+        "rlseg_core/io/model_store.py",
+        "if not (folder / MANIFEST).is_file() and any(folder.iterdir()):",
+        "if False:",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/config/registry.py",
+        '    if not isinstance(name, str) or not name.strip():\n        return "a category name '
+        'must be a non-empty string"',
+        "    return None",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/io/atomic.py",
+        "parse_constant=_refuse_constant",
+        "parse_constant=float",
+        ["test_model_files.py"],
+    ),
+    (
+        "rlseg_core/regions/features.py",
+        "stable_int(frame.content_hash)",
+        "stable_int(frame.frame_id)",
+        ["test_bad_input.py"],
+    ),
+    (
+        "rlseg_core/io/frame.py",
+        'if data[:2] == b"\\xff\\xd8" and b"\\xff\\xd9" not in data[-64:]:',
+        "if False:",
+        ["test_bad_input.py"],
+    ),
+    (
+        "rlseg_core/segmenter/crf.py",
+        "g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))",
+        "g.add_grid_tedges(nodes, weights.unary * -np.log(p), weights.unary * -np.log1p(-p))",
+        ["test_segmenters.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        "np.add.at(num, j, w[:, None] * flat[i])",
+        "np.add.at(num, j, w[:, None] * flat[j])",
+        ["test_context.py"],
+    ),
 ]
 
 
@@ -57,11 +159,26 @@ def run_mutant(index: int, file: str, old: str, new: str, tests: list[str], time
     path = ROOT / file
     original = path.read_text()
     if original.count(old) != 1:
-        return {"mutant": index, "file": file, "status": f"snippet found {original.count(old)} times", "killed": False, "seconds": 0.0}
+        return {
+            "mutant": index,
+            "file": file,
+            "status": f"snippet found {original.count(old)} times",
+            "killed": False,
+            "seconds": 0.0,
+        }
     start = time.perf_counter()
     try:
         path.write_text(original.replace(old, new))
-        cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *[f"tests/{t}" for t in tests]]
+        cmd = [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-x",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            *[f"tests/{t}" for t in tests],
+        ]
         try:
             done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
             killed = done.returncode != 0
@@ -70,8 +187,15 @@ def run_mutant(index: int, file: str, old: str, new: str, tests: list[str], time
             killed, status = True, "killed (timeout)"
     finally:
         path.write_text(original)
-    return {"mutant": index, "file": file, "change": f"{old[:60]} -> {new[:60]}", "tests": tests, "status": status, "killed": killed,
-            "seconds": round(time.perf_counter() - start, 1)}
+    return {
+        "mutant": index,
+        "file": file,
+        "change": f"{old[:60]} -> {new[:60]}",
+        "tests": tests,
+        "status": status,
+        "killed": killed,
+        "seconds": round(time.perf_counter() - start, 1),
+    }
 
 
 def main():
@@ -80,14 +204,32 @@ def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--only", help="comma-separated mutant indices")
     p.add_argument("--timeout", type=float, default=900)
-    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "mutation_check.json")
+    p.add_argument(
+        "--out", type=Path, default=ROOT / "benchmarks" / "results" / "mutation_check.json"
+    )
     args = p.parse_args()
     chosen = [int(i) for i in args.only.split(",")] if args.only else range(len(MUTANTS))
     modules = sorted({t for i in chosen for t in MUTANTS[i][3]})
-    baseline = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *[f"tests/{t}" for t in modules]],
-                              cwd=ROOT, capture_output=True, text=True, timeout=args.timeout)
+    baseline = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            *[f"tests/{t}" for t in modules],
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=args.timeout,
+    )
     if baseline.returncode != 0:
-        sys.exit(f"the unmutated code fails {', '.join(modules)}; fix that first:\n{baseline.stdout[-2000:]}")
+        sys.exit(
+            f"the unmutated code fails {', '.join(modules)}; fix that "
+            f"first:\n{baseline.stdout[-2000:]}"
+        )
     rows = []
     for i in chosen:
         row = run_mutant(i, *MUTANTS[i], timeout=args.timeout)
@@ -96,7 +238,11 @@ def main():
     killed = sum(r["killed"] for r in rows)
     print_table(rows, ["mutant", "file", "status", "seconds"])
     print(f"killed {killed} of {len(rows)} ({100 * killed / max(len(rows), 1):.0f}%)")
-    save(args.out, {"killed": killed, "mutants": len(rows), "rows": rows}, " ".join(["python"] + sys.argv))
+    save(
+        args.out,
+        {"killed": killed, "mutants": len(rows), "rows": rows},
+        " ".join(["python"] + sys.argv),
+    )
 
 
 if __name__ == "__main__":

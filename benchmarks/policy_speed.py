@@ -42,7 +42,15 @@ def main():
         obs = observe_frames([f for f in test if f.scene == scene], models, progress=False)
         t = time.perf_counter()
         lspi = make_policy(registry, "lspi", scenario).fit(obs)
-        training.append({"scene": scene, "frames": len(obs), "lspi_fit_s": time.perf_counter() - t, "iterations": len(lspi.history), "converged": lspi.converged})
+        training.append(
+            {
+                "scene": scene,
+                "frames": len(obs),
+                "lspi_fit_s": time.perf_counter() - t,
+                "iterations": len(lspi.history),
+                "converged": lspi.converged,
+            }
+        )
         for name in ("lspi", "fixed", "max-confidence"):
             policy = lspi if name == "lspi" else make_policy(registry, name, scenario)
             times = []
@@ -52,10 +60,22 @@ def main():
                 for a in policy.order(o):
                     episode.step(a, scored=False)
                 times.append(1e3 * (time.perf_counter() - t0))
-            per_frame.append({"scene": scene, "policy": name, "k": scenario.k, **{f"{k}_ms": v for k, v in stats(times).items() if k != "n"}, "frames": len(times)})
+            per_frame.append(
+                {
+                    "scene": scene,
+                    "policy": name,
+                    "k": scenario.k,
+                    **{f"{k}_ms": v for k, v in stats(times).items() if k != "n"},
+                    "frames": len(times),
+                }
+            )
     print_table(per_frame, ["scene", "policy", "k", "median_ms", "p90_ms", "mean_ms", "frames"])
     print_table(training, ["scene", "frames", "lspi_fit_s", "iterations", "converged"])
-    save(args.out, {"combination_ms_per_frame": per_frame, "lspi_training": training}, " ".join(["python"] + sys.argv))
+    save(
+        args.out,
+        {"combination_ms_per_frame": per_frame, "lspi_training": training},
+        " ".join(["python"] + sys.argv),
+    )
 
 
 if __name__ == "__main__":

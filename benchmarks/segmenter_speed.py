@@ -1,4 +1,5 @@
-"""Training time per category with cached features, and inference (unary + CRF) per category per frame.
+"""Training time per category with cached features, and inference (unary + CRF) per category per
+frame.
 
 Run: ``python benchmarks/segmenter_speed.py --cache CACHE --models MODELS`` after
 ``rlseg features`` (and ``rlseg train --all`` for the inference part).
@@ -25,7 +26,11 @@ def main():
     p = parser(__doc__, "segmenter_speed.json")
     p.add_argument("--cache", type=Path, required=True)
     p.add_argument("--models", type=Path, required=True)
-    p.add_argument("--train-categories", default="chair,pillow", help="categories to time training for (one process)")
+    p.add_argument(
+        "--train-categories",
+        default="chair,pillow",
+        help="categories to time training for (one process)",
+    )
     p.add_argument("--test-frames", type=int, default=100)
     args = p.parse_args()
     registry = Registry()
@@ -49,15 +54,30 @@ def main():
             t0 = time.perf_counter()
             prob = model.unary(f)
             t1 = time.perf_counter()
-            crf.solve(prob, crf.RegionGraph.from_features(f, model.crf_weights_), model.crf_weights_)
+            crf.solve(
+                prob, crf.RegionGraph.from_features(f, model.crf_weights_), model.crf_weights_
+            )
             t2 = time.perf_counter()
             unary_ms.append(1e3 * (t1 - t0))
             crf_ms.append(1e3 * (t2 - t1))
-    print_table(rows + [{"what": "load 795 cached train frames", "seconds": load_s}], ["what", "seconds"])
-    inference = [{"stage": "unary (boosted classifier + sigmoid)", **stats(unary_ms)}, {"stage": "CRF (graph build + max-flow)", **stats(crf_ms)}]
+    print_table(
+        rows + [{"what": "load 795 cached train frames", "seconds": load_s}], ["what", "seconds"]
+    )
+    inference = [
+        {"stage": "unary (boosted classifier + sigmoid)", **stats(unary_ms)},
+        {"stage": "CRF (graph build + max-flow)", **stats(crf_ms)},
+    ]
     print_table(inference, ["stage", "median", "p90", "mean", "n"])
-    save(args.out, {"training": rows, "cache_load_s": load_s, "inference_ms_per_category_frame": inference, "categories": names},
-         " ".join(["python"] + sys.argv))
+    save(
+        args.out,
+        {
+            "training": rows,
+            "cache_load_s": load_s,
+            "inference_ms_per_category_frame": inference,
+            "categories": names,
+        },
+        " ".join(["python"] + sys.argv),
+    )
 
 
 if __name__ == "__main__":

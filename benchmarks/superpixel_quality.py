@@ -48,7 +48,13 @@ def main():
     p = parser(__doc__, "superpixel_quality.json")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--limit", type=int, default=None, help="use only the first N frames")
-    p.add_argument("--variegated", action="append", default=[], metavar="JSON", help='extra variegated parameters to compare, e.g. \'{"merge_colour": 3}\'')
+    p.add_argument(
+        "--variegated",
+        action="append",
+        default=[],
+        metavar="JSON",
+        help="extra variegated parameters to compare, e.g. '{\"merge_colour\": 3}'",
+    )
     args = p.parse_args()
     for extra in args.variegated:
         CONFIGS[f"variegated {extra}"] = ("variegated", json.loads(extra))
@@ -62,10 +68,28 @@ def main():
         conf = sum(r[0] for r in results)
         inter = np.diag(conf)[1:]
         union = conf.sum(0)[1:] + conf.sum(1)[1:] - inter
-        rows.append({"superpixels": name, "pixel_accuracy": float(np.trace(conf) / conf.sum()),
-                     "mean_iou": float(np.mean(inter[union > 0] / union[union > 0])),
-                     "mean_regions": float(np.mean([r[1] for r in results])), "mean_planar_regions": float(np.mean([r[2] for r in results])), "frames": n, "split": "train"})
-    print_table(rows, ["superpixels", "pixel_accuracy", "mean_iou", "mean_regions", "mean_planar_regions", "frames"])
+        rows.append(
+            {
+                "superpixels": name,
+                "pixel_accuracy": float(np.trace(conf) / conf.sum()),
+                "mean_iou": float(np.mean(inter[union > 0] / union[union > 0])),
+                "mean_regions": float(np.mean([r[1] for r in results])),
+                "mean_planar_regions": float(np.mean([r[2] for r in results])),
+                "frames": n,
+                "split": "train",
+            }
+        )
+    print_table(
+        rows,
+        [
+            "superpixels",
+            "pixel_accuracy",
+            "mean_iou",
+            "mean_regions",
+            "mean_planar_regions",
+            "frames",
+        ],
+    )
     save(args.out, {"rows": rows}, " ".join(["python"] + sys.argv))
 
 

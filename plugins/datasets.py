@@ -44,7 +44,11 @@ class NYUFolder(Dataset):
         self.root = Path(path)
         self.source = str(self.root)
         self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
-        self.depth_scale = float(read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError).get("depth_scale", 1000))
+        self.depth_scale = float(
+            read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError).get(
+                "depth_scale", 1000
+            )
+        )
         classes = self.root / "classes40.txt"
         self.class_names = _read_classes(classes) if classes.is_file() else []
         self.records = self._read_index(self.root / "frames.csv")
@@ -59,17 +63,27 @@ class NYUFolder(Dataset):
             reader = csv.DictReader(fh)
             missing = {"index", "split"} - set(reader.fieldnames or ())
             if missing:
-                raise DatasetError(f"{path}: missing column(s) {', '.join(sorted(missing))}; expected index,split,scene")
+                raise DatasetError(
+                    f"{path}: missing column(s) {', '.join(sorted(missing))}; expected "
+                    f"index,split,scene"
+                )
             records = []
             for line, row in enumerate(reader, start=2):
                 try:
                     index = int(row["index"])
                 except (TypeError, ValueError):
-                    raise DatasetError(f"{path}, line {line}: field 'index' must be an integer, got {row['index']!r}") from None
+                    raise DatasetError(
+                        f"{path}, line {line}: field 'index' must be an integer, got "
+                        f"{row['index']!r}"
+                    ) from None
                 split = (row.get("split") or "").strip() or None
                 if split not in (None, "train", "test"):
-                    raise DatasetError(f"{path}, line {line}: field 'split' must be train or test, got {split!r}")
-                records.append(FrameRecord(f"{index:04d}", split, (row.get("scene") or "").strip() or None))
+                    raise DatasetError(
+                        f"{path}, line {line}: field 'split' must be train or test, got {split!r}"
+                    )
+                records.append(
+                    FrameRecord(f"{index:04d}", split, (row.get("scene") or "").strip() or None)
+                )
         if not records:
             raise DatasetError(f"{path}: no frames listed")
         return records
@@ -80,18 +94,35 @@ class NYUFolder(Dataset):
         rgb = read_rgb(rgb_path)
         depth = read_depth(self.root / "depth" / f"{fid}.png", self.depth_scale)
         if depth.shape != rgb.shape[:2]:
-            raise FrameError(f"{self.root / 'depth' / f'{fid}.png'}: depth is {depth.shape[1]}x{depth.shape[0]} but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}")
+            raise FrameError(
+                f"{self.root / 'depth' / f'{fid}.png'}: depth is {depth.shape[1]}x{depth.shape[0]} "
+                f"but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}"
+            )
         label = self._load_label(record)
         if label is not None and label.shape != rgb.shape[:2]:
-            raise FrameError(f"{self.root / 'label40' / f'{fid}.png'}: label is {label.shape[1]}x{label.shape[0]} but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}")
-        return RGBDFrame(rgb, depth, self.intrinsics, label, record.scene, fid, source=str(rgb_path))
+            raise FrameError(
+                f"{self.root / 'label40' / f'{fid}.png'}: label is "
+                f"{label.shape[1]}x{label.shape[0]} but {rgb_path.name} is "
+                f"{rgb.shape[1]}x{rgb.shape[0]}"
+            )
+        return RGBDFrame(
+            rgb, depth, self.intrinsics, label, record.scene, fid, source=str(rgb_path)
+        )
 
     def problems(self, record: FrameRecord) -> list[str]:
         from PIL import Image
 
         fid = record.frame_id
-        paths = {"rgb": self.root / "rgb" / f"{fid}.jpg", "depth": self.root / "depth" / f"{fid}.png", "label": self.root / "label40" / f"{fid}.png"}
-        found = [f"{kind} file {path} is missing" for kind, path in paths.items() if kind != "label" and not path.is_file()]
+        paths = {
+            "rgb": self.root / "rgb" / f"{fid}.jpg",
+            "depth": self.root / "depth" / f"{fid}.png",
+            "label": self.root / "label40" / f"{fid}.png",
+        }
+        found = [
+            f"{kind} file {path} is missing"
+            for kind, path in paths.items()
+            if kind != "label" and not path.is_file()
+        ]
         if found:
             return found
         sizes = {}
@@ -102,8 +133,11 @@ class NYUFolder(Dataset):
                         sizes[kind] = image.size
                 except OSError as exc:
                     found.append(f"{path}: not a readable image ({exc})")
-        found += [f"{kind} is {w}x{h} but rgb is {sizes['rgb'][0]}x{sizes['rgb'][1]}" for kind, (w, h) in sizes.items()
-                  if "rgb" in sizes and kind != "rgb" and (w, h) != sizes["rgb"]]
+        found += [
+            f"{kind} is {w}x{h} but rgb is {sizes['rgb'][0]}x{sizes['rgb'][1]}"
+            for kind, (w, h) in sizes.items()
+            if "rgb" in sizes and kind != "rgb" and (w, h) != sizes["rgb"]
+        ]
         return found
 
     def _load_label(self, record: FrameRecord) -> np.ndarray | None:
@@ -134,7 +168,9 @@ class NYUMat(Dataset):
     is the standard one (795 train / 654 test, ``splits.mat``), shipped with rlseg.
     """
 
-    def __init__(self, path: str | Path, class_mapping: str | Path | None = None, scale: float = 1.0):
+    def __init__(
+        self, path: str | Path, class_mapping: str | Path | None = None, scale: float = 1.0
+    ):
         import h5py
 
         self.path = Path(path)
@@ -146,15 +182,24 @@ class NYUMat(Dataset):
             raise DatasetError(f"{self.path}: cannot open as MATLAB v7.3 (HDF5): {exc}") from None
         for key in ("images", "depths"):
             if key not in self._file:
-                raise DatasetError(f"{self.path}: missing field '{key}' (is this nyu_depth_v2_labeled.mat?)")
+                raise DatasetError(
+                    f"{self.path}: missing field '{key}' (is this nyu_depth_v2_labeled.mat?)"
+                )
         n = self._file["images"].shape[0]
         if self._file["depths"].shape[0] != n:
-            raise DatasetError(f"{self.path}: 'images' has {n} frames but 'depths' has {self._file['depths'].shape[0]}")
-        self.mapping = self._read_mapping(Path(class_mapping)) if class_mapping is not None else None
+            raise DatasetError(
+                f"{self.path}: 'images' has {n} frames but 'depths' has "
+                f"{self._file['depths'].shape[0]}"
+            )
+        self.mapping = (
+            self._read_mapping(Path(class_mapping)) if class_mapping is not None else None
+        )
         if self.mapping is None and "labels" in self._file:
             log.warning("%s: no class_mapping given, frames are loaded without labels", self.path)
         classes = resources.files("rlseg_core").joinpath("sample_data/nyuv2/classes40.txt")
-        self.class_names = [line.strip() for line in classes.read_text().splitlines() if line.strip()]
+        self.class_names = [
+            line.strip() for line in classes.read_text().splitlines() if line.strip()
+        ]
         splits = self._standard_split() if n == 1449 else {}
         scenes = self._scene_types(n)
         self.records = [FrameRecord(f"{i + 1:04d}", splits.get(i + 1), scenes[i]) for i in range(n)]
@@ -181,15 +226,21 @@ class NYUMat(Dataset):
             except Exception as exc:  # noqa: BLE001 - scipy raises several types on bad files
                 raise DatasetError(f"{path}: cannot read as a MATLAB file: {exc}") from None
             if "mapClass" not in data:
-                raise DatasetError(f"{path}: missing field 'mapClass' (expected Gupta's classMapping40.mat)")
+                raise DatasetError(
+                    f"{path}: missing field 'mapClass' (expected Gupta's classMapping40.mat)"
+                )
             values = np.asarray(data["mapClass"]).ravel()
         else:
             try:
                 values = np.loadtxt(path, dtype=np.int64).ravel()
             except ValueError as exc:
-                raise DatasetError(f"{path}: expected whitespace-separated integers: {exc}") from None
+                raise DatasetError(
+                    f"{path}: expected whitespace-separated integers: {exc}"
+                ) from None
         if values.min() < 0 or values.max() > 40:
-            raise DatasetError(f"{path}: mapped class ids must lie in 0..40, got {values.min()}..{values.max()}")
+            raise DatasetError(
+                f"{path}: mapped class ids must lie in 0..40, got {values.min()}..{values.max()}"
+            )
         return np.concatenate([[0], values]).astype(np.uint8)  # NYU class 0 = unlabelled
 
     @staticmethod
@@ -213,7 +264,9 @@ class NYUMat(Dataset):
 
         h, w = image.shape[:2]
         size = (int(round(w * self.scale)), int(round(h * self.scale)))
-        return cv2.resize(image, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_AREA)
+        return cv2.resize(
+            image, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_AREA
+        )
 
     def _load(self, record: FrameRecord) -> RGBDFrame:
         i = int(record.frame_id) - 1
@@ -222,8 +275,13 @@ class NYUMat(Dataset):
         depth[~(depth > 0)] = np.nan
         where = f"{self.path}[frame {record.frame_id}]"
         return RGBDFrame(
-            self._resize(rgb, nearest=False), self._resize(depth, nearest=True), self.intrinsics,
-            self._load_label(record), record.scene, record.frame_id, source=where,
+            self._resize(rgb, nearest=False),
+            self._resize(depth, nearest=True),
+            self.intrinsics,
+            self._load_label(record),
+            record.scene,
+            record.frame_id,
+            source=where,
         )
 
     def _load_label(self, record: FrameRecord) -> np.ndarray | None:
@@ -231,7 +289,10 @@ class NYUMat(Dataset):
             return None
         raw = np.ascontiguousarray(self._file["labels"][int(record.frame_id) - 1].T)
         if raw.max() >= self.mapping.size:
-            raise FrameError(f"{self.path}[frame {record.frame_id}]: label {int(raw.max())} exceeds the {self.mapping.size - 1} classes of the mapping")
+            raise FrameError(
+                f"{self.path}[frame {record.frame_id}]: label {int(raw.max())} exceeds the "
+                f"{self.mapping.size - 1} classes of the mapping"
+            )
         return self._resize(self.mapping[raw], nearest=True)
 
 

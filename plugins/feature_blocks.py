@@ -34,7 +34,12 @@ class ColourBlock:
     @property
     def names(self) -> list[str]:
         h, s, v = self.bins
-        return [f"hue{i}" for i in range(h)] + [f"sat{i}" for i in range(s)] + [f"val{i}" for i in range(v)] + ["L", "a", "b", "L_std", "a_std", "b_std"]
+        return (
+            [f"hue{i}" for i in range(h)]
+            + [f"sat{i}" for i in range(s)]
+            + [f"val{i}" for i in range(v)]
+            + ["L", "a", "b", "L_std", "a_std", "b_std"]
+        )
 
     def compute(self, ctx: RegionContext) -> np.ndarray:
         hsv, lab = ctx.hsv, ctx.lab
@@ -60,34 +65,61 @@ class TextureBlock:
     full resolution).
     """
 
-    def __init__(self, n_orientations: int = 8, n_bins: int = 10, sigma: float = 1.0, stride: int = 2):
-        self.n_orientations, self.n_bins, self.sigma, self.stride = int(n_orientations), int(n_bins), float(sigma), int(stride)
+    def __init__(
+        self, n_orientations: int = 8, n_bins: int = 10, sigma: float = 1.0, stride: int = 2
+    ):
+        self.n_orientations, self.n_bins, self.sigma, self.stride = (
+            int(n_orientations),
+            int(n_bins),
+            float(sigma),
+            int(stride),
+        )
 
     @property
     def config(self) -> dict:
-        return {"n_orientations": self.n_orientations, "n_bins": self.n_bins, "sigma": self.sigma, "stride": self.stride}
+        return {
+            "n_orientations": self.n_orientations,
+            "n_bins": self.n_bins,
+            "sigma": self.sigma,
+            "stride": self.stride,
+        }
 
     @property
     def names(self) -> list[str]:
-        return [f"{c}_o{o}_b{b}" for c in "Lab" for o in range(self.n_orientations) for b in range(self.n_bins)]
+        return [
+            f"{c}_o{o}_b{b}"
+            for c in "Lab"
+            for o in range(self.n_orientations)
+            for b in range(self.n_bins)
+        ]
 
     def _edges(self, scale: float) -> np.ndarray:
         half = self.n_bins // 2
         pos = scale * np.geomspace(0.25, 8.0, half)
-        return np.concatenate([-pos[::-1], pos[1:]]) if self.n_bins % 2 == 0 else np.concatenate([-pos[::-1], pos])
+        return (
+            np.concatenate([-pos[::-1], pos[1:]])
+            if self.n_bins % 2 == 0
+            else np.concatenate([-pos[::-1], pos])
+        )
 
     def compute(self, ctx: RegionContext) -> np.ndarray:
         lab = ctx.lab
         thetas = np.arange(self.n_orientations) * np.pi / self.n_orientations
         out = []
-        for c, scale in zip(range(3), (1.0, 0.5, 0.5)):
+        for c, scale in zip(range(3), (1.0, 0.5, 0.5), strict=True):
             smooth = cv2.GaussianBlur(lab[..., c], (0, 0), self.sigma)
-            gx = (cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[:: self.stride, :: self.stride]
-            gy = (cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[:: self.stride, :: self.stride]
+            gx = (cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[
+                :: self.stride, :: self.stride
+            ]
+            gy = (cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[
+                :: self.stride, :: self.stride
+            ]
             edges = self._edges(scale)
             for t in thetas:
                 response = np.cos(t) * gx + np.sin(t) * gy
-                out.append(ctx.histogram(np.searchsorted(edges, response), self.n_bins, self.stride))
+                out.append(
+                    ctx.histogram(np.searchsorted(edges, response), self.n_bins, self.stride)
+                )
         return np.hstack(out)
 
 
@@ -102,13 +134,42 @@ class GeometryBlock:
     """
 
     names = [
-        "height", "forward", "lateral", "height_min", "height_max",
-        "normal_up", "normal_fwd", "normal_lat", "angle_to_up", "pixel_angle_mean", "horizontal_frac", "vertical_frac",
-        "extent1", "extent2", "extent3", "planarity", "linearity",
-        "area_m2", "area_horizontal_m2", "area_vertical_m2",
-        "rel_depth", "rel_depth_abs", "rel_height",
-        "x_centre", "y_centre", "x_min", "x_max", "y_min", "y_max", "size_frac",
-        "clip_left", "clip_right", "clip_top", "clip_bottom", "is_plane", "missing_depth",
+        "height",
+        "forward",
+        "lateral",
+        "height_min",
+        "height_max",
+        "normal_up",
+        "normal_fwd",
+        "normal_lat",
+        "angle_to_up",
+        "pixel_angle_mean",
+        "horizontal_frac",
+        "vertical_frac",
+        "extent1",
+        "extent2",
+        "extent3",
+        "planarity",
+        "linearity",
+        "area_m2",
+        "area_horizontal_m2",
+        "area_vertical_m2",
+        "rel_depth",
+        "rel_depth_abs",
+        "rel_height",
+        "x_centre",
+        "y_centre",
+        "x_min",
+        "x_max",
+        "y_min",
+        "y_max",
+        "size_frac",
+        "clip_left",
+        "clip_right",
+        "clip_top",
+        "clip_bottom",
+        "is_plane",
+        "missing_depth",
     ]
 
     @property
@@ -128,7 +189,11 @@ class GeometryBlock:
         nrm = g.normals @ basis.T
         mean_p = ctx.mean(pts, valid_only=True)
         sub = pts[::2, ::2]
-        second = ctx.mean(np.einsum("hwi,hwj->hwij", sub, sub).reshape(*sub.shape[:2], 9), valid_only=True, stride=2).reshape(-1, 3, 3)
+        second = ctx.mean(
+            np.einsum("hwi,hwj->hwij", sub, sub).reshape(*sub.shape[:2], 9),
+            valid_only=True,
+            stride=2,
+        ).reshape(-1, 3, 3)
         mean_p2 = ctx.mean(pts, valid_only=True, stride=2)
         cov = second - np.einsum("ri,rj->rij", mean_p2, mean_p2)
         eig = np.clip(np.linalg.eigvalsh(cov)[:, ::-1], 0, None)  # descending
@@ -156,22 +221,47 @@ class GeometryBlock:
         hmax = np.where(np.isfinite(hmax), hmax, height_mean)
         ys, xs = np.mgrid[0:h, 0:w]
         objs = ndimage.find_objects(labels2d + 1, max_label=sp.n_regions)
-        box = np.array([[s[1].start, s[1].stop, s[0].start, s[0].stop] if s else [0, 0, 0, 0] for s in objs], np.float64)
+        box = np.array(
+            [[s[1].start, s[1].stop, s[0].start, s[0].stop] if s else [0, 0, 0, 0] for s in objs],
+            np.float64,
+        )
         border = np.stack([xs == 0, xs == w - 1, ys == 0, ys == h - 1], axis=-1).astype(np.float32)
         perimeter = np.sqrt(cnt)
         clip = ctx.mean(border) * cnt[:, None] / np.maximum(perimeter, 1)[:, None]
         rel_depth = depth_mean - ctx.neighbour_mean(depth_mean)
-        return np.column_stack([
-            height_mean, depth_mean, mean_p[:, 2], hmin, hmax,
-            mean_n_unit, np.degrees(np.arccos(np.clip(np.abs(mean_n_unit[:, 0]), 0, 1))), ctx.mean(cos_up, valid_only=True),
-            ctx.mean(horizontal, valid_only=True), ctx.mean(vertical, valid_only=True),
-            np.sqrt(eig), eig[:, 2] / total, (eig[:, 0] - eig[:, 1]) / total,
-            area_sum, ctx.mean(area * horizontal) * cnt, ctx.mean(area * vertical) * cnt,
-            rel_depth, np.abs(rel_depth), height_mean - ctx.neighbour_mean(height_mean),
-            ctx.mean(xs.astype(np.float32)) / w, ctx.mean(ys.astype(np.float32)) / h,
-            box[:, 0] / w, box[:, 1] / w, box[:, 2] / h, box[:, 3] / h, cnt / (h * w),
-            clip, (sp.kinds == PLANE).astype(np.float64), 1 - ctx.valid_count / np.maximum(cnt, 1),
-        ])
+        return np.column_stack(
+            [
+                height_mean,
+                depth_mean,
+                mean_p[:, 2],
+                hmin,
+                hmax,
+                mean_n_unit,
+                np.degrees(np.arccos(np.clip(np.abs(mean_n_unit[:, 0]), 0, 1))),
+                ctx.mean(cos_up, valid_only=True),
+                ctx.mean(horizontal, valid_only=True),
+                ctx.mean(vertical, valid_only=True),
+                np.sqrt(eig),
+                eig[:, 2] / total,
+                (eig[:, 0] - eig[:, 1]) / total,
+                area_sum,
+                ctx.mean(area * horizontal) * cnt,
+                ctx.mean(area * vertical) * cnt,
+                rel_depth,
+                np.abs(rel_depth),
+                height_mean - ctx.neighbour_mean(height_mean),
+                ctx.mean(xs.astype(np.float32)) / w,
+                ctx.mean(ys.astype(np.float32)) / h,
+                box[:, 0] / w,
+                box[:, 1] / w,
+                box[:, 2] / h,
+                box[:, 3] / h,
+                cnt / (h * w),
+                clip,
+                (sp.kinds == PLANE).astype(np.float64),
+                1 - ctx.valid_count / np.maximum(cnt, 1),
+            ]
+        )
 
 
 class PerspectiveBlock:
@@ -187,7 +277,18 @@ class PerspectiveBlock:
     4-bin histogram of image orientations.
     """
 
-    names = ["line_density", "vp_up", "vp_h1", "vp_h2", "vp_none", "vp_entropy", "orient0", "orient45", "orient90", "orient135"]
+    names = [
+        "line_density",
+        "vp_up",
+        "vp_h1",
+        "vp_h2",
+        "vp_none",
+        "vp_entropy",
+        "orient0",
+        "orient45",
+        "orient90",
+        "orient135",
+    ]
 
     def __init__(self, max_angle: float = 4.0, min_length: float = 8.0):
         self.max_angle, self.min_length = float(max_angle), float(min_length)
@@ -251,10 +352,16 @@ class PerspectiveBlock:
         x = np.clip(np.round(samples[:, 0]).astype(int), 0, w - 1)
         y = np.clip(np.round(samples[:, 1]).astype(int), 0, h - 1)
         region = ctx.superpixels.labels[y, x]
-        per_cat = np.bincount(region * 4 + category[owner], minlength=ctx.n * 4).reshape(ctx.n, 4) / 2.0
-        per_orient = np.bincount(region * 4 + orient[owner], minlength=ctx.n * 4).reshape(ctx.n, 4) / 2.0
+        per_cat = (
+            np.bincount(region * 4 + category[owner], minlength=ctx.n * 4).reshape(ctx.n, 4) / 2.0
+        )
+        per_orient = (
+            np.bincount(region * 4 + orient[owner], minlength=ctx.n * 4).reshape(ctx.n, 4) / 2.0
+        )
         total = per_cat.sum(axis=1)
-        frac_cat = np.where(total[:, None] > 0, per_cat / np.maximum(total, 1e-9)[:, None], np.array([0, 0, 0, 1.0]))
+        frac_cat = np.where(
+            total[:, None] > 0, per_cat / np.maximum(total, 1e-9)[:, None], np.array([0, 0, 0, 1.0])
+        )
         with np.errstate(divide="ignore", invalid="ignore"):
             entropy = -np.nansum(np.where(frac_cat > 0, frac_cat * np.log(frac_cat), 0), axis=1)
         out[:, 0] = total / np.maximum(ctx.count, 1)

@@ -44,8 +44,15 @@ class FixedPolicy(Policy):
 
     def load_state(self, state):
         ranking = state.get("ranking", self.ranking)
-        if not isinstance(ranking, list) or sorted(ranking) != list(range(self.scenario.k)) or any(isinstance(i, bool) for i in ranking):
-            raise ModelError(f"state 'ranking' must be a permutation of 0..{self.scenario.k - 1}, got {ranking!r:.80}")
+        if (
+            not isinstance(ranking, list)
+            or sorted(ranking) != list(range(self.scenario.k))
+            or any(isinstance(i, bool) for i in ranking)
+        ):
+            raise ModelError(
+                f"state 'ranking' must be a permutation of 0..{self.scenario.k - 1}, got "
+                f"{ranking!r:.80}"
+            )
         self.ranking = [int(i) for i in ranking]
 
 
@@ -72,7 +79,8 @@ class OraclePolicy(FixedPolicy):
 
 class MaxConfidencePolicy(Policy):
     """The most confident first: objects by decreasing presence probability ``P(B | O)``,
-    as if every segmenter had been run (the calibration-dependent strategy the paper argues against)."""
+    as if every segmenter had been run (the calibration-dependent strategy the paper argues
+    against)."""
 
     name = "max-confidence"
 
@@ -92,13 +100,30 @@ class OptimalPolicy(Policy):
     name = "optimal"
     needs_ground_truth = True
 
-    def __init__(self, scenario, seed: int = 0, objective: str = "sum", max_actions: int = 7, force: bool = False):
+    def __init__(
+        self,
+        scenario,
+        seed: int = 0,
+        objective: str = "sum",
+        max_actions: int = 7,
+        force: bool = False,
+    ):
         super().__init__(scenario, seed)
         if objective not in ("sum", "final"):
-            raise RlsegError(f"optimal policy: unknown objective '{objective}'; expected sum or final")
-        self.params = {"objective": objective, "max_actions": int(max_actions), "force": bool(force)}
+            raise RlsegError(
+                f"optimal policy: unknown objective '{objective}'; expected sum or final"
+            )
+        self.params = {
+            "objective": objective,
+            "max_actions": int(max_actions),
+            "force": bool(force),
+        }
         if scenario.k > max_actions and not force:
-            raise RlsegError(f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders per image; refusing more than {max_actions} actions (choose fewer with --labels, or construct OptimalPolicy(..., force=True) from Python)")
+            raise RlsegError(
+                f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders "
+                f"per image; refusing more than {max_actions} actions (choose fewer with --labels, "
+                f"or construct OptimalPolicy(..., force=True) from Python)"
+            )
 
     def order(self, obs, allowed=None):
         idx = allowed_actions(self.scenario, allowed)
@@ -123,7 +148,8 @@ class OptimalPolicy(Policy):
 class LSPIPolicy(Policy):
     """The policy learned by least-squares policy iteration over the block state features.
 
-    Parameters are those of :func:`rlseg_core.combine.lspi.lspi`, plus ``test_epsilon``: the chance of a
+    Parameters are those of :func:`rlseg_core.combine.lspi.lspi`, plus ``test_epsilon``: the chance
+    of a
     random action at test time (the paper uses 0.005; 0 is greedy), and ``select_bias``: choose
     ``bias`` by a 2-fold cross-validation inside the frames given to :meth:`fit` (the larger
     summed reward), so the choice never sees the frames the policy is scored on.
@@ -132,15 +158,41 @@ class LSPIPolicy(Policy):
     name = "lspi"
     needs_fitting = True
 
-    def __init__(self, scenario, seed: int = 0, gamma: float = 0.5, iterations: int = 10, epsilon: float = 0.5,
-                 epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3, bias: bool = False, test_epsilon: float = 0.0,
-                 select_bias: bool = False):
+    def __init__(
+        self,
+        scenario,
+        seed: int = 0,
+        gamma: float = 0.5,
+        iterations: int = 10,
+        epsilon: float = 0.5,
+        epsilon_decay: float = 0.6,
+        ridge: float = 1e-3,
+        tol: float = 1e-3,
+        bias: bool = False,
+        test_epsilon: float = 0.0,
+        select_bias: bool = False,
+    ):
         super().__init__(scenario, seed)
-        self.params = {"gamma": float(gamma), "iterations": int(iterations), "epsilon": float(epsilon), "epsilon_decay": float(epsilon_decay),
-                       "ridge": float(ridge), "tol": float(tol), "bias": bool(bias), "test_epsilon": float(test_epsilon),
-                       "select_bias": bool(select_bias)}
-        if not 0 <= self.params["test_epsilon"] <= 1 or not 0 <= self.params["gamma"] <= 1 or self.params["iterations"] < 1:
-            raise RlsegError("lspi policy: gamma and test_epsilon must lie in [0, 1] and iterations be at least 1")
+        self.params = {
+            "gamma": float(gamma),
+            "iterations": int(iterations),
+            "epsilon": float(epsilon),
+            "epsilon_decay": float(epsilon_decay),
+            "ridge": float(ridge),
+            "tol": float(tol),
+            "bias": bool(bias),
+            "test_epsilon": float(test_epsilon),
+            "select_bias": bool(select_bias),
+        }
+        if (
+            not 0 <= self.params["test_epsilon"] <= 1
+            or not 0 <= self.params["gamma"] <= 1
+            or self.params["iterations"] < 1
+        ):
+            raise RlsegError(
+                "lspi policy: gamma and test_epsilon must lie in [0, 1] and iterations be at least "
+                "1"
+            )
         self.weights = np.zeros(scenario.k * block_size(scenario.k, bias))
         self.history: list[dict] = []
 
@@ -151,11 +203,16 @@ class LSPIPolicy(Policy):
             self.params["bias"] = self._select_bias(observations)
         p = {k: v for k, v in self.params.items() if k not in ("test_epsilon", "select_bias")}
         result = lspi(observations, self.scenario, np.random.default_rng(self.seed), **p)
-        self.weights, self.history, self.converged = result.weights, result.history, result.converged
+        self.weights, self.history, self.converged = (
+            result.weights,
+            result.history,
+            result.converged,
+        )
         return self
 
     def _select_bias(self, observations) -> bool:
-        """Whether the bias feature gives the larger summed reward in a 2-fold split of ``observations``."""
+        """Whether the bias feature gives the larger summed reward in a 2-fold split of
+        ``observations``."""
         parts = np.array_split(np.random.default_rng(self.seed).permutation(len(observations)), 2)
         summed = {}
         for bias in (False, True):
@@ -163,7 +220,9 @@ class LSPIPolicy(Policy):
             for k in range(2):
                 fit = [observations[i] for i in parts[1 - k]]
                 held = [observations[i] for i in parts[k]]
-                candidate = LSPIPolicy(self.scenario, self.seed, **{**self.params, "bias": bias, "select_bias": False}).fit(fit)
+                candidate = LSPIPolicy(
+                    self.scenario, self.seed, **{**self.params, "bias": bias, "select_bias": False}
+                ).fit(fit)
                 summed[bias] += float(evaluate(candidate, held)[0].sum())
         return summed[True] > summed[False]
 
@@ -176,7 +235,9 @@ class LSPIPolicy(Policy):
             if rng.random() < self.params["test_epsilon"]:
                 taken.append(int(rng.choice(left)))
             else:
-                taken.append(greedy(self.weights, obs, self.scenario, taken, idx, self.params["bias"]))
+                taken.append(
+                    greedy(self.weights, obs, self.scenario, taken, idx, self.params["bias"])
+                )
         return taken
 
     def state(self):
@@ -184,11 +245,16 @@ class LSPIPolicy(Policy):
 
     def load_state(self, state):
         raw = state.get("weights")
-        if not isinstance(raw, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw):
+        if not isinstance(raw, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw
+        ):
             raise ModelError(f"state 'weights' must be a flat list of {self.weights.size} numbers")
         weights = np.asarray(raw, np.float64)
         if weights.shape != self.weights.shape:
-            raise ModelError(f"state 'weights' has {weights.size} numbers, expected {self.weights.size} for {self.scenario.k} actions")
+            raise ModelError(
+                f"state 'weights' has {weights.size} numbers, expected {self.weights.size} for "
+                f"{self.scenario.k} actions"
+            )
         if not np.isfinite(weights).all():
             raise ModelError("state 'weights' must be finite numbers")
         history = state.get("history", [])
@@ -197,5 +263,12 @@ class LSPIPolicy(Policy):
 
 @hookimpl
 def rlseg_register_policies(register):
-    for cls in (LSPIPolicy, FixedPolicy, RandomPolicy, OraclePolicy, OptimalPolicy, MaxConfidencePolicy):
+    for cls in (
+        LSPIPolicy,
+        FixedPolicy,
+        RandomPolicy,
+        OraclePolicy,
+        OptimalPolicy,
+        MaxConfidencePolicy,
+    ):
         register(cls.name, cls)

@@ -21,11 +21,22 @@ from rlseg_core.regions.superpixels import PLANE, Superpixels
 def _check_size(frame: RGBDFrame, n_segments: int) -> None:
     h, w = frame.shape
     if h * w < 4 * n_segments or min(h, w) < 8:
-        raise FrameError(f"{frame.source}: frame of {w}x{h} pixels is too small for {n_segments} SLIC segments (need at least {4 * n_segments} pixels and 8 per side)")
+        raise FrameError(
+            f"{frame.source}: frame of {w}x{h} pixels is too small for {n_segments} SLIC segments "
+            f"(need at least {4 * n_segments} pixels and 8 per side)"
+        )
 
 
 def _slic(rgb: np.ndarray, n_segments: int, compactness: float, iterations: int) -> np.ndarray:
-    return slic(rgb, n_segments=max(int(n_segments), 1), compactness=compactness, max_num_iter=iterations, start_label=1, enforce_connectivity=True, convert2lab=True)
+    return slic(
+        rgb,
+        n_segments=max(int(n_segments), 1),
+        compactness=compactness,
+        max_num_iter=iterations,
+        start_label=1,
+        enforce_connectivity=True,
+        convert2lab=True,
+    )
 
 
 class SlicSuperpixels:
@@ -47,11 +58,20 @@ class SlicSuperpixels:
 
     @property
     def config(self) -> dict:
-        return {"name": "slic", "n_segments": self.n_segments, "compactness": self.compactness, "slic_iterations": self.slic_iterations}
+        return {
+            "name": "slic",
+            "n_segments": self.n_segments,
+            "compactness": self.compactness,
+            "slic_iterations": self.slic_iterations,
+        }
 
-    def segment(self, frame: RGBDFrame, geometry: Geometry, rng: np.random.Generator) -> Superpixels:
+    def segment(
+        self, frame: RGBDFrame, geometry: Geometry, rng: np.random.Generator
+    ) -> Superpixels:
         _check_size(frame, self.n_segments)
-        return Superpixels.from_labels(_slic(frame.rgb, self.n_segments, self.compactness, self.slic_iterations))
+        return Superpixels.from_labels(
+            _slic(frame.rgb, self.n_segments, self.compactness, self.slic_iterations)
+        )
 
 
 class VariegatedSuperpixels:
@@ -83,7 +103,15 @@ class VariegatedSuperpixels:
     warning.
     """
 
-    def __init__(self, n_segments: int = 400, compactness: float = 10.0, slic_iterations: int = 5, merge_colour: float = 3.5, min_region_px: int = 20, **plane_params):
+    def __init__(
+        self,
+        n_segments: int = 400,
+        compactness: float = 10.0,
+        slic_iterations: int = 5,
+        merge_colour: float = 3.5,
+        min_region_px: int = 20,
+        **plane_params,
+    ):
         self.n_segments, self.compactness = int(n_segments), float(compactness)
         self.slic_iterations = int(slic_iterations)
         self.merge_colour, self.min_region_px = float(merge_colour), int(min_region_px)
@@ -95,16 +123,26 @@ class VariegatedSuperpixels:
     @property
     def config(self) -> dict:
         return {
-            "name": "variegated", "n_segments": self.n_segments, "compactness": self.compactness,
-            "slic_iterations": self.slic_iterations, "merge_colour": self.merge_colour,
-            "min_region_px": self.min_region_px, **asdict(self.plane_params),
+            "name": "variegated",
+            "n_segments": self.n_segments,
+            "compactness": self.compactness,
+            "slic_iterations": self.slic_iterations,
+            "merge_colour": self.merge_colour,
+            "min_region_px": self.min_region_px,
+            **asdict(self.plane_params),
         }
 
-    def segment(self, frame: RGBDFrame, geometry: Geometry, rng: np.random.Generator) -> Superpixels:
+    def segment(
+        self, frame: RGBDFrame, geometry: Geometry, rng: np.random.Generator
+    ) -> Superpixels:
         _check_size(frame, self.n_segments)
         pieces = _slic(frame.rgb, self.n_segments, self.compactness, self.slic_iterations)
         if geometry.valid.mean() < self.plane_params.min_area:
-            warnings.warn(f"{frame.source}: too little valid depth for planes; using SLIC only", RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"{frame.source}: too little valid depth for planes; using SLIC only",
+                RuntimeWarning,
+                stacklevel=2,
+            )
             return Superpixels.from_labels(pieces)
         planes = find_planes(geometry, rng, self.plane_params)
         plane_of_pixel = np.zeros(frame.shape, np.int64)
@@ -112,7 +150,12 @@ class VariegatedSuperpixels:
             plane_of_pixel[mask] = k
         n_keys = len(planes) + 1
         sp = Superpixels.from_labels(pieces.astype(np.int64) * n_keys + plane_of_pixel)
-        region_plane = _region_values(sp.labels, (pieces.astype(np.int64) * n_keys + plane_of_pixel), sp.n_regions) % n_keys
+        region_plane = (
+            _region_values(
+                sp.labels, (pieces.astype(np.int64) * n_keys + plane_of_pixel), sp.n_regions
+            )
+            % n_keys
+        )
         lab = to_lab(frame.rgb).reshape(-1, 3)
         mean_lab, counts = group_mean(sp.labels.ravel(), lab, sp.n_regions)
         i, j = sp.edges[:, 0], sp.edges[:, 1]

@@ -16,7 +16,13 @@ class GeometricSurfaceSegmenter(BoostedCRFSegmenter):
 
     name = "geometric_surface"
 
-    def __init__(self, category, feature_names, feature_blocks=("geometry", "perspective", "colour"), **params):
+    def __init__(
+        self,
+        category,
+        feature_names,
+        feature_blocks=("geometry", "perspective", "colour"),
+        **params,
+    ):
         super().__init__(category, feature_names, feature_blocks=feature_blocks, **params)
 
 

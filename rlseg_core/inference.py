@@ -8,9 +8,9 @@ the models' working width and the label map is returned at the input's size.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import cv2
 import numpy as np
@@ -66,13 +66,28 @@ class Segmenter:
     Use :meth:`load` to build one.
     """
 
-    def __init__(self, registry: Registry, extractor: FeatureExtractor, models: dict, policy, allowed, scenario: Scenario):
+    def __init__(
+        self,
+        registry: Registry,
+        extractor: FeatureExtractor,
+        models: dict,
+        policy,
+        allowed,
+        scenario: Scenario,
+    ):
         self.registry, self.extractor, self.models = registry, extractor, models
         self.policy, self.allowed, self.scenario = policy, allowed, scenario
 
     @classmethod
-    def load(cls, models: str | Path, labels: str | Sequence[str] | None = None, scene: str | None = None,
-             policy: str | None = None, policy_file: str | Path | None = None, registry: Registry | str | Path | None = None) -> "Segmenter":
+    def load(
+        cls,
+        models: str | Path,
+        labels: str | Sequence[str] | None = None,
+        scene: str | None = None,
+        policy: str | None = None,
+        policy_file: str | Path | None = None,
+        registry: Registry | str | Path | None = None,
+    ) -> Segmenter:
         """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
         trained one, and a policy by name or from a policy file.
 
@@ -98,22 +113,31 @@ class Segmenter:
         if not isinstance(registry, Registry):
             registry = Registry(registry)
         extractor = make_extractor(registry)
-        scenario = scenario_for(registry, registry.choose(labels, scene, trained=trained_categories(models)))
+        scenario = scenario_for(
+            registry, registry.choose(labels, scene, trained=trained_categories(models))
+        )
         loaded = load_models(registry, models, scenario.names, extractor)
         if policy is None and policy_file is None:
             policy = "fixed"
         chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
         return cls(registry, extractor, loaded, chosen, allowed, played)
 
-    def segment(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics | dict | None = None,
-                depth_scale: float = 1000.0, steps: int | None = None) -> Segmentation:
+    def segment(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        intrinsics: Intrinsics | dict | None = None,
+        depth_scale: float = 1000.0,
+        steps: int | None = None,
+    ) -> Segmentation:
         """Segment one frame.
 
         Parameters
         ----------
         rgb : (H, W, 3) uint8
             Colour image, RGB order.
-        depth : (H, W) float (metres; NaN or 0 = missing) or uint16 (``depth_scale`` units per metre)
+        depth : (H, W) float (metres; NaN or 0 = missing) or uint16 (``depth_scale`` units per
+        metre)
         intrinsics : Intrinsics or dict with fx, fy, cx, cy, optional
             Of the input frame; default NYUv2's colour camera scaled to the input width.
         steps : int, optional
@@ -124,7 +148,9 @@ class Segmenter:
             raise FrameError(f"rgb must be an HxWx3 uint8 array, got {rgb.dtype} {rgb.shape}")
         if depth.shape != rgb.shape[:2]:
             raise FrameError(f"depth is {depth.shape} but rgb is {rgb.shape[:2]}; they must match")
-        if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0):
+        if steps is not None and (
+            isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0
+        ):
             raise FrameError(f"steps must be a non-negative integer, got {steps!r}")
         h, w = depth.shape
         k = _intrinsics(intrinsics, w)
@@ -136,11 +162,24 @@ class Segmenter:
             k = k.scaled(scale)
         features = self.extractor.extract(RGBDFrame(rgb, depth, k))
         obs = observe(features, self.models)
-        label, order, maps = segment_observation(obs, self.policy, self.scenario, self.allowed, steps)
-        back = (lambda a: a) if scale == 1.0 else (lambda a: cv2.resize(a, (w, h), interpolation=cv2.INTER_NEAREST))
-        probabilities = {n: back(p[features.regions].astype(np.float32)) for n, p in obs.probs.items()}
-        return Segmentation(back(label), self.scenario.background + order, [back(m) for m in maps],
-                            list(self.registry.class_names), probabilities)
+        label, order, maps = segment_observation(
+            obs, self.policy, self.scenario, self.allowed, steps
+        )
+        back = (
+            (lambda a: a)
+            if scale == 1.0
+            else (lambda a: cv2.resize(a, (w, h), interpolation=cv2.INTER_NEAREST))
+        )
+        probabilities = {
+            n: back(p[features.regions].astype(np.float32)) for n, p in obs.probs.items()
+        }
+        return Segmentation(
+            back(label),
+            self.scenario.background + order,
+            [back(m) for m in maps],
+            list(self.registry.class_names),
+            probabilities,
+        )
 
 
 def _metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
@@ -150,7 +189,9 @@ def _metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     if np.issubdtype(depth.dtype, np.integer):
         return depth_to_metres(depth, depth_scale, "depth")
     if not np.issubdtype(depth.dtype, np.floating):
-        raise FrameError(f"depth must be float metres or an integer array with depth_scale, got {depth.dtype}")
+        raise FrameError(
+            f"depth must be float metres or an integer array with depth_scale, got {depth.dtype}"
+        )
     out = depth.astype(np.float32)
     out[out == 0] = np.nan
     check_depth_units(out, "depth", 1.0)
@@ -168,4 +209,7 @@ def _intrinsics(intrinsics, width: int) -> Intrinsics:
         if missing:
             raise FrameError(f"intrinsics miss field(s) {', '.join(missing)}")
         return Intrinsics(*(float(intrinsics[f]) for f in ("fx", "fy", "cx", "cy")))
-    raise FrameError(f"intrinsics must be an Intrinsics, a dict with fx, fy, cx, cy, or None; got {type(intrinsics).__name__}")
+    raise FrameError(
+        f"intrinsics must be an Intrinsics, a dict with fx, fy, cx, cy, or None; got "
+        f"{type(intrinsics).__name__}"
+    )

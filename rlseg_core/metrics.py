@@ -13,7 +13,8 @@ laid (column 0) counts as a wrong label.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,7 +24,8 @@ if TYPE_CHECKING:
 
 def region_confusion(label_hist: np.ndarray, predicted: np.ndarray, n_classes: int) -> np.ndarray:
     """``(C + 1, C + 1)`` pixel confusion (rows ground truth, columns prediction) of one frame
-    whose regions carry ground-truth histograms ``label_hist`` and predicted labels ``predicted``."""
+    whose regions carry ground-truth histograms ``label_hist`` and predicted labels
+    ``predicted``."""
     conf = np.zeros((n_classes + 1, n_classes + 1), np.int64)
     np.add.at(conf.T, predicted, label_hist[:, : n_classes + 1])
     return conf
@@ -70,12 +72,18 @@ def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
         "mean_accuracy": 100 * float(np.nanmean(acc[present])) if present.any() else 0.0,
         "mean_iou": 100 * float(np.nanmean(iou[present])) if present.any() else 0.0,
         "fw_iou": 100 * float(np.nansum(gt[present] / max(gt.sum(), 1) * iou[present])),
-        "per_class_iou": {int(c): (100 * float(v) if np.isfinite(v) else None) for c, v in zip(ids, iou)},
+        "per_class_iou": {
+            int(c): (100 * float(v) if np.isfinite(v) else None)
+            for c, v in zip(ids, iou, strict=True)
+        },
     }
 
 
-def pooled_jaccard(frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int) -> float:
-    """Pixel Jaccard of region masks against the labels, pooled over frames (unlabelled pixels ignored)."""
+def pooled_jaccard(
+    frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int
+) -> float:
+    """Pixel Jaccard of region masks against the labels, pooled over frames (unlabelled pixels
+    ignored)."""
     inter = union = 0.0
     for f, m in zip(frames, masks, strict=True):
         labelled = f.label_hist[:, 1:].sum(axis=1)
@@ -97,7 +105,9 @@ def frequency_weighted_jaccard(features, label: np.ndarray, class_ids) -> float:
     inter = np.bincount(label, hist[np.arange(label.size), label], minlength=n_classes)
     predicted = np.bincount(label, labelled, minlength=n_classes)
     union = predicted + hist.sum(axis=0) - inter
-    weight = np.bincount(label, features.pixel_count, minlength=n_classes) / float(features.pixel_count.sum())
+    weight = np.bincount(label, features.pixel_count, minlength=n_classes) / float(
+        features.pixel_count.sum()
+    )
     ids = np.asarray([c for c in class_ids if c > 0], np.int64)
     jaccard = np.where(union[ids] > 0, inter[ids] / np.maximum(union[ids], 1), 0.0)
     return float(np.sum(weight[ids] * jaccard))

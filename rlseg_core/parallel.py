@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from joblib import Parallel, delayed
 from tqdm.auto import tqdm
 
 
-def parallel_map(function: Callable, items: Iterable[Any], jobs: int = 1, desc: str = "", progress: bool = True) -> list:
+def parallel_map(
+    function: Callable, items: Iterable[Any], jobs: int = 1, desc: str = "", progress: bool = True
+) -> list:
     """``[function(item) for item in items]``, in parallel over ``jobs`` workers, in order.
 
     Runs through :class:`joblib.Parallel`, so wrapping the call in
@@ -18,5 +21,7 @@ def parallel_map(function: Callable, items: Iterable[Any], jobs: int = 1, desc: 
     items = list(items)
     if jobs == 1:
         return [function(item) for item in tqdm(items, desc=desc, disable=not progress)]
-    results = Parallel(n_jobs=jobs, return_as="generator")(delayed(function)(item) for item in items)
+    results = Parallel(n_jobs=jobs, return_as="generator")(
+        delayed(function)(item) for item in items
+    )
     return list(tqdm(results, total=len(items), desc=desc, disable=not progress))

@@ -46,5 +46,12 @@ def scene_models(tmp_path_factory, registry, cache, train_features):
     from rlseg_core.segmenter.training import train_categories
 
     folder = tmp_path_factory.mktemp("scene_models")
-    train_categories(registry, cache, train_features, ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"], folder, progress=False)
+    train_categories(
+        registry,
+        cache,
+        train_features,
+        ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"],
+        folder,
+        progress=False,
+    )
     return folder

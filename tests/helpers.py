@@ -9,7 +9,8 @@ from rlseg_core.regions.features import FrameFeatures
 
 
 def copy_sample(sample_path, tmp_path, frames=("0003", "0060"), rename=None):
-    """A NYUv2 folder under ``tmp_path`` holding ``frames`` of the sample (ids mapped by ``rename``)."""
+    """A NYUv2 folder under ``tmp_path`` holding ``frames`` of the sample (ids mapped by
+    ``rename``)."""
     rename = rename or {}
     dst = tmp_path / "nyu"
     for sub in ("rgb", "depth", "label40"):
@@ -20,7 +21,9 @@ def copy_sample(sample_path, tmp_path, frames=("0003", "0060"), rename=None):
     for fid in frames:
         new = rename.get(fid, fid)
         for sub, ext in (("rgb", "jpg"), ("depth", "png"), ("label40", "png")):
-            (dst / sub / f"{new}.{ext}").write_bytes((sample_path / sub / f"{fid}.{ext}").read_bytes())
+            (dst / sub / f"{new}.{ext}").write_bytes(
+                (sample_path / sub / f"{fid}.{ext}").read_bytes()
+            )
         lines.append(f"{int(new)},train,")
     (dst / "frames.csv").write_text("\n".join(lines) + "\n")
     return dst
@@ -32,23 +35,41 @@ def install_plugin(folder: Path, module: str, source: str, distribution: str, ve
     (folder / f"{module}.py").write_text(source)
     info = folder / f"{distribution.replace('-', '_')}-{version}.dist-info"
     info.mkdir()
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: {version}\n")
+    (info / "METADATA").write_text(
+        f"Metadata-Version: 2.1\nName: {distribution}\nVersion: {version}\n"
+    )
     (info / "entry_points.txt").write_text(f"[rlseg]\n{module.removeprefix('rlseg_')} = {module}\n")
-    paths = [str(folder), str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH", "")]
+    paths = [
+        str(folder),
+        str(Path(__file__).resolve().parent.parent),
+        os.environ.get("PYTHONPATH", ""),
+    ]
     return {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in paths if p)}
 
 
 def chain_features(gt, sizes=None, frame_id="f"):
-    """Regions 0..R-1 in a row (one pixel row each column block), with ground-truth class per region."""
+    """Regions 0..R-1 in a row (one pixel row each column block), with ground-truth class per
+    region."""
     gt = np.asarray(gt)
     r = gt.size
     sizes = np.full(r, 100) if sizes is None else np.asarray(sizes)
     hist = np.zeros((r, 41), np.int32)
     hist[np.arange(r), gt] = sizes
     edges = np.stack([np.arange(r - 1), np.arange(1, r)], 1).astype(np.int32)
-    return FrameFeatures(frame_id, "h", np.arange(r, dtype=np.int32)[None, :], np.zeros(r, np.uint8), edges, np.ones(r - 1, np.int32),
-                         np.zeros((r, 1), np.float32), sizes.astype(np.int32), np.zeros((r, 3), np.float32), np.zeros((r, 3), np.float32),
-                         np.array([0, -1.0, 0]), hist)
+    return FrameFeatures(
+        frame_id,
+        "h",
+        np.arange(r, dtype=np.int32)[None, :],
+        np.zeros(r, np.uint8),
+        edges,
+        np.ones(r - 1, np.int32),
+        np.zeros((r, 1), np.float32),
+        sizes.astype(np.int32),
+        np.zeros((r, 3), np.float32),
+        np.zeros((r, 3), np.float32),
+        np.array([0, -1.0, 0]),
+        hist,
+    )
 
 
 def mask(r, idx):

@@ -14,7 +14,15 @@ def frame(sample):
 
 
 def test_public_api_is_exported():
-    assert set(rlseg_core.__all__) >= {"Segmenter", "Registry", "Category", "hookimpl", "Policy", "RGBDFrame", "RlsegError"}
+    assert set(rlseg_core.__all__) >= {
+        "Segmenter",
+        "Registry",
+        "Category",
+        "hookimpl",
+        "Policy",
+        "RGBDFrame",
+        "RlsegError",
+    }
     for name in rlseg_core.__all__:
         assert hasattr(rlseg_core, name)
 
@@ -23,7 +31,11 @@ def test_segment_numpy_frame_in_metres_and_millimetres(scene_models, frame):
     seg = Segmenter.load(scene_models, labels="wall,floor,ceiling,sofa,table,chair")
     result = seg.segment(frame.rgb, frame.depth)
     assert result.label.shape == (240, 320) and result.label.dtype == np.uint8
-    assert result.order[:3] == ["wall", "floor", "ceiling"] and set(result.order[3:]) == {"sofa", "table", "chair"}
+    assert result.order[:3] == ["wall", "floor", "ceiling"] and set(result.order[3:]) == {
+        "sofa",
+        "table",
+        "chair",
+    }
     assert len(result.steps) == 3 and np.array_equal(result.steps[-1], result.label)
     assert set(result.probabilities) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
     assert result.class_names[0] == "wall" and (result.label == 1).mean() > 0.05
@@ -39,7 +51,9 @@ def test_frames_of_another_size_come_back_at_their_size(scene_models, frame):
     big = seg.segment(big_rgb, big_depth)
     small = seg.segment(frame.rgb, frame.depth)
     assert big.label.shape == (480, 640) and big.probabilities["wall"].shape == (480, 640)
-    assert (cv2.resize(big.label, (320, 240), interpolation=cv2.INTER_NEAREST) == small.label).mean() > 0.8
+    assert (
+        cv2.resize(big.label, (320, 240), interpolation=cv2.INTER_NEAREST) == small.label
+    ).mean() > 0.8
 
 
 def test_steps_and_bad_arrays(scene_models, frame):
@@ -61,8 +75,23 @@ def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
     from rlseg_core.cli import main
 
     out = tmp_path / "o.png"
-    code = main(["segment", "--rgb", str(sample_path / "rgb" / "0060.jpg"), "--depth", str(sample_path / "depth" / "0060.png"),
-                 "--models", str(scene_models), "--labels", "wall,floor,chair", "--policy", "fixed", "-o", str(out)])
+    code = main(
+        [
+            "segment",
+            "--rgb",
+            str(sample_path / "rgb" / "0060.jpg"),
+            "--depth",
+            str(sample_path / "depth" / "0060.png"),
+            "--models",
+            str(scene_models),
+            "--labels",
+            "wall,floor,chair",
+            "--policy",
+            "fixed",
+            "-o",
+            str(out),
+        ]
+    )
     legend = json.loads((tmp_path / "o_legend.json").read_text())
     from PIL import Image
 

@@ -39,36 +39,101 @@ def test_truncated_jpeg_is_refused_as_rgb_and_in_a_dataset(tmp_path, sample_path
     cache = FeatureCache(tmp_path / "cache", make_extractor(registry))
     with pytest.raises(FrameError, match=r"0060\.jpg: truncated JPEG"):
         cache.fill(open_dataset(root, registry.host), progress=False)
-    good = open_dataset(root, registry.host)[0]  # frame 0003, read before the bad one, is cached whole
+    good = open_dataset(root, registry.host)[
+        0
+    ]  # frame 0003, read before the bad one, is cached whole
     assert [p.stem for p in cache.folder.glob("*.npz")] == [good.content_hash]
 
 
 @pytest.mark.parametrize("factor, scale", [(1 / 1000, 1000.0), (10, 1000.0), (1, 1.0)])
-def test_depth_in_the_wrong_units_names_the_file_and_the_option(tmp_path, sample_path, factor, scale):
-    depth = cv2.imread(str(sample_path / "depth" / "0060.png"), cv2.IMREAD_UNCHANGED).astype(np.float64)
+def test_depth_in_the_wrong_units_names_the_file_and_the_option(
+    tmp_path, sample_path, factor, scale
+):
+    depth = cv2.imread(str(sample_path / "depth" / "0060.png"), cv2.IMREAD_UNCHANGED).astype(
+        np.float64
+    )
     path = tmp_path / "d.png"
     cv2.imwrite(str(path), np.clip(np.round(depth * factor), 1, 65535).astype(np.uint16))
-    with pytest.raises(FrameError, match=r"d\.png: median depth .* outside the plausible .*--depth-scale"):
+    with pytest.raises(
+        FrameError, match=r"d\.png: median depth .* outside the plausible .*--depth-scale"
+    ):
         read_depth(path, scale)
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["segment", "--rgb", "x.jpg", "--depth", "x.png", "--models", "m", "--steps", "-3", "-o", "o.png"], "--steps: expected an integer of at least 0"),
-    (["features", "--jobs", "0"], "--jobs: expected an integer of at least 1"),
-    (["segment", "--rgb", "x", "--depth", "y", "--models", "m", "--depth-scale", "nan", "-o", "o.png"], "--depth-scale: expected a finite number above 0"),
-    (["segment", "--rgb", "x", "--depth", "y", "--models", "m", "--depth-scale", "inf", "-o", "o.png"], "--depth-scale: expected a finite number above 0"),
-    (["reproduce", "d", "--out", "o", "--folds", "1"], "--folds: expected an integer of at least 2"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            [
+                "segment",
+                "--rgb",
+                "x.jpg",
+                "--depth",
+                "x.png",
+                "--models",
+                "m",
+                "--steps",
+                "-3",
+                "-o",
+                "o.png",
+            ],
+            "--steps: expected an integer of at least 0",
+        ),
+        (["features", "--jobs", "0"], "--jobs: expected an integer of at least 1"),
+        (
+            [
+                "segment",
+                "--rgb",
+                "x",
+                "--depth",
+                "y",
+                "--models",
+                "m",
+                "--depth-scale",
+                "nan",
+                "-o",
+                "o.png",
+            ],
+            "--depth-scale: expected a finite number above 0",
+        ),
+        (
+            [
+                "segment",
+                "--rgb",
+                "x",
+                "--depth",
+                "y",
+                "--models",
+                "m",
+                "--depth-scale",
+                "inf",
+                "-o",
+                "o.png",
+            ],
+            "--depth-scale: expected a finite number above 0",
+        ),
+        (
+            ["reproduce", "d", "--out", "o", "--folds", "1"],
+            "--folds: expected an integer of at least 2",
+        ),
+    ],
+)
 def test_options_are_range_checked_by_the_parser(capsys, argv, message):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
     assert exit_info.value.code == 2 and message in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--policy", "fixed", "--policy-file", "p.json"], "give --policy or --policy-file, not both"),
-    (["--scene", "bedroom", "--labels", "bed"], "give --labels or --scene, not both"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (
+            ["--policy", "fixed", "--policy-file", "p.json"],
+            "give --policy or --policy-file, not both",
+        ),
+        (["--scene", "bedroom", "--labels", "bed"], "give --labels or --scene, not both"),
+    ],
+)
 def test_conflicting_options_are_refused(capsys, tmp_path, extra, message):
     code, _, err = run(capsys, "segment", "--models", tmp_path, "-o", tmp_path / "o", *extra)
     assert code == 2 and message in err and err.count("\n") == 1
@@ -76,11 +141,26 @@ def test_conflicting_options_are_refused(capsys, tmp_path, extra, message):
 
 def test_outputs_of_the_wrong_kind_are_refused(capsys, tmp_path, sample_path, scene_models):
     rgb, depth = sample_path / "rgb" / "0060.jpg", sample_path / "depth" / "0060.png"
-    code, _, err = run(capsys, "segment", "--rgb", rgb, "--depth", depth, "--models", scene_models, "--labels", "wall,floor", "-o", tmp_path)
+    code, _, err = run(
+        capsys,
+        "segment",
+        "--rgb",
+        rgb,
+        "--depth",
+        depth,
+        "--models",
+        scene_models,
+        "--labels",
+        "wall,floor",
+        "-o",
+        tmp_path,
+    )
     assert code == 2 and "is a folder; with --rgb give an output PNG path" in err
     existing = tmp_path / "taken.png"
     existing.write_bytes(b"mine")
-    code, _, err = run(capsys, "segment", sample_path, "--models", scene_models, "--labels", "wall", "-o", existing)
+    code, _, err = run(
+        capsys, "segment", sample_path, "--models", scene_models, "--labels", "wall", "-o", existing
+    )
     assert code == 2 and "is a file; segmenting a dataset writes into an output folder" in err
     assert existing.read_bytes() == b"mine"
 
@@ -88,7 +168,19 @@ def test_outputs_of_the_wrong_kind_are_refused(capsys, tmp_path, sample_path, sc
 @pytest.mark.parametrize("target", ["registry", "policy"])
 def test_a_folder_given_for_a_file_is_one_line(capsys, tmp_path, sample_path, scene_models, target):
     rgb, depth = sample_path / "rgb" / "0060.jpg", sample_path / "depth" / "0060.png"
-    argv = ["segment", "--rgb", rgb, "--depth", depth, "--models", scene_models, "--labels", "wall,floor,chair", "-o", tmp_path / "o.png"]
+    argv = [
+        "segment",
+        "--rgb",
+        rgb,
+        "--depth",
+        depth,
+        "--models",
+        scene_models,
+        "--labels",
+        "wall,floor,chair",
+        "-o",
+        tmp_path / "o.png",
+    ]
     argv += ["--registry", tmp_path] if target == "registry" else ["--policy-file", tmp_path]
     code, _, err = run(capsys, *argv)
     assert code == 2 and str(tmp_path) in err and err.count("\n") == 1
@@ -106,7 +198,8 @@ def test_data_info_reports_missing_and_mis_sized_files(capsys, tmp_path, sample_
 
 
 def test_cache_is_keyed_by_content_not_by_frame_id(tmp_path, sample_path, registry):
-    """Other pixels under a cached frame id get their own features; a renamed frame the same ones."""
+    """Other pixels under a cached frame id get their own features; a renamed frame the same
+    ones."""
     extractor = make_extractor(registry)
     root = copy_sample(sample_path, tmp_path / "a", frames=("0060",))
     cache = FeatureCache(tmp_path / "cache", extractor)
@@ -122,7 +215,10 @@ def test_cache_is_keyed_by_content_not_by_frame_id(tmp_path, sample_path, regist
 def test_renaming_a_frame_changes_no_result(tmp_path, sample_path, registry):
     extractor = make_extractor(registry)
     a = open_dataset(copy_sample(sample_path, tmp_path / "a", frames=("0060",)), registry.host)[0]
-    b = open_dataset(copy_sample(sample_path, tmp_path / "b", frames=("0060",), rename={"0060": "0999"}), registry.host)[0]
+    b = open_dataset(
+        copy_sample(sample_path, tmp_path / "b", frames=("0060",), rename={"0060": "0999"}),
+        registry.host,
+    )[0]
     assert a.frame_id != b.frame_id
     fa, fb = extractor.extract(a), extractor.extract(b)
     assert np.array_equal(fa.regions, fb.regions) and np.array_equal(fa.X, fb.X)
@@ -131,15 +227,33 @@ def test_renaming_a_frame_changes_no_result(tmp_path, sample_path, registry):
 def test_ctrl_c_exits_130_with_one_line_and_no_leftovers(tmp_path, sample_path):
     cache = tmp_path / "cache"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "rlseg_core.cli", "features", str(sample_path), "--cache", str(cache)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rlseg_core.cli",
+            "features",
+            str(sample_path),
+            "--cache",
+            str(cache),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        text=True,
+    )
     deadline = time.time() + 120
-    while time.time() < deadline and not list(cache.rglob("*.npz")):  # interrupt once work is under way
+    while time.time() < deadline and not list(
+        cache.rglob("*.npz")
+    ):  # interrupt once work is under way
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
-    assert err.count("rlseg:") == 1 and "rlseg: interrupted; finished outputs are kept, nothing half-written was left\n" in err
+    assert (
+        err.count("rlseg:") == 1
+        and "rlseg: interrupted; finished outputs are kept, nothing half-written was left\n" in err
+    )
     assert "Traceback" not in err
     assert not [p for p in cache.rglob(".*") if p.is_file()]  # no temporary file left
     for entry in cache.rglob("*.npz"):
@@ -149,7 +263,17 @@ def test_ctrl_c_exits_130_with_one_line_and_no_leftovers(tmp_path, sample_path):
 
 def test_registry_errors_name_the_key_for_json_like_junk(tmp_path, capsys):
     path = tmp_path / "r.yaml"
-    path.write_text(json.dumps({"dataset": {"classes": ["wall"]}, "background": ["wall"],
-                                "categories": {"wall": {"class": "wall", "segmenter": "boosted_crf", "params": [1]}}, "scenes": {}}))
+    path.write_text(
+        json.dumps(
+            {
+                "dataset": {"classes": ["wall"]},
+                "background": ["wall"],
+                "categories": {
+                    "wall": {"class": "wall", "segmenter": "boosted_crf", "params": [1]}
+                },
+                "scenes": {},
+            }
+        )
+    )
     code, _, err = run(capsys, "plugins", "--registry", path)
     assert code == 2 and "categories.wall.params" in err

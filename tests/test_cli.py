@@ -37,16 +37,42 @@ def test_data_show_and_superpixels_write_pictures(capsys, sample_path, tmp_path)
 def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
     code, _, err = run(capsys, "data", "info", tmp_path / "missing")
     assert code == 2 and "no such file or folder" in err
-    code, _, err = run(capsys, "data", "show", sample_path, "--index", 9999, "-o", tmp_path / "x.png")
+    code, _, err = run(
+        capsys, "data", "show", sample_path, "--index", 9999, "-o", tmp_path / "x.png"
+    )
     assert code == 2 and "no frame with index 9999" in err
-    code, _, err = run(capsys, "train", sample_path, "--models", tmp_path, "--categories", "chair,unicorn")
+    code, _, err = run(
+        capsys, "train", sample_path, "--models", tmp_path, "--categories", "chair,unicorn"
+    )
     assert code == 2 and "unknown category 'unicorn'" in err
 
 
 def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache):
-    code, out, _ = run(capsys, "train", sample_path, "--models", tmp_path / "m", "--cache", cache.folder.parent, "--categories", "floor")
+    code, out, _ = run(
+        capsys,
+        "train",
+        sample_path,
+        "--models",
+        tmp_path / "m",
+        "--cache",
+        cache.folder.parent,
+        "--categories",
+        "floor",
+    )
     assert code == 0 and "floor" in out
-    code, out, _ = run(capsys, "eval-binary", sample_path, "--models", tmp_path / "m", "--cache", cache.folder.parent, "--json")
+    code, out, _ = run(
+        capsys,
+        "eval-binary",
+        sample_path,
+        "--models",
+        tmp_path / "m",
+        "--cache",
+        cache.folder.parent,
+        "--json",
+    )
     result = json.loads(out)
     assert code == 0 and result["frames"] == 16
-    assert result["categories"][0]["category"] == "floor" and result["categories"][0]["jaccard_crf"] > 0.5
+    assert (
+        result["categories"][0]["category"] == "floor"
+        and result["categories"][0]["jaccard_crf"] > 0.5
+    )

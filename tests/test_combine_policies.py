@@ -36,7 +36,9 @@ def test_large_new_segment_loses_overlap_with_a_small_existing_one_and_vice_vers
     f = chain_features([1] * 10)
     canvas = Canvas(f)
     canvas.add(5, mask(10, [0, 1, 2]))  # small segment A
-    canvas.add(7, mask(10, range(2, 10)))  # big B overlaps A at region 2: |C|/|A| = 1/3 > |C|/|B| = 1/8
+    canvas.add(
+        7, mask(10, range(2, 10))
+    )  # big B overlaps A at region 2: |C|/|A| = 1/3 > |C|/|B| = 1/8
     assert canvas.label.tolist() == [5, 5, 5] + [7] * 7
     canvas = Canvas(f)
     canvas.add(7, mask(10, range(0, 9)))  # big A
@@ -48,11 +50,14 @@ def test_reward_is_the_frequency_weighted_jaccard():
     f = chain_features([1] * 5 + [2] * 5)
     label = np.array([1] * 6 + [2] * 4)
     wall_j, floor_j = 5 / 6, 4 / 5
-    assert frequency_weighted_jaccard(f, label, [1, 2]) == pytest.approx(0.6 * wall_j + 0.4 * floor_j)
+    assert frequency_weighted_jaccard(f, label, [1, 2]) == pytest.approx(
+        0.6 * wall_j + 0.4 * floor_j
+    )
 
 
 def synthetic_scenario(n_frames=30, seed=0):
-    """Three objects; in each frame one is really there (high prior, correct mask), two are false alarms."""
+    """Three objects; in each frame one is really there (high prior, correct mask), two are false
+    alarms."""
     rng = np.random.default_rng(seed)
     scenario = Scenario(["wall"], ["sofa", "table", "chair"])
     ids = {"wall": 1, "sofa": 6, "table": 7, "chair": 5}
@@ -64,10 +69,14 @@ def synthetic_scenario(n_frames=30, seed=0):
         masks = {"wall": mask(10, range(10))}
         prior, present = {"wall": 1.0}, {"wall": 1.0}
         for k, name in enumerate(scenario.actions):
-            masks[name] = mask(10, range(6, 10)) if k == true else mask(10, rng.choice(6, 3, replace=False))
+            masks[name] = (
+                mask(10, range(6, 10)) if k == true else mask(10, rng.choice(6, 3, replace=False))
+            )
             prior[name] = 0.8 if k == true else 0.2
             present[name] = 0.9 if k == true else 0.1
-        observations.append(Observation(f, masks, {k: np.full(10, 0.5) for k in masks}, prior, present, ids))
+        observations.append(
+            Observation(f, masks, {k: np.full(10, 0.5) for k in masks}, prior, present, ids)
+        )
     return scenario, observations
 
 
@@ -75,13 +84,20 @@ def test_optimal_equals_brute_force(registry):
     scenario, observations = synthetic_scenario(6)
     optimal = make_policy(registry, "optimal", scenario)
     for obs in observations:
-        best = max(itertools.permutations(range(3)), key=lambda o: (play(obs, scenario, o).sum(), [-x for x in o]))
-        assert play(obs, scenario, optimal.order(obs)).sum() == pytest.approx(play(obs, scenario, best).sum())
+        best = max(
+            itertools.permutations(range(3)),
+            key=lambda o: (play(obs, scenario, o).sum(), [-x for x in o]),
+        )
+        assert play(obs, scenario, optimal.order(obs)).sum() == pytest.approx(
+            play(obs, scenario, best).sum()
+        )
 
 
 def test_optimal_refuses_too_many_actions(registry):
     scenario = Scenario([], [f"c{i}" for i in range(9)])
-    with pytest.raises(RlsegError, match="9 actions means 362880 orders per image; refusing more than 7"):
+    with pytest.raises(
+        RlsegError, match="9 actions means 362880 orders per image; refusing more than 7"
+    ):
         make_policy(registry, "optimal", scenario)
 
 
@@ -124,7 +140,11 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
     save_policy(tmp_path / "p.json", lspi, scene="living_room")
     loaded, data = load_policy(tmp_path / "p.json", registry, actions=["sofa", "table", "chair"])
     assert np.array_equal(loaded.weights, lspi.weights) and data["scene"] == "living_room"
-    with pytest.raises(ModelError, match=r"p\.json: policy was learned for actions \['sofa', 'table', 'chair'\], not \['sofa', 'bed'\]"):
+    with pytest.raises(
+        ModelError,
+        match=r"p\.json: policy was learned for actions \['sofa', 'table', 'chair'\], "
+        r"not \['sofa', 'bed'\]",
+    ):
         load_policy(tmp_path / "p.json", registry, actions=["sofa", "bed"])
     other = scenario_for(registry, registry.choose(labels="wall,sofa,bed"))
     with pytest.raises(RlsegError, match=r"cannot order \['bed'\]"):
@@ -134,26 +154,39 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
 def test_unknown_policy_name(registry):
     from rlseg_core.errors import PluginError
 
-    with pytest.raises(PluginError, match="unknown policy 'greedy-ish'; installed: fixed, lspi, max-confidence, optimal, oracle, random"):
+    with pytest.raises(
+        PluginError,
+        match="unknown policy 'greedy-ish'; installed: fixed, lspi, max-confidence, optimal, "
+        "oracle, random",
+    ):
         choose_policy(registry, Scenario([], ["sofa"]), policy="greedy-ish")
 
 
 def test_cross_validation_on_real_frames(registry, cache, scene_models, test_features):
     living = [f for f in test_features if f.scene == "living_room"]
-    scenario = scenario_for(registry, registry.choose(labels="wall,floor,ceiling,sofa,table,chair,pillow"))
+    scenario = scenario_for(
+        registry, registry.choose(labels="wall,floor,ceiling,sofa,table,chair,pillow")
+    )
     models = load_models(registry, scene_models, scenario.names, cache.extractor)
     observations = observe_frames(living, models, progress=False)
-    result = cross_validate(registry, scenario, observations, ["lspi", "fixed", "random", "oracle", "optimal"], folds=2)
+    result = cross_validate(
+        registry, scenario, observations, ["lspi", "fixed", "random", "oracle", "optimal"], folds=2
+    )
     for name in ("lspi", "fixed", "random", "oracle", "optimal"):
         curve = result[name]["curve"]
         assert len(curve) == 5 and all(0 <= v <= 1 for v in curve)
     assert sorted(i for fold in result["folds"] for i in fold) == sorted(f.frame_id for f in living)
-    auc = {name: sum(result[name]["curve"]) for name in ("lspi", "fixed", "random", "oracle", "optimal")}
-    assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)  # the best order of every frame bounds every policy
+    auc = {
+        name: sum(result[name]["curve"])
+        for name in ("lspi", "fixed", "random", "oracle", "optimal")
+    }
+    assert all(
+        auc["optimal"] >= auc[name] - 1e-9 for name in auc
+    )  # the best order of every frame bounds every policy
     assert auc["optimal"] > auc["random"] + 0.01
 
 
-THIRD_PARTY_POLICY = '''
+THIRD_PARTY_POLICY = """
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.combine.policy import Policy
 
@@ -165,15 +198,33 @@ class ReversePolicy(Policy):
 @hookimpl
 def rlseg_register_policies(register):
     register("reverse", ReversePolicy)
-'''
+"""
 
 
 def test_third_party_policy_through_the_cli(tmp_path, sample_path, scene_models, cache):
     env = install_plugin(tmp_path, "rlseg_reverse", THIRD_PARTY_POLICY, "rlseg-reverse", "0.1")
     out = tmp_path / "seg.png"
-    cmd = [sys.executable, "-m", "rlseg_core.cli", "segment", "--rgb", sample_path / "rgb" / "0154.jpg", "--depth", sample_path / "depth" / "0154.png",
-           "--models", scene_models, "--labels", "wall,floor,sofa,chair,pillow", "--policy", "reverse", "-o", out]
-    done = subprocess.run([str(c) for c in cmd], env=env, capture_output=True, text=True, timeout=300)
+    cmd = [
+        sys.executable,
+        "-m",
+        "rlseg_core.cli",
+        "segment",
+        "--rgb",
+        sample_path / "rgb" / "0154.jpg",
+        "--depth",
+        sample_path / "depth" / "0154.png",
+        "--models",
+        scene_models,
+        "--labels",
+        "wall,floor,sofa,chair,pillow",
+        "--policy",
+        "reverse",
+        "-o",
+        out,
+    ]
+    done = subprocess.run(
+        [str(c) for c in cmd], env=env, capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert "wall > floor > pillow > chair > sofa" in done.stdout
     from PIL import Image
@@ -188,7 +239,17 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
     from rlseg_core.cli import main
 
     rgb, depth = sample_path / "rgb" / "0154.jpg", sample_path / "depth" / "0154.png"
-    base = ["segment", "--rgb", str(rgb), "--depth", str(depth), "--models", str(scene_models), "-o", str(tmp_path / "o.png")]
+    base = [
+        "segment",
+        "--rgb",
+        str(rgb),
+        "--depth",
+        str(depth),
+        "--models",
+        str(scene_models),
+        "-o",
+        str(tmp_path / "o.png"),
+    ]
     assert main(base + ["--labels", "wall,bed"]) == 2
     assert "category 'bed' has no trained model" in capsys.readouterr().err
     assert main(base + ["--labels", "wall,sofa", "--policy", "nope"]) == 2
@@ -197,7 +258,26 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
 
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), cv2.imread(str(depth), cv2.IMREAD_UNCHANGED)[:120, :160])
-    assert main(["segment", "--rgb", str(rgb), "--depth", str(small), "--models", str(scene_models), "--labels", "wall,sofa", "--policy", "fixed", "-o", str(tmp_path / "o.png")]) == 2
+    assert (
+        main(
+            [
+                "segment",
+                "--rgb",
+                str(rgb),
+                "--depth",
+                str(small),
+                "--models",
+                str(scene_models),
+                "--labels",
+                "wall,sofa",
+                "--policy",
+                "fixed",
+                "-o",
+                str(tmp_path / "o.png"),
+            ]
+        )
+        == 2
+    )
     assert "depth is 160x120 but" in capsys.readouterr().err
     assert main(base + ["--labels", "wall,sofa"]) == 2
     assert "policy 'lspi' must be learned first" in capsys.readouterr().err
@@ -212,6 +292,8 @@ def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
     save_policy(tmp_path / "p.json", policy)
     loaded, _ = load_policy(tmp_path / "p.json", registry)
     assert loaded.params["bias"] == policy.params["bias"]
-    assert [loaded.order(o) for o in observations[16:]] == [policy.order(o) for o in observations[16:]]
+    assert [loaded.order(o) for o in observations[16:]] == [
+        policy.order(o) for o in observations[16:]
+    ]
     fixed = make_policy(registry, "lspi", scenario, {"select_bias": False}).fit(observations[:16])
     assert fixed.params["bias"] is False

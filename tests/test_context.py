@@ -28,25 +28,44 @@ def test_design_matrix_appends_neighbour_and_frame_context():
     rows = design_matrix(f, own, ctx, ["neighbours", "frame"])
     assert rows.shape == (3, 4) and rows.dtype == np.float32
     assert np.allclose(rows[:, :2], f.X)
-    assert np.allclose(rows[:, 2], [3.0, 3.0, 3.0])  # chain 0-1-2 with unit boundaries: (1+5)/2 for the middle
+    assert np.allclose(
+        rows[:, 2], [3.0, 3.0, 3.0]
+    )  # chain 0-1-2 with unit boundaries: (1+5)/2 for the middle
     assert np.allclose(rows[:, 3], (10 * 1 + 10 * 3 + 20 * 5) / 40)
     assert np.array_equal(design_matrix(f, own, ctx, []), f.X)
 
 
 def test_context_options_are_checked(registry, cache):
     with pytest.raises(RlsegError, match=r"category 'chair': unknown context \['above'\]"):
-        BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, context=["above"])
+        BoostedCRFSegmenter(
+            registry.category("chair"), cache.extractor.feature_names, context=["above"]
+        )
     with pytest.raises(RlsegError, match="select no feature column"):
-        BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, context_blocks=["nothing"])
+        BoostedCRFSegmenter(
+            registry.category("chair"), cache.extractor.feature_names, context_blocks=["nothing"]
+        )
 
 
-def test_context_segmenter_trains_saves_and_loads(tmp_path, registry, cache, train_features, test_features):
+def test_context_segmenter_trains_saves_and_loads(
+    tmp_path, registry, cache, train_features, test_features
+):
     names = cache.extractor.feature_names
-    model = BoostedCRFSegmenter(registry.category("floor"), names, context=["neighbours", "frame"], negative_frames="all",
-                                max_positives=None, negative_ratio=2.0, n_estimators=20)
+    model = BoostedCRFSegmenter(
+        registry.category("floor"),
+        names,
+        context=["neighbours", "frame"],
+        negative_frames="all",
+        max_positives=None,
+        negative_ratio=2.0,
+        n_estimators=20,
+    )
     model.fit(train_features, cooccurrence(train_features, 40))
-    assert model.unary_.n_features == model.n_inputs == len(names) + 2 * model.context_columns_.sum()
+    assert (
+        model.unary_.n_features == model.n_inputs == len(names) + 2 * model.context_columns_.sum()
+    )
     model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
-    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", registry.category("floor"), names, cache.extractor.config_hash)
+    loaded = BoostedCRFSegmenter.load(
+        tmp_path / "floor", registry.category("floor"), names, cache.extractor.config_hash
+    )
     for f in test_features[:3]:
         assert np.array_equal(loaded.unary(f), model.unary(f))

@@ -1,4 +1,3 @@
-
 import cv2
 import h5py
 import numpy as np
@@ -39,21 +38,28 @@ def test_size_mismatch_is_named(sample_path, tmp_path):
     root = copy_sample(sample_path, tmp_path)
     depth = cv2.imread(str(root / "depth" / "0003.png"), cv2.IMREAD_UNCHANGED)
     cv2.imwrite(str(root / "depth" / "0003.png"), depth[:200, :300])
-    with pytest.raises(FrameError, match=r"depth/0003\.png: depth is 300x200 but 0003\.jpg is 320x240"):
+    with pytest.raises(
+        FrameError, match=r"depth/0003\.png: depth is 300x200 but 0003\.jpg is 320x240"
+    ):
         NYUFolder(root).frame("0003")
 
 
 def test_wrong_depth_dtype_is_named(sample_path, tmp_path):
     root = copy_sample(sample_path, tmp_path)
     cv2.imwrite(str(root / "depth" / "0003.png"), np.full((240, 320), 80, np.uint8))
-    with pytest.raises(FrameError, match=r"0003\.png: depth must be a 16-bit PNG of millimetres, got uint8"):
+    with pytest.raises(
+        FrameError, match=r"0003\.png: depth must be a 16-bit PNG of millimetres, got uint8"
+    ):
         NYUFolder(root).frame("0003")
 
 
 def test_bad_frames_csv(sample_path, tmp_path):
     root = copy_sample(sample_path, tmp_path)
     (root / "frames.csv").write_text("index,split\n3,validation\n")
-    with pytest.raises(DatasetError, match=r"frames\.csv, line 2: field 'split' must be train or test, got 'validation'"):
+    with pytest.raises(
+        DatasetError,
+        match=r"frames\.csv, line 2: field 'split' must be train or test, got 'validation'",
+    ):
         NYUFolder(root)
 
 
@@ -88,7 +94,9 @@ def write_official_mat(path, frames, n_raw_classes=5):
         f["images"], f["depths"], f["labels"] = images, depths, labels
         refs = []
         for k, name in enumerate(["kitchen", "bedroom", "office"]):
-            ds = f.create_dataset(f"#refs#/s{k}", data=np.array([[ord(c)] for c in name], np.uint16))
+            ds = f.create_dataset(
+                f"#refs#/s{k}", data=np.array([[ord(c)] for c in name], np.uint16)
+            )
             refs.append(ds.ref)
         f.create_dataset("sceneTypes", data=np.array([refs], dtype=h5py.ref_dtype))
     return images, depths, labels
@@ -100,7 +108,9 @@ def test_official_mat_file(tmp_path):
     savemat(tmp_path / "classMapping40.mat", {"mapClass": mapping})
     from rlseg_core.plugin.manager import PluginHost
 
-    ds = open_dataset(tmp_path / "nyu.mat", PluginHost(), class_mapping=tmp_path / "classMapping40.mat")
+    ds = open_dataset(
+        tmp_path / "nyu.mat", PluginHost(), class_mapping=tmp_path / "classMapping40.mat"
+    )
     assert isinstance(ds, NYUMat) and len(ds) == 3
     frame = ds[1]
     assert frame.rgb.shape == (24, 32, 3)

@@ -1,6 +1,8 @@
-"""Mutated manifests, policy files and registries: every outcome is a clean error or a valid load."""
+"""Mutated manifests, policy files and registries: every outcome is a clean error or a valid
+load."""
 
 import copy
+import functools
 import json
 import shutil
 
@@ -15,7 +17,23 @@ from rlseg_core.config.registry import Registry, config_from_dict, default_regis
 from rlseg_core.errors import RlsegError
 from rlseg_core.segmenter.training import load_segmenter
 
-JUNK = [None, True, -1, 0, 10**30, 1e308, -1e308, "x", "", [], {}, [[{}]], {"a": [1, {"b": None}]}, "NaN", [1.5] * 3]
+JUNK = [
+    None,
+    True,
+    -1,
+    0,
+    10**30,
+    1e308,
+    -1e308,
+    "x",
+    "",
+    [],
+    {},
+    [[{}]],
+    {"a": [1, {"b": None}]},
+    "NaN",
+    [1.5] * 3,
+]
 
 
 def _paths(node, prefix=()):
@@ -83,9 +101,9 @@ def test_mutated_registries(tmp_path):
     seen = set()
     for k in range(150):
         doc = mutate(valid, rng)
-        seen.add(_outcome(lambda: config_from_dict(doc)))
+        seen.add(_outcome(functools.partial(config_from_dict, doc)))
         if k % 25 == 0:  # the whole load, plugins and cross-references included, from a file
             path = tmp_path / f"r{k}.yaml"
             path.write_text(yaml.safe_dump(doc))
-            seen.add(_outcome(lambda: Registry(path)))
+            seen.add(_outcome(functools.partial(Registry, path)))
     assert "refused" in seen

@@ -25,15 +25,32 @@ def test_metrics_equal_sklearn_on_small_arrays():
     assert got["pixel_accuracy"] == pytest.approx(100 * accuracy_score(gt[m], pred[m]))
     iou = jaccard_score(gt[m], pred[m], labels=present, average=None, zero_division=0)
     assert got["mean_iou"] == pytest.approx(100 * iou.mean())
-    assert got["mean_accuracy"] == pytest.approx(100 * recall_score(gt[m], pred[m], labels=present, average=None).mean())
+    assert got["mean_accuracy"] == pytest.approx(
+        100 * recall_score(gt[m], pred[m], labels=present, average=None).mean()
+    )
     freq = np.array([(gt[m] == c).sum() for c in present]) / m.sum()
     assert got["fw_iou"] == pytest.approx(100 * (freq * iou).sum())
     assert got["per_class_iou"][4] is None or got["per_class_iou"][4] == pytest.approx(0.0)
 
 
-def test_evaluate_command_reports_the_standard_metrics(capsys, tmp_path, sample_path, scene_models, cache):
-    code = main(["evaluate", str(sample_path), "--models", str(scene_models), "--cache", str(cache.folder.parent),
-                 "--labels", "wall,floor,ceiling,sofa,table,chair", "--json", "--confusion", str(tmp_path / "conf.png")])
+def test_evaluate_command_reports_the_standard_metrics(
+    capsys, tmp_path, sample_path, scene_models, cache
+):
+    code = main(
+        [
+            "evaluate",
+            str(sample_path),
+            "--models",
+            str(scene_models),
+            "--cache",
+            str(cache.folder.parent),
+            "--labels",
+            "wall,floor,ceiling,sofa,table,chair",
+            "--json",
+            "--confusion",
+            str(tmp_path / "conf.png"),
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["frames"] == 16
     assert 0 < out["mean_iou"] <= out["fw_iou"] + 50 and 0 < out["pixel_accuracy"] <= 100

@@ -24,7 +24,9 @@ from rlseg_core.segmenter.trees import TreeEnsemble
 def examples(train_features):
     """Real region examples (floor vs the rest) of the bundled sample."""
     rng = np.random.default_rng(0)
-    return region_examples(train_features, 2, cooccurrence(train_features, 40), rng, max_positives=1500)
+    return region_examples(
+        train_features, 2, cooccurrence(train_features, 40), rng, max_positives=1500
+    )
 
 
 def _estimators():
@@ -89,17 +91,28 @@ def _cycle(left):
     return bad
 
 
-@pytest.mark.parametrize("attack, message", [
-    (lambda a: {"left": _bad_left(a["left"])}, "child indices must lie in"),
-    (lambda a: {"feature": np.full_like(a["feature"], 9_999_999)}, "split features must lie in"),
-    (lambda a: {"left": _cycle(a["left"])}, "children must come after it"),
-    (lambda a: {"threshold": np.full_like(a["threshold"], np.nan)}, "thresholds must not be NaN"),
-    (lambda a: {"value": np.full_like(a["value"], np.inf)}, "must be finite"),
-    (lambda a: {"right": a["right"][:, :2]}, "has shape"),
-    (lambda a: {"feature": a["feature"].astype(np.float64) + 0.5}, "has dtype float64"),
-])
+@pytest.mark.parametrize(
+    "attack, message",
+    [
+        (lambda a: {"left": _bad_left(a["left"])}, "child indices must lie in"),
+        (
+            lambda a: {"feature": np.full_like(a["feature"], 9_999_999)},
+            "split features must lie in",
+        ),
+        (lambda a: {"left": _cycle(a["left"])}, "children must come after it"),
+        (
+            lambda a: {"threshold": np.full_like(a["threshold"], np.nan)},
+            "thresholds must not be NaN",
+        ),
+        (lambda a: {"value": np.full_like(a["value"], np.inf)}, "must be finite"),
+        (lambda a: {"right": a["right"][:, :2]}, "has shape"),
+        (lambda a: {"feature": a["feature"].astype(np.float64) + 0.5}, "has dtype float64"),
+    ],
+)
 @pytest.mark.parametrize("part", ["unary", "presence"])
-def test_tree_indices_and_values_are_checked_before_use(chair_copy, registry, cache, part, attack, message):
+def test_tree_indices_and_values_are_checked_before_use(
+    chair_copy, registry, cache, part, attack, message
+):
     with np.load(chair_copy / f"{part}.npz") as data:
         arrays = {k: data[k] for k in data.files}
     _rewrite(chair_copy, part, **attack(arrays))
@@ -131,7 +144,9 @@ def test_a_pickled_object_in_a_model_file_never_runs(chair_copy, registry, cache
     assert not marker.exists()
 
 
-@pytest.mark.parametrize("file", ["../floor/unary.npz", "/etc/passwd", ".hidden.npz", "unary.skops"])
+@pytest.mark.parametrize(
+    "file", ["../floor/unary.npz", "/etc/passwd", ".hidden.npz", "unary.skops"]
+)
 def test_manifest_part_paths_stay_inside_the_folder(chair_copy, registry, cache, file):
     manifest = json.loads((chair_copy / "manifest.json").read_text())
     manifest["files"]["unary"]["file"] = file
@@ -142,9 +157,15 @@ def test_manifest_part_paths_stay_inside_the_folder(chair_copy, registry, cache,
 
 @pytest.mark.parametrize("name", ["../victim", "/tmp/victim", ".hidden", "a/b", "a\\b", ""])
 def test_category_names_that_are_paths_are_refused(tmp_path, name):
-    data = {"dataset": {"classes": ["wall", "floor"]}, "background": ["wall"],
-            "categories": {"wall": {"class": "wall", "segmenter": "boosted_crf"}, name: {"class": "floor", "segmenter": "boosted_crf"}},
-            "scenes": {}}
+    data = {
+        "dataset": {"classes": ["wall", "floor"]},
+        "background": ["wall"],
+        "categories": {
+            "wall": {"class": "wall", "segmenter": "boosted_crf"},
+            name: {"class": "floor", "segmenter": "boosted_crf"},
+        },
+        "scenes": {},
+    }
     with pytest.raises(RegistryError, match="category name"):
         config_from_dict(data)
     with pytest.raises(ModelError, match="not a plain folder name"):
@@ -162,11 +183,14 @@ def test_saving_never_replaces_a_folder_that_is_not_a_model(tmp_path, scene_mode
     assert sorted(p.name for p in tmp_path.iterdir()) == ["victim"]
 
 
-@pytest.mark.parametrize("content, message", [
-    ("[1, 2]", "must be a JSON object"),
-    ('{"format": "rlseg-category/2", "sigmoid": [NaN, 1]}', "non-finite number NaN"),
-    ("{", "not a valid model manifest"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("[1, 2]", "must be a JSON object"),
+        ('{"format": "rlseg-category/2", "sigmoid": [NaN, 1]}', "non-finite number NaN"),
+        ("{", "not a valid model manifest"),
+    ],
+)
 def test_malformed_manifests_are_clean_errors(chair_copy, registry, cache, content, message):
     (chair_copy / "manifest.json").write_text(content)
     with pytest.raises(ModelError, match=message):

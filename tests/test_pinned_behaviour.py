@@ -25,7 +25,13 @@ def _with_unlabelled(f, region, unlabelled):
     """``f`` with ``unlabelled`` extra pixels of class 0 in ``region``."""
     hist = f.label_hist.copy()
     hist[region, 0] += unlabelled
-    return replace(f, label_hist=hist, pixel_count=(f.pixel_count + np.eye(len(f.pixel_count), dtype=np.int32)[region] * unlabelled))
+    return replace(
+        f,
+        label_hist=hist,
+        pixel_count=(
+            f.pixel_count + np.eye(len(f.pixel_count), dtype=np.int32)[region] * unlabelled
+        ),
+    )
 
 
 def test_frequency_weighted_jaccard_ignores_unlabelled_ground_truth():
@@ -36,7 +42,9 @@ def test_frequency_weighted_jaccard_ignores_unlabelled_ground_truth():
     # J1 = 10/10 and J2 = 5/5 (unlabelled pixels are neither hits nor misses); w = predicted share
     assert frequency_weighted_jaccard(f, label, [1, 2]) == pytest.approx(10 / 40 * 1 + 30 / 40 * 1)
     label = np.array([1, 1, 2])  # class 2 missed: its 5 labelled pixels now count against class 1
-    assert frequency_weighted_jaccard(f, label, [1, 2]) == pytest.approx(20 / 40 * (10 / 15) + 20 / 40 * 0)
+    assert frequency_weighted_jaccard(f, label, [1, 2]) == pytest.approx(
+        20 / 40 * (10 / 15) + 20 / 40 * 0
+    )
 
 
 def test_pooled_jaccard_counts_false_negatives_and_pools_unequal_frames():
@@ -51,10 +59,21 @@ def _observation(present, prior=None, gt=(4, 18, 5), frame_id="f"):
     scenario = Scenario(["wall"], ["bed", "pillow", "chair"])
     ids = {"wall": 1, "bed": 4, "pillow": 18, "chair": 5}
     f = chain_features([1, 1, *gt], frame_id=frame_id)
-    masks = {"wall": mask(5, [0, 1]), "bed": mask(5, [2]), "pillow": mask(5, [3]), "chair": mask(5, [4])}
+    masks = {
+        "wall": mask(5, [0, 1]),
+        "bed": mask(5, [2]),
+        "pillow": mask(5, [3]),
+        "chair": mask(5, [4]),
+    }
     prior = prior or present
-    obs = Observation(f, masks, {k: np.full(5, 0.5) for k in masks}, {"wall": 1.0, **dict(zip(scenario.actions, prior))},
-                      {"wall": 1.0, **dict(zip(scenario.actions, present))}, ids)
+    obs = Observation(
+        f,
+        masks,
+        {k: np.full(5, 0.5) for k in masks},
+        {"wall": 1.0, **dict(zip(scenario.actions, prior, strict=True))},
+        {"wall": 1.0, **dict(zip(scenario.actions, present, strict=True))},
+        ids,
+    )
     return scenario, obs
 
 
@@ -64,7 +83,9 @@ def test_max_confidence_lays_the_most_confident_first(registry):
 
 
 def test_fixed_and_oracle_orders(registry):
-    scenario, obs = _observation(present=[0.5, 0.5, 0.5], gt=(0, 18, 0))  # only the pillow is really there
+    scenario, obs = _observation(
+        present=[0.5, 0.5, 0.5], gt=(0, 18, 0)
+    )  # only the pillow is really there
     assert make_policy(registry, "fixed", scenario).order(obs) == [0, 1, 2]
     assert make_policy(registry, "oracle", scenario).order(obs) == [1, 0, 2]
     assert make_policy(registry, "fixed", scenario).order(obs, allowed=[2, 0]) == [0, 2]
@@ -72,7 +93,9 @@ def test_fixed_and_oracle_orders(registry):
 
 def test_random_order_depends_on_the_frame_content_not_its_name(registry):
     scenario, obs = _observation(present=[0.5, 0.5, 0.5])
-    policy = make_policy(registry, "random", Scenario(scenario.background, [f"c{i}" for i in range(8)]))
+    policy = make_policy(
+        registry, "random", Scenario(scenario.background, [f"c{i}" for i in range(8)])
+    )
     keyed = [replace(obs.features, content_key=f"k{i}") for i in range(6)]
     orders = [policy.order(replace(obs, features=f)) for f in keyed]
     assert len({tuple(o) for o in orders}) > 1
@@ -89,7 +112,9 @@ def test_improvement_reward_is_the_change_of_the_score():
     for action in (1, 0, 2):
         before = a.value
         r_improvement, r_total = a.step(action), b.step(action)
-        assert r_total == pytest.approx(b.value) and r_improvement == pytest.approx(a.value - before)
+        assert r_total == pytest.approx(b.value) and r_improvement == pytest.approx(
+            a.value - before
+        )
         assert r_improvement != pytest.approx(r_total)
 
 
@@ -109,7 +134,15 @@ def test_cooccurrence_mining_prefers_classes_seen_with_the_category(train_featur
     as_class = lambda f: f.majority_class()[:, None].astype(np.float32)  # noqa: E731 - rows that name their class
     means = {}
     for mining in ("cooccurrence", "random"):
-        X, y = region_examples(train_features, 4, cooc, np.random.default_rng(0), mining=mining, negative_frames="all", design=as_class)
+        X, y = region_examples(
+            train_features,
+            4,
+            cooc,
+            np.random.default_rng(0),
+            mining=mining,
+            negative_frames="all",
+            design=as_class,
+        )
         means[mining] = cooc[4, X[y == 0, 0].astype(int)].mean()
     assert means["cooccurrence"] > means["random"] * 1.05
 
@@ -122,6 +155,8 @@ def test_cache_refuses_an_entry_of_another_configuration(tmp_path, cache, sample
     with pytest.raises(RlsegError, match="computed with feature config 0123456789abcdef"):
         other.load(frame.content_hash)
     other.save(replace(features, config_hash=cache.extractor.config_hash, content_key="f" * 32))
-    (tmp_path / cache.extractor.config_hash / ("f" * 32 + ".npz")).rename(other.path(frame.content_hash))
+    (tmp_path / cache.extractor.config_hash / ("f" * 32 + ".npz")).rename(
+        other.path(frame.content_hash)
+    )
     with pytest.raises(RlsegError, match="entry of another frame"):
         other.load(frame.content_hash)

@@ -17,14 +17,15 @@ from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.plugin.manager import PluginHost
 from rlseg_core.segmenter.training import load_segmenter, train_categories
 
-THIRD_PARTY = '''
+THIRD_PARTY = """
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.config.registry import Category
 
 @hookimpl
 def rlseg_register_categories(register, config):
-    register(Category(name="whiteboard", class_id=config.class_id("whiteboard"), segmenter="boosted_crf"))
-'''
+    register(Category(name="whiteboard", class_id=config.class_id("whiteboard"),
+    segmenter="boosted_crf"))
+"""
 
 
 def module(name, source):
@@ -36,7 +37,13 @@ def module(name, source):
 def test_builtins_are_loaded_through_entry_points():
     host = PluginHost()
     names = {p["name"]: p for p in host.plugins()}
-    assert {"builtin_datasets", "builtin_superpixelizers", "builtin_features", "builtin_categories", "builtin_surfaces"} <= set(names)
+    assert {
+        "builtin_datasets",
+        "builtin_superpixelizers",
+        "builtin_features",
+        "builtin_categories",
+        "builtin_surfaces",
+    } <= set(names)
     assert names["builtin_datasets"]["distribution"] == "rlseg"
     assert sorted(host.tables["superpixelizers"]) == ["slic", "variegated"]
 
@@ -51,87 +58,138 @@ def registry_without(tmp_path, name: str):
 
 
 def test_installed_third_party_plugin_adds_a_category(tmp_path):
-    """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg plugins`."""
+    """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg
+    plugins`."""
     env = install_plugin(tmp_path, "rlseg_whiteboard", THIRD_PARTY, "rlseg-whiteboard", "1.2")
     env["RLSEG_REGISTRY"] = str(registry_without(tmp_path, "whiteboard"))
-    out = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
     plugins = {p["name"]: p for p in json.loads(out.stdout)}
     assert plugins["whiteboard"]["distribution"] == "rlseg-whiteboard"
     assert plugins["whiteboard"]["version"] == "1.2"
     assert plugins["whiteboard"]["provides"]["categories"] == ["whiteboard"]
-    blocked = subprocess.run([sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"], env={**env, "RLSEG_BLOCK_PLUGINS": "whiteboard"}, capture_output=True, text=True, check=True, timeout=300)
+    blocked = subprocess.run(
+        [sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"],
+        env={**env, "RLSEG_BLOCK_PLUGINS": "whiteboard"},
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
     assert "whiteboard" not in {p["name"] for p in json.loads(blocked.stdout)}
 
 
 def test_third_party_category_is_trained_and_segmented(tmp_path, train_features, cache):
-    registry = Registry(registry_without(tmp_path, "whiteboard"), extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)])
+    registry = Registry(
+        registry_without(tmp_path, "whiteboard"),
+        extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)],
+    )
     cat = registry.category("whiteboard")
     assert (cat.class_id, cat.plugin) == (30, "rlseg_whiteboard")
     assert registry.select("whiteboard,chair") == ["whiteboard", "chair"]
     models = tmp_path / "models"
-    train_categories(registry, cache, train_features, ["wall", "whiteboard"], models, progress=False)
+    train_categories(
+        registry, cache, train_features, ["wall", "whiteboard"], models, progress=False
+    )
     model = load_segmenter(registry, models, "whiteboard", cache.extractor)
     with_board = [f for f in train_features if f.label_hist[:, 30].sum() > 0]
     masks = [model.segment(f)[0] for f in with_board]
     assert pooled_jaccard(with_board, masks, 30) > 0.2
     scenario = scenario_for(registry, registry.choose(labels="wall,whiteboard"))
-    label, order, _ = segment_features(with_board[0], {"wall": load_segmenter(registry, models, "wall", cache.extractor), "whiteboard": model}, make_policy(registry, "fixed", scenario), scenario)
+    label, order, _ = segment_features(
+        with_board[0],
+        {"wall": load_segmenter(registry, models, "wall", cache.extractor), "whiteboard": model},
+        make_policy(registry, "fixed", scenario),
+        scenario,
+    )
     assert order == ["whiteboard"] and (label == 30).any()
 
 
 def test_duplicate_category_names_both_plugins():
-    dup = module("dup_plugin", '''
+    dup = module(
+        "dup_plugin",
+        """
     from rlseg_core.plugin.spec import hookimpl
     from rlseg_core.config.registry import Category
     @hookimpl
     def rlseg_register_categories(register, config):
         register(Category(name="chair", class_id=31, segmenter="boosted_crf"))
-    ''')
-    with pytest.raises(PluginError, match="category 'chair' registered by both plugin 'builtin_categories' and plugin 'dup_plugin'"):
+    """,
+    )
+    with pytest.raises(
+        PluginError,
+        match="category 'chair' registered by both plugin 'builtin_categories' and plugin "
+        "'dup_plugin'",
+    ):
         Registry(extra_plugins=[dup])
 
 
 def test_unknown_hook_argument():
-    bad = module("bad_args", '''
+    bad = module(
+        "bad_args",
+        """
     from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_policies(register, colour):
         pass
-    ''')
+    """,
+    )
     with pytest.raises(PluginError, match="bad_args"):
         PluginHost(extra_plugins=[bad])
 
 
 def test_unknown_hook_is_rejected():
-    bad = module("typo_plugin", '''
+    bad = module(
+        "typo_plugin",
+        """
     from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_combinerz(register):
         pass
-    ''')
+    """,
+    )
     with pytest.raises(PluginError, match="plugin 'typo_plugin' implements an unknown hook"):
         PluginHost(extra_plugins=[bad])
 
 
 def test_hook_that_raises_is_reported_with_its_plugin():
-    boom = module("boom_plugin", '''
+    boom = module(
+        "boom_plugin",
+        """
     from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_superpixelizers(register):
         raise RuntimeError("cannot find my weights")
-    ''')
-    with pytest.raises(PluginError, match="plugin 'boom_plugin' raised in rlseg_register_superpixelizers: RuntimeError: cannot find my weights"):
+    """,
+    )
+    with pytest.raises(
+        PluginError,
+        match="plugin 'boom_plugin' raised in rlseg_register_superpixelizers: RuntimeError: cannot "
+        "find my weights",
+    ):
         PluginHost(extra_plugins=[boom])
 
 
 def test_duplicate_superpixelizer_name():
-    dup = module("dup_sp", '''
+    dup = module(
+        "dup_sp",
+        """
     from rlseg_core.plugin.spec import hookimpl
     @hookimpl
     def rlseg_register_superpixelizers(register):
         register("slic", object)
-    ''')
-    with pytest.raises(PluginError, match="'slic' registered by both plugin 'builtin_superpixelizers' and plugin 'dup_sp'"):
+    """,
+    )
+    with pytest.raises(
+        PluginError,
+        match="'slic' registered by both plugin 'builtin_superpixelizers' and plugin 'dup_sp'",
+    ):
         PluginHost(extra_plugins=[dup])
 
 

@@ -30,7 +30,17 @@ scenes:
 def test_default_registry_has_the_papers_scenes(registry):
     assert registry.class_names[0] == "wall" and len(registry.class_names) == 40
     assert registry.background == ["wall", "floor", "ceiling"]
-    assert registry.scene_objects("living_room") == ["sofa", "table", "chair", "cabinet", "pillow", "lamp", "bag", "television", "books"]
+    assert registry.scene_objects("living_room") == [
+        "sofa",
+        "table",
+        "chair",
+        "cabinet",
+        "pillow",
+        "lamp",
+        "bag",
+        "television",
+        "books",
+    ]
     assert len(registry.config.scenes) == 9
     assert registry.category("night stand").class_id == 32
 
@@ -54,18 +64,34 @@ def test_minimal_registry_loads(tmp_path):
 
 def test_unknown_category_in_scene_names_key_and_line(tmp_path):
     path = write(tmp_path, MINIMAL.replace("office: [chair]", "office: [chair, sofa]"))
-    with pytest.raises(RegistryError, match=r"key 'scenes\.office\.1' \(line 10\): unknown category 'sofa'"):
+    with pytest.raises(
+        RegistryError, match=r"key 'scenes\.office\.1' \(line 10\): unknown category 'sofa'"
+    ):
         Registry(path)
 
 
 def test_unknown_segmenter_plugin(tmp_path):
-    path = write(tmp_path, MINIMAL.replace("chair: {class: chair, segmenter: boosted_crf}", "chair: {class: chair, segmenter: deep_magic}"))
-    with pytest.raises(RegistryError, match=r"categories\.chair\.segmenter' \(line 8\).*unknown segmenter plugin 'deep_magic'"):
+    path = write(
+        tmp_path,
+        MINIMAL.replace(
+            "chair: {class: chair, segmenter: boosted_crf}",
+            "chair: {class: chair, segmenter: deep_magic}",
+        ),
+    )
+    with pytest.raises(
+        RegistryError,
+        match=r"categories\.chair\.segmenter' \(line 8\).*unknown segmenter plugin 'deep_magic'",
+    ):
         Registry(path)
 
 
 def test_duplicated_class(tmp_path):
-    path = write(tmp_path, MINIMAL.replace("classes: [wall, floor, chair, ceiling]", "classes: [wall, floor, chair, floor]"))
+    path = write(
+        tmp_path,
+        MINIMAL.replace(
+            "classes: [wall, floor, chair, ceiling]", "classes: [wall, floor, chair, floor]"
+        ),
+    )
     with pytest.raises(RegistryError, match=r"class 'floor' is listed twice \(ids 2 and 4\)"):
         load_config(path)
 
@@ -81,7 +107,9 @@ def test_duplicated_class_id_between_categories(tmp_path):
 
 def test_wrong_type(tmp_path):
     path = write(tmp_path, MINIMAL.replace("office: [chair]", "office: chair"))
-    with pytest.raises(RegistryError, match=r"key 'scenes\.office' \(line 10\): must be a list, got str"):
+    with pytest.raises(
+        RegistryError, match=r"key 'scenes\.office' \(line 10\): must be a list, got str"
+    ):
         load_config(path)
     path = write(tmp_path, MINIMAL + "defaults:\n  seed: zero\n")
     with pytest.raises(RegistryError, match=r"defaults\.seed.*must be of type int, got str"):

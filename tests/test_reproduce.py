@@ -13,33 +13,61 @@ def test_paper_table_matches_the_papers_cells():
     assert len(table) == 29
 
 
-def test_interrupted_reproduction_resumes_without_redoing_finished_steps(tmp_path, registry, sample, cache, scene_models, monkeypatch):
-    config = ReproduceConfig(scenes=["living_room"], folds=2, control_sets=False, qualitative_frames=2)
+def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
+    tmp_path, registry, sample, cache, scene_models, monkeypatch
+):
+    config = ReproduceConfig(
+        scenes=["living_room"], folds=2, control_sets=False, qualitative_frames=2
+    )
     out = tmp_path / "run"
 
     def interrupted(self, *args):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(Reproduction, "_cross_validate", interrupted)
-    run = Reproduction(registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models")
+    run = Reproduction(
+        registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models"
+    )
     with pytest.raises(KeyboardInterrupt):
         run.run()
     assert run.ran == ["features", "models"]
     models_record = (out / "steps" / "models.json").read_bytes()
     monkeypatch.undo()
 
-    resumed = Reproduction(registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models")
+    resumed = Reproduction(
+        registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models"
+    )
     results = resumed.run()
     assert resumed.skipped == ["features", "models"] and resumed.ran == ["scene-living_room"]
     assert (out / "steps" / "models.json").read_bytes() == models_record
-    for name in ("curves.png", "jaccard.md", "jaccard.csv", "results.json", "report.md", "qualitative.png", "lspi_weights.png"):
+    for name in (
+        "curves.png",
+        "jaccard.md",
+        "jaccard.csv",
+        "results.json",
+        "report.md",
+        "qualitative.png",
+        "lspi_weights.png",
+    ):
         assert (out / name).is_file(), name
     saved = json.loads((out / "results.json").read_text())
     curve = saved["scenes"]["living_room"]["policies"]["lspi"]["curve"]
-    assert len(curve) == len(results["scenes"]["living_room"]["actions"]) + 1 and all(0 <= v <= 1 for v in curve)
-    assert len({saved["scenes"]["living_room"]["policies"][p]["curve"][0] for p in ("lspi", "fixed", "random")}) == 1  # step 0: background only
+    assert len(curve) == len(results["scenes"]["living_room"]["actions"]) + 1 and all(
+        0 <= v <= 1 for v in curve
+    )
+    assert (
+        len(
+            {
+                saved["scenes"]["living_room"]["policies"][p]["curve"][0]
+                for p in ("lspi", "fixed", "random")
+            }
+        )
+        == 1
+    )  # step 0: background only
     assert "| living_room | wall |" in (out / "jaccard.md").read_text()
 
-    again = Reproduction(registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models")
+    again = Reproduction(
+        registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models"
+    )
     again.run()
     assert again.ran == []

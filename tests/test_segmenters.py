@@ -19,7 +19,9 @@ from rlseg_core.segmenter.training import (
 
 def same_tree(a, b):
     cmp = filecmp.dircmp(a, b)
-    return not (cmp.left_only or cmp.right_only or cmp.diff_files) and all(filecmp.cmp(a / f, b / f, shallow=False) for f in cmp.common_files)
+    return not (cmp.left_only or cmp.right_only or cmp.diff_files) and all(
+        filecmp.cmp(a / f, b / f, shallow=False) for f in cmp.common_files
+    )
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +31,9 @@ def models(tmp_path_factory, registry, cache, train_features):
     return folder
 
 
-def test_adding_a_category_leaves_the_others_untouched(tmp_path_factory, models, registry, cache, train_features, test_features):
+def test_adding_a_category_leaves_the_others_untouched(
+    tmp_path_factory, models, registry, cache, train_features, test_features
+):
     snapshot = tmp_path_factory.mktemp("snapshot")
     import shutil
 
@@ -38,7 +42,9 @@ def test_adding_a_category_leaves_the_others_untouched(tmp_path_factory, models,
     train_categories(registry, cache, train_features, ["bed"], models, progress=False)
     for name in ("floor", "chair"):
         assert same_tree(models / name, snapshot / name)
-    loaded = {n: load_segmenter(registry, models, n, cache.extractor) for n in ("floor", "chair", "bed")}
+    loaded = {
+        n: load_segmenter(registry, models, n, cache.extractor) for n in ("floor", "chair", "bed")
+    }
     rows = {r["category"]: r for r in evaluate_binary(loaded, test_features)}
     assert set(rows) == {"floor", "chair", "bed"}
     assert rows["floor"]["jaccard_crf"] > 0.5  # floor is easy even from 24 training frames
@@ -50,22 +56,33 @@ def test_manifest_records_provenance(models, cache):
     assert manifest["class_id"] == 5 and manifest["segmenter"] == "boosted_crf"
     assert set(manifest["versions"]) >= {"rlseg", "scikit-learn", "numpy"}
     metrics, weights = manifest["metrics"], manifest["crf_weights"]
-    # the search starts from the unary alone (bias 0, no pairwise term), so it can only improve on it
+    # the search starts from the unary alone (bias 0, no pairwise term), so it can only improve on
+    # it
     assert metrics["holdout_jaccard_crf"] >= metrics["holdout_jaccard_unary"]
-    assert weights["bias"] in manifest["params"]["bias_grid"] and weights["colour"] in manifest["params"]["crf_grid"]
+    assert (
+        weights["bias"] in manifest["params"]["bias_grid"]
+        and weights["colour"] in manifest["params"]["crf_grid"]
+    )
 
 
 def test_training_is_deterministic(tmp_path, registry, cache, train_features, test_features):
-    """Same data and seed: the same manifest (but for the zip containers' hashes) and predictions."""
+    """Same data and seed: the same manifest (but for the zip containers' hashes) and
+    predictions."""
     for k in (1, 2):
-        train_categories(registry, cache, train_features, ["chair"], tmp_path / str(k), progress=False)
-    manifests = [json.loads((tmp_path / k / "chair" / "manifest.json").read_text()) for k in ("1", "2")]
+        train_categories(
+            registry, cache, train_features, ["chair"], tmp_path / str(k), progress=False
+        )
+    manifests = [
+        json.loads((tmp_path / k / "chair" / "manifest.json").read_text()) for k in ("1", "2")
+    ]
     for m in manifests:
         m.pop("files")
     assert manifests[0] == manifests[1]
     a, b = (load_segmenter(registry, tmp_path / k, "chair", cache.extractor) for k in ("1", "2"))
     for f in test_features:
-        assert np.array_equal(a.unary(f), b.unary(f)) and np.array_equal(a.segment(f)[0], b.segment(f)[0])
+        assert np.array_equal(a.unary(f), b.unary(f)) and np.array_equal(
+            a.segment(f)[0], b.segment(f)[0]
+        )
 
 
 def test_tampered_model_file_is_refused(tmp_path, models, registry, cache):
@@ -74,7 +91,9 @@ def test_tampered_model_file_is_refused(tmp_path, models, registry, cache):
     shutil.copytree(models / "chair", tmp_path / "chair")
     part = tmp_path / "chair" / "unary.npz"
     part.write_bytes(part.read_bytes()[:-10] + b"0123456789")
-    with pytest.raises(ModelError, match=r"unary\.npz: content does not match the manifest's SHA-256"):
+    with pytest.raises(
+        ModelError, match=r"unary\.npz: content does not match the manifest's SHA-256"
+    ):
         load_segmenter(registry, tmp_path, "chair", cache.extractor)
 
 
@@ -101,7 +120,9 @@ def test_empty_frame_list(tmp_path, registry, cache):
 
 def test_cooccurrence_mining_prefers_classes_seen_together(train_features, registry):
     cooc = cooccurrence(train_features, 40)
-    assert cooc[4, 18] > 0 and cooc[4, 4] == sum(f.label_hist[:, 4].sum() > 0 for f in train_features)
+    assert cooc[4, 18] > 0 and cooc[4, 4] == sum(
+        f.label_hist[:, 4].sum() > 0 for f in train_features
+    )
     X, y = region_examples(train_features, 4, cooc, np.random.default_rng(0))
     assert 0.4 < y.mean() <= 0.5 + 1e-9
 
@@ -118,13 +139,20 @@ def test_graph_cut_is_the_exact_minimum():
         p = 1 / (1 + np.exp(-(np.log(prob / (1 - prob)) + weights.bias)))
         unary = -np.log(np.where(x, p, 1 - p)).sum()
         cut = x[edges[:, 0]] != x[edges[:, 1]]
-        return unary + (weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity)[cut].sum()
+        return (
+            unary
+            + (weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity)[
+                cut
+            ].sum()
+        )
 
     best = min((np.array(b, bool) for b in itertools.product([0, 1], repeat=n)), key=energy)
     assert np.array_equal(crf.solve(prob, graph, weights), best)
 
 
-def test_presence_is_higher_on_components_that_are_the_object(models, registry, cache, train_features):
+def test_presence_is_higher_on_components_that_are_the_object(
+    models, registry, cache, train_features
+):
     from rlseg_core.regions.reductions import components
     from rlseg_core.segmenter.presence import component_targets
 
@@ -135,37 +163,79 @@ def test_presence_is_higher_on_components_that_are_the_object(models, registry, 
         out = chair.presence(f, mask, prob)
         assert out["present"] == (max(out["components"]) if out["components"] else 0.0)
         if out["components"]:
-            for target, p in zip(component_targets(f, components(f, mask), 5), out["components"]):
+            for target, p in zip(
+                component_targets(f, components(f, mask), 5), out["components"], strict=True
+            ):
                 scores[int(target)].append(p)
     assert scores[0] and scores[1]
     assert np.mean(scores[1]) > np.mean(scores[0]) + 0.1
+
 
 def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
     distributed = pytest.importorskip("dask.distributed")
     from joblib import parallel_config
 
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, distributed.Client(cluster):
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster),
+    ):
         with parallel_config(backend="dask"):
-            rows = train_categories(registry, cache, train_features, ["floor", "chair"], tmp_path, jobs=2, progress=False)
+            rows = train_categories(
+                registry,
+                cache,
+                train_features,
+                ["floor", "chair"],
+                tmp_path,
+                jobs=2,
+                progress=False,
+            )
     assert [r["category"] for r in rows] == ["floor", "chair"]
-    train_categories(registry, cache, train_features, ["floor", "chair"], tmp_path / "serial", jobs=1, progress=False)
+    train_categories(
+        registry,
+        cache,
+        train_features,
+        ["floor", "chair"],
+        tmp_path / "serial",
+        jobs=1,
+        progress=False,
+    )
     for name in ("floor", "chair"):
-        on_cluster, serial = read_manifest(tmp_path / name), read_manifest(tmp_path / "serial" / name)
-        assert {k: v for k, v in on_cluster.items() if k != "files"} == {k: v for k, v in serial.items() if k != "files"}
-        a, b = load_ensembles(tmp_path / name, on_cluster), load_ensembles(tmp_path / "serial" / name, serial)
+        on_cluster, serial = (
+            read_manifest(tmp_path / name),
+            read_manifest(tmp_path / "serial" / name),
+        )
+        assert {k: v for k, v in on_cluster.items() if k != "files"} == {
+            k: v for k, v in serial.items() if k != "files"
+        }
+        a, b = (
+            load_ensembles(tmp_path / name, on_cluster),
+            load_ensembles(tmp_path / "serial" / name, serial),
+        )
         assert a.keys() == b.keys()
         for part in a:
-            assert all(np.array_equal(x, y) for x, y in zip(a[part].arrays().values(), b[part].arrays().values()))
+            assert all(
+                np.array_equal(x, y)
+                for x, y in zip(a[part].arrays().values(), b[part].arrays().values(), strict=True)
+            )
 
 
-def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(tmp_path, registry, cache, train_features, test_features):
+def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
+    tmp_path, registry, cache, train_features, test_features
+):
     from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 
-    model = BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, classifier="hgb", n_estimators=30)
+    model = BoostedCRFSegmenter(
+        registry.category("floor"), cache.extractor.feature_names, classifier="hgb", n_estimators=30
+    )
     model.fit(train_features, cooccurrence(train_features, 40))
     model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
-    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", registry.category("floor"), cache.extractor.feature_names, cache.extractor.config_hash)
+    loaded = BoostedCRFSegmenter.load(
+        tmp_path / "floor",
+        registry.category("floor"),
+        cache.extractor.feature_names,
+        cache.extractor.config_hash,
+    )
     f = test_features[0]
     assert np.allclose(loaded.unary(f), model.unary(f))
-
-

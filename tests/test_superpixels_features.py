@@ -39,7 +39,9 @@ def test_variegated_superpixels_on_real_frames(registry, sample):
         _, sp = extractor.superpixels(frame)
         assert set(np.unique(sp.labels)) == set(range(sp.n_regions))
         assert (sp.kinds == PLANE).any(), "real indoor frames have dominant planes"
-        assert np.all(sp.edges[:, 0] < sp.edges[:, 1]) and len(sp.edges) == len(np.unique(sp.edges, axis=0))
+        assert np.all(sp.edges[:, 0] < sp.edges[:, 1]) and len(sp.edges) == len(
+            np.unique(sp.edges, axis=0)
+        )
         accs.append(achievable_accuracy(sp.labels, frame.label))
     assert np.mean(accs) > 0.88
 
@@ -64,7 +66,12 @@ def test_feature_schema(registry, train_features, cache):
     names = cache.extractor.feature_names
     assert len(names) == len(set(names)) == train_features[0].X.shape[1]
     assert sum(n.startswith("texture.") for n in names) == 240
-    assert {"geometry.height", "geometry.angle_to_up", "perspective.vp_entropy", "colour.hue0"} <= set(names)
+    assert {
+        "geometry.height",
+        "geometry.angle_to_up",
+        "perspective.vp_entropy",
+        "colour.hue0",
+    } <= set(names)
     for f in train_features:
         assert np.isfinite(f.X).all()
         assert f.label_hist.sum() == f.regions.size
@@ -116,6 +123,14 @@ def test_constant_depth_is_one_fronto_parallel_plane(registry, sample):
 
 def test_frame_smaller_than_the_slic_grid(registry, sample):
     f = sample.frame("0060")
-    tiny = RGBDFrame(f.rgb[:20, :20].copy(), f.depth[:20, :20].copy(), f.intrinsics, frame_id="tiny", source="tiny.png")
-    with pytest.raises(FrameError, match=r"tiny\.png: frame of 20x20 pixels is too small for 400 SLIC segments"):
+    tiny = RGBDFrame(
+        f.rgb[:20, :20].copy(),
+        f.depth[:20, :20].copy(),
+        f.intrinsics,
+        frame_id="tiny",
+        source="tiny.png",
+    )
+    with pytest.raises(
+        FrameError, match=r"tiny\.png: frame of 20x20 pixels is too small for 400 SLIC segments"
+    ):
         make_extractor(registry).extract(tiny)

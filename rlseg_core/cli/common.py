@@ -42,7 +42,8 @@ def make_parents() -> Parents:
         type=Path,
         nargs="?",
         default=None,
-        help="dataset folder or nyu_depth_v2_labeled.mat (default: the bundled 40-frame NYUv2 sample)",
+        help="dataset folder or nyu_depth_v2_labeled.mat (default: the bundled 40-frame NYUv2 "
+        "sample)",
     )
     data.add_argument(
         "--class-mapping", type=Path, help="classMapping40.mat for the official .mat file"
@@ -91,7 +92,9 @@ def backend(args):
     try:
         from dask.distributed import Client
     except ImportError:
-        raise RlsegError("--backend dask needs the 'dask' extra: pip install 'rlseg[dask]'") from None
+        raise RlsegError(
+            "--backend dask needs the 'dask' extra: pip install 'rlseg[dask]'"
+        ) from None
     if not args.scheduler:
         raise RlsegError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
     args._client = Client(args.scheduler)

@@ -30,7 +30,9 @@ def cmd_plugins(args) -> int:
         print(json.dumps(plugins, indent=2))
         return 0
     for p in plugins:
-        origin = f"{p['distribution']} {p['version']}" if p["distribution"] else "(registered directly)"
+        origin = (
+            f"{p['distribution']} {p['version']}" if p["distribution"] else "(registered directly)"
+        )
         print(f"{p['name']}  [{p['module']}, {origin}]")
         for what, names in p["provides"].items():
             print(f"    {what}: {', '.join(names)}")
@@ -98,7 +100,9 @@ def cmd_superpixels(args) -> int:
         f"{frame.frame_id}: {sp.n_regions} regions "
         f"({n_planes} planar: red, {sp.n_regions - n_planes} SLIC: cyan)"
     )
-    save_panels(args.output, [draw_boundaries(frame.rgb, sp.labels, colours)], [title], panel_width=7.0)
+    save_panels(
+        args.output, [draw_boundaries(frame.rgb, sp.labels, colours)], [title], panel_width=7.0
+    )
     print(args.output)
     return 0
 

@@ -65,7 +65,10 @@ def add_commands(sub, parents) -> None:
     )
     p.add_argument("--scenes", help="comma-separated scenes (default: the registry's 9)")
     p.add_argument(
-        "--folds", type=at_least_two, default=3, help="cross-validation folds (default: %(default)s)"
+        "--folds",
+        type=at_least_two,
+        default=3,
+        help="cross-validation folds (default: %(default)s)",
     )
     p.add_argument(
         "--no-control",

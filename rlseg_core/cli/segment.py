@@ -20,7 +20,8 @@ from rlseg_core.errors import RlsegError
 
 
 def _prepare(args, registry, extractor):
-    """The scenario, models, policy, allowed actions and played scenario of ``--labels``/``--scene`` and ``--policy[-file]``."""
+    """The scenario, models, policy, allowed actions and played scenario of
+    ``--labels``/``--scene`` and ``--policy[-file]``."""
     from rlseg_core.combine.policy import choose_policy
     from rlseg_core.combine.scenario import scenario_for
     from rlseg_core.segmenter.training import load_models, trained_categories

@@ -78,7 +78,10 @@ def cmd_eval_binary(args) -> int:
     print(f"{'category':>16} {'frames':>6} {'unary':>7} {'crf':>7}")
     for r in rows + [summary]:
         frames_with = r.get("frames_with_class", "")
-        print(f"{r['category']:>16} {frames_with:>6} {r['jaccard_unary']:7.3f} {r['jaccard_crf']:7.3f}")
+        print(
+            f"{r['category']:>16} {frames_with:>6} {r['jaccard_unary']:7.3f} "
+            f"{r['jaccard_crf']:7.3f}"
+        )
     return 0
 
 
@@ -101,7 +104,9 @@ def cmd_train_policy(args) -> int:
     summary = {}
     if args.folds > 1:
         others = [p for p in SCENE_POLICIES if p != args.policy]
-        result = cross_validate(registry, scenario, observations, [args.policy, *others], folds=args.folds)
+        result = cross_validate(
+            registry, scenario, observations, [args.policy, *others], folds=args.folds
+        )
         print(
             f"{args.folds}-fold cross-validation on {len(observations)} frames, mean reward "
             f"after 0 (background only) ..{scenario.k} actions:"
@@ -122,7 +127,9 @@ def cmd_train_policy(args) -> int:
 def add_commands(sub, parents) -> None:
     """Register this module's sub-commands on ``sub``."""
     on_work = [parents.common, parents.data, parents.work]
-    p = sub.add_parser("train", parents=on_work, help="train category segmenters on the train split")
+    p = sub.add_parser(
+        "train", parents=on_work, help="train category segmenters on the train split"
+    )
     add_models_option(p)
     which = p.add_mutually_exclusive_group()
     which.add_argument("--categories", help="comma-separated category names")

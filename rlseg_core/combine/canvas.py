@@ -44,24 +44,34 @@ class Canvas:
         clash = inside & (self.segment >= 0)
         if clash.any():
             old, new = self.segment[clash], new_ids[clash]
-            seg_size = np.bincount(self.segment[self.segment >= 0], self.size[self.segment >= 0], minlength=self._next_segment)
+            seg_size = np.bincount(
+                self.segment[self.segment >= 0],
+                self.size[self.segment >= 0],
+                minlength=self._next_segment,
+            )
             new_size = np.bincount(new_ids[inside], self.size[inside], minlength=self._next_segment)
             pair = old * self._next_segment + new
             uniq, inverse = np.unique(pair, return_inverse=True)
             overlap = np.bincount(inverse, self.size[clash])
             a, b = uniq // self._next_segment, uniq % self._next_segment
-            new_wins = overlap / np.maximum(new_size[b], 1e-9) > overlap / np.maximum(seg_size[a], 1e-9)
+            new_wins = overlap / np.maximum(new_size[b], 1e-9) > overlap / np.maximum(
+                seg_size[a], 1e-9
+            )
             take = np.zeros(self.label.size, bool)
             take[np.flatnonzero(clash)[new_wins[inverse]]] = True
             free |= take
         self.label[free] = class_id
         self.segment[free] = new_ids[free]
 
-    def fork(self) -> "Canvas":
+    def fork(self) -> Canvas:
         """An independent copy (for search over orders)."""
         twin = Canvas.__new__(Canvas)
         twin.features, twin.size = self.features, self.size
-        twin.label, twin.segment, twin._next_segment = self.label.copy(), self.segment.copy(), self._next_segment
+        twin.label, twin.segment, twin._next_segment = (
+            self.label.copy(),
+            self.segment.copy(),
+            self._next_segment,
+        )
         return twin
 
     def pixels(self) -> np.ndarray:

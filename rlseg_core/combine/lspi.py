@@ -4,15 +4,16 @@ Each iteration draws fresh samples ``(s, a, r, s')`` by playing every training i
 epsilon-greedy version of the current policy (epsilon decaying over iterations), then solves
 LSTDQ for the weights of ``Q(s, a) = w . psi(s, a)``::
 
-    C = ridge * I + sum psi(s, a) (psi(s, a) - gamma psi(s', pi(s')))^T,   b = sum psi(s, a) r,   w = C^-1 b
+    C = ridge * I + sum psi(s, a) (psi(s, a) - gamma psi(s', pi(s')))^T,   b = sum psi(s, a) r,   w
+    = C^-1 b
 
 and stops after ``iterations`` or when the weights change by less than ``tol`` (relative).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -27,14 +28,22 @@ from rlseg_core.combine.mdp import (
 
 @dataclass
 class LSPIResult:
-    """Learned weights and the per-iteration history (weight change, mean episode return, epsilon)."""
+    """Learned weights and the per-iteration history (weight change, mean episode return,
+    epsilon)."""
 
     weights: np.ndarray
     history: list[dict] = field(default_factory=list)
     converged: bool = False
 
 
-def q_values(weights: np.ndarray, obs: Observation, scenario: Scenario, taken: Sequence[int], allowed: Sequence[int], bias: bool = False) -> np.ndarray:
+def q_values(
+    weights: np.ndarray,
+    obs: Observation,
+    scenario: Scenario,
+    taken: Sequence[int],
+    allowed: Sequence[int],
+    bias: bool = False,
+) -> np.ndarray:
     """``Q(s, a)`` of each allowed, untaken action (``-inf`` elsewhere)."""
     q = np.full(scenario.k, -np.inf)
     for a in allowed:
@@ -48,8 +57,14 @@ def greedy(weights, obs, scenario, taken, allowed, bias: bool = False) -> int:
     return int(np.argmax(q_values(weights, obs, scenario, taken, allowed, bias)))
 
 
-def collect_samples(observations: Sequence[Observation], scenario: Scenario, w: np.ndarray, eps: float, rng: np.random.Generator,
-                    bias: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
+def collect_samples(
+    observations: Sequence[Observation],
+    scenario: Scenario,
+    w: np.ndarray,
+    eps: float,
+    rng: np.random.Generator,
+    bias: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
     """Play every observation epsilon-greedily under ``w``: the transitions' ``psi(s, a)``, rewards
     and ``psi(s', pi(s'))`` (zero after the last action), and each episode's return."""
     k = scenario.k
@@ -61,13 +76,25 @@ def collect_samples(observations: Sequence[Observation], scenario: Scenario, w: 
         total = 0.0
         while episode.available:
             taken = list(episode.taken)
-            a = int(rng.choice(episode.available)) if rng.random() < eps else greedy(w, obs, scenario, taken, everything, bias)
+            a = (
+                int(rng.choice(episode.available))
+                if rng.random() < eps
+                else greedy(w, obs, scenario, taken, everything, bias)
+            )
             phis.append(block_features(obs, scenario, taken, a, bias))
             r = episode.step(a)
             total += r
             rewards.append(r)
             if episode.available:
-                nexts.append(block_features(obs, scenario, episode.taken, greedy(w, obs, scenario, episode.taken, everything, bias), bias))
+                nexts.append(
+                    block_features(
+                        obs,
+                        scenario,
+                        episode.taken,
+                        greedy(w, obs, scenario, episode.taken, everything, bias),
+                        bias,
+                    )
+                )
             else:
                 nexts.append(np.zeros(dim))
         returns.append(total)
@@ -76,16 +103,27 @@ def collect_samples(observations: Sequence[Observation], scenario: Scenario, w: 
     return np.asarray(phis), np.asarray(rewards, np.float64), np.asarray(nexts), returns
 
 
-def lstdq(phi: np.ndarray, reward: np.ndarray, nxt: np.ndarray, gamma: float, ridge: float) -> np.ndarray:
+def lstdq(
+    phi: np.ndarray, reward: np.ndarray, nxt: np.ndarray, gamma: float, ridge: float
+) -> np.ndarray:
     """LSTDQ: the weights ``w`` of the projected Bellman fixed point
     ``Phi^T (r + gamma Phi' w - Phi w) = ridge w`` over the samples."""
     A = ridge * np.eye(phi.shape[1]) + phi.T @ (phi - gamma * nxt)
     return np.linalg.solve(A, phi.T @ reward)
 
 
-def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random.Generator, gamma: float = 0.5,
-         iterations: int = 10, epsilon: float = 0.5, epsilon_decay: float = 0.6, ridge: float = 1e-3, tol: float = 1e-3,
-         bias: bool = False) -> LSPIResult:
+def lspi(
+    observations: Sequence[Observation],
+    scenario: Scenario,
+    rng: np.random.Generator,
+    gamma: float = 0.5,
+    iterations: int = 10,
+    epsilon: float = 0.5,
+    epsilon_decay: float = 0.6,
+    ridge: float = 1e-3,
+    tol: float = 1e-3,
+    bias: bool = False,
+) -> LSPIResult:
     """Learn ``Q`` weights for ``scenario`` from labelled observations.
 
     Parameters
@@ -94,7 +132,8 @@ def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random
     gamma : discount. With the ``improvement`` reward and ``gamma = 1`` the return is the final
         score; smaller values favour early gains, i.e. a larger area under the reward curve.
     epsilon, epsilon_decay : exploration at iteration ``i`` is ``epsilon * epsilon_decay**i``.
-    bias : add a constant feature to every action block (see :func:`~rlseg_core.combine.mdp.block_features`).
+    bias : add a constant feature to every action block (see
+    :func:`~rlseg_core.combine.mdp.block_features`).
     """
     w = np.zeros(scenario.k * block_size(scenario.k, bias))
     result = LSPIResult(w)
@@ -104,7 +143,14 @@ def lspi(observations: Sequence[Observation], scenario: Scenario, rng: np.random
         w_new = lstdq(phi, reward, nxt, gamma, ridge)
         change = float(np.linalg.norm(w_new - w) / max(np.linalg.norm(w_new), 1e-12))
         w = w_new
-        result.history.append({"iteration": it, "epsilon": eps, "weight_change": change, "mean_return": float(np.mean(returns)) if returns else 0.0})
+        result.history.append(
+            {
+                "iteration": it,
+                "epsilon": eps,
+                "weight_change": change,
+                "mean_return": float(np.mean(returns)) if returns else 0.0,
+            }
+        )
         if change < tol:
             result.converged = True
             break

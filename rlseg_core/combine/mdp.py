@@ -8,8 +8,8 @@ mask's components once ``i`` has been taken, and its prior ``P(B_i^prior)`` befo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -62,7 +62,9 @@ def block_size(k: int, bias: bool = False) -> int:
     return 1 + 2 * k + int(bias)
 
 
-def block_features(obs: Observation, scenario: Scenario, taken: Sequence[int], action: int, bias: bool = False) -> np.ndarray:
+def block_features(
+    obs: Observation, scenario: Scenario, taken: Sequence[int], action: int, bias: bool = False
+) -> np.ndarray:
     """The paper's block featurisation ``psi(s, a)`` of size ``K (1 + 2K)``.
 
     Block ``a`` holds ``[P(B_a prior), P(B_1|O)..P(B_K|O), U(B_1|O)..U(B_K|O)]`` (``U`` the
@@ -75,8 +77,8 @@ def block_features(obs: Observation, scenario: Scenario, taken: Sequence[int], a
     psi = np.zeros(k * size)
     start = action * size
     psi[start] = obs.prior[scenario.actions[action]]
-    psi[start + 1:start + 1 + k] = p
-    psi[start + 1 + k:start + 1 + 2 * k] = binary_entropy(p)
+    psi[start + 1 : start + 1 + k] = p
+    psi[start + 1 + k : start + 1 + 2 * k] = binary_entropy(p)
     if bias:
         psi[start + 2 * k + 1] = 1.0
     return psi
@@ -98,7 +100,7 @@ class Episode:
     def _score(self) -> float:
         return frequency_weighted_jaccard(self.obs.features, self.canvas.label, self.class_ids)
 
-    def fork(self) -> "Episode":
+    def fork(self) -> Episode:
         """An independent copy of the episode in its current state."""
         twin = Episode.__new__(Episode)
         twin.obs, twin.scenario, twin.canvas = self.obs, self.scenario, self.canvas.fork()

@@ -54,7 +54,9 @@ def segment_observation(
     return episode.canvas.pixels(), order, maps
 
 
-def segment_features(features, models: dict, policy: Policy, scenario: Scenario, allowed=None, steps=None):
+def segment_features(
+    features, models: dict, policy: Policy, scenario: Scenario, allowed=None, steps=None
+):
     """:func:`segment_observation` of a frame's features under ``models``."""
     obs = observe(features, {n: models[n] for n in scenario.names})
     return segment_observation(obs, policy, scenario, allowed, steps)

@@ -8,8 +8,8 @@ loaded, and one made for another action set is refused.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -53,7 +53,9 @@ class Policy:
 
     def __init__(self, scenario: Scenario, seed: int = 0, **params):
         if params:
-            raise RlsegError(f"policy '{self.name}' takes no parameter(s) {', '.join(sorted(params))}")
+            raise RlsegError(
+                f"policy '{self.name}' takes no parameter(s) {', '.join(sorted(params))}"
+            )
         self.scenario, self.seed = scenario, int(seed)
         self.params: dict = {}
 
@@ -61,7 +63,7 @@ class Policy:
         """The random generator of one frame (from the seed and the frame's content)."""
         return np.random.default_rng([self.seed, stable_int(obs.features.content_key)])
 
-    def fit(self, observations: Sequence[Observation]) -> "Policy":
+    def fit(self, observations: Sequence[Observation]) -> Policy:
         """Learn from labelled observations (most baselines need nothing)."""
         return self
 
@@ -77,8 +79,11 @@ class Policy:
         """Restore :meth:`state`."""
 
 
-def make_policy(registry, name: str, scenario: Scenario, params: dict | None = None, seed: int | None = None) -> Policy:
-    """An instance of the registered policy ``name`` for ``scenario`` (``seed`` default: the registry's)."""
+def make_policy(
+    registry, name: str, scenario: Scenario, params: dict | None = None, seed: int | None = None
+) -> Policy:
+    """An instance of the registered policy ``name`` for ``scenario`` (``seed`` default: the
+    registry's)."""
     cls = registry.host.get("policies", name)
     seed = registry.config.defaults["seed"] if seed is None else seed
     try:
@@ -87,8 +92,9 @@ def make_policy(registry, name: str, scenario: Scenario, params: dict | None = N
         raise RlsegError(f"policy '{name}': bad parameters {params}: {exc}") from None
 
 
-def choose_policy(registry, scenario: Scenario, policy: str | None = None,
-                  policy_file: str | Path | None = None) -> tuple[Policy, list[int] | None, Scenario]:
+def choose_policy(
+    registry, scenario: Scenario, policy: str | None = None, policy_file: str | Path | None = None
+) -> tuple[Policy, list[int] | None, Scenario]:
     """The policy to run, the allowed actions (indices) and the scenario it plays.
 
     A policy file fixes its own action set; the run's actions must be among them, and only
@@ -99,13 +105,16 @@ def choose_policy(registry, scenario: Scenario, policy: str | None = None,
         known = learned.scenario.actions
         unknown = [a for a in scenario.actions if a not in known]
         if unknown:
-            raise RlsegError(f"{policy_file}: policy was learned for actions {known}; it cannot order {unknown}")
+            raise RlsegError(
+                f"{policy_file}: policy was learned for actions {known}; it cannot order {unknown}"
+            )
         allowed = [known.index(a) for a in scenario.actions]
         return learned, allowed, Scenario(scenario.background, known, learned.scenario.reward)
     chosen = make_policy(registry, policy or registry.config.defaults["policy"], scenario)
     if chosen.needs_fitting:
         raise RlsegError(
-            f"policy '{chosen.name}' must be learned first: pass --policy-file (from `rlseg train-policy`) "
+            f"policy '{chosen.name}' must be learned first: pass --policy-file (from `rlseg "
+            f"train-policy`) "
             "or choose a policy that needs no fitting (--policy fixed|random|max-confidence)"
         )
     return chosen, None, scenario
@@ -116,7 +125,9 @@ def allowed_actions(scenario: Scenario, allowed) -> list[int]:
     return list(range(scenario.k)) if allowed is None else list(allowed)
 
 
-def evaluate(policy: Policy, observations: Sequence[Observation]) -> tuple[np.ndarray, list[Episode]]:
+def evaluate(
+    policy: Policy, observations: Sequence[Observation]
+) -> tuple[np.ndarray, list[Episode]]:
     """Score curves ``(N, K + 1)`` of the policy (the background-only map's score, then the score
     after each action) and the final episodes."""
     curves, finals = [], []
@@ -131,28 +142,51 @@ def evaluate(policy: Policy, observations: Sequence[Observation]) -> tuple[np.nd
     return np.asarray(curves, np.float64), finals
 
 
-def save_policy(path: str | Path, policy: Policy, scene: str | None = None, extra: dict | None = None) -> None:
+def save_policy(
+    path: str | Path, policy: Policy, scene: str | None = None, extra: dict | None = None
+) -> None:
     """Write a policy file (JSON, atomically)."""
-    write_json(path, {
-        "format": POLICY_FORMAT, "policy": policy.name, "scene": scene, "seed": policy.seed,
-        "background": policy.scenario.background, "actions": policy.scenario.actions, "reward": policy.scenario.reward,
-        "params": policy.params, "state": policy.state(), **(extra or {}),
-    })
+    write_json(
+        path,
+        {
+            "format": POLICY_FORMAT,
+            "policy": policy.name,
+            "scene": scene,
+            "seed": policy.seed,
+            "background": policy.scenario.background,
+            "actions": policy.scenario.actions,
+            "reward": policy.scenario.reward,
+            "params": policy.params,
+            "state": policy.state(),
+            **(extra or {}),
+        },
+    )
 
 
-def load_policy(path: str | Path, registry, actions: Sequence[str] | None = None) -> tuple[Policy, dict]:
+def load_policy(
+    path: str | Path, registry, actions: Sequence[str] | None = None
+) -> tuple[Policy, dict]:
     """Read a policy file; with ``actions``, refuse a file made for a different action set."""
     path = Path(path)
     data = read_json(path, "policy file", ModelError)
     if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
-        raise ModelError(f"{path}: not a policy file (format {data.get('format') if isinstance(data, dict) else None!r}, expected {POLICY_FORMAT})")
+        raise ModelError(
+            f"{path}: not a policy file (format "
+            f"{data.get('format') if isinstance(data, dict) else None!r}, expected {POLICY_FORMAT})"
+        )
     _check_policy_fields(path, data)
     if actions is not None and list(actions) != data["actions"]:
-        raise ModelError(f"{path}: policy was learned for actions {data['actions']}, not {list(actions)}")
-    registry.host.get("policies", data["policy"])  # an unknown policy is a plugin error, not a malformed file
+        raise ModelError(
+            f"{path}: policy was learned for actions {data['actions']}, not {list(actions)}"
+        )
+    registry.host.get(
+        "policies", data["policy"]
+    )  # an unknown policy is a plugin error, not a malformed file
     try:
         scenario = Scenario(data["background"], data["actions"], data.get("reward", "total"))
-        policy = make_policy(registry, data["policy"], scenario, data.get("params", {}), seed=data.get("seed", 0))
+        policy = make_policy(
+            registry, data["policy"], scenario, data.get("params", {}), seed=data.get("seed", 0)
+        )
         policy.load_state(data.get("state", {}))
     except (RlsegError, KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"{path}: malformed policy file ({type(exc).__name__}: {exc})") from None
@@ -161,6 +195,7 @@ def load_policy(path: str | Path, registry, actions: Sequence[str] | None = None
 
 def _check_policy_fields(path: Path, data: dict) -> None:
     """Types of a policy file's fields; a wrong one is a :class:`ModelError` naming the key."""
+
     def names(key):
         value = data.get(key)
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):

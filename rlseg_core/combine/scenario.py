@@ -3,8 +3,8 @@ objects a policy orders, and the reward a learning step earns."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 from rlseg_core.errors import RlsegError
 
@@ -27,7 +27,9 @@ class Scenario:
 
     def __post_init__(self):
         if self.reward not in REWARDS:
-            raise RlsegError(f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}")
+            raise RlsegError(
+                f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}"
+            )
         overlap = set(self.background) & set(self.actions)
         if overlap:
             raise RlsegError(f"categories {sorted(overlap)} are both background and actions")
@@ -44,7 +46,9 @@ class Scenario:
         """Refuse an observation without a mask for every category of the scenario."""
         missing = [n for n in self.names if n not in obs.masks]
         if missing:
-            raise RlsegError(f"frame {obs.features.frame_id}: no segmentation for {', '.join(missing)}")
+            raise RlsegError(
+                f"frame {obs.features.frame_id}: no segmentation for {', '.join(missing)}"
+            )
 
 
 def scenario_for(registry, names: Sequence[str]) -> Scenario:

@@ -7,10 +7,11 @@ the loaded plugins (which may add categories) and checks every cross-reference.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -45,7 +46,10 @@ def name_problem(name) -> str | None:
     if name != name.strip() or len(name) > 100:
         return "a category name must have no leading or trailing space and at most 100 characters"
     if name.startswith(".") or any(c in name for c in "/\\:") or any(ord(c) < 32 for c in name):
-        return "a category name must be a plain name: no path separators, colons or control characters, no leading dot"
+        return (
+            "a category name must be a plain name: no path separators, colons or control "
+            "characters, no leading dot"
+        )
     return None
 
 
@@ -94,9 +98,12 @@ class RegistryConfig:
         return f"{self.path}, key '{dotted}'" + (f" (line {line})" if line else "")
 
     def class_id(self, name: str) -> int:
-        """Id of the class called ``name`` (1-based); an unknown name is a :class:`RegistryError`."""
+        """Id of the class called ``name`` (1-based); an unknown name is a
+        :class:`RegistryError`."""
         if name not in self.classes:
-            raise UnknownNameError(f"{self.path}: unknown class {name!r}; classes are {', '.join(self.classes)}")
+            raise UnknownNameError(
+                f"{self.path}: unknown class {name!r}; classes are {', '.join(self.classes)}"
+            )
         return self.classes.index(name) + 1
 
 
@@ -159,7 +166,9 @@ def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
         return RegistryError(f"{cfg.where(*key)}: {msg}" if key else f"{path}: {msg}")
 
     if not isinstance(data, dict):
-        raise fail("the registry must be a mapping with sections dataset, background, categories, scenes")
+        raise fail(
+            "the registry must be a mapping with sections dataset, background, categories, scenes"
+        )
     unknown = set(data) - {"dataset", "background", "categories", "scenes", "defaults", "plugins"}
     if unknown:
         raise fail(f"unknown section '{sorted(unknown)[0]}'", sorted(unknown)[0])
@@ -171,9 +180,16 @@ def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
     classes = _expect(dataset.get("classes"), list, fail, "dataset", "classes")
     for i, name in enumerate(classes):
         if not isinstance(name, str) or not name.strip():
-            raise fail(f"class {i + 1} must be a non-empty string, got {name!r}", "dataset", "classes", i)
+            raise fail(
+                f"class {i + 1} must be a non-empty string, got {name!r}", "dataset", "classes", i
+            )
         if name in classes[:i]:
-            raise fail(f"class '{name}' is listed twice (ids {classes.index(name) + 1} and {i + 1})", "dataset", "classes", i)
+            raise fail(
+                f"class '{name}' is listed twice (ids {classes.index(name) + 1} and {i + 1})",
+                "dataset",
+                "classes",
+                i,
+            )
     cfg.classes = list(classes)
 
     background = _expect(data["background"], list, fail, "background")
@@ -191,24 +207,45 @@ def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
         spec = _expect(spec, dict, fail, "categories", name)
         extra = set(spec) - {"class", "segmenter", "params"}
         if extra:
-            raise fail(f"unknown field '{sorted(extra)[0]}' (expected class, segmenter, params)", "categories", name)
+            raise fail(
+                f"unknown field '{sorted(extra)[0]}' (expected class, segmenter, params)",
+                "categories",
+                name,
+            )
         cls = spec.get("class")
         if isinstance(cls, bool) or not isinstance(cls, (str, int)):
-            raise fail(f"field 'class' must be a class name or id, got {cls!r}", "categories", name, "class")
+            raise fail(
+                f"field 'class' must be a class name or id, got {cls!r}",
+                "categories",
+                name,
+                "class",
+            )
         if isinstance(cls, int):
             if not 1 <= cls <= len(cfg.classes):
-                raise fail(f"class id {cls} is outside 1..{len(cfg.classes)}", "categories", name, "class")
+                raise fail(
+                    f"class id {cls} is outside 1..{len(cfg.classes)}", "categories", name, "class"
+                )
             class_id = cls
         elif cls in cfg.classes:
             class_id = cfg.class_id(cls)
         else:
             raise fail(f"unknown class '{cls}'", "categories", name, "class")
         if class_id in seen_ids:
-            raise fail(f"class id {class_id} is already used by category '{seen_ids[class_id]}'", "categories", name, "class")
+            raise fail(
+                f"class id {class_id} is already used by category '{seen_ids[class_id]}'",
+                "categories",
+                name,
+                "class",
+            )
         seen_ids[class_id] = name
         segmenter = spec.get("segmenter")
         if not isinstance(segmenter, str):
-            raise fail(f"field 'segmenter' must be a plugin name (string), got {segmenter!r}", "categories", name, "segmenter")
+            raise fail(
+                f"field 'segmenter' must be a plugin name (string), got {segmenter!r}",
+                "categories",
+                name,
+                "segmenter",
+            )
         params = _expect(spec.get("params", {}) or {}, dict, fail, "categories", name, "params")
         cfg.categories[name] = Category(name, class_id, segmenter, dict(params))
 
@@ -228,11 +265,15 @@ def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
             raise fail(f"unknown default '{key}' (known: {', '.join(_DEFAULTS)})", "defaults", key)
         expected = type(_DEFAULTS[key])
         if not isinstance(value, expected) or isinstance(value, bool) and expected is int:
-            raise fail(f"must be of type {expected.__name__}, got {type(value).__name__}", "defaults", key)
+            raise fail(
+                f"must be of type {expected.__name__}, got {type(value).__name__}", "defaults", key
+            )
         cfg.defaults[key] = value
 
     plugins = _expect(data.get("plugins", {}) or {}, dict, fail, "plugins")
-    cfg.blocked_plugins = [str(p) for p in _expect(plugins.get("block", []) or [], list, fail, "plugins", "block")]
+    cfg.blocked_plugins = [
+        str(p) for p in _expect(plugins.get("block", []) or [], list, fail, "plugins", "block")
+    ]
     return cfg
 
 
@@ -256,9 +297,16 @@ class Registry:
         Plugin names not to load, besides the registry's ``plugins.block`` list.
     """
 
-    def __init__(self, config: RegistryConfig | str | os.PathLike | None = None, extra_plugins: Iterable = (), blocked: Iterable[str] = ()):
+    def __init__(
+        self,
+        config: RegistryConfig | str | os.PathLike | None = None,
+        extra_plugins: Iterable = (),
+        blocked: Iterable[str] = (),
+    ):
         self.config = config if isinstance(config, RegistryConfig) else load_config(config)
-        self.host = PluginHost(extra_plugins, blocked=set(blocked) | set(self.config.blocked_plugins))
+        self.host = PluginHost(
+            extra_plugins, blocked=set(blocked) | set(self.config.blocked_plugins)
+        )
         self.categories = self._collect_categories()
         self._check_references()
 
@@ -270,7 +318,10 @@ class Registry:
 
         def on_register(plugin_name: str, args: tuple) -> None:
             if len(args) != 1:
-                raise PluginError(f"plugin '{plugin_name}': rlseg_register_categories must call register(Category(...)), got {len(args)} arguments")
+                raise PluginError(
+                    f"plugin '{plugin_name}': rlseg_register_categories must call "
+                    f"register(Category(...)), got {len(args)} arguments"
+                )
             category = _checked_category(plugin_name, args[0], table, n_classes)
             table[category.name] = category
 
@@ -282,23 +333,39 @@ class Registry:
         cfg, segmenters = self.config, self.host.tables["segmenters"]
         for cat in self.categories.values():
             if cat.segmenter not in segmenters:
-                where = cfg.where("categories", cat.name, "segmenter") if cat.name in cfg.categories else f"plugin '{cat.plugin}'"
+                where = (
+                    cfg.where("categories", cat.name, "segmenter")
+                    if cat.name in cfg.categories
+                    else f"plugin '{cat.plugin}'"
+                )
                 raise RegistryError(
-                    f"{where}: category '{cat.name}' names unknown segmenter plugin '{cat.segmenter}'; installed: {', '.join(sorted(segmenters)) or 'none'}"
+                    f"{where}: category '{cat.name}' names unknown segmenter plugin "
+                    f"'{cat.segmenter}'; installed: {', '.join(sorted(segmenters)) or 'none'}"
                 )
         for name in cfg.background:
             if not any(c.class_id == cfg.class_id(name) for c in self.categories.values()):
-                raise RegistryError(f"{cfg.where('background')}: background class '{name}' has no category")
+                raise RegistryError(
+                    f"{cfg.where('background')}: background class '{name}' has no category"
+                )
         for scene, objects in cfg.scenes.items():
             for i, obj in enumerate(objects):
                 if obj not in self.categories:
-                    raise RegistryError(f"{cfg.where('scenes', scene, i)}: unknown category '{obj}' in scene '{scene}'")
+                    raise RegistryError(
+                        f"{cfg.where('scenes', scene, i)}: unknown category '{obj}' in scene "
+                        f"'{scene}'"
+                    )
         for key, table in (("policy", "policies"), ("superpixelizer", "superpixelizers")):
             if cfg.defaults[key] not in self.host.tables[table]:
-                raise RegistryError(f"{cfg.where('defaults', key)}: unknown {key} plugin '{cfg.defaults[key]}'; installed: {', '.join(sorted(self.host.tables[table])) or 'none'}")
+                raise RegistryError(
+                    f"{cfg.where('defaults', key)}: unknown {key} plugin '{cfg.defaults[key]}'; "
+                    f"installed: {', '.join(sorted(self.host.tables[table])) or 'none'}"
+                )
         for block in cfg.defaults["feature_blocks"]:
             if block not in self.host.tables["feature_blocks"]:
-                raise RegistryError(f"{cfg.where('defaults', 'feature_blocks')}: unknown feature block '{block}'; installed: {', '.join(sorted(self.host.tables['feature_blocks']))}")
+                raise RegistryError(
+                    f"{cfg.where('defaults', 'feature_blocks')}: unknown feature block '{block}'; "
+                    f"installed: {', '.join(sorted(self.host.tables['feature_blocks']))}"
+                )
 
     # -- queries ---------------------------------------------------------------------------
     @property
@@ -315,13 +382,17 @@ class Registry:
     def category(self, name: str) -> Category:
         """The category called ``name``."""
         if name not in self.categories:
-            raise UnknownNameError(f"unknown category '{name}'; known: {', '.join(sorted(self.categories))}")
+            raise UnknownNameError(
+                f"unknown category '{name}'; known: {', '.join(sorted(self.categories))}"
+            )
         return self.categories[name]
 
     def scene_objects(self, scene: str) -> list[str]:
         """The object categories of ``scene``, in the registry's order."""
         if scene not in self.config.scenes:
-            raise UnknownNameError(f"unknown scene '{scene}'; known: {', '.join(sorted(self.config.scenes))}")
+            raise UnknownNameError(
+                f"unknown scene '{scene}'; known: {', '.join(sorted(self.config.scenes))}"
+            )
         return list(self.config.scenes[scene])
 
     def select(self, labels: str | Sequence[str] | None) -> list[str]:
@@ -331,17 +402,29 @@ class Registry:
         """
         if labels is None:
             return list(self.categories)
-        names = [n.strip() for n in labels.split(",")] if isinstance(labels, str) else [str(n).strip() for n in labels]
+        names = (
+            [n.strip() for n in labels.split(",")]
+            if isinstance(labels, str)
+            else [str(n).strip() for n in labels]
+        )
         names = [n for n in names if n]
         if not names:
             raise RegistryError("the label subset is empty")
         unknown = [n for n in names if n not in self.categories]
         if unknown:
-            raise UnknownNameError(f"unknown categor{'y' if len(unknown) == 1 else 'ies'} {', '.join(repr(u) for u in unknown)} in the label subset; known: {', '.join(sorted(self.categories))}")
+            raise UnknownNameError(
+                f"unknown categor{'y' if len(unknown) == 1 else 'ies'} "
+                f"{', '.join(repr(u) for u in unknown)} in the label subset; known: "
+                f"{', '.join(sorted(self.categories))}"
+            )
         return list(dict.fromkeys(names))
 
-    def choose(self, labels: str | Sequence[str] | None = None, scene: str | None = None,
-               trained: Sequence[str] | None = None) -> list[str]:
+    def choose(
+        self,
+        labels: str | Sequence[str] | None = None,
+        scene: str | None = None,
+        trained: Sequence[str] | None = None,
+    ) -> list[str]:
         """The categories a run works on, from the options a user gives.
 
         ``labels`` (a label subset; ``"all"``: every category, or every trained one), else
@@ -355,11 +438,14 @@ class Registry:
         if scene is not None:
             return self.background + self.scene_objects(scene)
         if not trained:
-            raise RegistryError("no categories to work on: give a label subset or a scene, or train some models")
+            raise RegistryError(
+                "no categories to work on: give a label subset or a scene, or train some models"
+            )
         return list(trained)
 
     def label_map(self, categories: Iterable[str]) -> np.ndarray:
-        """Lookup table ``lut`` such that ``lut[label]`` keeps the selected classes and sets the rest to 0."""
+        """Lookup table ``lut`` such that ``lut[label]`` keeps the selected classes and sets the
+        rest to 0."""
         lut = np.zeros(len(self.config.classes) + 1, dtype=np.uint8)
         for name in categories:
             cid = self.category(name).class_id
@@ -371,22 +457,35 @@ class Registry:
         return self.label_map(categories)[label]
 
 
-def _checked_category(plugin_name: str, category, table: dict[str, Category], n_classes: int) -> Category:
+def _checked_category(
+    plugin_name: str, category, table: dict[str, Category], n_classes: int
+) -> Category:
     """``category`` as registered by ``plugin_name``, refused if it is not a valid new category."""
     where = f"plugin '{plugin_name}'"
     if not isinstance(category, Category):
-        raise PluginError(f"{where}: rlseg_register_categories must register Category objects, got {type(category).__name__}")
+        raise PluginError(
+            f"{where}: rlseg_register_categories must register Category objects, got "
+            f"{type(category).__name__}"
+        )
     problem = name_problem(category.name)
     if problem:
         raise PluginError(f"{where}: {problem}, got {category.name!r}")
     if category.name in table:
         first, second = sorted((table[category.name].plugin, plugin_name))
-        raise PluginError(f"category '{category.name}' registered by both plugin '{first}' and plugin '{second}'")
+        raise PluginError(
+            f"category '{category.name}' registered by both plugin '{first}' and plugin '{second}'"
+        )
     if not 1 <= category.class_id <= n_classes:
-        raise PluginError(f"{where}: category '{category.name}' has class id {category.class_id} outside 1..{n_classes}")
+        raise PluginError(
+            f"{where}: category '{category.name}' has class id {category.class_id} outside "
+            f"1..{n_classes}"
+        )
     clash = [c for c in table.values() if c.class_id == category.class_id]
     if clash:
         raise PluginError(
-            f"{where}: category '{category.name}' uses class id {category.class_id}, already served by category '{clash[0].name}' (plugin '{clash[0].plugin}')"
+            f"{where}: category '{category.name}' uses class id {category.class_id}, "
+            f"already served by category '{clash[0].name}' (plugin '{clash[0].plugin}')"
         )
-    return Category(category.name, category.class_id, category.segmenter, dict(category.params), plugin_name)
+    return Category(
+        category.name, category.class_id, category.segmenter, dict(category.params), plugin_name
+    )

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -11,7 +11,7 @@ from rlseg_core.io.atomic import write_with
 
 
 def pyplot():
-    """matplotlib's pyplot on the non-interactive Agg backend."""
+    """Matplotlib's pyplot on the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,7 +28,7 @@ def label_palette(n_classes: int, seed: int = 7) -> np.ndarray:
     val = 0.65 + 0.35 * rng.random(n_classes)
     import colorsys
 
-    colours = [colorsys.hsv_to_rgb(h, s, v) for h, s, v in zip(hues, sat, val)]
+    colours = [colorsys.hsv_to_rgb(h, s, v) for h, s, v in zip(hues, sat, val, strict=True)]
     return np.vstack([[0, 0, 0], (np.array(colours) * 255).round()]).astype(np.uint8)
 
 
@@ -52,7 +52,9 @@ def colour_depth(depth: np.ndarray) -> np.ndarray:
     return out
 
 
-def draw_boundaries(rgb: np.ndarray, regions: np.ndarray, colour_of_region: np.ndarray) -> np.ndarray:
+def draw_boundaries(
+    rgb: np.ndarray, regions: np.ndarray, colour_of_region: np.ndarray
+) -> np.ndarray:
     """Draw each region's boundary pixels over ``rgb`` in its colour (``(R, 3)`` uint8)."""
     out = rgb.copy()
     edge = np.zeros(regions.shape, bool)
@@ -62,8 +64,15 @@ def draw_boundaries(rgb: np.ndarray, regions: np.ndarray, colour_of_region: np.n
     return out
 
 
-def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence[str], legend: dict[str, np.ndarray] | None = None, panel_width: float = 3.6) -> None:
-    """Save images side by side with titles, and an optional colour legend, as a PNG (atomically)."""
+def save_panels(
+    path: str | Path,
+    panels: Sequence[np.ndarray],
+    titles: Sequence[str],
+    legend: dict[str, np.ndarray] | None = None,
+    panel_width: float = 3.6,
+) -> None:
+    """Save images side by side with titles, and an optional colour legend, as a PNG
+    (atomically)."""
     from matplotlib.patches import Patch
 
     plt = pyplot()
@@ -71,20 +80,27 @@ def save_panels(path: str | Path, panels: Sequence[np.ndarray], titles: Sequence
     height = panel_width * 0.8 + (0.8 if legend else 0.4)
     fig, axes = plt.subplots(1, len(panels), figsize=(panel_width * len(panels), height))
     axes = np.atleast_1d(axes)
-    for ax, image, title in zip(axes, panels, titles):
+    for ax, image, title in zip(axes, panels, titles, strict=False):
         ax.imshow(image)
         ax.set_title(title, fontsize=9)
         ax.axis("off")
     if legend:
         handles = [Patch(color=np.asarray(c) / 255.0, label=name) for name, c in legend.items()]
-        fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), fontsize=7, frameon=False)
+        fig.legend(
+            handles=handles,
+            loc="lower center",
+            ncol=min(6, len(handles)),
+            fontsize=7,
+            frameon=False,
+        )
     fig.tight_layout(rect=(0, 0.12 if legend else 0, 1, 1))
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
 
 
 def plot_policy_weights(path: str | Path, weights: np.ndarray, actions: Sequence[str]) -> None:
-    """The LSPI weight vector reshaped by action block (one row per action), as in the paper's figure."""
+    """The LSPI weight vector reshaped by action block (one row per action), as in the paper's
+    figure."""
     plt = pyplot()
 
     k = len(actions)
@@ -93,7 +109,12 @@ def plot_policy_weights(path: str | Path, weights: np.ndarray, actions: Sequence
     lim = max(float(np.abs(grid).max()), 1e-9)
     im = ax.imshow(grid, cmap="coolwarm", vmin=-lim, vmax=lim)
     ax.set_yticks(range(k), actions, fontsize=8)
-    names = ["prior"] + [f"P{i + 1}" for i in range(k)] + [f"U{i + 1}" for i in range(k)] + ["bias"] * (grid.shape[1] - 1 - 2 * k)
+    names = (
+        ["prior"]
+        + [f"P{i + 1}" for i in range(k)]
+        + [f"U{i + 1}" for i in range(k)]
+        + ["bias"] * (grid.shape[1] - 1 - 2 * k)
+    )
     ax.set_xticks(range(grid.shape[1]), names, fontsize=6, rotation=90)
     ax.set_title("LSPI weights by action block", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.04)

@@ -8,9 +8,29 @@ import csv
 from importlib import resources
 
 #: The living-room objects of the paper's control experiment (its commented table).
-CONTROL_OBJECTS = ["sofa", "table", "pillow", "chair", "lamp", "cabinet", "books", "bookshelf", "bag"]
+CONTROL_OBJECTS = [
+    "sofa",
+    "table",
+    "pillow",
+    "chair",
+    "lamp",
+    "cabinet",
+    "books",
+    "bookshelf",
+    "bag",
+]
 CONTROL_PAIRS = {"I": ("pillow", "chair"), "II": ("table", "chair")}
-PAPER_COLUMNS = ["bedroom", "bathroom", "bookstore", "dining_room", "home_office", "kitchen", "living_room", "office", "classroom"]
+PAPER_COLUMNS = [
+    "bedroom",
+    "bathroom",
+    "bookstore",
+    "dining_room",
+    "home_office",
+    "kitchen",
+    "living_room",
+    "office",
+    "classroom",
+]
 
 
 def paper_table() -> dict[str, dict[str, float | None]]:

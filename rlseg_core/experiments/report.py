@@ -1,4 +1,5 @@
-"""Figures, tables and the markdown report of a :class:`~rlseg_core.experiments.reproduce.Reproduction`."""
+"""Figures, tables and the markdown report of a
+:class:`~rlseg_core.experiments.reproduce.Reproduction`."""
 
 from __future__ import annotations
 
@@ -18,7 +19,14 @@ from rlseg_core.io.dataset import sample_dataset_path
 from rlseg_core.segmenter.training import training_fingerprint
 from rlseg_core.version import __version__
 
-COLOURS = {"lspi": "tab:green", "fixed": "tab:blue", "random": "tab:red", "oracle": "tab:cyan", "max-confidence": "tab:purple", "optimal": "gold"}
+COLOURS = {
+    "lspi": "tab:green",
+    "fixed": "tab:blue",
+    "random": "tab:red",
+    "oracle": "tab:cyan",
+    "max-confidence": "tab:purple",
+    "optimal": "gold",
+}
 
 
 def _save(fig, path: Path) -> None:
@@ -33,9 +41,11 @@ def plot_curves(path: Path, panels: dict[str, dict], title: str) -> None:
     cols = min(3, n)
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
-    for ax, (name, curves) in zip(axes.ravel(), panels.items()):
+    for ax, (name, curves) in zip(axes.ravel(), panels.items(), strict=False):
         for policy, curve in curves.items():
-            ax.plot(range(len(curve)), curve, marker="o", ms=3, label=policy, color=COLOURS.get(policy))
+            ax.plot(
+                range(len(curve)), curve, marker="o", ms=3, label=policy, color=COLOURS.get(policy)
+            )
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("number of actions (0: background only)", fontsize=8)
         ax.set_ylabel("mean reward (fw. Jaccard)", fontsize=8)
@@ -59,12 +69,17 @@ def plot_qualitative(path: Path, reproduction, scene_result: dict, policies: lis
     features = {f.frame_id: f for f in reproduction.features("test")}
     cols = 2 + len(policies)
     fig, axes = plt.subplots(len(ids), cols, figsize=(2.2 * cols, 1.75 * len(ids)), squeeze=False)
-    for row, fid in zip(axes, ids):
+    for row, fid in zip(axes, ids, strict=False):
         frame = reproduction.dataset.frame(fid)
         regions = features[fid].regions
         panels = [frame.rgb, colour_labels(frame.label, n_classes)]
-        panels += [colour_labels(np.asarray(scene_result["policies"][p]["qualitative"][fid])[regions], n_classes) for p in policies]
-        for ax, image, title in zip(row, panels, ["rgb", "ground truth"] + policies):
+        panels += [
+            colour_labels(
+                np.asarray(scene_result["policies"][p]["qualitative"][fid])[regions], n_classes
+            )
+            for p in policies
+        ]
+        for ax, image, title in zip(row, panels, ["rgb", "ground truth"] + policies, strict=False):
             ax.imshow(image)
             ax.set_title(f"{title}" if fid == ids[0] else "", fontsize=8)
             ax.axis("off")
@@ -80,10 +95,23 @@ def jaccard_rows(reproduction, results: dict) -> list[dict]:
     for scene, res in results["scenes"].items():
         for name, value in res["policies"]["lspi"]["jaccard"].items():
             ref = paper.get(name, {})
-            ours = None if value is None or (isinstance(value, float) and math.isnan(value)) else 100 * value
+            ours = (
+                None
+                if value is None or (isinstance(value, float) and math.isnan(value))
+                else 100 * value
+            )
             theirs = ref.get(scene)
-            rows.append({"scene": scene, "class": name, "ours": ours, "paper": theirs, "gupta_cvpr13": ref.get("gupta_cvpr13"),
-                         "gupta_eccv14": ref.get("gupta_eccv14"), "ours_minus_paper": None if ours is None or theirs is None else ours - theirs})
+            rows.append(
+                {
+                    "scene": scene,
+                    "class": name,
+                    "ours": ours,
+                    "paper": theirs,
+                    "gupta_cvpr13": ref.get("gupta_cvpr13"),
+                    "gupta_eccv14": ref.get("gupta_eccv14"),
+                    "ours_minus_paper": None if ours is None or theirs is None else ours - theirs,
+                }
+            )
     return rows
 
 
@@ -92,36 +120,89 @@ def _cell(v, signed: bool = False) -> str:
 
 
 def write_report(reproduction, results: dict) -> None:
-    """Write curves, control-set and optimal plots, the qualitative figure, Jaccard tables, results.json and report.md."""
+    """Write curves, control-set and optimal plots, the qualitative figure, Jaccard tables,
+    results.json and report.md."""
     out = reproduction.out
     policies = reproduction.config.policies
     scenes = results["scenes"]
-    plot_curves(out / "curves.png", {s: {p: r["policies"][p]["curve"] for p in policies} for s, r in scenes.items()},
-                f"{reproduction.config.folds}-fold cross-validation per scene")
+    plot_curves(
+        out / "curves.png",
+        {s: {p: r["policies"][p]["curve"] for p in policies} for s, r in scenes.items()},
+        f"{reproduction.config.folds}-fold cross-validation per scene",
+    )
     if results["control"]:
-        plot_curves(out / "control_sets.png", {f"control set {t} ({', '.join(r['pair'])} not both; {r['frames']} frames)": {p: r["policies"][p]["curve"] for p in policies}
-                                               for t, r in results["control"].items()}, "living room, control sets")
+        plot_curves(
+            out / "control_sets.png",
+            {
+                f"control set {t} ({', '.join(r['pair'])} not both; {r['frames']} frames)": {
+                    p: r["policies"][p]["curve"] for p in policies
+                }
+                for t, r in results["control"].items()
+            },
+            "living room, control sets",
+        )
     if results["optimal"]:
         opt = results["optimal"]
-        plot_curves(out / "optimal.png", {f"living room, {len(opt['objects'])} objects, all {opt['orders_per_image']} orders": {p: r["curve"] for p, r in opt["policies"].items()}},
-                    "optimal order vs policies")
+        plot_curves(
+            out / "optimal.png",
+            {
+                f"living room, {len(opt['objects'])} objects, all {opt['orders_per_image']} "
+                f"orders": {p: r["curve"] for p, r in opt["policies"].items()}
+            },
+            "optimal order vs policies",
+        )
     if "living_room" in scenes:
-        plot_qualitative(out / "qualitative.png", reproduction, scenes["living_room"], [p for p in ("lspi", "fixed", "random", "oracle") if p in policies])
+        plot_qualitative(
+            out / "qualitative.png",
+            reproduction,
+            scenes["living_room"],
+            [p for p in ("lspi", "fixed", "random", "oracle") if p in policies],
+        )
         weights = scenes["living_room"]["policies"].get("lspi", {}).get("weights")
         if weights:
-            plot_policy_weights(out / "lspi_weights.png", np.asarray(weights[0]), scenes["living_room"]["actions"])
+            plot_policy_weights(
+                out / "lspi_weights.png", np.asarray(weights[0]), scenes["living_room"]["actions"]
+            )
     rows = jaccard_rows(reproduction, results)
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["scene"])
     writer.writeheader()
     for r in rows:
-        writer.writerow({k: ("" if v is None else (f"{v:.2f}" if isinstance(v, float) else v)) for k, v in r.items()})
+        writer.writerow(
+            {
+                k: ("" if v is None else (f"{v:.2f}" if isinstance(v, float) else v))
+                for k, v in r.items()
+            }
+        )
     write_text(out / "jaccard.csv", buf.getvalue())
-    md = ["| scene | class | ours (LSPI) | paper | ours - paper | Gupta CVPR13 | Gupta ECCV14 |", "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
-    md += [f"| {r['scene']} | {r['class']} | {_cell(r['ours'])} | {_cell(r['paper'])} | {_cell(r['ours_minus_paper'], signed=True)} | {_cell(r['gupta_cvpr13'])} | {_cell(r['gupta_eccv14'])} |" for r in rows]
-    write_text(out / "jaccard.md", "# Per-class Jaccard (%) per scene: LSPI policy, folds pooled\n\n" + "\n".join(md) + "\n")
+    md = [
+        "| scene | class | ours (LSPI) | paper | ours - paper | Gupta CVPR13 | Gupta ECCV14 |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    md += [
+        f"| {r['scene']} | {r['class']} | {_cell(r['ours'])} | {_cell(r['paper'])} | "
+        f"{_cell(r['ours_minus_paper'], signed=True)} | {_cell(r['gupta_cvpr13'])} | "
+        f"{_cell(r['gupta_eccv14'])} |"
+        for r in rows
+    ]
+    write_text(
+        out / "jaccard.md",
+        "# Per-class Jaccard (%) per scene: LSPI policy, folds pooled\n\n" + "\n".join(md) + "\n",
+    )
     run = describe_run(reproduction)
-    slim = {**results, "scenes": {s: {**r, "policies": {p: {k: v for k, v in pr.items() if k != "qualitative"} for p, pr in r["policies"].items()}} for s, r in scenes.items()}}
+    slim = {
+        **results,
+        "scenes": {
+            s: {
+                **r,
+                "policies": {
+                    p: {k: v for k, v in pr.items() if k != "qualitative"}
+                    for p, pr in r["policies"].items()
+                },
+            }
+            for s, r in scenes.items()
+        },
+    }
     write_json(out / "results.json", {"run": run, **slim, "jaccard": rows})
     write_text(out / "report.md", _report_text(reproduction, results, rows, run))
 
@@ -129,50 +210,109 @@ def write_report(reproduction, results: dict) -> None:
 def _report_text(reproduction, results, rows, run) -> str:
     policies = reproduction.config.policies
     lines = [
-        "# Reproduction of Reza & Kosecka, \"Reinforcement Learning for Semantic Segmentation in Indoor Scenes\"",
+        '# Reproduction of Reza & Kosecka, "Reinforcement Learning for Semantic Segmentation in '
+        'Indoor Scenes"',
         "",
         f"Command: `{reproduction.command}`; rlseg {run['rlseg']}, Python {run['python']}, "
-        f"numpy {run['numpy']}, scikit-learn {run['scikit-learn']}, {run['machine']}; feature config `{run['feature_config']}`.",
-        f"This run took {results['seconds_this_run'] / 60:.1f} min; steps run: {', '.join(results['steps_run']) or 'none'}; reused: {', '.join(results['steps_skipped']) or 'none'}.",
+        f"numpy {run['numpy']}, scikit-learn {run['scikit-learn']}, {run['machine']}; feature "
+        f"config `{run['feature_config']}`.",
+        f"This run took {results['seconds_this_run'] / 60:.1f} min; steps run: "
+        f"{', '.join(results['steps_run']) or 'none'}; reused: "
+        f"{', '.join(results['steps_skipped']) or 'none'}.",
         "",
-        "Segmenters are trained on the train split; each scene's policies are cross-validated on that scene's test frames",
-        f"({reproduction.config.folds} folds: learn on the others, score the held-out fold). The reward is the paper's pixel-wise",
-        "frequency-weighted Jaccard of the map after background (wall, floor, ceiling) and each action.",
+        "Segmenters are trained on the train split; each scene's policies are cross-validated on "
+        "that scene's test frames",
+        f"({reproduction.config.folds} folds: learn on the others, score the held-out fold). The "
+        f"reward is the paper's pixel-wise",
+        "frequency-weighted Jaccard of the map after background (wall, floor, ceiling) and each "
+        "action.",
     ]
     if results["untrainable"]:
-        lines += ["", f"Categories without a positive training region, left out of the action sets: {', '.join(results['untrainable'])}."]
-    lines += ["", "## Mean reward after all actions, per scene", "",
-              "Step 0 is the background-only map (the same for every policy); `lspi after 1` the map after LSPI's first object.", "",
-              "| scene | frames | background only | lspi after 1 | " + " | ".join(policies) + " |", "| --- | ---: | ---: | ---: |" + " ---: |" * len(policies)]
+        lines += [
+            "",
+            f"Categories without a positive training region, left out of the action sets: "
+            f"{', '.join(results['untrainable'])}.",
+        ]
+    lines += [
+        "",
+        "## Mean reward after all actions, per scene",
+        "",
+        "Step 0 is the background-only map (the same for every policy); `lspi after 1` the map "
+        "after LSPI's first object.",
+        "",
+        "| scene | frames | background only | lspi after 1 | " + " | ".join(policies) + " |",
+        "| --- | ---: | ---: | ---: |" + " ---: |" * len(policies),
+    ]
     for scene, r in results["scenes"].items():
         first = r["policies"][policies[0]]["curve"]
-        lines.append(f"| {scene} | {r['frames']} | {first[0]:.3f} | {r['policies'].get('lspi', r['policies'][policies[0]])['curve'][1]:.3f} | "
-                     + " | ".join(f"{r['policies'][p]['curve'][-1]:.3f}" for p in policies) + " |")
-    lines += ["", "## Mean reward summed over the action steps (area under the curve), per scene", "", "| scene | " + " | ".join(policies) + " |", "| --- |" + " ---: |" * len(policies)]
+        lines.append(
+            f"| {scene} | {r['frames']} | {first[0]:.3f} | "
+            f"{r['policies'].get('lspi', r['policies'][policies[0]])['curve'][1]:.3f} | "
+            + " | ".join(f"{r['policies'][p]['curve'][-1]:.3f}" for p in policies)
+            + " |"
+        )
+    lines += [
+        "",
+        "## Mean reward summed over the action steps (area under the curve), per scene",
+        "",
+        "| scene | " + " | ".join(policies) + " |",
+        "| --- |" + " ---: |" * len(policies),
+    ]
     for scene, r in results["scenes"].items():
-        lines.append(f"| {scene} | " + " | ".join(f"{sum(r['policies'][p]['curve']):.3f}" for p in policies) + " |")
+        lines.append(
+            f"| {scene} | "
+            + " | ".join(f"{sum(r['policies'][p]['curve']):.3f}" for p in policies)
+            + " |"
+        )
     lines += ["", "![curves](curves.png)"]
     if results["control"]:
-        lines += ["", "## Living-room control sets", "",
-                  "The paper chooses the folds' images so that a pair of frequent objects does not appear in every image; here a control",
-                  "set is the living-room test frames that do not contain both objects of the pair, with the paper's 9 control objects as actions.", ""]
+        lines += [
+            "",
+            "## Living-room control sets",
+            "",
+            "The paper chooses the folds' images so that a pair of frequent objects does not "
+            "appear in every image; here a control",
+            "set is the living-room test frames that do not contain both objects of the pair, with "
+            "the paper's 9 control objects as actions.",
+            "",
+        ]
         for tag, r in results["control"].items():
-            lines.append(f"- Set {tag} ({', '.join(r['pair'])}): {r['frames']} of {r['of']} frames; reward after {len(r['actions'])} actions: " +
-                         ", ".join(f"{p} {r['policies'][p]['curve'][-1]:.3f}" for p in policies))
+            lines.append(
+                f"- Set {tag} ({', '.join(r['pair'])}): {r['frames']} of {r['of']} frames; reward "
+                f"after {len(r['actions'])} actions: "
+                + ", ".join(f"{p} {r['policies'][p]['curve'][-1]:.3f}" for p in policies)
+            )
         lines += ["", "![control sets](control_sets.png)"]
     if results["optimal"]:
         o = results["optimal"]
-        lines += ["", "## Optimal order", "", f"The {len(o['objects'])} most frequent living-room objects ({', '.join(o['objects'])}); every one of the {o['orders_per_image']} orders per image, "
-                  "keeping the one with the largest summed reward. Mean reward after each action:", "",
-                  "| policy | " + " | ".join(str(i) for i in range(len(o['objects']) + 1)) + " |", "| --- |" + " ---: |" * (len(o["objects"]) + 1)]
+        lines += [
+            "",
+            "## Optimal order",
+            "",
+            f"The {len(o['objects'])} most frequent living-room objects "
+            f"({', '.join(o['objects'])}); every one of the {o['orders_per_image']} orders per "
+            f"image, "
+            "keeping the one with the largest summed reward. Mean reward after each action:",
+            "",
+            "| policy | " + " | ".join(str(i) for i in range(len(o["objects"]) + 1)) + " |",
+            "| --- |" + " ---: |" * (len(o["objects"]) + 1),
+        ]
         for p, r in o["policies"].items():
             lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in r["curve"]) + " |")
         lines += ["", "![optimal](optimal.png)"]
-    lines += ["", "## Per-class Jaccard (LSPI, folds pooled) beside the paper", "", "See [jaccard.md](jaccard.md) and `jaccard.csv`."]
+    lines += [
+        "",
+        "## Per-class Jaccard (LSPI, folds pooled) beside the paper",
+        "",
+        "See [jaccard.md](jaccard.md) and `jaccard.csv`.",
+    ]
     both = [r for r in rows if r["ours"] is not None and r["paper"] is not None]
     if both:
         better = sum(r["ours"] >= r["paper"] for r in both)
-        lines.append(f"Ours at least the paper's in {better} of {len(both)} (scene, class) cells; mean difference {np.mean([r['ours_minus_paper'] for r in both]):+.1f} points.")
+        lines.append(
+            f"Ours at least the paper's in {better} of {len(both)} (scene, class) cells; mean "
+            f"difference {np.mean([r['ours_minus_paper'] for r in both]):+.1f} points."
+        )
     if (reproduction.out / "qualitative.png").is_file():
         lines += ["", "## Living-room examples", "", "![qualitative](qualitative.png)"]
     if (reproduction.out / "lspi_weights.png").is_file():
@@ -184,10 +324,20 @@ def describe_run(reproduction) -> dict:
     """Versions, machine and configuration for the report."""
     import sklearn
 
-    return {"rlseg": __version__, "python": platform.python_version(), "numpy": np.__version__, "scikit-learn": sklearn.__version__,
-            "machine": platform.machine(), "config": asdict(reproduction.config), "feature_config": reproduction.cache.extractor.config_hash,
-            "data": shown_path(reproduction.dataset.source), "frames": len(reproduction.dataset),
-            "data_fingerprint": training_fingerprint(reproduction.features("train") + reproduction.features("test"))}
+    return {
+        "rlseg": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scikit-learn": sklearn.__version__,
+        "machine": platform.machine(),
+        "config": asdict(reproduction.config),
+        "feature_config": reproduction.cache.extractor.config_hash,
+        "data": shown_path(reproduction.dataset.source),
+        "frames": len(reproduction.dataset),
+        "data_fingerprint": training_fingerprint(
+            reproduction.features("train") + reproduction.features("test")
+        ),
+    }
 
 
 def shown_path(path: str) -> str:

@@ -10,13 +10,14 @@ the figures, ``jaccard.md``/``.csv``, ``results.json`` and ``report.md``.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -41,13 +42,16 @@ from rlseg_core.version import __version__
 
 log = logging.getLogger(__name__)
 
+
 @dataclass
 class ReproduceConfig:
     """What to run. The defaults are the paper's protocol."""
 
     scenes: list[str] | None = None
     folds: int = 3
-    policies: list[str] = field(default_factory=lambda: ["lspi", "fixed", "random", "oracle", "max-confidence"])
+    policies: list[str] = field(
+        default_factory=lambda: ["lspi", "fixed", "random", "oracle", "max-confidence"]
+    )
     control_sets: bool = True
     optimal_objects: int = 5
     qualitative_frames: int = 4
@@ -69,7 +73,15 @@ class Reproduction:
         Feature cache and models (default ``OUT/cache`` and ``OUT/models``).
     """
 
-    def __init__(self, registry, dataset: Dataset, out, config: ReproduceConfig | None = None, cache_dir=None, models_dir=None):
+    def __init__(
+        self,
+        registry,
+        dataset: Dataset,
+        out,
+        config: ReproduceConfig | None = None,
+        cache_dir=None,
+        models_dir=None,
+    ):
         self.registry, self.dataset, self.out = registry, dataset, Path(out)
         self.config = config or ReproduceConfig()
         self.scenes = self.config.scenes or list(registry.config.scenes)
@@ -82,11 +94,18 @@ class Reproduction:
         self._observations: dict[str, object] = {}
         self.ran: list[str] = []
         self.skipped: list[str] = []
-        self.command = f"rlseg reproduce {shown_path(dataset.source)} --out {self.out} --jobs {self.config.jobs}"
+        self.command = (
+            f"rlseg reproduce {shown_path(dataset.source)} --out {self.out} --jobs "
+            f"{self.config.jobs}"
+        )
 
     # -- step bookkeeping ---------------------------------------------------------------------
     def _key(self, name: str, inputs) -> str:
-        text = json.dumps({"step": name, "inputs": inputs, "features": self.cache.extractor.config_hash}, sort_keys=True, default=str)
+        text = json.dumps(
+            {"step": name, "inputs": inputs, "features": self.cache.extractor.config_hash},
+            sort_keys=True,
+            default=str,
+        )
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def step(self, name: str, inputs, compute) -> dict:
@@ -107,11 +126,14 @@ class Reproduction:
     # -- data -------------------------------------------------------------------------------
     def features(self, split: str) -> list:
         if split not in self._features:
-            self._features[split] = self.cache.load_all(self.dataset.subset(split), jobs=self.config.jobs)
+            self._features[split] = self.cache.load_all(
+                self.dataset.subset(split), jobs=self.config.jobs
+            )
         return self._features[split]
 
     def scene_categories(self, scene: str) -> list[str]:
-        """The categories of a scene's experiments (the living room's include the control objects)."""
+        """The categories of a scene's experiments (the living room's include the control
+        objects)."""
         names = self.registry.choose(scene=scene)
         if scene == "living_room" and self.config.control_sets:
             names += CONTROL_OBJECTS
@@ -127,7 +149,8 @@ class Reproduction:
         return list(dict.fromkeys(names))
 
     def observations(self, scene: str):
-        """What every model of the scene's experiments says about each of its test frames (memoised)."""
+        """What every model of the scene's experiments says about each of its test frames
+        (memoised)."""
         if scene not in self._observations:
             frames = [f for f in self.features("test") if f.scene == scene]
             if not frames:
@@ -142,74 +165,172 @@ class Reproduction:
         """Run (or resume) every step and write the figures, tables and report."""
         start = time.perf_counter()
         ids = self.dataset.ids
-        self.step("features", {"frames": ids}, lambda: {"computed": self.cache.fill(self.dataset, jobs=self.config.jobs)})
+        self.step(
+            "features",
+            {"frames": ids},
+            lambda: {"computed": self.cache.fill(self.dataset, jobs=self.config.jobs)},
+        )
         names = self.needed_categories()
         train_ids = self.dataset.subset("train").ids
-        models = self.step("models", {"categories": names, "train": train_ids, "params": {n: make_segmenter(self.registry, n, self.cache.extractor.feature_names).params for n in names}},
-                           lambda: self._train(names))
+        models = self.step(
+            "models",
+            {
+                "categories": names,
+                "train": train_ids,
+                "params": {
+                    n: make_segmenter(self.registry, n, self.cache.extractor.feature_names).params
+                    for n in names
+                },
+            },
+            lambda: self._train(names),
+        )
         self.trained = models["trained"]
-        results = {"scenes": {}, "control": {}, "optimal": None, "untrainable": models["untrainable"]}
+        results = {
+            "scenes": {},
+            "control": {},
+            "optimal": None,
+            "untrainable": models["untrainable"],
+        }
         for scene in self.scenes:
             scenario = self._scenario(self.registry.scene_objects(scene))
-            results["scenes"][scene] = self.step(f"scene-{scene}", self._inputs(scenario), lambda: self._cross_validate(scene, scenario))
+            results["scenes"][scene] = self.step(
+                f"scene-{scene}",
+                self._inputs(scenario),
+                functools.partial(self._cross_validate, scene, scenario),
+            )
         if self.config.control_sets and "living_room" in self.scenes:
             for tag, pair in CONTROL_PAIRS.items():
                 scenario = self._scenario(CONTROL_OBJECTS)
-                results["control"][tag] = self.step(f"control-{tag}", {**self._inputs(scenario), "pair": pair}, lambda: self._control(scenario, pair))
-            results["optimal"] = self.step("optimal", {"k": self.config.optimal_objects, **self._inputs(self._scenario(CONTROL_OBJECTS))}, self._optimal)
+                results["control"][tag] = self.step(
+                    f"control-{tag}",
+                    {**self._inputs(scenario), "pair": pair},
+                    functools.partial(self._control, scenario, pair),
+                )
+            results["optimal"] = self.step(
+                "optimal",
+                {"k": self.config.optimal_objects, **self._inputs(self._scenario(CONTROL_OBJECTS))},
+                self._optimal,
+            )
         results["seconds_this_run"] = time.perf_counter() - start
         results["steps_run"], results["steps_skipped"] = self.ran, self.skipped
         write_report(self, results)
         return results
 
     def _inputs(self, scenario: Scenario) -> dict:
-        params = {name: make_policy(self.registry, name, scenario).params for name in self.config.policies}
-        return {"background": scenario.background, "actions": scenario.actions, "reward": scenario.reward, "folds": self.config.folds,
-                "policies": params, "seed": self.registry.config.defaults["seed"], "models": self.trained, "version": __version__}
+        params = {
+            name: make_policy(self.registry, name, scenario).params for name in self.config.policies
+        }
+        return {
+            "background": scenario.background,
+            "actions": scenario.actions,
+            "reward": scenario.reward,
+            "folds": self.config.folds,
+            "policies": params,
+            "seed": self.registry.config.defaults["seed"],
+            "models": self.trained,
+            "version": __version__,
+        }
 
     def _scenario(self, objects: Sequence[str]) -> Scenario:
-        return scenario_for(self.registry, [n for n in self.registry.background + list(objects) if n in self.trained])
+        return scenario_for(
+            self.registry,
+            [n for n in self.registry.background + list(objects) if n in self.trained],
+        )
 
     def _train(self, names: list[str]) -> dict:
         train = self.features("train")
         trainable, untrainable = trainable_categories(self.registry, train, names)
-        rows = train_categories(self.registry, self.cache, train, trainable, self.models_dir, jobs=self.config.jobs, reuse=True)
+        rows = train_categories(
+            self.registry,
+            self.cache,
+            train,
+            trainable,
+            self.models_dir,
+            jobs=self.config.jobs,
+            reuse=True,
+        )
         return {"trained": trainable, "untrainable": untrainable, "metrics": rows}
 
     def _cross_validate(self, scene: str, scenario: Scenario) -> dict:
         obs = self.observations(scene)
-        cv = cross_validate(self.registry, scenario, obs, self.config.policies, folds=self.config.folds)
+        cv = cross_validate(
+            self.registry, scenario, obs, self.config.policies, folds=self.config.folds
+        )
         n_classes = len(self.registry.class_names)
         ids = [self.registry.category(n).class_id for n in scenario.names]
-        out = {"frames": len(obs), "folds": cv["folds"], "background": scenario.background, "actions": scenario.actions, "policies": {}}
+        out = {
+            "frames": len(obs),
+            "folds": cv["folds"],
+            "background": scenario.background,
+            "actions": scenario.actions,
+            "policies": {},
+        }
         qualitative = cv["folds"][0][: self.config.qualitative_frames]
         for name in self.config.policies:
             res = cv[name]
             conf = summed_confusion(res["finals"], n_classes)
             out["policies"][name] = {
-                "curve": res["curve"], "per_fold": res["per_fold"],
-                "jaccard": {self.registry.class_names[c - 1]: v for c, v in class_iou(conf, ids).items()},
+                "curve": res["curve"],
+                "per_fold": res["per_fold"],
+                "jaccard": {
+                    self.registry.class_names[c - 1]: v for c, v in class_iou(conf, ids).items()
+                },
                 "weights": res["weights"][:1],
-                "qualitative": {ep.obs.features.frame_id: ep.canvas.label.tolist() for ep in res["finals"] if ep.obs.features.frame_id in qualitative},
+                "qualitative": {
+                    ep.obs.features.frame_id: ep.canvas.label.tolist()
+                    for ep in res["finals"]
+                    if ep.obs.features.frame_id in qualitative
+                },
             }
         return out
 
     def _control(self, scenario: Scenario, pair) -> dict:
         obs = self.observations("living_room")
         a, b = (self.registry.category(n).class_id for n in pair)
-        chosen = [o for o in obs if not (o.features.label_hist[:, a].sum() > 0 and o.features.label_hist[:, b].sum() > 0)]
-        cv = cross_validate(self.registry, scenario, chosen, self.config.policies, folds=self.config.folds)
-        return {"pair": list(pair), "frames": len(chosen), "of": len(obs), "actions": scenario.actions,
-                "rule": "living-room test frames that do not contain both objects of the pair",
-                "policies": {name: {"curve": cv[name]["curve"], "per_fold": cv[name]["per_fold"]} for name in self.config.policies}}
+        chosen = [
+            o
+            for o in obs
+            if not (o.features.label_hist[:, a].sum() > 0 and o.features.label_hist[:, b].sum() > 0)
+        ]
+        cv = cross_validate(
+            self.registry, scenario, chosen, self.config.policies, folds=self.config.folds
+        )
+        return {
+            "pair": list(pair),
+            "frames": len(chosen),
+            "of": len(obs),
+            "actions": scenario.actions,
+            "rule": "living-room test frames that do not contain both objects of the pair",
+            "policies": {
+                name: {"curve": cv[name]["curve"], "per_fold": cv[name]["per_fold"]}
+                for name in self.config.policies
+            },
+        }
 
     def _optimal(self) -> dict:
         obs_all = self.observations("living_room")
-        counts = {n: sum(o.features.label_hist[:, self.registry.category(n).class_id].sum() > 0 for o in obs_all) for n in CONTROL_OBJECTS if n in self.trained}
-        top = sorted(counts, key=lambda n: (-counts[n], CONTROL_OBJECTS.index(n)))[: self.config.optimal_objects]
+        counts = {
+            n: sum(
+                o.features.label_hist[:, self.registry.category(n).class_id].sum() > 0
+                for o in obs_all
+            )
+            for n in CONTROL_OBJECTS
+            if n in self.trained
+        }
+        top = sorted(counts, key=lambda n: (-counts[n], CONTROL_OBJECTS.index(n)))[
+            : self.config.optimal_objects
+        ]
         scenario = self._scenario(top)
-        cv = cross_validate(self.registry, scenario, obs_all, self.config.policies, folds=self.config.folds)
+        cv = cross_validate(
+            self.registry, scenario, obs_all, self.config.policies, folds=self.config.folds
+        )
         optimal_curve, _ = evaluate(make_policy(self.registry, "optimal", scenario), obs_all)
-        return {"objects": top, "frames_with_object": {n: int(counts[n]) for n in top}, "orders_per_image": int(np.prod(range(1, len(top) + 1))),
-                "policies": {**{name: {"curve": cv[name]["curve"]} for name in self.config.policies},
-                             "optimal": {"curve": optimal_curve.mean(axis=0).tolist()}}}
+        return {
+            "objects": top,
+            "frames_with_object": {n: int(counts[n]) for n in top},
+            "orders_per_image": int(np.prod(range(1, len(top) + 1))),
+            "policies": {
+                **{name: {"curve": cv[name]["curve"]} for name in self.config.policies},
+                "optimal": {"curve": optimal_curve.mean(axis=0).tolist()},
+            },
+        }

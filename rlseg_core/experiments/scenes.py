@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -24,9 +24,13 @@ class _Observe:
         return observe(features, self.models)
 
 
-def observe_frames(frames: Sequence[FrameFeatures], models: dict, jobs: int = 1, progress: bool = True) -> list[Observation]:
+def observe_frames(
+    frames: Sequence[FrameFeatures], models: dict, jobs: int = 1, progress: bool = True
+) -> list[Observation]:
     """Run every model on every frame (in parallel through joblib)."""
-    return parallel_map(_Observe(models), list(frames), jobs=jobs, desc="segmenting", progress=progress)
+    return parallel_map(
+        _Observe(models), list(frames), jobs=jobs, desc="segmenting", progress=progress
+    )
 
 
 def folds_of(n: int, folds: int, seed: int) -> list[np.ndarray]:
@@ -36,11 +40,18 @@ def folds_of(n: int, folds: int, seed: int) -> list[np.ndarray]:
     return np.array_split(np.random.default_rng(seed).permutation(n), folds)
 
 
-def cross_validate(registry, scenario: Scenario, observations: Sequence[Observation], policies: Sequence[str],
-                   folds: int = 3, params: dict | None = None) -> dict:
+def cross_validate(
+    registry,
+    scenario: Scenario,
+    observations: Sequence[Observation],
+    policies: Sequence[str],
+    folds: int = 3,
+    params: dict | None = None,
+) -> dict:
     """K-fold cross-validation of each policy: train on the other folds, score the held-out one.
 
-    Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions, "per_fold": [...],
+    Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions, "per_fold":
+    [...],
     "finals": [Episode per frame, in fold order], "frames": [...]}}`` plus ``"folds"``.
     """
     params = params or {}
@@ -59,5 +70,10 @@ def cross_validate(registry, scenario: Scenario, observations: Sequence[Observat
             if policy.weights is not None:
                 weights.append(policy.weights.tolist())
         all_curves = np.concatenate(curves)
-        out[name] = {"curve": all_curves.mean(axis=0).tolist(), "per_fold": per_fold, "finals": finals, "weights": weights}
+        out[name] = {
+            "curve": all_curves.mean(axis=0).tolist(),
+            "per_fold": per_fold,
+            "finals": finals,
+            "weights": weights,
+        }
     return out

@@ -57,12 +57,14 @@ def estimate_normals(points: np.ndarray, radius: int = 3) -> np.ndarray:
     valid = np.isfinite(points[..., 2])
     filled = np.where(valid[..., None], points, 0).astype(np.float32)
     k = 2 * radius + 1
-    weight = cv2.boxFilter(valid.astype(np.float32), -1, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE)
+    weight = cv2.boxFilter(
+        valid.astype(np.float32), -1, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE
+    )
     smooth = cv2.boxFilter(filled, -1, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE)
     smooth = smooth / np.maximum(weight, 1e-6)[..., None]
     pad = np.pad(smooth, ((radius, radius), (radius, radius), (0, 0)), mode="edge")
-    du = pad[radius:-radius, 2 * radius:] - pad[radius:-radius, : -2 * radius]
-    dv = pad[2 * radius:, radius:-radius] - pad[: -2 * radius, radius:-radius]
+    du = pad[radius:-radius, 2 * radius :] - pad[radius:-radius, : -2 * radius]
+    dv = pad[2 * radius :, radius:-radius] - pad[: -2 * radius, radius:-radius]
     n = np.cross(du, dv)
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -74,7 +76,9 @@ def estimate_normals(points: np.ndarray, radius: int = 3) -> np.ndarray:
     return n.astype(np.float32)
 
 
-def estimate_up(normals: np.ndarray, valid: np.ndarray, step: int = 3, min_fraction: float = 0.05) -> tuple[np.ndarray, str]:
+def estimate_up(
+    normals: np.ndarray, valid: np.ndarray, step: int = 3, min_fraction: float = 0.05
+) -> tuple[np.ndarray, str]:
     """Estimate the up direction from surface normals (Gupta et al.'s iterative scheme).
 
     Normals nearly parallel to the current estimate (floors, ceilings, table tops) should align
@@ -103,11 +107,17 @@ def estimate_up(normals: np.ndarray, valid: np.ndarray, step: int = 3, min_fract
         up, refined = cand / np.linalg.norm(cand), True
     if refined:
         return up, "surfaces"
-    warnings.warn("no floor or wall surfaces found to estimate gravity; using the camera's up axis", RuntimeWarning, stacklevel=2)
+    warnings.warn(
+        "no floor or wall surfaces found to estimate gravity; using the camera's up axis",
+        RuntimeWarning,
+        stacklevel=2,
+    )
     return CAMERA_UP.copy(), "camera"
 
 
-def compute_geometry(frame: RGBDFrame, normal_radius: int = 3, floor_percentile: float = 1.0) -> Geometry:
+def compute_geometry(
+    frame: RGBDFrame, normal_radius: int = 3, floor_percentile: float = 1.0
+) -> Geometry:
     """Points, normals, up direction and heights above the floor of ``frame``.
 
     The floor height is the ``floor_percentile`` of the points' heights along ``up``.

@@ -46,7 +46,9 @@ def _refine(points: np.ndarray) -> np.ndarray:
     return np.append(n, -n @ centre)
 
 
-def find_planes(geometry: Geometry, rng: np.random.Generator, params: PlaneParams = PlaneParams()) -> list[tuple[np.ndarray, np.ndarray]]:
+def find_planes(
+    geometry: Geometry, rng: np.random.Generator, params: PlaneParams = PlaneParams()
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Find up to ``params.max_planes`` large planar regions.
 
     Each round draws ``hypotheses`` point triplets from the unassigned pixels (on a grid of

@@ -1,4 +1,5 @@
-"""On-disk cache of :class:`~rlseg_core.regions.features.FrameFeatures`, keyed by content and config.
+"""On-disk cache of :class:`~rlseg_core.regions.features.FrameFeatures`, keyed by content and
+config.
 
 Layout: ``CACHE_DIR/<config_hash>/<content_hash>.npz`` plus ``config.json`` describing the
 configuration. The key is the frame's :attr:`~rlseg_core.io.frame.RGBDFrame.content_hash` (rgb,
@@ -63,10 +64,14 @@ class FeatureCache:
 
     def save(self, features: FrameFeatures) -> None:
         arrays = {k: getattr(features, k) for k in _ARRAYS if getattr(features, k) is not None}
-        arrays["meta"] = np.array([features.frame_id, features.config_hash, features.scene or "", features.content_key])
+        arrays["meta"] = np.array(
+            [features.frame_id, features.config_hash, features.scene or "", features.content_key]
+        )
         write_with(self.path(features.content_key), lambda tmp: np.savez_compressed(tmp, **arrays))
 
-    def load(self, key: str, frame_id: str | None = None, scene: str | None = None) -> FrameFeatures:
+    def load(
+        self, key: str, frame_id: str | None = None, scene: str | None = None
+    ) -> FrameFeatures:
         """Read the entry of content key ``key`` (named ``frame_id`` with ``scene`` in the result,
         as the caller's dataset knows them); a corrupt or foreign file is an error naming it."""
         path = self.path(key)
@@ -77,12 +82,26 @@ class FeatureCache:
         except FileNotFoundError:
             raise RlsegError(f"{path}: not in the feature cache") from None
         except (ValueError, KeyError, OSError, zipfile.BadZipFile) as exc:
-            raise RlsegError(f"{path}: corrupt feature-cache entry ({exc}); delete it to recompute") from None
+            raise RlsegError(
+                f"{path}: corrupt feature-cache entry ({exc}); delete it to recompute"
+            ) from None
         if len(meta) != len(_META) or meta[3] != key:
-            raise RlsegError(f"{path}: feature-cache entry of another frame or an older format; delete it to recompute")
+            raise RlsegError(
+                f"{path}: feature-cache entry of another frame or an older format; delete it to "
+                f"recompute"
+            )
         if meta[1] != self.extractor.config_hash:
-            raise RlsegError(f"{path}: computed with feature config {meta[1]}, expected {self.extractor.config_hash}")
-        features = FrameFeatures(frame_id=meta[0], config_hash=meta[1], scene=meta[2] or None, content_key=meta[3], **values)
+            raise RlsegError(
+                f"{path}: computed with feature config {meta[1]}, expected "
+                f"{self.extractor.config_hash}"
+            )
+        features = FrameFeatures(
+            frame_id=meta[0],
+            config_hash=meta[1],
+            scene=meta[2] or None,
+            content_key=meta[3],
+            **values,
+        )
         if frame_id is not None:
             features = replace(features, frame_id=frame_id, scene=scene)
         return features
@@ -90,17 +109,28 @@ class FeatureCache:
     def keys(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> tuple[list[str], int]:
         """Content keys of every frame of ``dataset``, computing and storing missing entries;
         also returns how many were computed."""
-        done = parallel_map(_ExtractInto(self, dataset), range(len(dataset)), jobs=jobs, desc="features", progress=progress)
+        done = parallel_map(
+            _ExtractInto(self, dataset),
+            range(len(dataset)),
+            jobs=jobs,
+            desc="features",
+            progress=progress,
+        )
         return [key for key, _ in done], sum(computed for _, computed in done)
 
     def fill(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> int:
         """Compute the features of every frame of ``dataset`` not yet cached; returns how many."""
         return self.keys(dataset, jobs=jobs, progress=progress)[1]
 
-    def load_all(self, dataset: Dataset, jobs: int = 1, progress: bool = True) -> list[FrameFeatures]:
+    def load_all(
+        self, dataset: Dataset, jobs: int = 1, progress: bool = True
+    ) -> list[FrameFeatures]:
         """Features of every frame of ``dataset`` (computing missing ones first)."""
         keys, _ = self.keys(dataset, jobs=jobs, progress=progress)
-        return [self.load(key, r.frame_id, r.scene) for key, r in zip(keys, dataset.records)]
+        return [
+            self.load(key, r.frame_id, r.scene)
+            for key, r in zip(keys, dataset.records, strict=True)
+        ]
 
 
 class _ExtractInto:

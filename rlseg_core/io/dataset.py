@@ -1,12 +1,13 @@
-"""Datasets: lazily loaded sequences of :class:`~rlseg_core.io.frame.RGBDFrame` with split and scene."""
+"""Datasets: lazily loaded sequences of :class:`~rlseg_core.io.frame.RGBDFrame` with split and
+scene."""
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Iterator, Sequence
 
 import numpy as np
 
@@ -78,7 +79,12 @@ class Dataset:
                 return self._load(record)
         raise DatasetError(f"{self.source}: no frame with id '{frame_id}'")
 
-    def subset(self, split: str | None = None, scenes: Sequence[str] | str | None = None, ids: Sequence[str] | None = None) -> "Dataset":
+    def subset(
+        self,
+        split: str | None = None,
+        scenes: Sequence[str] | str | None = None,
+        ids: Sequence[str] | None = None,
+    ) -> Dataset:
         """A view restricted to a split (``train``, ``test`` or ``all``/None), scenes and/or ids."""
         if split not in (None, "all", "train", "test"):
             raise DatasetError(f"unknown split '{split}'; expected train, test or all")
@@ -124,7 +130,10 @@ class Dataset:
             "labelled_frames": labelled,
             "splits": dict(sorted(per_split.items())),
             "scenes": dict(sorted(per_scene.items(), key=lambda kv: (-kv[1], kv[0]))),
-            "class_pixels": {"unlabelled": int(pixels[0]), **{n: int(pixels[i + 1]) for i, n in enumerate(self.class_names)}},
+            "class_pixels": {
+                "unlabelled": int(pixels[0]),
+                **{n: int(pixels[i + 1]) for i, n in enumerate(self.class_names)},
+            },
             "problems": problems,
         }
 
@@ -148,4 +157,6 @@ def open_dataset(path: str | Path, host, **options) -> Dataset:
         if provided.obj.can_open(path):
             return provided.obj(path, **options)
     known = ", ".join(sorted(host.tables["datasets"])) or "none"
-    raise DatasetError(f"{path}: not a dataset layout any installed reader recognises (readers: {known})")
+    raise DatasetError(
+        f"{path}: not a dataset layout any installed reader recognises (readers: {known})"
+    )

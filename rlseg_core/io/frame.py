@@ -32,14 +32,16 @@ class Intrinsics:
         for name in ("fx", "fy"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise FrameError(f"intrinsics field '{name}' must be a positive number, got {value!r}")
+                raise FrameError(
+                    f"intrinsics field '{name}' must be a positive number, got {value!r}"
+                )
 
-    def scaled(self, factor: float) -> "Intrinsics":
+    def scaled(self, factor: float) -> Intrinsics:
         """The intrinsics of the same camera with images resized by ``factor``."""
         return Intrinsics(self.fx * factor, self.fy * factor, self.cx * factor, self.cy * factor)
 
     @classmethod
-    def from_json(cls, path: str | Path) -> "Intrinsics":
+    def from_json(cls, path: str | Path) -> Intrinsics:
         """Read ``fx, fy, cx, cy`` from a JSON file such as NYUv2's ``intrinsics.json``."""
         path = Path(path)
         data = read_json(path, "intrinsics file", FrameError)
@@ -95,7 +97,11 @@ class RGBDFrame:
         rgb, depth = np.asarray(self.rgb), np.asarray(self.depth)
         if rgb.ndim == 2 or (rgb.ndim == 3 and rgb.shape[2] != 3):
             channels = 1 if rgb.ndim == 2 else rgb.shape[2]
-            hint = " (RGBA? drop the alpha channel)" if channels == 4 else " (grayscale? stack it to 3 channels)"
+            hint = (
+                " (RGBA? drop the alpha channel)"
+                if channels == 4
+                else " (grayscale? stack it to 3 channels)"
+            )
             raise FrameError(f"{where}: rgb has {channels} channel(s); expected 3{hint}")
         if rgb.ndim != 3:
             raise FrameError(f"{where}: rgb must be an HxWx3 array, got shape {rgb.shape}")
@@ -104,14 +110,19 @@ class RGBDFrame:
         if depth.ndim != 2:
             raise FrameError(f"{where}: depth must be an HxW array, got shape {depth.shape}")
         if depth.shape != rgb.shape[:2]:
-            raise FrameError(f"{where}: depth is {_hw(depth.shape)} but rgb is {_hw(rgb.shape)}; they must match")
+            raise FrameError(
+                f"{where}: depth is {_hw(depth.shape)} but rgb is {_hw(rgb.shape)}; they must match"
+            )
         if not np.issubdtype(depth.dtype, np.floating):
             raise FrameError(
-                f"{where}: depth must be float metres, got {depth.dtype} (divide integer millimetres by 1000)"
+                f"{where}: depth must be float metres, got {depth.dtype} (divide integer "
+                f"millimetres by 1000)"
             )
         depth = depth.astype(np.float32, copy=False)
         if np.isinf(depth).any():
-            raise FrameError(f"{where}: depth contains infinite values; use NaN to mark missing depth")
+            raise FrameError(
+                f"{where}: depth contains infinite values; use NaN to mark missing depth"
+            )
         finite = depth[np.isfinite(depth)]
         if finite.size and finite.min() < 0:
             raise FrameError(f"{where}: depth contains negative values (min {finite.min():.3f})")
@@ -123,7 +134,10 @@ class RGBDFrame:
         if self.label is not None:
             label = np.asarray(self.label)
             if label.shape != rgb.shape[:2]:
-                raise FrameError(f"{where}: label is {_hw(label.shape)} but rgb is {_hw(rgb.shape)}; they must match")
+                raise FrameError(
+                    f"{where}: label is {_hw(label.shape)} but rgb is {_hw(rgb.shape)}; they must "
+                    f"match"
+                )
             if not np.issubdtype(label.dtype, np.integer):
                 raise FrameError(f"{where}: label must be an integer array, got {label.dtype}")
             self.label = label
@@ -134,7 +148,9 @@ class RGBDFrame:
         """Hex digest of the pixels, depth, labels and intrinsics: the frame's identity for caching
         and seeding, so that renaming a file changes no result and other pixels never share one."""
         digest = hashlib.sha256()
-        digest.update(repr((self.rgb.shape, tuple(float(v) for v in astuple(self.intrinsics)))).encode())
+        digest.update(
+            repr((self.rgb.shape, tuple(float(v) for v in astuple(self.intrinsics)))).encode()
+        )
         digest.update(np.ascontiguousarray(self.rgb).tobytes())
         digest.update(np.ascontiguousarray(self.depth, np.float32).tobytes())
         if self.label is not None:
@@ -195,7 +211,9 @@ def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
     """Integer depth (``depth_scale`` units per metre, 0 = missing) as float32 metres with NaN
     for missing values, checked for plausible units (:func:`check_depth_units`)."""
     if not (np.isfinite(depth_scale) and depth_scale > 0):
-        raise FrameError(f"depth scale must be a positive number of depth units per metre, got {depth_scale!r}")
+        raise FrameError(
+            f"depth scale must be a positive number of depth units per metre, got {depth_scale!r}"
+        )
     depth = raw.astype(np.float32) / float(depth_scale)
     depth[raw == 0] = np.nan
     check_depth_units(depth, where, depth_scale)
@@ -211,9 +229,12 @@ def check_depth_units(depth: np.ndarray, path, depth_scale: float) -> None:
     low, high = PLAUSIBLE_MEDIAN_DEPTH_M
     if not low <= median <= high:
         raise FrameError(
-            f"{path}: median depth is {median:.4g} m with a depth scale of {depth_scale:g} units per metre, "
-            f"outside the plausible {low:g}-{high:g} m; expected millimetres in a 16-bit PNG (--depth-scale 1000), "
-            "or set --depth-scale to the file's units per metre")
+            f"{path}: median depth is {median:.4g} m with a depth scale of {depth_scale:g} units "
+            f"per metre, "
+            f"outside the plausible {low:g}-{high:g} m; expected millimetres in a 16-bit PNG "
+            f"(--depth-scale 1000), "
+            "or set --depth-scale to the file's units per metre"
+        )
 
 
 def read_label(path: str | Path, n_classes: int) -> np.ndarray:
@@ -221,7 +242,9 @@ def read_label(path: str | Path, n_classes: int) -> np.ndarray:
     path = Path(path)
     label = _imread(path, "label", cv2.IMREAD_UNCHANGED)
     if label.ndim != 2 or label.dtype != np.uint8:
-        raise FrameError(f"{path}: label must be a single-channel 8-bit PNG, got {label.dtype} {label.shape}")
+        raise FrameError(
+            f"{path}: label must be a single-channel 8-bit PNG, got {label.dtype} {label.shape}"
+        )
     if label.max() > n_classes:
         raise FrameError(f"{path}: label value {int(label.max())} exceeds the {n_classes} classes")
     return label

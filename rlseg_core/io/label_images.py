@@ -3,8 +3,8 @@ image, and a legend JSON naming the class and colour of every id in the map."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -12,7 +12,9 @@ from rlseg_core.experiments.figures import colour_labels, label_palette
 from rlseg_core.io.atomic import write_json, write_with
 
 
-def write_label_png(path: Path, label: np.ndarray, rgb: np.ndarray, class_names: Sequence[str]) -> None:
+def write_label_png(
+    path: Path, label: np.ndarray, rgb: np.ndarray, class_names: Sequence[str]
+) -> None:
     """Write ``path`` (palette PNG of class ids), ``*_overlay.png`` and ``*_legend.json``."""
     from PIL import Image
 
@@ -22,7 +24,9 @@ def write_label_png(path: Path, label: np.ndarray, rgb: np.ndarray, class_names:
     image.putpalette(palette.ravel().tolist())
     write_with(path, lambda tmp: image.save(tmp, format="PNG"))
     overlay = Image.fromarray((0.45 * rgb + 0.55 * colour_labels(label, n)).astype(np.uint8))
-    write_with(path.with_name(path.stem + "_overlay.png"), lambda tmp: overlay.save(tmp, format="PNG"))
+    write_with(
+        path.with_name(path.stem + "_overlay.png"), lambda tmp: overlay.save(tmp, format="PNG")
+    )
     legend = {
         int(c): {"name": class_names[c - 1] if c else "(none)", "rgb": [int(v) for v in palette[c]]}
         for c in np.unique(label)

@@ -34,7 +34,8 @@ def sha256(path: Path) -> str:
 
 
 def category_folder(models_dir: str | Path, name: str) -> Path:
-    """``models_dir/name``, refusing a name that is not a plain folder name inside ``models_dir``."""
+    """``models_dir/name``, refusing a name that is not a plain folder name inside
+    ``models_dir``."""
     root = Path(models_dir)
     problem = name_problem(name)
     if problem:
@@ -45,7 +46,9 @@ def category_folder(models_dir: str | Path, name: str) -> Path:
     return folder
 
 
-def save_model_folder(folder: str | Path, ensembles: dict[str, TreeEnsemble], manifest: dict) -> None:
+def save_model_folder(
+    folder: str | Path, ensembles: dict[str, TreeEnsemble], manifest: dict
+) -> None:
     """Write ensembles and manifest into ``folder`` atomically (replacing an older version)."""
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
@@ -62,7 +65,10 @@ def save_model_folder(folder: str | Path, ensembles: dict[str, TreeEnsemble], ma
             raise ModelError(f"{folder}: exists and is not a model folder; refusing to replace it")
         if folder.exists():
             if not (folder / MANIFEST).is_file() and any(folder.iterdir()):
-                raise ModelError(f"{folder}: exists, is not empty and holds no {MANIFEST}; refusing to replace it")
+                raise ModelError(
+                    f"{folder}: exists, is not empty and holds no {MANIFEST}; refusing to replace "
+                    f"it"
+                )
             old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
             folder.rename(old)
         tmp.rename(folder)
@@ -76,11 +82,18 @@ def save_model_folder(folder: str | Path, ensembles: dict[str, TreeEnsemble], ma
 def read_manifest(folder: str | Path) -> dict:
     """The manifest of a model folder; a missing or malformed one is a :class:`ModelError`."""
     path = Path(folder) / MANIFEST
-    manifest = read_json(path, f"model manifest (is {Path(folder).name} a trained category?)", ModelError)
+    manifest = read_json(
+        path, f"model manifest (is {Path(folder).name} a trained category?)", ModelError
+    )
     if not isinstance(manifest, dict):
-        raise ModelError(f"{path}: a model manifest must be a JSON object, got {type(manifest).__name__}")
+        raise ModelError(
+            f"{path}: a model manifest must be a JSON object, got {type(manifest).__name__}"
+        )
     if manifest.get("format") != FORMAT:
-        raise ModelError(f"{path}: unknown model format {manifest.get('format')!r}, expected {FORMAT} (retrain the category)")
+        raise ModelError(
+            f"{path}: unknown model format {manifest.get('format')!r}, expected {FORMAT} (retrain "
+            f"the category)"
+        )
     return manifest
 
 
@@ -93,14 +106,25 @@ def load_ensembles(folder: str | Path, manifest: dict) -> dict[str, TreeEnsemble
         raise ModelError(f"{where}: key 'files' must be an object of model parts")
     out = {}
     for name, entry in files.items():
-        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str) or not isinstance(entry.get("sha256"), str):
-            raise ModelError(f"{where}: part '{name}' must be an object with string fields 'file' and 'sha256'")
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("file"), str)
+            or not isinstance(entry.get("sha256"), str)
+        ):
+            raise ModelError(
+                f"{where}: part '{name}' must be an object with string fields 'file' and 'sha256'"
+            )
         if not _PART_FILE.fullmatch(entry["file"]):
-            raise ModelError(f"{where}: part '{name}' names file {entry['file']!r}; expected a plain name ending in .npz inside the folder")
+            raise ModelError(
+                f"{where}: part '{name}' names file {entry['file']!r}; expected a plain name "
+                f"ending in .npz inside the folder"
+            )
         path = folder / entry["file"]
         if not path.is_file() or path.is_symlink():
             raise ModelError(f"{path}: model part '{name}' is missing (or not a regular file)")
         if sha256(path) != entry["sha256"]:
-            raise ModelError(f"{path}: content does not match the manifest's SHA-256 (modified or corrupted)")
+            raise ModelError(
+                f"{path}: content does not match the manifest's SHA-256 (modified or corrupted)"
+            )
         out[name] = TreeEnsemble.load(path)
     return out

@@ -5,9 +5,10 @@ from __future__ import annotations
 import importlib.metadata
 import os
 import sys
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import pluggy
 
@@ -50,8 +51,15 @@ class PluginHost:
         Load the plugins of the ``rlseg`` entry-point group (the built-ins are among them).
     """
 
-    def __init__(self, extra_plugins: Iterable[Any] = (), blocked: Iterable[str] = (), load_entry_points: bool = True):
-        self.blocked = set(blocked) | {n.strip() for n in os.environ.get(BLOCK_ENV, "").split(",") if n.strip()}
+    def __init__(
+        self,
+        extra_plugins: Iterable[Any] = (),
+        blocked: Iterable[str] = (),
+        load_entry_points: bool = True,
+    ):
+        self.blocked = set(blocked) | {
+            n.strip() for n in os.environ.get(BLOCK_ENV, "").split(",") if n.strip()
+        }
         self.pm = pluggy.PluginManager(hookspecs.PROJECT)
         self._distributions: dict[str, tuple[str, str]] = {}
         self.pm.add_hookspecs(hookspecs)
@@ -78,7 +86,9 @@ class PluginHost:
             try:
                 module = ep.load()
             except Exception as exc:  # noqa: BLE001 - any import failure of a plugin is reported
-                raise PluginError(f"plugin '{ep.name}' ({ep.value}) failed to import: {type(exc).__name__}: {exc}") from exc
+                raise PluginError(
+                    f"plugin '{ep.name}' ({ep.value}) failed to import: {type(exc).__name__}: {exc}"
+                ) from exc
             self._register(module, ep.name, dist=ep.dist)
 
     def _register(self, plugin: Any, name: str, dist=None) -> None:
@@ -91,7 +101,9 @@ class PluginHost:
         if dist is not None:
             self._distributions[name] = (dist.metadata["Name"], dist.version)
 
-    def call_hook(self, hook_name: str, on_register: Callable[[str, tuple], None], **kwargs) -> None:
+    def call_hook(
+        self, hook_name: str, on_register: Callable[[str, tuple], None], **kwargs
+    ) -> None:
         """Call ``hook_name`` through pluggy with a ``register`` callback that tells
         ``on_register(plugin_name, args)`` which plugin registered each item.
 
@@ -111,20 +123,30 @@ class PluginHost:
             raise
         except Exception as exc:  # noqa: BLE001 - a plugin's own failure is reported with its name
             plugin = _raiser(owners, exc.__traceback__)
-            raise PluginError(f"plugin '{plugin}' raised in {hook_name}: {type(exc).__name__}: {exc}") from exc
+            raise PluginError(
+                f"plugin '{plugin}' raised in {hook_name}: {type(exc).__name__}: {exc}"
+            ) from exc
 
     def _collect(self, hook_name: str) -> dict[str, Provided]:
         table: dict[str, Provided] = {}
 
         def on_register(plugin_name: str, args: tuple) -> None:
             if len(args) != 2:
-                raise PluginError(f"plugin '{plugin_name}': {hook_name} must call register(name, cls), got {len(args)} argument(s)")
+                raise PluginError(
+                    f"plugin '{plugin_name}': {hook_name} must call register(name, cls), got "
+                    f"{len(args)} argument(s)"
+                )
             name, obj = args
             if not isinstance(name, str) or not name:
-                raise PluginError(f"plugin '{plugin_name}': {hook_name} registered a non-string name {name!r}")
+                raise PluginError(
+                    f"plugin '{plugin_name}': {hook_name} registered a non-string name {name!r}"
+                )
             if name in table:
                 first, second = sorted((table[name].plugin, plugin_name))
-                raise PluginError(f"{hook_name}: '{name}' registered by both plugin '{first}' and plugin '{second}'")
+                raise PluginError(
+                    f"{hook_name}: '{name}' registered by both plugin '{first}' and plugin "
+                    f"'{second}'"
+                )
             table[name] = Provided(name, obj, plugin_name)
 
         self.call_hook(hook_name, on_register)
@@ -145,13 +167,16 @@ class PluginHost:
             if plugin is None:  # a blocked name
                 continue
             provides = {
-                what: sorted(p.name for p in table.values() if p.plugin == name) for what, table in self.tables.items()
+                what: sorted(p.name for p in table.values() if p.plugin == name)
+                for what, table in self.tables.items()
             }
             dist, version = self._distributions.get(name, (None, None))
             out.append(
                 {
                     "name": name,
-                    "module": plugin.__name__ if isinstance(plugin, ModuleType) else type(plugin).__name__,
+                    "module": plugin.__name__
+                    if isinstance(plugin, ModuleType)
+                    else type(plugin).__name__,
                     "distribution": dist,
                     "version": version,
                     "provides": {k: v for k, v in provides.items() if v},

@@ -9,8 +9,9 @@ policy base classes, :class:`rlseg_core.io.dataset.Dataset` and
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol, Sequence, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -61,7 +62,9 @@ class Superpixelizer(Protocol):
     def config(self) -> dict:
         """JSON-serialisable parameters (part of the feature-cache key)."""
 
-    def segment(self, frame: RGBDFrame, geometry: Geometry, rng: np.random.Generator) -> Superpixels:
+    def segment(
+        self, frame: RGBDFrame, geometry: Geometry, rng: np.random.Generator
+    ) -> Superpixels:
         """A partition of ``frame`` into regions; deterministic given ``rng``."""
 
 
@@ -105,14 +108,17 @@ class CategorySegmenter(Protocol):
         """Write the model folder atomically (plain arrays and JSON, no pickles)."""
 
     @classmethod
-    def load(cls, folder: Path, category: Category, feature_names: Sequence[str], feature_hash: str) -> Any:
+    def load(
+        cls, folder: Path, category: Category, feature_names: Sequence[str], feature_hash: str
+    ) -> Any:
         """Read a model folder written by :meth:`save`, refusing one of another category,
         kind or feature configuration with a :class:`~rlseg_core.errors.ModelError`."""
 
 
 @runtime_checkable
 class CombinationPolicy(Protocol):
-    """A combination policy (``rlseg_register_policies``), made as ``cls(scenario, seed, **params)``;
+    """A combination policy (``rlseg_register_policies``), made as ``cls(scenario, seed,
+    **params)``;
     subclass :class:`~rlseg_core.combine.policy.Policy`.
 
     ``needs_fitting`` and ``needs_ground_truth`` declare what it needs; ``params`` are its

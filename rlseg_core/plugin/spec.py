@@ -19,7 +19,8 @@ contract in :mod:`rlseg_core.plugin.protocols`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import pluggy
 

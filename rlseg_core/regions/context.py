@@ -10,7 +10,7 @@ recomputation and keeps every category independent.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -26,12 +26,17 @@ def check_context(kinds: Sequence[str], where: str) -> list[str]:
     kinds = list(kinds or [])
     unknown = [k for k in kinds if k not in CONTEXT_KINDS]
     if unknown:
-        raise RlsegError(f"{where}: unknown context {unknown}; expected a subset of {list(CONTEXT_KINDS)}")
+        raise RlsegError(
+            f"{where}: unknown context {unknown}; expected a subset of {list(CONTEXT_KINDS)}"
+        )
     return kinds
 
 
-def design_matrix(features, own: np.ndarray, context: np.ndarray, kinds: Sequence[str]) -> np.ndarray:
-    """``(R, D)`` float32: the ``own`` feature columns, then each context kind of the ``context`` columns.
+def design_matrix(
+    features, own: np.ndarray, context: np.ndarray, kinds: Sequence[str]
+) -> np.ndarray:
+    """``(R, D)`` float32: the ``own`` feature columns, then each context kind of the ``context``
+    columns.
 
     Parameters
     ----------
@@ -49,4 +54,8 @@ def design_matrix(features, own: np.ndarray, context: np.ndarray, kinds: Sequenc
         if "frame" in kinds:
             w = features.pixel_count.astype(np.float64)
             parts.append(np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape))
-    return np.concatenate(parts, axis=1).astype(np.float32, copy=False) if len(parts) > 1 else parts[0].astype(np.float32, copy=False)
+    return (
+        np.concatenate(parts, axis=1).astype(np.float32, copy=False)
+        if len(parts) > 1
+        else parts[0].astype(np.float32, copy=False)
+    )

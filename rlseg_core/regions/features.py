@@ -71,7 +71,10 @@ class RegionContext:
             return values[::stride, ::stride]
         if values.shape[:2] == (-(-h // stride), -(-w // stride)):
             return values
-        raise RlsegError(f"image of shape {values.shape[:2]} fits neither the frame {h}x{w} nor its stride-{stride} grid")
+        raise RlsegError(
+            f"image of shape {values.shape[:2]} fits neither the frame {h}x{w} nor its "
+            f"stride-{stride} grid"
+        )
 
     def mean(self, values: np.ndarray, valid_only: bool = False, stride: int = 1) -> np.ndarray:
         """Per-region mean of an (H, W) or (H, W, C) image; ``(R,)`` or ``(R, C)``.
@@ -171,7 +174,12 @@ class FeatureExtractor:
     """
 
     def __init__(self, superpixelizer, blocks, n_classes: int, seed: int = 0):
-        self.superpixelizer, self.blocks, self.n_classes, self.seed = superpixelizer, list(blocks), int(n_classes), int(seed)
+        self.superpixelizer, self.blocks, self.n_classes, self.seed = (
+            superpixelizer,
+            list(blocks),
+            int(n_classes),
+            int(seed),
+        )
 
     @property
     def feature_names(self) -> list[str]:
@@ -210,26 +218,55 @@ class FeatureExtractor:
         for name, block in self.blocks:
             values = np.asarray(block.compute(ctx), dtype=np.float32)
             if values.shape != (sp.n_regions, len(block.names)):
-                raise RlsegError(f"feature block '{name}' returned shape {values.shape}, expected ({sp.n_regions}, {len(block.names)})")
+                raise RlsegError(
+                    f"feature block '{name}' returned shape {values.shape}, expected "
+                    f"({sp.n_regions}, {len(block.names)})"
+                )
             columns.append(values)
         X = np.nan_to_num(np.concatenate(columns, axis=1), nan=0.0, posinf=0.0, neginf=0.0)
         label_hist = None
         if frame.label is not None:
-            codes = ctx.labels.astype(np.int64) * (self.n_classes + 1) + np.clip(frame.label.ravel(), 0, self.n_classes)
-            label_hist = np.bincount(codes, minlength=sp.n_regions * (self.n_classes + 1)).reshape(sp.n_regions, -1).astype(np.int32)
+            codes = ctx.labels.astype(np.int64) * (self.n_classes + 1) + np.clip(
+                frame.label.ravel(), 0, self.n_classes
+            )
+            label_hist = (
+                np.bincount(codes, minlength=sp.n_regions * (self.n_classes + 1))
+                .reshape(sp.n_regions, -1)
+                .astype(np.int32)
+            )
         return FrameFeatures(
-            frame_id=frame.frame_id, config_hash=self.config_hash, regions=sp.labels.astype(np.int32), kinds=sp.kinds,
-            edges=sp.edges, boundary=sp.boundary, X=X, pixel_count=ctx.count.astype(np.int32),
-            lab_mean=ctx.mean(ctx.lab).astype(np.float32), xyz_mean=ctx.mean(geometry.points, valid_only=True).astype(np.float32),
-            up=geometry.up, label_hist=label_hist, scene=frame.scene, content_key=frame.content_hash,
+            frame_id=frame.frame_id,
+            config_hash=self.config_hash,
+            regions=sp.labels.astype(np.int32),
+            kinds=sp.kinds,
+            edges=sp.edges,
+            boundary=sp.boundary,
+            X=X,
+            pixel_count=ctx.count.astype(np.int32),
+            lab_mean=ctx.mean(ctx.lab).astype(np.float32),
+            xyz_mean=ctx.mean(geometry.points, valid_only=True).astype(np.float32),
+            up=geometry.up,
+            label_hist=label_hist,
+            scene=frame.scene,
+            content_key=frame.content_hash,
         )
 
 
-def make_extractor(registry, superpixelizer: str | None = None, superpixelizer_params: dict | None = None, blocks: list[str] | None = None, seed: int | None = None) -> FeatureExtractor:
+def make_extractor(
+    registry,
+    superpixelizer: str | None = None,
+    superpixelizer_params: dict | None = None,
+    blocks: list[str] | None = None,
+    seed: int | None = None,
+) -> FeatureExtractor:
     """The :class:`FeatureExtractor` a registry's defaults describe (each part overridable)."""
     defaults = registry.config.defaults
     sp_name = superpixelizer or defaults["superpixelizer"]
-    params = defaults["superpixelizer_params"] if superpixelizer_params is None else superpixelizer_params
+    params = (
+        defaults["superpixelizer_params"]
+        if superpixelizer_params is None
+        else superpixelizer_params
+    )
     sp_cls = registry.host.get("superpixelizers", sp_name)
     try:
         sp = sp_cls(**params)
@@ -237,7 +274,9 @@ def make_extractor(registry, superpixelizer: str | None = None, superpixelizer_p
         raise RlsegError(f"superpixelizer '{sp_name}': bad parameters {params}: {exc}") from None
     names = blocks or defaults["feature_blocks"]
     made = [(name, registry.host.get("feature_blocks", name)()) for name in names]
-    return FeatureExtractor(sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed)
+    return FeatureExtractor(
+        sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed
+    )
 
 
 def stable_int(text: str) -> int:

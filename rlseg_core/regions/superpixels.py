@@ -32,14 +32,20 @@ class Superpixels:
         return int(self.kinds.size)
 
     @classmethod
-    def from_labels(cls, labels: np.ndarray, kinds_by_label: np.ndarray | None = None) -> "Superpixels":
+    def from_labels(
+        cls, labels: np.ndarray, kinds_by_label: np.ndarray | None = None
+    ) -> Superpixels:
         """Build from any integer label map: ids are made contiguous, adjacency is computed.
 
         ``kinds_by_label[k]`` gives the kind of input label ``k`` (default :data:`SLIC`).
         """
         uniq, inverse = np.unique(labels, return_inverse=True)
         dense = inverse.reshape(labels.shape).astype(np.int32)
-        kinds = np.zeros(uniq.size, np.uint8) if kinds_by_label is None else kinds_by_label[uniq].astype(np.uint8)
+        kinds = (
+            np.zeros(uniq.size, np.uint8)
+            if kinds_by_label is None
+            else kinds_by_label[uniq].astype(np.uint8)
+        )
         edges, boundary = region_adjacency(dense, uniq.size)
         return cls(dense, kinds, edges, boundary)
 

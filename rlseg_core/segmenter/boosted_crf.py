@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import itertools
 import platform
+from collections.abc import Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -81,34 +81,74 @@ class BoostedCRFSegmenter:
 
     name = "boosted_crf"
 
-    def __init__(self, category: Category, feature_names: Sequence[str], *, classifier: str = "adaboost", n_estimators: int = 100,
-                 max_depth: int = 2, learning_rate: float = 0.5, max_leaf_nodes: int = 31, feature_blocks: Sequence[str] | None = None,
-                 context: Sequence[str] = (), context_blocks: Sequence[str] = ("colour", "geometry", "perspective"),
-                 mining: str = "cooccurrence", negative_frames: str = "with_class", positive_fraction: float = 0.8,
-                 negative_ratio: float = 1.0, max_positives: int | None = 4000, holdout: float = 0.25,
-                 crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
-                 bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
-                 presence_estimators: int = 50, gate_grid: Sequence[float] = (0.0,), seed: int = 0):
+    def __init__(
+        self,
+        category: Category,
+        feature_names: Sequence[str],
+        *,
+        classifier: str = "adaboost",
+        n_estimators: int = 100,
+        max_depth: int = 2,
+        learning_rate: float = 0.5,
+        max_leaf_nodes: int = 31,
+        feature_blocks: Sequence[str] | None = None,
+        context: Sequence[str] = (),
+        context_blocks: Sequence[str] = ("colour", "geometry", "perspective"),
+        mining: str = "cooccurrence",
+        negative_frames: str = "with_class",
+        positive_fraction: float = 0.8,
+        negative_ratio: float = 1.0,
+        max_positives: int | None = 4000,
+        holdout: float = 0.25,
+        crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+        bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
+        presence_estimators: int = 50,
+        gate_grid: Sequence[float] = (0.0,),
+        seed: int = 0,
+    ):
         where = f"category '{category.name}'"
         if classifier not in ("adaboost", "hgb"):
-            raise RlsegError(f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb")
+            raise RlsegError(
+                f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb"
+            )
         self.category, self.feature_names = category, list(feature_names)
-        self.params = dict(classifier=classifier, n_estimators=int(n_estimators), max_depth=int(max_depth),
-                           learning_rate=float(learning_rate), max_leaf_nodes=int(max_leaf_nodes),
-                           feature_blocks=list(feature_blocks) if feature_blocks else None,
-                           context=check_context(context, where), context_blocks=list(context_blocks),
-                           mining=mining, negative_frames=negative_frames, positive_fraction=float(positive_fraction),
-                           negative_ratio=float(negative_ratio), max_positives=None if max_positives is None else int(max_positives),
-                           holdout=float(holdout), crf_grid=[float(g) for g in crf_grid], bias_grid=[float(g) for g in bias_grid],
-                           presence_estimators=int(presence_estimators), gate_grid=[float(g) for g in gate_grid], seed=int(seed))
-        if self.params["n_estimators"] < 1 or self.params["max_depth"] < 0 or not 0 < self.params["holdout"] < 1:
-            raise RlsegError(f"{where}: n_estimators must be >= 1, max_depth >= 0 and holdout in (0, 1)")
+        self.params = dict(
+            classifier=classifier,
+            n_estimators=int(n_estimators),
+            max_depth=int(max_depth),
+            learning_rate=float(learning_rate),
+            max_leaf_nodes=int(max_leaf_nodes),
+            feature_blocks=list(feature_blocks) if feature_blocks else None,
+            context=check_context(context, where),
+            context_blocks=list(context_blocks),
+            mining=mining,
+            negative_frames=negative_frames,
+            positive_fraction=float(positive_fraction),
+            negative_ratio=float(negative_ratio),
+            max_positives=None if max_positives is None else int(max_positives),
+            holdout=float(holdout),
+            crf_grid=[float(g) for g in crf_grid],
+            bias_grid=[float(g) for g in bias_grid],
+            presence_estimators=int(presence_estimators),
+            gate_grid=[float(g) for g in gate_grid],
+            seed=int(seed),
+        )
+        if (
+            self.params["n_estimators"] < 1
+            or self.params["max_depth"] < 0
+            or not 0 < self.params["holdout"] < 1
+        ):
+            raise RlsegError(
+                f"{where}: n_estimators must be >= 1, max_depth >= 0 and holdout in (0, 1)"
+            )
         self.columns_ = self._block_mask(self.params["feature_blocks"], where)
         self.context_columns_ = self._block_mask(self.params["context_blocks"], where)
 
     def _block_mask(self, blocks, where) -> np.ndarray:
         """Feature columns of ``blocks`` (all for None)."""
-        mask = np.array([blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names], bool)
+        mask = np.array(
+            [blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names], bool
+        )
         if not mask.any():
             raise RlsegError(f"{where}: feature blocks {blocks} select no feature column")
         return mask
@@ -120,10 +160,20 @@ class BoostedCRFSegmenter:
 
         p = self.params
         if p["classifier"] == "hgb":
-            return HistGradientBoostingClassifier(max_iter=p["n_estimators"], max_depth=p["max_depth"] or None, max_leaf_nodes=p["max_leaf_nodes"],
-                                                  learning_rate=0.1, early_stopping=False, random_state=p["seed"])
-        return AdaBoostClassifier(DecisionTreeClassifier(max_depth=p["max_depth"] or None), n_estimators=p["n_estimators"],
-                                  learning_rate=p["learning_rate"], random_state=p["seed"])
+            return HistGradientBoostingClassifier(
+                max_iter=p["n_estimators"],
+                max_depth=p["max_depth"] or None,
+                max_leaf_nodes=p["max_leaf_nodes"],
+                learning_rate=0.1,
+                early_stopping=False,
+                random_state=p["seed"],
+            )
+        return AdaBoostClassifier(
+            DecisionTreeClassifier(max_depth=p["max_depth"] or None),
+            n_estimators=p["n_estimators"],
+            learning_rate=p["learning_rate"],
+            random_state=p["seed"],
+        )
 
     def design(self, features: FrameFeatures) -> np.ndarray:
         """The unary's ``(R, D)`` input rows of a frame: the selected columns and their context."""
@@ -142,7 +192,9 @@ class BoostedCRFSegmenter:
         d = self._decision(self.design(features))
         return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
 
-    def segment(self, features: FrameFeatures, use_crf: bool = True, gate: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def segment(
+        self, features: FrameFeatures, use_crf: bool = True, gate: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(mask, prob)``: region mask and unary probabilities.
 
         The mask is the CRF's MAP labelling (``prob > 0.5`` without it) without the connected
@@ -152,22 +204,34 @@ class BoostedCRFSegmenter:
         prob = self.unary(features)
         if not use_crf:
             return prob > 0.5, prob
-        mask = crf.solve(prob, crf.RegionGraph.from_features(features, self.crf_weights_), self.crf_weights_)
+        mask = crf.solve(
+            prob, crf.RegionGraph.from_features(features, self.crf_weights_), self.crf_weights_
+        )
         if gate and self.presence_threshold_ > 0:
             comp = components(features, mask)
             if comp.max() >= 0:
-                mask = _gated(mask, comp, self._component_presence(features, comp, prob), self.presence_threshold_)
+                mask = _gated(
+                    mask,
+                    comp,
+                    self._component_presence(features, comp, prob),
+                    self.presence_threshold_,
+                )
         return mask, prob
 
-    def _component_presence(self, features: FrameFeatures, comp: np.ndarray, prob: np.ndarray) -> np.ndarray:
+    def _component_presence(
+        self, features: FrameFeatures, comp: np.ndarray, prob: np.ndarray
+    ) -> np.ndarray:
         """``P(B | CC_j)`` of each component (at least one)."""
         cf = component_features(features, comp, prob)
-        if self.presence_ is None:  # too few or inseparable held-out components: mean probability instead
+        if (
+            self.presence_ is None
+        ):  # too few or inseparable held-out components: mean probability instead
             return cf[:, -3].astype(np.float64)
         return self.presence_.predict_proba(cf)
 
     def presence(self, features: FrameFeatures, mask: np.ndarray, prob: np.ndarray) -> dict:
-        """``{"prior": P(B_prior), "present": P(B | O), "components": [P(B | CC_j)]}`` of one frame."""
+        """``{"prior": P(B_prior), "present": P(B | O), "components": [P(B | CC_j)]}`` of one
+        frame."""
         comp = components(features, mask)
         prior = prior_probability(features, comp, prob)
         if comp.max() < 0:
@@ -176,7 +240,7 @@ class BoostedCRFSegmenter:
         return {"prior": prior, "present": float(per.max()), "components": per.tolist()}
 
     # -- training ---------------------------------------------------------------------------
-    def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> "BoostedCRFSegmenter":
+    def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> BoostedCRFSegmenter:
         """Train unary, sigmoid, CRF weights and presence classifier on training-frame features."""
         if not frames:
             raise RlsegError(f"category '{self.category.name}': no training frames")
@@ -186,14 +250,29 @@ class BoostedCRFSegmenter:
         n_hold = int(round(p["holdout"] * len(frames)))
         hold = [frames[i] for i in order[:n_hold]]
         fit_frames = [frames[i] for i in order[n_hold:]]
-        example_args = dict(positive_fraction=p["positive_fraction"], negative_ratio=p["negative_ratio"], mining=p["mining"],
-                            max_positives=p["max_positives"], negative_frames=p["negative_frames"], design=self.design)
+        example_args = dict(
+            positive_fraction=p["positive_fraction"],
+            negative_ratio=p["negative_ratio"],
+            mining=p["mining"],
+            max_positives=p["max_positives"],
+            negative_frames=p["negative_frames"],
+            design=self.design,
+        )
         X, y = region_examples(fit_frames, cid, cooc, rng, **example_args)
         if len(np.unique(y)) < 2:
-            raise RlsegError(f"category '{self.category.name}': training examples have a single class")
+            raise RlsegError(
+                f"category '{self.category.name}': training examples have a single class"
+            )
         self.unary_ = TreeEnsemble.from_estimator(self._new_classifier().fit(X, y))
-        self.metrics_ = {"positives": int(y.sum()), "negatives": int((1 - y).sum()), "fit_frames": len(fit_frames), "holdout_frames": len(hold)}
-        self._fit_sigmoid([f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args)
+        self.metrics_ = {
+            "positives": int(y.sum()),
+            "negatives": int((1 - y).sum()),
+            "fit_frames": len(fit_frames),
+            "holdout_frames": len(hold),
+        }
+        self._fit_sigmoid(
+            [f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args
+        )
         self.crf_weights_, crf_metrics = self._fit_crf(hold)
         self.presence_threshold_ = 0.0
         self.presence_ = self._fit_presence(hold)
@@ -202,16 +281,23 @@ class BoostedCRFSegmenter:
         return self
 
     def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:
-        """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on ties)."""
+        """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on
+        ties)."""
         cid, grid = self.category.class_id, self.params["gate_grid"]
         if not hold or len(grid) <= 1:
             return float(grid[0]) if grid else 0.0
         cut = [self.segment(f, gate=False) for f in hold]
-        comps = [components(f, m) for f, (m, _) in zip(hold, cut)]
-        presence = [self._component_presence(f, c, p) if c.max() >= 0 else np.zeros(0) for f, c, (_, p) in zip(hold, comps, cut)]
+        comps = [components(f, m) for f, (m, _) in zip(hold, cut, strict=True)]
+        presence = [
+            self._component_presence(f, c, p) if c.max() >= 0 else np.zeros(0)
+            for f, c, (_, p) in zip(hold, comps, cut, strict=True)
+        ]
         scores = []
         for t in grid:
-            masks = [_gated(m, c, per, t) if c.max() >= 0 else m for (m, _), c, per in zip(cut, comps, presence)]
+            masks = [
+                _gated(m, c, per, t) if c.max() >= 0 else m
+                for (m, _), c, per in zip(cut, comps, presence, strict=True)
+            ]
             scores.append(pooled_jaccard(hold, masks, cid))
         best = int(np.argmax(scores))
         self.metrics_["holdout_jaccard_gated"] = scores[best]
@@ -231,7 +317,8 @@ class BoostedCRFSegmenter:
             self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
 
     def _fit_crf(self, hold: Sequence[FrameFeatures]) -> tuple[crf.CRFWeights, dict]:
-        """Coordinate search of bias, pairwise weights, bias for the best held-out pooled Jaccard."""
+        """Coordinate search of bias, pairwise weights, bias for the best held-out pooled
+        Jaccard."""
         cid = self.category.class_id
         base = crf.CRFWeights()
         if not hold:
@@ -240,7 +327,9 @@ class BoostedCRFSegmenter:
         graphs = [crf.RegionGraph.from_features(f, base) for f in hold]
 
         def score(w: crf.CRFWeights) -> float:
-            return pooled_jaccard(hold, [crf.solve(p, g, w) for p, g in zip(probs, graphs)], cid)
+            return pooled_jaccard(
+                hold, [crf.solve(p, g, w) for p, g in zip(probs, graphs, strict=True)], cid
+            )
 
         def best_of(candidates):
             scored = [(score(w), -i, w) for i, w in enumerate(candidates)]
@@ -249,12 +338,20 @@ class BoostedCRFSegmenter:
         unary_j = pooled_jaccard(hold, [p > 0.5 for p in probs], cid)
         best_j, _, best = best_of([crf.CRFWeights(bias=b) for b in self.params["bias_grid"]])
         pairs = itertools.product(self.params["crf_grid"], repeat=2)
-        best_j, _, best = best_of([crf.CRFWeights(bias=best.bias, colour=wc, spatial=ws) for wc, ws in pairs])
-        best_j, _, best = best_of([crf.CRFWeights(bias=b, colour=best.colour, spatial=best.spatial) for b in self.params["bias_grid"]])
+        best_j, _, best = best_of(
+            [crf.CRFWeights(bias=best.bias, colour=wc, spatial=ws) for wc, ws in pairs]
+        )
+        best_j, _, best = best_of(
+            [
+                crf.CRFWeights(bias=b, colour=best.colour, spatial=best.spatial)
+                for b in self.params["bias_grid"]
+            ]
+        )
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
     def _fit_presence(self, hold: Sequence[FrameFeatures]):
-        """RUSBoost on the connected components of the held-out CRF masks (None if one class only)."""
+        """RUSBoost on the connected components of the held-out CRF masks (None if one class
+        only)."""
         from imblearn.ensemble import RUSBoostClassifier
         from sklearn.tree import DecisionTreeClassifier
 
@@ -269,10 +366,17 @@ class BoostedCRFSegmenter:
         if not feats:
             return None
         X, y = np.concatenate(feats), np.concatenate(targets)
-        self.metrics_["presence_components"], self.metrics_["presence_positive"] = int(len(y)), int(y.sum())
+        self.metrics_["presence_components"], self.metrics_["presence_positive"] = (
+            int(len(y)),
+            int(y.sum()),
+        )
         if len(np.unique(y)) < 2 or min(y.sum(), len(y) - y.sum()) < 2:
             return None
-        model = RUSBoostClassifier(DecisionTreeClassifier(max_depth=2), n_estimators=self.params["presence_estimators"], random_state=self.params["seed"])
+        model = RUSBoostClassifier(
+            DecisionTreeClassifier(max_depth=2),
+            n_estimators=self.params["presence_estimators"],
+            random_state=self.params["seed"],
+        )
         try:
             return TreeEnsemble.from_estimator(model.fit(X, y))
         except ValueError as exc:  # a first round no better than chance: no usable classifier
@@ -281,53 +385,94 @@ class BoostedCRFSegmenter:
 
     # -- storage ----------------------------------------------------------------------------
     def save(self, folder: str | Path, feature_hash: str, fingerprint: str) -> None:
-        """Write the model folder (tree ensembles as ``.npz``, the rest in the manifest), atomically."""
+        """Write the model folder (tree ensembles as ``.npz``, the rest in the manifest),
+        atomically."""
         import sklearn
 
         ensembles = {"unary": self.unary_}
         if self.presence_ is not None:
             ensembles["presence"] = self.presence_
         manifest = {
-            "category": self.category.name, "class_id": self.category.class_id, "segmenter": self.name,
-            "params": self.params, "feature_hash": feature_hash, "training_fingerprint": fingerprint,
-            "sigmoid": list(self.sigmoid_), "crf_weights": asdict(self.crf_weights_), "presence_threshold": self.presence_threshold_, "metrics": self.metrics_,
-            "versions": {"rlseg": __version__, "scikit-learn": sklearn.__version__, "numpy": np.__version__, "python": platform.python_version()},
+            "category": self.category.name,
+            "class_id": self.category.class_id,
+            "segmenter": self.name,
+            "params": self.params,
+            "feature_hash": feature_hash,
+            "training_fingerprint": fingerprint,
+            "sigmoid": list(self.sigmoid_),
+            "crf_weights": asdict(self.crf_weights_),
+            "presence_threshold": self.presence_threshold_,
+            "metrics": self.metrics_,
+            "versions": {
+                "rlseg": __version__,
+                "scikit-learn": sklearn.__version__,
+                "numpy": np.__version__,
+                "python": platform.python_version(),
+            },
         }
         save_model_folder(folder, ensembles, manifest)
 
     @classmethod
-    def load(cls, folder: str | Path, category: Category, feature_names: Sequence[str], feature_hash: str) -> "BoostedCRFSegmenter":
-        """Read a model folder, refusing one of another category, segmenter kind or feature config."""
+    def load(
+        cls, folder: str | Path, category: Category, feature_names: Sequence[str], feature_hash: str
+    ) -> BoostedCRFSegmenter:
+        """Read a model folder, refusing one of another category, segmenter kind or feature
+        config."""
         folder = Path(folder)
         manifest = read_manifest(folder)
         where = folder / "manifest.json"
-        if manifest.get("category") != category.name or manifest.get("class_id") != category.class_id:
-            raise ModelError(f"{where}: model of category '{manifest.get('category')}' (class {manifest.get('class_id')}), expected '{category.name}' (class {category.class_id})")
+        if (
+            manifest.get("category") != category.name
+            or manifest.get("class_id") != category.class_id
+        ):
+            raise ModelError(
+                f"{where}: model of category '{manifest.get('category')}' (class "
+                f"{manifest.get('class_id')}), expected '{category.name}' (class "
+                f"{category.class_id})"
+            )
         if manifest.get("segmenter") != cls.name:
-            raise ModelError(f"{where}: model of segmenter '{manifest.get('segmenter')}', expected '{cls.name}'")
+            raise ModelError(
+                f"{where}: model of segmenter '{manifest.get('segmenter')}', expected '{cls.name}'"
+            )
         if manifest.get("feature_hash") != feature_hash:
-            raise ModelError(f"{where}: trained on feature config {manifest.get('feature_hash')}, but the current config is {feature_hash}; retrain or use the matching feature settings")
+            raise ModelError(
+                f"{where}: trained on feature config {manifest.get('feature_hash')}, but the "
+                f"current config is {feature_hash}; retrain or use the matching feature settings"
+            )
         params = manifest.get("params")
         if not isinstance(params, dict):
             raise ModelError(f"{where}: key 'params' must be an object of segmenter parameters")
         try:
             model = cls(category, feature_names, **params)
         except (RlsegError, TypeError, ValueError) as exc:
-            raise ModelError(f"{where}: key 'params' does not fit segmenter '{cls.name}' ({exc})") from None
+            raise ModelError(
+                f"{where}: key 'params' does not fit segmenter '{cls.name}' ({exc})"
+            ) from None
         model.sigmoid_ = _finite_numbers(manifest.get("sigmoid"), 2, where, "sigmoid")
         model.crf_weights_ = _crf_weights(manifest.get("crf_weights"), where)
         threshold = manifest.get("presence_threshold")
         if not _is_finite_number(threshold) or not 0 <= threshold <= 1:
-            raise ModelError(f"{where}: key 'presence_threshold' must be a number in [0, 1], got {threshold!r:.40}")
+            raise ModelError(
+                f"{where}: key 'presence_threshold' must be a number in [0, 1], got "
+                f"{threshold!r:.40}"
+            )
         model.presence_threshold_ = float(threshold)
         parts = load_ensembles(folder, manifest)
         if "unary" not in parts or set(parts) - {"unary", "presence"}:
-            raise ModelError(f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'")
+            raise ModelError(
+                f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'"
+            )
         n_columns = model.n_inputs
         if parts["unary"].n_features != n_columns:
-            raise ModelError(f"{where}: unary ensemble takes {parts['unary'].n_features} features, the feature config gives {n_columns}")
+            raise ModelError(
+                f"{where}: unary ensemble takes {parts['unary'].n_features} features, the feature "
+                f"config gives {n_columns}"
+            )
         if "presence" in parts and parts["presence"].n_features != len(feature_names) + 4:
-            raise ModelError(f"{where}: presence ensemble takes {parts['presence'].n_features} features, expected {len(feature_names) + 4}")
+            raise ModelError(
+                f"{where}: presence ensemble takes {parts['presence'].n_features} features, "
+                f"expected {len(feature_names) + 4}"
+            )
         model.unary_, model.presence_ = parts["unary"], parts.get("presence")
         metrics = manifest.get("metrics", {})
         model.metrics_ = metrics if isinstance(metrics, dict) else {}
@@ -335,15 +480,24 @@ class BoostedCRFSegmenter:
         return model
 
 
-def _gated(mask: np.ndarray, comp: np.ndarray, presence: np.ndarray, threshold: float) -> np.ndarray:
-    """``mask`` without the components (ids ``comp``, -1 outside) whose presence is below ``threshold``."""
+def _gated(
+    mask: np.ndarray, comp: np.ndarray, presence: np.ndarray, threshold: float
+) -> np.ndarray:
+    """``mask`` without the components (ids ``comp``, -1 outside) whose presence is below
+    ``threshold``."""
     return mask & (presence >= threshold)[np.maximum(comp, 0)]
 
 
 def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:
     """``value`` as ``n`` finite floats, or a :class:`ModelError` naming ``key``."""
-    if not isinstance(value, list) or len(value) != n or not all(_is_finite_number(v) for v in value):
-        raise ModelError(f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}")
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(_is_finite_number(v) for v in value)
+    ):
+        raise ModelError(
+            f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}"
+        )
     return tuple(float(v) for v in value)
 
 
@@ -352,13 +506,22 @@ def _is_finite_number(v) -> bool:
 
 
 def _crf_weights(value, where) -> crf.CRFWeights:
-    """The manifest's CRF weights: known keys, finite numbers, non-negative terms, positive scales."""
+    """The manifest's CRF weights: known keys, finite numbers, non-negative terms, positive
+    scales."""
     known = {f.name for f in fields(crf.CRFWeights)}
     if not isinstance(value, dict) or set(value) - known:
-        raise ModelError(f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}")
+        raise ModelError(
+            f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}"
+        )
     if not all(_is_finite_number(v) for v in value.values()):
         raise ModelError(f"{where}: key 'crf_weights' must hold finite numbers")
     weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
-    if min(weights.unary, weights.colour, weights.spatial) < 0 or min(weights.colour_scale, weights.spatial_scale) <= 0:
-        raise ModelError(f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got {value}")
+    if (
+        min(weights.unary, weights.colour, weights.spatial) < 0
+        or min(weights.colour_scale, weights.spatial_scale) <= 0
+    ):
+        raise ModelError(
+            f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got "
+            f"{value}"
+        )
     return weights

@@ -8,7 +8,8 @@ Energy of a labelling ``x`` (1 = object) of regions with unary probability ``p``
 
 with ``c`` the mean Lab colours, ``t`` the mean 3D positions and ``b`` the relative boundary
 lengths. ``bias`` is a learned shift of the unary's decision threshold: the boosted unary is
-calibrated on balanced examples, while objects are rare in real frames. The pairwise weights are non-negative, so the energy is submodular and the minimum
+calibrated on balanced examples, while objects are rare in real frames. The pairwise weights are
+non-negative, so the energy is submodular and the minimum
 cut gives its exact minimum.
 """
 
@@ -43,8 +44,9 @@ class RegionGraph:
     spatial_affinity: np.ndarray
 
     @classmethod
-    def from_features(cls, features, weights: CRFWeights) -> "RegionGraph":
-        """Build from :class:`~rlseg_core.regions.features.FrameFeatures` (Lab and 3D means, boundaries)."""
+    def from_features(cls, features, weights: CRFWeights) -> RegionGraph:
+        """Build from :class:`~rlseg_core.regions.features.FrameFeatures` (Lab and 3D means,
+        boundaries)."""
         e = features.edges
         if len(e) == 0:
             empty = np.zeros(0)
@@ -53,7 +55,9 @@ class RegionGraph:
         b = features.boundary / max(float(np.median(features.boundary)), 1.0)
         dc = np.linalg.norm(features.lab_mean[i] - features.lab_mean[j], axis=1)
         ds = np.linalg.norm(features.xyz_mean[i] - features.xyz_mean[j], axis=1)
-        return cls(e, b * np.exp(-dc / weights.colour_scale), b * np.exp(-ds / weights.spatial_scale))
+        return cls(
+            e, b * np.exp(-dc / weights.colour_scale), b * np.exp(-ds / weights.spatial_scale)
+        )
 
 
 def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarray:
@@ -64,7 +68,8 @@ def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarr
     n = p.size
     g = maxflow.Graph[float](n, max(len(graph.edges), 1))
     nodes = g.add_nodes(n)
-    # source side = object: cutting the sink edge costs the object label, the source edge the background
+    # source side = object: cutting the sink edge costs the object label, the source edge the
+    # background
     g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))
     if len(graph.edges):
         pair = weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity

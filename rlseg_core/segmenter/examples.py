@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -10,7 +10,9 @@ from rlseg_core.errors import RlsegError
 from rlseg_core.regions.features import FrameFeatures
 
 
-def presence_matrix(frames: Sequence[FrameFeatures], n_classes: int, min_pixels: int = 1) -> np.ndarray:
+def presence_matrix(
+    frames: Sequence[FrameFeatures], n_classes: int, min_pixels: int = 1
+) -> np.ndarray:
     """``(F, C + 1)`` bool: frame ``f`` contains class ``c`` (at least ``min_pixels`` pixels)."""
     out = np.zeros((len(frames), n_classes + 1), bool)
     for k, f in enumerate(frames):
@@ -73,7 +75,10 @@ def region_examples(
         neg.append(rows[is_neg])
         neg_class.append(f.majority_class()[is_neg])
     if not pos or sum(len(p) for p in pos) == 0:
-        raise RlsegError(f"class {class_id}: no positive training regions (no region is more than {positive_fraction:.0%} this class)")
+        raise RlsegError(
+            f"class {class_id}: no positive training regions (no region is more than "
+            f"{positive_fraction:.0%} this class)"
+        )
     P, N, NC = np.concatenate(pos), np.concatenate(neg), np.concatenate(neg_class)
     if max_positives is not None and len(P) > max_positives:
         P = P[np.sort(rng.choice(len(P), size=max_positives, replace=False))]
@@ -81,7 +86,9 @@ def region_examples(
     if mining == "cooccurrence":
         weight = cooc[class_id, NC].astype(np.float64)
         counts = np.bincount(NC, minlength=cooc.shape[0]).astype(np.float64)
-        weight = weight / np.maximum(counts[NC], 1)  # class share follows co-occurrence, not region count
+        weight = weight / np.maximum(
+            counts[NC], 1
+        )  # class share follows co-occurrence, not region count
         weight = weight + 1e-3 * weight.max() if weight.max() > 0 else np.ones_like(weight)
         chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
     else:

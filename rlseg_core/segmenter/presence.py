@@ -14,7 +14,8 @@ from rlseg_core.regions.reductions import group_mean
 
 
 def component_features(features: FrameFeatures, comp: np.ndarray, prob: np.ndarray) -> np.ndarray:
-    """``(K, D + 4)``: pixel-weighted mean region features, log size, mean and max probability, region count."""
+    """``(K, D + 4)``: pixel-weighted mean region features, log size, mean and max probability,
+    region count."""
     k = comp.max() + 1
     if k <= 0:
         return np.zeros((0, features.X.shape[1] + 4), np.float32)
@@ -28,7 +29,9 @@ def component_features(features: FrameFeatures, comp: np.ndarray, prob: np.ndarr
     return np.column_stack([mean_x, np.log1p(size), mean_p, max_p, n_regions]).astype(np.float32)
 
 
-def component_targets(features: FrameFeatures, comp: np.ndarray, class_id: int, min_overlap: float = 0.5) -> np.ndarray:
+def component_targets(
+    features: FrameFeatures, comp: np.ndarray, class_id: int, min_overlap: float = 0.5
+) -> np.ndarray:
     """1 where at least ``min_overlap`` of a component's labelled pixels are ``class_id``."""
     k = comp.max() + 1
     inside = comp >= 0
@@ -38,8 +41,11 @@ def component_targets(features: FrameFeatures, comp: np.ndarray, class_id: int, 
     return (hit >= min_overlap * np.maximum(labelled, 1)).astype(int) & (labelled > 0)
 
 
-def prior_probability(features: FrameFeatures, comp: np.ndarray, prob: np.ndarray, min_prior_px: int = 50) -> float:
-    """Mean over the components larger than ``min_prior_px`` of their pixel-weighted mean probability."""
+def prior_probability(
+    features: FrameFeatures, comp: np.ndarray, prob: np.ndarray, min_prior_px: int = 50
+) -> float:
+    """Mean over the components larger than ``min_prior_px`` of their pixel-weighted mean
+    probability."""
     k = comp.max() + 1
     if k <= 0:
         return 0.0

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -21,7 +21,11 @@ from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
 
 def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
     """Hash of the training frames' contents and feature config: what a model was trained on."""
-    text = ",".join(sorted(f.content_key for f in frames)) + "|" + (frames[0].config_hash if frames else "")
+    text = (
+        ",".join(sorted(f.content_key for f in frames))
+        + "|"
+        + (frames[0].config_hash if frames else "")
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -36,22 +40,37 @@ def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
     ``defaults.segmenter_params`` overridden by the category's own ``params``."""
     category = registry.category(name)
     cls = registry.host.get("segmenters", category.segmenter)
-    params = {"seed": registry.config.defaults["seed"], **registry.config.defaults["segmenter_params"], **category.params}
+    params = {
+        "seed": registry.config.defaults["seed"],
+        **registry.config.defaults["segmenter_params"],
+        **category.params,
+    }
     try:
         return cls(category, feature_names, **params)
     except TypeError as exc:
-        raise RlsegError(f"category '{name}': bad segmenter parameters {category.params}: {exc}") from None
+        raise RlsegError(
+            f"category '{name}': bad segmenter parameters {category.params}: {exc}"
+        ) from None
 
 
 class _TrainOne:
     """Picklable job: fit one (unfitted) segmenter and write its folder."""
 
     def __init__(self, models_dir, frames, cooc, feature_hash):
-        self.models_dir, self.frames, self.cooc, self.feature_hash = Path(models_dir), frames, cooc, feature_hash
+        self.models_dir, self.frames, self.cooc, self.feature_hash = (
+            Path(models_dir),
+            frames,
+            cooc,
+            feature_hash,
+        )
 
     def __call__(self, model) -> dict:
         model.fit(self.frames, self.cooc)
-        model.save(category_folder(self.models_dir, model.category.name), self.feature_hash, training_fingerprint(self.frames))
+        model.save(
+            category_folder(self.models_dir, model.category.name),
+            self.feature_hash,
+            training_fingerprint(self.frames),
+        )
         return {"category": model.category.name, **model.metrics_}
 
 
@@ -61,13 +80,27 @@ def is_current(folder: Path, model, feature_hash: str, fingerprint: str) -> bool
         manifest = read_manifest(folder)
     except ModelError:
         return False
-    return (manifest.get("segmenter") == model.name and manifest.get("params") == model.params and manifest.get("feature_hash") == feature_hash
-            and manifest.get("training_fingerprint") == fingerprint and manifest.get("class_id") == model.category.class_id)
+    return (
+        manifest.get("segmenter") == model.name
+        and manifest.get("params") == model.params
+        and manifest.get("feature_hash") == feature_hash
+        and manifest.get("training_fingerprint") == fingerprint
+        and manifest.get("class_id") == model.category.class_id
+    )
 
 
-def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequence[FrameFeatures], names: Sequence[str],
-                     models_dir: str | Path, jobs: int = 1, progress: bool = True, reuse: bool = False) -> list[dict]:
-    """Train each category in ``names`` on ``train_frames`` and store it under ``models_dir/<name>``.
+def train_categories(
+    registry: Registry,
+    cache: FeatureCache,
+    train_frames: Sequence[FrameFeatures],
+    names: Sequence[str],
+    models_dir: str | Path,
+    jobs: int = 1,
+    progress: bool = True,
+    reuse: bool = False,
+) -> list[dict]:
+    """Train each category in ``names`` on ``train_frames`` and store it under
+    ``models_dir/<name>``.
 
     Categories are independent jobs (joblib, so ``parallel_config`` can send them to a Dask
     cluster); folders of categories not named are never touched. With ``reuse``, a category
@@ -81,17 +114,37 @@ def train_categories(registry: Registry, cache: FeatureCache, train_frames: Sequ
     models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
     fingerprint = training_fingerprint(train_frames)
     if reuse:
-        skipped = [m for m in models if is_current(category_folder(models_dir, m.category.name), m, cache.extractor.config_hash, fingerprint)]
+        skipped = [
+            m
+            for m in models
+            if is_current(
+                category_folder(models_dir, m.category.name),
+                m,
+                cache.extractor.config_hash,
+                fingerprint,
+            )
+        ]
         models = [m for m in models if m not in skipped]
     else:
         skipped = []
     cooc = cooccurrence(train_frames, len(registry.class_names))
-    job = _TrainOne(models_dir, [without_pixels(f) for f in train_frames], cooc, cache.extractor.config_hash)
+    job = _TrainOne(
+        models_dir, [without_pixels(f) for f in train_frames], cooc, cache.extractor.config_hash
+    )
     rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
-    return rows + [{"category": m.category.name, "reused": True, **read_manifest(Path(models_dir) / m.category.name).get("metrics", {})} for m in skipped]
+    return rows + [
+        {
+            "category": m.category.name,
+            "reused": True,
+            **read_manifest(Path(models_dir) / m.category.name).get("metrics", {}),
+        }
+        for m in skipped
+    ]
 
 
-def trainable_categories(registry: Registry, frames: Sequence[FrameFeatures], names: Sequence[str]) -> tuple[list[str], list[str]]:
+def trainable_categories(
+    registry: Registry, frames: Sequence[FrameFeatures], names: Sequence[str]
+) -> tuple[list[str], list[str]]:
     """``names`` split into those whose class is labelled in ``frames`` and those never labelled."""
     present = presence_matrix(frames, len(registry.class_names)).any(axis=0)
     trainable = [n for n in names if present[registry.category(n).class_id]]
@@ -103,7 +156,10 @@ def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extrac
     category = registry.category(name)
     folder = category_folder(models_dir, name)
     if not folder.is_dir():
-        raise MissingModelError(f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories {name}`)")
+        raise MissingModelError(
+            f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories "
+            f"{name}`)"
+        )
     cls = registry.host.get("segmenters", category.segmenter)
     return cls.load(folder, category, extractor.feature_names, extractor.config_hash)
 
@@ -113,10 +169,16 @@ def trained_categories(models_dir: str | Path) -> list[str]:
     folder = Path(models_dir)
     if not folder.is_dir():
         raise MissingModelError(f"{folder}: models folder not found")
-    return sorted(p.name for p in folder.iterdir() if not p.name.startswith(".") and (p / "manifest.json").is_file())
+    return sorted(
+        p.name
+        for p in folder.iterdir()
+        if not p.name.startswith(".") and (p / "manifest.json").is_file()
+    )
 
 
-def load_models(registry: Registry, models_dir: str | Path, names: Sequence[str], extractor) -> dict:
+def load_models(
+    registry: Registry, models_dir: str | Path, names: Sequence[str], extractor
+) -> dict:
     """Trained segmenters of ``names`` (each refused if missing or of another feature config)."""
     return {n: load_segmenter(registry, models_dir, n, extractor) for n in names}
 
@@ -131,11 +193,22 @@ def evaluate_binary(models: dict, frames: Sequence[FrameFeatures]) -> list[dict]
             mask, prob = model.segment(f)
             unary.append(prob > 0.5)
             crf_masks.append(mask)
-        rows.append({"category": name, "class_id": cid, "frames_with_class": int(sum(f.label_hist[:, cid].sum() > 0 for f in frames)),
-                     "jaccard_unary": pooled_jaccard(frames, unary, cid), "jaccard_crf": pooled_jaccard(frames, crf_masks, cid)})
+        rows.append(
+            {
+                "category": name,
+                "class_id": cid,
+                "frames_with_class": int(sum(f.label_hist[:, cid].sum() > 0 for f in frames)),
+                "jaccard_unary": pooled_jaccard(frames, unary, cid),
+                "jaccard_crf": pooled_jaccard(frames, crf_masks, cid),
+            }
+        )
     return rows
 
 
 def mean_row(rows: Sequence[dict]) -> dict:
     """Mean of the Jaccard columns over rows."""
-    return {"category": "mean", "jaccard_unary": float(np.mean([r["jaccard_unary"] for r in rows])), "jaccard_crf": float(np.mean([r["jaccard_crf"] for r in rows]))}
+    return {
+        "category": "mean",
+        "jaccard_unary": float(np.mean([r["jaccard_unary"] for r in rows])),
+        "jaccard_crf": float(np.mean([r["jaccard_crf"] for r in rows])),
+    }

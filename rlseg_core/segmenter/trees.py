@@ -25,8 +25,14 @@ from rlseg_core.io.atomic import write_with
 
 #: Array names of a stored ensemble, with the dtype each is read as.
 ARRAYS = {
-    "feature": np.int32, "threshold": np.float64, "left": np.int32, "right": np.int32,
-    "missing_left": np.bool_, "value": np.float64, "bias": np.float64, "n_features": np.int64,
+    "feature": np.int32,
+    "threshold": np.float64,
+    "left": np.int32,
+    "right": np.int32,
+    "missing_left": np.bool_,
+    "value": np.float64,
+    "bias": np.float64,
+    "n_features": np.int64,
 }
 
 
@@ -66,53 +72,83 @@ class TreeEnsemble:
 
     # -- conversion from fitted estimators ----------------------------------------------------
     @classmethod
-    def from_estimator(cls, model) -> "TreeEnsemble":
+    def from_estimator(cls, model) -> TreeEnsemble:
         """Convert a fitted binary AdaBoost (or RUSBoost) or histogram gradient boosting model."""
         from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
 
         if len(model.classes_) != 2:
-            raise ModelError(f"{type(model).__name__}: only binary ensembles can be stored, got classes {list(model.classes_)}")
+            raise ModelError(
+                f"{type(model).__name__}: only binary ensembles can be stored, got classes "
+                f"{list(model.classes_)}"
+            )
         if isinstance(model, HistGradientBoostingClassifier):
             return cls._from_hgb(model)
         if isinstance(model, AdaBoostClassifier):
             return cls._from_adaboost(model)
-        raise ModelError(f"cannot store a {type(model).__name__}; expected AdaBoost or histogram gradient boosting")
+        raise ModelError(
+            f"cannot store a {type(model).__name__}; expected AdaBoost or histogram gradient "
+            f"boosting"
+        )
 
     @classmethod
-    def _from_adaboost(cls, model) -> "TreeEnsemble":
+    def _from_adaboost(cls, model) -> TreeEnsemble:
         """SAMME's binary decision value: each tree votes ``+-2`` times its normalised weight."""
         trees = [est.tree_ for est in model.estimators_]
         weights = np.asarray(model.estimator_weights_[: len(trees)], np.float64)
         weights = weights / weights.sum()
         nodes = []
-        for t, w in zip(trees, weights):
+        for t, w in zip(trees, weights, strict=False):
             c = t.node_count
             positive = t.value[:c, 0, :].argmax(axis=1) == 1
             missing = getattr(t, "missing_go_to_left", np.ones(c, np.uint8))[:c].astype(bool)
-            nodes.append((t.feature[:c], t.threshold[:c], t.children_left[:c], t.children_right[:c], missing,
-                          np.where(positive, 2.0 * w, -2.0 * w)))
+            nodes.append(
+                (
+                    t.feature[:c],
+                    t.threshold[:c],
+                    t.children_left[:c],
+                    t.children_right[:c],
+                    missing,
+                    np.where(positive, 2.0 * w, -2.0 * w),
+                )
+            )
         return cls._padded(nodes, 0.0, model.n_features_in_)
 
     @classmethod
-    def _from_hgb(cls, model) -> "TreeEnsemble":
+    def _from_hgb(cls, model) -> TreeEnsemble:
         """Baseline plus the leaf values of every iteration's tree (numeric splits only)."""
         nodes = []
         for (predictor,) in model._predictors:
             n = predictor.nodes
             if n["is_categorical"].any():
-                raise ModelError("histogram gradient boosting with categorical splits cannot be stored")
+                raise ModelError(
+                    "histogram gradient boosting with categorical splits cannot be stored"
+                )
             leaf = n["is_leaf"].astype(bool)
             left, right = n["left"].astype(np.int64), n["right"].astype(np.int64)
-            nodes.append((n["feature_idx"], n["num_threshold"], np.where(leaf, -1, left), np.where(leaf, -1, right),
-                          n["missing_go_to_left"].astype(bool), n["value"]))
-        return cls._padded(nodes, float(np.ravel(model._baseline_prediction)[0]), model.n_features_in_)
+            nodes.append(
+                (
+                    n["feature_idx"],
+                    n["num_threshold"],
+                    np.where(leaf, -1, left),
+                    np.where(leaf, -1, right),
+                    n["missing_go_to_left"].astype(bool),
+                    n["value"],
+                )
+            )
+        return cls._padded(
+            nodes, float(np.ravel(model._baseline_prediction)[0]), model.n_features_in_
+        )
 
     @classmethod
-    def _padded(cls, nodes, bias: float, n_features: int) -> "TreeEnsemble":
+    def _padded(cls, nodes, bias: float, n_features: int) -> TreeEnsemble:
         """Stack per-tree node arrays (children ``-1`` at leaves) into padded ``(T, W)`` arrays."""
         width = max(len(n[0]) for n in nodes)
         shape = (len(nodes), width)
-        out = {k: np.zeros(shape, dtype) for k, dtype in ARRAYS.items() if k not in ("bias", "n_features")}
+        out = {
+            k: np.zeros(shape, dtype)
+            for k, dtype in ARRAYS.items()
+            if k not in ("bias", "n_features")
+        }
         out["left"][:] = out["right"][:] = np.arange(width)
         for k, (feature, threshold, left, right, missing, value) in enumerate(nodes):
             c = len(feature)
@@ -130,21 +166,30 @@ class TreeEnsemble:
         """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's."""
         X = np.asarray(X)
         if X.ndim != 2 or X.shape[1] != self.n_features:
-            raise ModelError(f"tree ensemble expects {self.n_features} feature columns, got an array of shape {X.shape}")
+            raise ModelError(
+                f"tree ensemble expects {self.n_features} feature columns, got an array of shape "
+                f"{X.shape}"
+            )
         t, width = self.feature.shape
-        flat = {k: getattr(self, k).ravel() for k in ("feature", "threshold", "left", "right", "missing_left", "value")}
+        flat = {
+            k: getattr(self, k).ravel()
+            for k in ("feature", "threshold", "left", "right", "missing_left", "value")
+        }
         offset = (np.arange(t) * width)[None, :]
         row_start = (np.arange(X.shape[0]) * X.shape[1])[:, None]
         values = X.ravel()
         node = np.broadcast_to(offset, (X.shape[0], t))
         for _ in range(self.depth):
             x = values[row_start + flat["feature"][node]]
-            go_left = np.where(np.isnan(x), flat["missing_left"][node], x <= flat["threshold"][node])
+            go_left = np.where(
+                np.isnan(x), flat["missing_left"][node], x <= flat["threshold"][node]
+            )
             node = offset + np.where(go_left, flat["left"][node], flat["right"][node])
         return self.bias + flat["value"][node].sum(axis=1)
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        """Probability of the positive class, ``sigmoid(decision)`` (both ensembles' binary rule)."""
+        """Probability of the positive class, ``sigmoid(decision)`` (both ensembles' binary
+        rule)."""
         return 1.0 / (1.0 + np.exp(-self.decision_function(X)))
 
     # -- storage ------------------------------------------------------------------------------
@@ -157,20 +202,26 @@ class TreeEnsemble:
         write_with(path, lambda tmp: np.savez_compressed(tmp, **self.arrays()))
 
     @classmethod
-    def load(cls, path: str | Path) -> "TreeEnsemble":
-        """Read and validate an ensemble written by :meth:`save`; anything else is a :class:`ModelError`."""
+    def load(cls, path: str | Path) -> TreeEnsemble:
+        """Read and validate an ensemble written by :meth:`save`; anything else is a
+        :class:`ModelError`."""
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as data:
                 names = set(data.files)
                 if names != set(ARRAYS):
                     missing, extra = sorted(set(ARRAYS) - names), sorted(names - set(ARRAYS))
-                    raise ModelError(f"{path}: not a tree ensemble (missing arrays {missing}, unexpected {extra})")
+                    raise ModelError(
+                        f"{path}: not a tree ensemble (missing arrays {missing}, unexpected "
+                        f"{extra})"
+                    )
                 raw = {k: data[k] for k in ARRAYS}
         except ModelError:
             raise
         except Exception as exc:  # noqa: BLE001 - zipfile, numpy and OS errors of a damaged file
-            raise ModelError(f"{path}: not a readable .npz tree ensemble ({type(exc).__name__}: {exc})") from None
+            raise ModelError(
+                f"{path}: not a readable .npz tree ensemble ({type(exc).__name__}: {exc})"
+            ) from None
         return cls(**_checked_arrays(raw, path))
 
 
@@ -182,9 +233,17 @@ def _checked_arrays(raw: dict, where) -> dict:
         kind = np.dtype(dtype).kind
         allowed = {"i": "iu", "f": "fiu", "b": "b"}[kind]
         if a.dtype.kind not in allowed:
-            raise ModelError(f"{where}: array '{name}' has dtype {a.dtype}, expected {np.dtype(dtype).name}")
-        if kind == "i" and a.size and (a.min() < np.iinfo(dtype).min or a.max() > np.iinfo(dtype).max):
-            raise ModelError(f"{where}: array '{name}' holds values outside the {np.dtype(dtype).name} range")
+            raise ModelError(
+                f"{where}: array '{name}' has dtype {a.dtype}, expected {np.dtype(dtype).name}"
+            )
+        if (
+            kind == "i"
+            and a.size
+            and (a.min() < np.iinfo(dtype).min or a.max() > np.iinfo(dtype).max)
+        ):
+            raise ModelError(
+                f"{where}: array '{name}' holds values outside the {np.dtype(dtype).name} range"
+            )
         out[name] = a.astype(dtype)
     for name in ("bias", "n_features"):
         if out[name].shape != ():
@@ -197,10 +256,15 @@ def _validated_depth(e: TreeEnsemble, where) -> int:
     """Check every array of ``e``; return the number of levels a walk needs to reach a leaf."""
     shape = np.shape(e.feature)
     if len(shape) != 2 or shape[0] < 1 or shape[1] < 1:
-        raise ModelError(f"{where}: node arrays must be (trees, nodes) with at least one of each, got shape {shape}")
+        raise ModelError(
+            f"{where}: node arrays must be (trees, nodes) with at least one of each, got shape "
+            f"{shape}"
+        )
     for name in ("threshold", "left", "right", "missing_left", "value"):
         if np.shape(getattr(e, name)) != shape:
-            raise ModelError(f"{where}: array '{name}' has shape {np.shape(getattr(e, name))}, expected {shape}")
+            raise ModelError(
+                f"{where}: array '{name}' has shape {np.shape(getattr(e, name))}, expected {shape}"
+            )
     if not (isinstance(e.n_features, (int, np.integer)) and 1 <= e.n_features <= 10**7):
         raise ModelError(f"{where}: n_features must be a positive integer, got {e.n_features!r}")
     if not np.isfinite(e.bias) or not np.isfinite(e.value).all():
