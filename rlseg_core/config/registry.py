@@ -159,129 +159,147 @@ def _key_lines(node, prefix=()) -> dict[tuple, int]:
     return out
 
 
+SECTIONS = ("dataset", "background", "categories", "scenes", "defaults", "plugins")
+REQUIRED_SECTIONS = ("dataset", "background", "categories", "scenes")
+
+
 def _parse(data: Any, path: str, lines: dict) -> RegistryConfig:
-    cfg = RegistryConfig(path, [], [], {}, {}, dict(_DEFAULTS), [], lines)
+    """Check a parsed registry section by section; the first problem is a :class:`RegistryError`
+    naming the file, the key and its line."""
+    return _Parser(path, lines).parse(data)
 
-    def fail(msg: str, *key) -> RegistryError:
-        return RegistryError(f"{cfg.where(*key)}: {msg}" if key else f"{path}: {msg}")
 
-    if not isinstance(data, dict):
-        raise fail(
-            "the registry must be a mapping with sections dataset, background, categories, scenes"
-        )
-    unknown = set(data) - {"dataset", "background", "categories", "scenes", "defaults", "plugins"}
-    if unknown:
-        raise fail(f"unknown section '{sorted(unknown)[0]}'", sorted(unknown)[0])
-    for section in ("dataset", "background", "categories", "scenes"):
-        if section not in data:
-            raise fail(f"missing section '{section}'")
+class _Parser:
+    """Reads one registry document into a :class:`RegistryConfig`, one section at a time."""
 
-    dataset = _expect(data["dataset"], dict, fail, "dataset")
-    classes = _expect(dataset.get("classes"), list, fail, "dataset", "classes")
-    for i, name in enumerate(classes):
-        if not isinstance(name, str) or not name.strip():
-            raise fail(
-                f"class {i + 1} must be a non-empty string, got {name!r}", "dataset", "classes", i
+    def __init__(self, path: str, lines: dict):
+        self.path = path
+        self.cfg = RegistryConfig(path, [], [], {}, {}, dict(_DEFAULTS), [], lines)
+
+    def fail(self, msg: str, *key) -> RegistryError:
+        """The error for ``msg`` at ``key`` (or at the file)."""
+        return RegistryError(f"{self.cfg.where(*key)}: {msg}" if key else f"{self.path}: {msg}")
+
+    def expect(self, value, typ, *key):
+        """``value``, refused unless it is a ``typ`` (dict or list)."""
+        if not isinstance(value, typ):
+            kind = {dict: "a mapping", list: "a list"}[typ]
+            raise self.fail(f"must be {kind}, got {type(value).__name__}", *key)
+        return value
+
+    def parse(self, data: Any) -> RegistryConfig:
+        if not isinstance(data, dict):
+            raise self.fail(
+                "the registry must be a mapping with sections "
+                "dataset, background, categories, scenes"
             )
-        if name in classes[:i]:
-            raise fail(
-                f"class '{name}' is listed twice (ids {classes.index(name) + 1} and {i + 1})",
-                "dataset",
-                "classes",
-                i,
-            )
-    cfg.classes = list(classes)
+        unknown = sorted(set(data) - set(SECTIONS))
+        if unknown:
+            raise self.fail(f"unknown section '{unknown[0]}'", unknown[0])
+        for section in REQUIRED_SECTIONS:
+            if section not in data:
+                raise self.fail(f"missing section '{section}'")
+        self.classes(self.expect(data["dataset"], dict, "dataset"))
+        self.background(self.expect(data["background"], list, "background"))
+        seen_ids: dict[int, str] = {}
+        for name, spec in self.expect(data["categories"], dict, "categories").items():
+            category = self.category(name, spec, seen_ids)
+            seen_ids[category.class_id] = name
+            self.cfg.categories[name] = category
+        for scene, objects in self.expect(data["scenes"], dict, "scenes").items():
+            self.cfg.scenes[scene] = self.scene(scene, objects)
+        self.defaults(self.expect(data.get("defaults", {}) or {}, dict, "defaults"))
+        plugins = self.expect(data.get("plugins", {}) or {}, dict, "plugins")
+        blocked = self.expect(plugins.get("block", []) or [], list, "plugins", "block")
+        self.cfg.blocked_plugins = [str(p) for p in blocked]
+        return self.cfg
 
-    background = _expect(data["background"], list, fail, "background")
-    for i, name in enumerate(background):
-        if name not in cfg.classes:
-            raise fail(f"unknown class '{name}'", "background", i)
-    cfg.background = list(background)
+    def classes(self, dataset: dict) -> None:
+        classes = self.expect(dataset.get("classes"), list, "dataset", "classes")
+        for i, name in enumerate(classes):
+            where = ("dataset", "classes", i)
+            if not isinstance(name, str) or not name.strip():
+                raise self.fail(f"class {i + 1} must be a non-empty string, got {name!r}", *where)
+            if name in classes[:i]:
+                first = classes.index(name) + 1
+                raise self.fail(f"class '{name}' is listed twice (ids {first} and {i + 1})", *where)
+        self.cfg.classes = list(classes)
 
-    categories = _expect(data["categories"], dict, fail, "categories")
-    seen_ids: dict[int, str] = {}
-    for name, spec in categories.items():
+    def background(self, background: list) -> None:
+        for i, name in enumerate(background):
+            if name not in self.cfg.classes:
+                raise self.fail(f"unknown class '{name}'", "background", i)
+        self.cfg.background = list(background)
+
+    def category(self, name, spec, seen_ids: dict[int, str]) -> Category:
         problem = name_problem(name)
         if problem:
-            raise fail(f"{problem}, got {name!r}", "categories", name)
-        spec = _expect(spec, dict, fail, "categories", name)
-        extra = set(spec) - {"class", "segmenter", "params"}
+            raise self.fail(f"{problem}, got {name!r}", "categories", name)
+        spec = self.expect(spec, dict, "categories", name)
+        extra = sorted(set(spec) - {"class", "segmenter", "params"})
         if extra:
-            raise fail(
-                f"unknown field '{sorted(extra)[0]}' (expected class, segmenter, params)",
+            raise self.fail(
+                f"unknown field '{extra[0]}' (expected class, segmenter, params)",
                 "categories",
                 name,
             )
-        cls = spec.get("class")
-        if isinstance(cls, bool) or not isinstance(cls, (str, int)):
-            raise fail(
-                f"field 'class' must be a class name or id, got {cls!r}",
-                "categories",
-                name,
-                "class",
-            )
-        if isinstance(cls, int):
-            if not 1 <= cls <= len(cfg.classes):
-                raise fail(
-                    f"class id {cls} is outside 1..{len(cfg.classes)}", "categories", name, "class"
-                )
-            class_id = cls
-        elif cls in cfg.classes:
-            class_id = cfg.class_id(cls)
-        else:
-            raise fail(f"unknown class '{cls}'", "categories", name, "class")
+        class_id = self.class_of(name, spec.get("class"))
         if class_id in seen_ids:
-            raise fail(
+            raise self.fail(
                 f"class id {class_id} is already used by category '{seen_ids[class_id]}'",
                 "categories",
                 name,
                 "class",
             )
-        seen_ids[class_id] = name
         segmenter = spec.get("segmenter")
         if not isinstance(segmenter, str):
-            raise fail(
+            raise self.fail(
                 f"field 'segmenter' must be a plugin name (string), got {segmenter!r}",
                 "categories",
                 name,
                 "segmenter",
             )
-        params = _expect(spec.get("params", {}) or {}, dict, fail, "categories", name, "params")
-        cfg.categories[name] = Category(name, class_id, segmenter, dict(params))
+        params = self.expect(spec.get("params", {}) or {}, dict, "categories", name, "params")
+        return Category(name, class_id, segmenter, dict(params))
 
-    scenes = _expect(data["scenes"], dict, fail, "scenes")
-    for scene, objects in scenes.items():
-        objects = _expect(objects, list, fail, "scenes", scene)
+    def class_of(self, name: str, cls) -> int:
+        """The class id a category's ``class`` field (a class name or id) names."""
+        where = ("categories", name, "class")
+        if isinstance(cls, bool) or not isinstance(cls, (str, int)):
+            raise self.fail(f"field 'class' must be a class name or id, got {cls!r}", *where)
+        if isinstance(cls, int):
+            if not 1 <= cls <= len(self.cfg.classes):
+                raise self.fail(f"class id {cls} is outside 1..{len(self.cfg.classes)}", *where)
+            return cls
+        if cls not in self.cfg.classes:
+            raise self.fail(f"unknown class '{cls}'", *where)
+        return self.cfg.class_id(cls)
+
+    def scene(self, scene, objects) -> list[str]:
+        objects = self.expect(objects, list, "scenes", scene)
         for i, obj in enumerate(objects):
             if not isinstance(obj, str):
-                raise fail(f"scene objects must be category names, got {obj!r}", "scenes", scene, i)
+                raise self.fail(
+                    f"scene objects must be category names, got {obj!r}", "scenes", scene, i
+                )
         if len(set(objects)) != len(objects):
-            raise fail("a category is listed twice", "scenes", scene)
-        cfg.scenes[scene] = list(objects)
+            raise self.fail("a category is listed twice", "scenes", scene)
+        return list(objects)
 
-    defaults = _expect(data.get("defaults", {}) or {}, dict, fail, "defaults")
-    for key, value in defaults.items():
-        if key not in _DEFAULTS:
-            raise fail(f"unknown default '{key}' (known: {', '.join(_DEFAULTS)})", "defaults", key)
-        expected = type(_DEFAULTS[key])
-        if not isinstance(value, expected) or isinstance(value, bool) and expected is int:
-            raise fail(
-                f"must be of type {expected.__name__}, got {type(value).__name__}", "defaults", key
-            )
-        cfg.defaults[key] = value
-
-    plugins = _expect(data.get("plugins", {}) or {}, dict, fail, "plugins")
-    cfg.blocked_plugins = [
-        str(p) for p in _expect(plugins.get("block", []) or [], list, fail, "plugins", "block")
-    ]
-    return cfg
-
-
-def _expect(value, typ, fail, *key):
-    if not isinstance(value, typ):
-        kind = {dict: "a mapping", list: "a list"}[typ]
-        raise fail(f"must be {kind}, got {type(value).__name__}", *key)
-    return value
+    def defaults(self, defaults: dict) -> None:
+        for key, value in defaults.items():
+            if key not in _DEFAULTS:
+                raise self.fail(
+                    f"unknown default '{key}' (known: {', '.join(_DEFAULTS)})", "defaults", key
+                )
+            expected = type(_DEFAULTS[key])
+            if not isinstance(value, expected) or isinstance(value, bool) and expected is int:
+                raise self.fail(
+                    f"must be of type {expected.__name__}, got {type(value).__name__}",
+                    "defaults",
+                    key,
+                )
+            self.cfg.defaults[key] = value
 
 
 class Registry:

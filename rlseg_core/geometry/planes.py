@@ -68,9 +68,8 @@ def find_planes(
     points = np.where(geometry.valid[..., None], geometry.points, 0).astype(np.float32)
     normals = np.where(geometry.valid[..., None], geometry.normals, 0).astype(np.float32)
     min_pixels = params.min_area * h * w
-    step, r = params.sample_step, params.neighbourhood
+    step = params.sample_step
     grid_points, grid_normals = points[::step, ::step], normals[::step, ::step]
-    gh, gw = grid_points.shape[:2]
     out: list[tuple[np.ndarray, np.ndarray]] = []
     failures = 0
     while len(out) < params.max_planes and failures < params.max_failures:
@@ -78,43 +77,56 @@ def find_planes(
         gy, gx = np.nonzero(grid)
         if len(gy) * step * step < min_pixels or len(gy) < 3:
             break
-        first = rng.integers(0, len(gy), size=params.hypotheses)
-        y0, x0 = gy[first], gx[first]
-        y12 = np.clip(y0[:, None] + rng.integers(-r, r + 1, size=(params.hypotheses, 2)), 0, gh - 1)
-        x12 = np.clip(x0[:, None] + rng.integers(-r, r + 1, size=(params.hypotheses, 2)), 0, gw - 1)
-        usable = grid[y12[:, 0], x12[:, 0]] & grid[y12[:, 1], x12[:, 1]]
-        p0 = grid_points[y0, x0]
-        p1, p2 = grid_points[y12[:, 0], x12[:, 0]], grid_points[y12[:, 1], x12[:, 1]]
-        n = np.cross(p1 - p0, p2 - p0)
-        norm = np.linalg.norm(n, axis=1)
-        ok = usable & (norm > 1e-6)
-        if not ok.any():
+        plane = _best_plane(grid, grid_points, grid_normals, gy, gx, rng, params)
+        if plane is None:
             failures += 1
             continue
-        n = n[ok] / norm[ok, None]
-        d = -np.sum(n * p0[ok], axis=1)
-        gp, gn = grid_points[gy, gx], grid_normals[gy, gx]
-        dist = np.abs(gp @ n.T + d)
-        tol = params.threshold + params.threshold_z2 * gp[:, 2:3] ** 2
-        aligned = np.abs(gn @ n.T) > np.float32(np.cos(np.radians(params.max_normal_angle)))
-        score = ((dist < tol) & aligned).sum(axis=0)
-        best = int(np.argmax(score))
-        plane = np.append(n[best], d[best])
-        support = (dist[:, best] < tol[:, 0]) & aligned[:, best]
-        if support.sum() >= 3:
-            plane = _refine(gp[support].astype(np.float64))
         mask = _inliers(points, normals, plane, params) & free
         mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        count, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
-        big = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= min_pixels]
-        if not big:
+        parts = _large_parts(mask, min_pixels)
+        if not parts:
             failures += 1
             free &= ~(mask.astype(bool))  # do not propose the same small support again
             continue
-        for k in big:
-            region = comp == k
+        for region in parts:
             out.append((plane, region))
             free &= ~region
             if len(out) == params.max_planes:
                 break
     return out
+
+
+def _best_plane(grid, grid_points, grid_normals, gy, gx, rng, params: PlaneParams):
+    """One RANSAC round on the free grid points: the hypothesis with the most inliers, refined by
+    least squares on them; None when no triplet spans a plane."""
+    gh, gw = grid_points.shape[:2]
+    r = params.neighbourhood
+    first = rng.integers(0, len(gy), size=params.hypotheses)
+    y0, x0 = gy[first], gx[first]
+    y12 = np.clip(y0[:, None] + rng.integers(-r, r + 1, size=(params.hypotheses, 2)), 0, gh - 1)
+    x12 = np.clip(x0[:, None] + rng.integers(-r, r + 1, size=(params.hypotheses, 2)), 0, gw - 1)
+    usable = grid[y12[:, 0], x12[:, 0]] & grid[y12[:, 1], x12[:, 1]]
+    p0 = grid_points[y0, x0]
+    p1, p2 = grid_points[y12[:, 0], x12[:, 0]], grid_points[y12[:, 1], x12[:, 1]]
+    n = np.cross(p1 - p0, p2 - p0)
+    norm = np.linalg.norm(n, axis=1)
+    ok = usable & (norm > 1e-6)
+    if not ok.any():
+        return None
+    n = n[ok] / norm[ok, None]
+    d = -np.sum(n * p0[ok], axis=1)
+    gp, gn = grid_points[gy, gx], grid_normals[gy, gx]
+    dist = np.abs(gp @ n.T + d)
+    tol = params.threshold + params.threshold_z2 * gp[:, 2:3] ** 2
+    aligned = np.abs(gn @ n.T) > np.float32(np.cos(np.radians(params.max_normal_angle)))
+    best = int(np.argmax(((dist < tol) & aligned).sum(axis=0)))
+    support = (dist[:, best] < tol[:, 0]) & aligned[:, best]
+    if support.sum() >= 3:
+        return _refine(gp[support].astype(np.float64))
+    return np.append(n[best], d[best])
+
+
+def _large_parts(mask: np.ndarray, min_pixels: float) -> list[np.ndarray]:
+    """The 4-connected parts of a uint8 ``mask`` of at least ``min_pixels`` pixels."""
+    count, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+    return [comp == k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= min_pixels]
