@@ -1,9 +1,8 @@
 """Time each stage of the superpixel + feature pipeline per 320x240 frame, single process.
 
 Stages: geometry (points, normals, gravity), RANSAC planes, SLIC + plane cut/merge, and each
-feature block. Reports median and p90 per frame and the process's peak resident memory, with numpy
-and
-OpenCV held to one thread.
+feature block. Reports median and p90 per frame and the process's peak resident memory, with
+numpy and OpenCV held to one thread.
 Run: ``python benchmarks/feature_speed.py [--frames 100]``.
 """
 

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: (file, original snippet, mutated snippet, test modules that should catch it)
 MUTANTS = [
     (
-        "rlseg_core/combine/canvas.py",
+        "rlseg_core/metrics.py",
         "predicted = np.bincount(label, labelled, minlength=n_classes)",
         "predicted = np.bincount(label, hist.sum(axis=1), minlength=n_classes)",
         ["test_pinned_behaviour.py"],
@@ -29,7 +29,7 @@ MUTANTS = [
         "rlseg_core/combine/canvas.py",
         "overlap / np.maximum(new_size[b], 1e-9) > overlap",
         "overlap / np.maximum(new_size[b], 1e-9) < overlap",
-        ["test_combine_policies.py"],
+        ["combine/test_combine_policies.py"],
     ),
     (
         "rlseg_core/combine/lspi.py",
@@ -44,7 +44,7 @@ MUTANTS = [
         ["test_pinned_behaviour.py"],
     ),
     (
-        "rlseg_core/segmenter/boosted_crf.py",
+        "rlseg_core/metrics.py",
         "union += labelled[m].sum() + hit[~m].sum()",
         "union += labelled[m].sum()",
         ["test_pinned_behaviour.py"],
@@ -77,80 +77,80 @@ MUTANTS = [
         "rlseg_core/segmenter/trees.py",
         "if ((e.left < 0) | (e.left >= width) | (e.right < 0) | (e.right >= width)).any():",
         "if False:",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/segmenter/trees.py",
         "if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():",
         "if False:",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/segmenter/trees.py",
         "if ((e.left <= col) & inner).any() or ((e.right <= col) & inner).any():",
         "if False:",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/segmenter/trees.py",
         "with np.load(path, allow_pickle=False) as data:",
         "with np.load(path, allow_pickle=True) as data:",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/io/model_store.py",
         'if not _PART_FILE.fullmatch(entry["file"]):',
         "if False:",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/io/model_store.py",
         'if sha256(path) != entry["sha256"]:',
         "if False:",
-        ["test_segmenters.py"],
+        ["segmenter/test_segmenters.py"],
     ),
     (
         "rlseg_core/io/model_store.py",
         "if not (folder / MANIFEST).is_file() and any(folder.iterdir()):",
         "if False:",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/config/registry.py",
         '    if not isinstance(name, str) or not name.strip():\n        return "a category name '
         'must be a non-empty string"',
         "    return None",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/io/atomic.py",
         "parse_constant=_refuse_constant",
         "parse_constant=float",
-        ["test_model_files.py"],
+        ["io/test_model_files.py"],
     ),
     (
         "rlseg_core/regions/features.py",
         "stable_int(frame.content_hash)",
         "stable_int(frame.frame_id)",
-        ["test_bad_input.py"],
+        ["cli/test_bad_input.py"],
     ),
     (
         "rlseg_core/io/frame.py",
         'if data[:2] == b"\\xff\\xd8" and b"\\xff\\xd9" not in data[-64:]:',
         "if False:",
-        ["test_bad_input.py"],
+        ["cli/test_bad_input.py"],
     ),
     (
         "rlseg_core/segmenter/crf.py",
         "g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))",
         "g.add_grid_tedges(nodes, weights.unary * -np.log(p), weights.unary * -np.log1p(-p))",
-        ["test_segmenters.py"],
+        ["segmenter/test_segmenters.py"],
     ),
     (
-        "rlseg_core/regions/context.py",
+        "rlseg_core/regions/reductions.py",
         "np.add.at(num, j, w[:, None] * flat[i])",
         "np.add.at(num, j, w[:, None] * flat[j])",
-        ["test_context.py"],
+        ["regions/test_context.py"],
     ),
 ]
 

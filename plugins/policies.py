@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 
 import numpy as np
 
-from rlseg_core.combine.lspi import greedy, lspi
+from rlseg_core.combine.lspi import LSPIParams, greedy, lspi
 from rlseg_core.combine.mdp import Episode, Observation, block_size
 from rlseg_core.combine.policy import Policy, allowed_actions, evaluate
-from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.plugin.spec import hookimpl
 
 
@@ -110,7 +111,7 @@ class OptimalPolicy(Policy):
     ):
         super().__init__(scenario, seed)
         if objective not in ("sum", "final"):
-            raise RlsegError(
+            raise ParameterError(
                 f"optimal policy: unknown objective '{objective}'; expected sum or final"
             )
         self.params = {
@@ -119,7 +120,7 @@ class OptimalPolicy(Policy):
             "force": bool(force),
         }
         if scenario.k > max_actions and not force:
-            raise RlsegError(
+            raise ParameterError(
                 f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders "
                 f"per image; refusing more than {max_actions} actions (choose fewer with --labels, "
                 f"or construct OptimalPolicy(..., force=True) from Python)"
@@ -148,11 +149,11 @@ class OptimalPolicy(Policy):
 class LSPIPolicy(Policy):
     """The policy learned by least-squares policy iteration over the block state features.
 
-    Parameters are those of :func:`rlseg_core.combine.lspi.lspi`, plus ``test_epsilon``: the chance
-    of a
-    random action at test time (the paper uses 0.005; 0 is greedy), and ``select_bias``: choose
-    ``bias`` by a 2-fold cross-validation inside the frames given to :meth:`fit` (the larger
-    summed reward), so the choice never sees the frames the policy is scored on.
+    Parameters are the fields of :class:`rlseg_core.combine.lspi.LSPIParams`, plus
+    ``test_epsilon``: the chance of a random action at test time (the paper uses 0.005; 0 is
+    greedy), and ``select_bias``: choose ``bias`` by a 2-fold cross-validation inside the
+    frames given to :meth:`fit` (the larger summed reward), so the choice never sees the frames
+    the policy is scored on.
     """
 
     name = "lspi"
@@ -162,37 +163,21 @@ class LSPIPolicy(Policy):
         self,
         scenario,
         seed: int = 0,
-        gamma: float = 0.5,
-        iterations: int = 10,
-        epsilon: float = 0.5,
-        epsilon_decay: float = 0.6,
-        ridge: float = 1e-3,
-        tol: float = 1e-3,
-        bias: bool = False,
+        *,
         test_epsilon: float = 0.0,
         select_bias: bool = False,
+        **lspi_params,
     ):
         super().__init__(scenario, seed)
+        learning = LSPIParams.checked(**lspi_params)
         self.params = {
-            "gamma": float(gamma),
-            "iterations": int(iterations),
-            "epsilon": float(epsilon),
-            "epsilon_decay": float(epsilon_decay),
-            "ridge": float(ridge),
-            "tol": float(tol),
-            "bias": bool(bias),
+            **asdict(learning),
             "test_epsilon": float(test_epsilon),
             "select_bias": bool(select_bias),
         }
-        if (
-            not 0 <= self.params["test_epsilon"] <= 1
-            or not 0 <= self.params["gamma"] <= 1
-            or self.params["iterations"] < 1
-        ):
-            raise RlsegError(
-                "lspi policy: gamma and test_epsilon must lie in [0, 1] and iterations be at least "
-                "1"
-            )
+        if not 0 <= self.params["test_epsilon"] <= 1:
+            raise ParameterError("lspi policy: test_epsilon must lie in [0, 1]")
+        bias = learning.bias
         self.weights = np.zeros(scenario.k * block_size(scenario.k, bias))
         self.history: list[dict] = []
 
@@ -202,7 +187,9 @@ class LSPIPolicy(Policy):
         if self.params["select_bias"] and len(observations) >= 4:
             self.params["bias"] = self._select_bias(observations)
         p = {k: v for k, v in self.params.items() if k not in ("test_epsilon", "select_bias")}
-        result = lspi(observations, self.scenario, np.random.default_rng(self.seed), **p)
+        result = lspi(
+            observations, self.scenario, np.random.default_rng(self.seed), LSPIParams(**p)
+        )
         self.weights, self.history, self.converged = (
             result.weights,
             result.history,

@@ -74,7 +74,7 @@ class SlicSuperpixels:
         )
 
 
-class VariegatedSuperpixels:
+class VariegatedSuperpixels(SlicSuperpixels):
     """The paper's variegated superpixels: planar regions from RANSAC planes, SLIC elsewhere.
 
     One SLIC over-segmentation of the whole frame is intersected with the dominant planes;
@@ -112,8 +112,7 @@ class VariegatedSuperpixels:
         min_region_px: int = 20,
         **plane_params,
     ):
-        self.n_segments, self.compactness = int(n_segments), float(compactness)
-        self.slic_iterations = int(slic_iterations)
+        super().__init__(n_segments, compactness, slic_iterations)
         self.merge_colour, self.min_region_px = float(merge_colour), int(min_region_px)
         try:
             self.plane_params = PlaneParams(**plane_params)
@@ -123,10 +122,8 @@ class VariegatedSuperpixels:
     @property
     def config(self) -> dict:
         return {
+            **super().config,
             "name": "variegated",
-            "n_segments": self.n_segments,
-            "compactness": self.compactness,
-            "slic_iterations": self.slic_iterations,
             "merge_colour": self.merge_colour,
             "min_region_px": self.min_region_px,
             **asdict(self.plane_params),

@@ -43,6 +43,15 @@ class ModelError(RlsegError, ValueError):
     """A stored model or policy is tampered with or does not fit the current config."""
 
 
+class ParameterError(RlsegError, ValueError):
+    """An option or a plugin parameter is invalid: an unknown choice, out of range, or in
+    conflict with another."""
+
+
+class CacheError(RlsegError, ValueError):
+    """A feature-cache entry is missing, corrupt, or of another frame or feature configuration."""
+
+
 class MissingFileError(RlsegError, FileNotFoundError):
     """A file or folder named as input does not exist."""
 

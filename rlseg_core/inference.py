@@ -136,8 +136,10 @@ class Segmenter:
         ----------
         rgb : (H, W, 3) uint8
             Colour image, RGB order.
-        depth : (H, W) float (metres; NaN or 0 = missing) or uint16 (``depth_scale`` units per
-        metre)
+        depth : (H, W) array
+            Float metres (NaN or 0 = missing), or integers in ``depth_scale`` units per metre.
+        depth_scale : float
+            Units per metre of integer depth (1000: millimetres).
         intrinsics : Intrinsics or dict with fx, fy, cx, cy, optional
             Of the input frame; default NYUv2's colour camera scaled to the input width.
         steps : int, optional

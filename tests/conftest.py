@@ -9,6 +9,16 @@ from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.regions.features import make_extractor
 
+#: Fixtures that train category models on the sample (seconds to a minute each, once a session
+#: or module); every test that uses one is marked ``slow``.
+TRAINING_FIXTURES = {"scene_models", "models"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if TRAINING_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
 
 @pytest.fixture(scope="session")
 def sample_path() -> Path:

@@ -3,6 +3,7 @@
 import os
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from rlseg_core.regions.features import FrameFeatures
@@ -76,3 +77,22 @@ def mask(r, idx):
     m = np.zeros(r, bool)
     m[list(idx)] = True
     return m
+
+
+def write_official_mat(path, frames, n_raw_classes=5):
+    """A small file laid out like nyu_depth_v2_labeled.mat as h5py sees MATLAB v7.3 arrays."""
+    rng = np.random.default_rng(0)
+    h, w = frames
+    images = rng.integers(0, 255, (3, 3, w, h), dtype=np.uint8)  # (N, 3, W, H)
+    depths = rng.uniform(1, 4, (3, w, h)).astype(np.float32)
+    labels = rng.integers(0, n_raw_classes + 1, (3, w, h)).astype(np.uint16)
+    with h5py.File(path, "w") as f:
+        f["images"], f["depths"], f["labels"] = images, depths, labels
+        refs = []
+        for k, name in enumerate(["kitchen", "bedroom", "office"]):
+            ds = f.create_dataset(
+                f"#refs#/s{k}", data=np.array([[ord(c)] for c in name], np.uint16)
+            )
+            refs.append(ds.ref)
+        f.create_dataset("sceneTypes", data=np.array([refs], dtype=h5py.ref_dtype))
+    return images, depths, labels

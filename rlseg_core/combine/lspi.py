@@ -13,7 +13,7 @@ and stops after ``iterations`` or when the weights change by less than ``tol`` (
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from rlseg_core.combine.mdp import (
     block_features,
     block_size,
 )
+from rlseg_core.errors import ParameterError
 
 
 @dataclass
@@ -112,29 +113,60 @@ def lstdq(
     return np.linalg.solve(A, phi.T @ reward)
 
 
+@dataclass(frozen=True)
+class LSPIParams:
+    """Settings of :func:`lspi`.
+
+    Attributes
+    ----------
+    gamma : float
+        Discount. With the ``improvement`` reward and ``gamma = 1`` the return is the final
+        score; smaller values favour early gains, i.e. a larger area under the reward curve.
+    iterations : int
+        At most this many policy iterations.
+    epsilon, epsilon_decay : float
+        Exploration at iteration ``i`` is ``epsilon * epsilon_decay**i``.
+    ridge : float
+        Ridge added to the LSTDQ matrix.
+    tol : float
+        Stop when the weights change by less than this (relative).
+    bias : bool
+        Add a constant feature to every action block
+        (see :func:`~rlseg_core.combine.mdp.block_features`).
+    """
+
+    gamma: float = 0.5
+    iterations: int = 10
+    epsilon: float = 0.5
+    epsilon_decay: float = 0.6
+    ridge: float = 1e-3
+    tol: float = 1e-3
+    bias: bool = False
+
+    @classmethod
+    def checked(cls, **values) -> LSPIParams:
+        """Settings from plain values (each cast to its field's type), refused out of range."""
+        known = {f.name: type(f.default) for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ParameterError(f"lspi: unknown setting(s) {', '.join(unknown)}")
+        params = cls(**{k: known[k](v) for k, v in values.items()})
+        if not 0 <= params.gamma <= 1 or params.iterations < 1:
+            raise ParameterError("lspi: gamma must lie in [0, 1] and iterations be at least 1")
+        return params
+
+
 def lspi(
     observations: Sequence[Observation],
     scenario: Scenario,
     rng: np.random.Generator,
-    gamma: float = 0.5,
-    iterations: int = 10,
-    epsilon: float = 0.5,
-    epsilon_decay: float = 0.6,
-    ridge: float = 1e-3,
-    tol: float = 1e-3,
-    bias: bool = False,
+    params: LSPIParams = LSPIParams(),
 ) -> LSPIResult:
-    """Learn ``Q`` weights for ``scenario`` from labelled observations.
-
-    Parameters
-    ----------
-    observations : labelled frames (the reward needs their ground truth).
-    gamma : discount. With the ``improvement`` reward and ``gamma = 1`` the return is the final
-        score; smaller values favour early gains, i.e. a larger area under the reward curve.
-    epsilon, epsilon_decay : exploration at iteration ``i`` is ``epsilon * epsilon_decay**i``.
-    bias : add a constant feature to every action block (see
-    :func:`~rlseg_core.combine.mdp.block_features`).
-    """
+    """Learn ``Q`` weights for ``scenario`` from labelled observations (the reward needs their
+    ground truth), drawing exploration from ``rng``."""
+    gamma, bias = params.gamma, params.bias
+    iterations, epsilon, epsilon_decay = params.iterations, params.epsilon, params.epsilon_decay
+    ridge, tol = params.ridge, params.tol
     w = np.zeros(scenario.k * block_size(scenario.k, bias))
     result = LSPIResult(w)
     for it in range(iterations):

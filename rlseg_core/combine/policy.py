@@ -15,7 +15,7 @@ import numpy as np
 
 from rlseg_core.combine.mdp import Episode, Observation
 from rlseg_core.combine.scenario import Scenario
-from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.atomic import read_json, write_json
 from rlseg_core.regions.features import stable_int
 
@@ -53,7 +53,7 @@ class Policy:
 
     def __init__(self, scenario: Scenario, seed: int = 0, **params):
         if params:
-            raise RlsegError(
+            raise ParameterError(
                 f"policy '{self.name}' takes no parameter(s) {', '.join(sorted(params))}"
             )
         self.scenario, self.seed = scenario, int(seed)
@@ -89,7 +89,7 @@ def make_policy(
     try:
         return cls(scenario, seed=seed, **(params or {}))
     except TypeError as exc:
-        raise RlsegError(f"policy '{name}': bad parameters {params}: {exc}") from None
+        raise ParameterError(f"policy '{name}': bad parameters {params}: {exc}") from None
 
 
 def choose_policy(

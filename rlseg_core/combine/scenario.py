@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError, RlsegError
 
 REWARDS = ("total", "improvement")
 
@@ -27,14 +27,14 @@ class Scenario:
 
     def __post_init__(self):
         if self.reward not in REWARDS:
-            raise RlsegError(
+            raise ParameterError(
                 f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}"
             )
         overlap = set(self.background) & set(self.actions)
         if overlap:
-            raise RlsegError(f"categories {sorted(overlap)} are both background and actions")
+            raise ParameterError(f"categories {sorted(overlap)} are both background and actions")
         if len(set(self.actions)) != len(self.actions):
-            raise RlsegError("the action set lists a category twice")
+            raise ParameterError("the action set lists a category twice")
         self.names = self.background + self.actions
 
     @property

@@ -9,7 +9,7 @@ import numpy as np
 from rlseg_core.combine.mdp import Observation, observe
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import Scenario
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError
 from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.features import FrameFeatures
 
@@ -36,7 +36,7 @@ def observe_frames(
 def folds_of(n: int, folds: int, seed: int) -> list[np.ndarray]:
     """A seeded split of ``range(n)`` into ``folds`` nearly equal parts."""
     if folds < 2 or n < folds:
-        raise RlsegError(f"cannot make {folds} folds of {n} frames")
+        raise ParameterError(f"cannot make {folds} folds of {n} frames")
     return np.array_split(np.random.default_rng(seed).permutation(n), folds)
 
 
@@ -50,9 +50,9 @@ def cross_validate(
 ) -> dict:
     """K-fold cross-validation of each policy: train on the other folds, score the held-out one.
 
-    Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions, "per_fold":
-    [...],
-    "finals": [Episode per frame, in fold order], "frames": [...]}}`` plus ``"folds"``.
+    Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions,
+    "per_fold": [...], "finals": [Episode per frame, in fold order], "frames": [...]}}`` plus
+    ``"folds"``.
     """
     params = params or {}
     parts = folds_of(len(observations), folds, registry.config.defaults["seed"])

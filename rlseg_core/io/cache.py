@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import CacheError
 from rlseg_core.io.atomic import write_json, write_with
 from rlseg_core.io.dataset import Dataset
 from rlseg_core.io.frame import RGBDFrame
@@ -80,18 +80,18 @@ class FeatureCache:
                 meta = [str(m) for m in data["meta"]]
                 values = {k: data[k] for k in _ARRAYS if k in data.files}
         except FileNotFoundError:
-            raise RlsegError(f"{path}: not in the feature cache") from None
+            raise CacheError(f"{path}: not in the feature cache") from None
         except (ValueError, KeyError, OSError, zipfile.BadZipFile) as exc:
-            raise RlsegError(
+            raise CacheError(
                 f"{path}: corrupt feature-cache entry ({exc}); delete it to recompute"
             ) from None
         if len(meta) != len(_META) or meta[3] != key:
-            raise RlsegError(
+            raise CacheError(
                 f"{path}: feature-cache entry of another frame or an older format; delete it to "
                 f"recompute"
             )
         if meta[1] != self.extractor.config_hash:
-            raise RlsegError(
+            raise CacheError(
                 f"{path}: computed with feature config {meta[1]}, expected "
                 f"{self.extractor.config_hash}"
             )

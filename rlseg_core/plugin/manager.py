@@ -69,7 +69,7 @@ class PluginHost:
             self._load_entry_points()
         for plugin in extra_plugins:
             name = getattr(plugin, "__name__", None) or type(plugin).__name__
-            if name in self.blocked:
+            if name in self.blocked or self.pm.is_registered(plugin):
                 continue
             self._register(plugin, name)
         try:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import neighbour_mean
 
 #: The kinds of context a segmenter may ask for.
@@ -26,7 +26,7 @@ def check_context(kinds: Sequence[str], where: str) -> list[str]:
     kinds = list(kinds or [])
     unknown = [k for k in kinds if k not in CONTEXT_KINDS]
     if unknown:
-        raise RlsegError(
+        raise ParameterError(
             f"{where}: unknown context {unknown}; expected a subset of {list(CONTEXT_KINDS)}"
         )
     return kinds

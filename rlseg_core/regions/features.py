@@ -9,7 +9,7 @@ from functools import cached_property
 
 import numpy as np
 
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.geometry.gravity import Geometry, compute_geometry
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.regions.colour import to_hsv, to_lab
@@ -271,7 +271,9 @@ def make_extractor(
     try:
         sp = sp_cls(**params)
     except TypeError as exc:
-        raise RlsegError(f"superpixelizer '{sp_name}': bad parameters {params}: {exc}") from None
+        raise ParameterError(
+            f"superpixelizer '{sp_name}': bad parameters {params}: {exc}"
+        ) from None
     names = blocks or defaults["feature_blocks"]
     made = [(name, registry.host.get("feature_blocks", name)()) for name in names]
     return FeatureExtractor(

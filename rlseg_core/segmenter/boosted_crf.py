@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from rlseg_core.config.registry import Category
-from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.model_store import load_ensembles, read_manifest, save_model_folder
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.regions.context import check_context, design_matrix
@@ -108,7 +108,7 @@ class BoostedCRFSegmenter:
     ):
         where = f"category '{category.name}'"
         if classifier not in ("adaboost", "hgb"):
-            raise RlsegError(
+            raise ParameterError(
                 f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb"
             )
         self.category, self.feature_names = category, list(feature_names)
@@ -138,7 +138,7 @@ class BoostedCRFSegmenter:
             or self.params["max_depth"] < 0
             or not 0 < self.params["holdout"] < 1
         ):
-            raise RlsegError(
+            raise ParameterError(
                 f"{where}: n_estimators must be >= 1, max_depth >= 0 and holdout in (0, 1)"
             )
         self.columns_ = self._block_mask(self.params["feature_blocks"], where)
@@ -150,7 +150,7 @@ class BoostedCRFSegmenter:
             [blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names], bool
         )
         if not mask.any():
-            raise RlsegError(f"{where}: feature blocks {blocks} select no feature column")
+            raise ParameterError(f"{where}: feature blocks {blocks} select no feature column")
         return mask
 
     # -- model parts ------------------------------------------------------------------------

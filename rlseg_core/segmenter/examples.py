@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.regions.features import FrameFeatures
 
 
@@ -58,9 +58,11 @@ def region_examples(
     X : (N, D) float32, y : (N,) int (1 = positive)
     """
     if mining not in ("cooccurrence", "random"):
-        raise RlsegError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
+        raise ParameterError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
     if negative_frames not in ("with_class", "all"):
-        raise RlsegError(f"unknown negative_frames '{negative_frames}'; expected with_class or all")
+        raise ParameterError(
+            f"unknown negative_frames '{negative_frames}'; expected with_class or all"
+        )
     design = design or (lambda f: f.X)
     pos, neg, neg_class = [], [], []
     for f in frames:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from rlseg_core.config.registry import Registry
-from rlseg_core.errors import MissingModelError, ModelError, RlsegError
+from rlseg_core.errors import MissingModelError, ModelError, ParameterError, RlsegError
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.model_store import category_folder, read_manifest
 from rlseg_core.metrics import pooled_jaccard
@@ -48,7 +48,7 @@ def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
     try:
         return cls(category, feature_names, **params)
     except TypeError as exc:
-        raise RlsegError(
+        raise ParameterError(
             f"category '{name}': bad segmenter parameters {category.params}: {exc}"
         ) from None
 

@@ -85,6 +85,7 @@ def test_installed_third_party_plugin_adds_a_category(tmp_path):
     assert "whiteboard" not in {p["name"] for p in json.loads(blocked.stdout)}
 
 
+@pytest.mark.slow
 def test_third_party_category_is_trained_and_segmented(tmp_path, train_features, cache):
     registry = Registry(
         registry_without(tmp_path, "whiteboard"),
@@ -198,3 +199,77 @@ def test_blocking_a_builtin_removes_what_it_registers(monkeypatch):
     host = PluginHost()
     assert "geometric_surface" not in host.tables["segmenters"]
     assert "builtin_surfaces" not in {p["name"] for p in host.plugins()}
+
+
+def test_hooks_run_in_pluggy_order_with_wrappers_and_each_item_is_attributed():
+    """tryfirst, trylast and a wrapper behave as pluggy documents; what each plugin registers is
+    attributed to it, including what a wrapper registers after the others ran."""
+    calls = []
+    first = module(
+        "first_plugin",
+        """
+    from rlseg_core.plugin.spec import hookimpl
+    @hookimpl(trylast=True)
+    def rlseg_register_superpixelizers(register):
+        CALLS.append("trylast")
+        register("late-sp", object)
+    """,
+    )
+    second = module(
+        "second_plugin",
+        """
+    from rlseg_core.plugin.spec import hookimpl
+    @hookimpl(tryfirst=True)
+    def rlseg_register_superpixelizers(register):
+        CALLS.append("tryfirst")
+        register("early-sp", object)
+    """,
+    )
+    wrapper = module(
+        "wrapping_plugin",
+        """
+    from rlseg_core.plugin.spec import hookimpl
+    @hookimpl(wrapper=True)
+    def rlseg_register_superpixelizers(register):
+        CALLS.append("wrapper before")
+        result = yield
+        CALLS.append("wrapper after")
+        register("wrapped-sp", object)
+        return result
+    """,
+    )
+    for m in (first, second, wrapper):
+        m.CALLS = calls
+    host = PluginHost(extra_plugins=[first, second, wrapper])
+    assert calls[0] == "wrapper before" and calls[-1] == "wrapper after"
+    assert calls.index("tryfirst") < calls.index("trylast")
+    table = host.tables["superpixelizers"]
+    assert (table["early-sp"].plugin, table["late-sp"].plugin) == ("second_plugin", "first_plugin")
+    assert table["wrapped-sp"].plugin == "wrapping_plugin"
+    assert table["variegated"].plugin == "builtin_superpixelizers"
+
+
+def test_errors_are_also_the_matching_builtin_exceptions(tmp_path, registry):
+    from rlseg_core.segmenter.training import trained_categories
+
+    with pytest.raises(KeyError):
+        registry.category("no-such-category")
+    with pytest.raises(KeyError):
+        registry.config.class_id("no-such-class")
+    with pytest.raises(ValueError):
+        registry.select("")
+    with pytest.raises(KeyError):
+        registry.host.get("policies", "no-such-policy")
+    with pytest.raises(FileNotFoundError):
+        trained_categories(tmp_path / "missing")
+    with pytest.raises(FileNotFoundError):
+        Registry(tmp_path / "missing.yaml")
+    from rlseg_core.combine.policy import make_policy
+    from rlseg_core.combine.scenario import Scenario
+
+    with pytest.raises(ValueError, match="optimal policy: unknown objective"):
+        make_policy(registry, "optimal", Scenario([], ["sofa"]), {"objective": "best"})
+    try:
+        registry.category("no-such-category")
+    except KeyError as exc:
+        assert str(exc).startswith("unknown category 'no-such-category'")  # not quoted as KeyError

@@ -1,8 +1,7 @@
 import cv2
-import h5py
 import numpy as np
 import pytest
-from helpers import copy_sample
+from helpers import copy_sample, write_official_mat
 from rlseg_plugins.datasets import NYUFolder, NYUMat
 from scipy.io import savemat
 
@@ -81,25 +80,6 @@ def test_frame_validation_messages():
         RGBDFrame(rgb, np.where(np.eye(10, 12) > 0, np.inf, 1.0).astype(np.float32), K)
     with pytest.raises(FrameError, match="float metres, got uint16"):
         RGBDFrame(rgb, np.ones((10, 12), np.uint16), K)
-
-
-def write_official_mat(path, frames, n_raw_classes=5):
-    """A small file laid out like nyu_depth_v2_labeled.mat as h5py sees MATLAB v7.3 arrays."""
-    rng = np.random.default_rng(0)
-    h, w = frames
-    images = rng.integers(0, 255, (3, 3, w, h), dtype=np.uint8)  # (N, 3, W, H)
-    depths = rng.uniform(1, 4, (3, w, h)).astype(np.float32)
-    labels = rng.integers(0, n_raw_classes + 1, (3, w, h)).astype(np.uint16)
-    with h5py.File(path, "w") as f:
-        f["images"], f["depths"], f["labels"] = images, depths, labels
-        refs = []
-        for k, name in enumerate(["kitchen", "bedroom", "office"]):
-            ds = f.create_dataset(
-                f"#refs#/s{k}", data=np.array([[ord(c)] for c in name], np.uint16)
-            )
-            refs.append(ds.ref)
-        f.create_dataset("sceneTypes", data=np.array([refs], dtype=h5py.ref_dtype))
-    return images, depths, labels
 
 
 def test_official_mat_file(tmp_path):

@@ -16,6 +16,8 @@ from rlseg_core.segmenter.training import (
     train_categories,
 )
 
+pytestmark = pytest.mark.slow  # every test here trains models on the sample
+
 
 def same_tree(a, b):
     cmp = filecmp.dircmp(a, b)
