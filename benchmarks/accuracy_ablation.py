@@ -124,6 +124,7 @@ def main():
             f"({seconds:.0f} s)",
             flush=True,
         )
+        # after every variant
         save(
             args.out,
             {
@@ -133,7 +134,7 @@ def main():
                 "per_category": per_category,
             },
             " ".join(["python"] + sys.argv),
-        )  # after every variant
+        )
     registry.categories.update(original)
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 

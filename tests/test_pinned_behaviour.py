@@ -83,9 +83,8 @@ def test_max_confidence_lays_the_most_confident_first(registry):
 
 
 def test_fixed_and_oracle_orders(registry):
-    scenario, obs = _observation(
-        present=[0.5, 0.5, 0.5], gt=(0, 18, 0)
-    )  # only the pillow is really there
+    # only the pillow is really there
+    scenario, obs = _observation(present=[0.5, 0.5, 0.5], gt=(0, 18, 0))
     assert make_policy(registry, "fixed", scenario).order(obs) == [0, 1, 2]
     assert make_policy(registry, "oracle", scenario).order(obs) == [1, 0, 2]
     assert make_policy(registry, "fixed", scenario).order(obs, allowed=[2, 0]) == [0, 2]

@@ -179,9 +179,8 @@ def load_policy(
         raise ModelError(
             f"{path}: policy was learned for actions {data['actions']}, not {list(actions)}"
         )
-    registry.host.get(
-        "policies", data["policy"]
-    )  # an unknown policy is a plugin error, not a malformed file
+    # an unknown policy is a plugin error, not a malformed file
+    registry.host.get("policies", data["policy"])
     try:
         scenario = Scenario(data["background"], data["actions"], data.get("reward", "total"))
         policy = make_policy(

@@ -88,9 +88,8 @@ def region_examples(
     if mining == "cooccurrence":
         weight = cooc[class_id, NC].astype(np.float64)
         counts = np.bincount(NC, minlength=cooc.shape[0]).astype(np.float64)
-        weight = weight / np.maximum(
-            counts[NC], 1
-        )  # class share follows co-occurrence, not region count
+        # class share follows co-occurrence, not region count
+        weight = weight / np.maximum(counts[NC], 1)
         weight = weight + 1e-3 * weight.max() if weight.max() > 0 else np.ones_like(weight)
         chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
     else:

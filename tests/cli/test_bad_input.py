@@ -39,9 +39,8 @@ def test_truncated_jpeg_is_refused_as_rgb_and_in_a_dataset(tmp_path, sample_path
     cache = FeatureCache(tmp_path / "cache", make_extractor(registry))
     with pytest.raises(FrameError, match=r"0060\.jpg: truncated JPEG"):
         cache.fill(open_dataset(root, registry.host), progress=False)
-    good = open_dataset(root, registry.host)[
-        0
-    ]  # frame 0003, read before the bad one, is cached whole
+    # frame 0003, read before the bad one, is cached whole
+    good = open_dataset(root, registry.host)[0]
     assert [p.stem for p in cache.folder.glob("*.npz")] == [good.content_hash]
 
 
@@ -64,52 +63,16 @@ def test_depth_in_the_wrong_units_names_the_file_and_the_option(
     "argv, message",
     [
         (
-            [
-                "segment",
-                "--rgb",
-                "x.jpg",
-                "--depth",
-                "x.png",
-                "--models",
-                "m",
-                "--steps",
-                "-3",
-                "-o",
-                "o.png",
-            ],
+            "segment --rgb x.jpg --depth x.png --models m --steps -3 -o o.png".split(),
             "--steps: expected an integer of at least 0",
         ),
         (["features", "--jobs", "0"], "--jobs: expected an integer of at least 1"),
         (
-            [
-                "segment",
-                "--rgb",
-                "x",
-                "--depth",
-                "y",
-                "--models",
-                "m",
-                "--depth-scale",
-                "nan",
-                "-o",
-                "o.png",
-            ],
+            "segment --rgb x --depth y --models m --depth-scale nan -o o.png".split(),
             "--depth-scale: expected a finite number above 0",
         ),
         (
-            [
-                "segment",
-                "--rgb",
-                "x",
-                "--depth",
-                "y",
-                "--models",
-                "m",
-                "--depth-scale",
-                "inf",
-                "-o",
-                "o.png",
-            ],
+            "segment --rgb x --depth y --models m --depth-scale inf -o o.png".split(),
             "--depth-scale: expected a finite number above 0",
         ),
         (

@@ -36,9 +36,8 @@ def test_large_new_segment_loses_overlap_with_a_small_existing_one_and_vice_vers
     f = chain_features([1] * 10)
     canvas = Canvas(f)
     canvas.add(5, mask(10, [0, 1, 2]))  # small segment A
-    canvas.add(
-        7, mask(10, range(2, 10))
-    )  # big B overlaps A at region 2: |C|/|A| = 1/3 > |C|/|B| = 1/8
+    # big B overlaps A at region 2: |C|/|A| = 1/3 > |C|/|B| = 1/8
+    canvas.add(7, mask(10, range(2, 10)))
     assert canvas.label.tolist() == [5, 5, 5] + [7] * 7
     canvas = Canvas(f)
     canvas.add(7, mask(10, range(0, 9)))  # big A
@@ -180,9 +179,8 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
         name: sum(result[name]["curve"])
         for name in ("lspi", "fixed", "random", "oracle", "optimal")
     }
-    assert all(
-        auc["optimal"] >= auc[name] - 1e-9 for name in auc
-    )  # the best order of every frame bounds every policy
+    # the best order of every frame bounds every policy
+    assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)
     assert auc["optimal"] > auc["random"] + 0.01
 
 

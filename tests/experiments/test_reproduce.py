@@ -55,6 +55,7 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     assert len(curve) == len(results["scenes"]["living_room"]["actions"]) + 1 and all(
         0 <= v <= 1 for v in curve
     )
+    # step 0: background only
     assert (
         len(
             {
@@ -63,7 +64,7 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
             }
         )
         == 1
-    )  # step 0: background only
+    )
     assert "| living_room | wall |" in (out / "jaccard.md").read_text()
 
     again = Reproduction(

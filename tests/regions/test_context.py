@@ -28,9 +28,8 @@ def test_design_matrix_appends_neighbour_and_frame_context():
     rows = design_matrix(f, own, ctx, ["neighbours", "frame"])
     assert rows.shape == (3, 4) and rows.dtype == np.float32
     assert np.allclose(rows[:, :2], f.X)
-    assert np.allclose(
-        rows[:, 2], [3.0, 3.0, 3.0]
-    )  # chain 0-1-2 with unit boundaries: (1+5)/2 for the middle
+    # chain 0-1-2 with unit boundaries: (1+5)/2 for the middle
+    assert np.allclose(rows[:, 2], [3.0, 3.0, 3.0])
     assert np.allclose(rows[:, 3], (10 * 1 + 10 * 3 + 20 * 5) / 40)
     assert np.array_equal(design_matrix(f, own, ctx, []), f.X)
 
