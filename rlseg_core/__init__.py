@@ -14,12 +14,17 @@ through the ``rlseg`` entry-point group like any third-party plugin.
 from rlseg_core.combine.policy import Policy
 from rlseg_core.config.registry import Category, Registry
 from rlseg_core.errors import (
+    CacheError,
     DatasetError,
     FrameError,
+    MissingFileError,
     ModelError,
+    ParameterError,
     PluginError,
     RegistryError,
     RlsegError,
+    UnknownNameError,
+    UnknownPluginError,
 )
 from rlseg_core.inference import Segmentation, Segmenter
 from rlseg_core.io.frame import Intrinsics, RGBDFrame
@@ -27,11 +32,14 @@ from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.version import __version__
 
 __all__ = [
+    "CacheError",
     "Category",
     "DatasetError",
     "FrameError",
     "Intrinsics",
+    "MissingFileError",
     "ModelError",
+    "ParameterError",
     "PluginError",
     "Policy",
     "RGBDFrame",
@@ -40,6 +48,8 @@ __all__ = [
     "RlsegError",
     "Segmentation",
     "Segmenter",
+    "UnknownNameError",
+    "UnknownPluginError",
     "__version__",
     "hookimpl",
 ]

@@ -123,6 +123,31 @@ def write_report(reproduction, results: dict) -> None:
     """Write curves, control-set and optimal plots, the qualitative figure, Jaccard tables,
     results.json and report.md."""
     out = reproduction.out
+    _write_figures(reproduction, results)
+    rows = jaccard_rows(reproduction, results)
+    _write_jaccard_tables(out, rows)
+    run = describe_run(reproduction)
+    slim = {
+        **results,
+        "scenes": {
+            s: {
+                **r,
+                "policies": {
+                    p: {k: v for k, v in pr.items() if k != "qualitative"}
+                    for p, pr in r["policies"].items()
+                },
+            }
+            for s, r in results["scenes"].items()
+        },
+    }
+    write_json(out / "results.json", {"run": run, **slim, "jaccard": rows})
+    write_text(out / "report.md", _report_text(reproduction, results, rows, run))
+
+
+def _write_figures(reproduction, results: dict) -> None:
+    """``curves.png``, ``control_sets.png``, ``optimal.png``, ``qualitative.png`` and
+    ``lspi_weights.png`` (each where its results exist)."""
+    out = reproduction.out
     policies = reproduction.config.policies
     scenes = results["scenes"]
     plot_curves(
@@ -163,7 +188,10 @@ def write_report(reproduction, results: dict) -> None:
             plot_policy_weights(
                 out / "lspi_weights.png", np.asarray(weights[0]), scenes["living_room"]["actions"]
             )
-    rows = jaccard_rows(reproduction, results)
+
+
+def _write_jaccard_tables(out: Path, rows: list[dict]) -> None:
+    """``jaccard.csv`` and ``jaccard.md``: per scene and class, ours beside the paper's."""
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["scene"])
     writer.writeheader()
@@ -189,26 +217,20 @@ def write_report(reproduction, results: dict) -> None:
         out / "jaccard.md",
         "# Per-class Jaccard (%) per scene: LSPI policy, folds pooled\n\n" + "\n".join(md) + "\n",
     )
-    run = describe_run(reproduction)
-    slim = {
-        **results,
-        "scenes": {
-            s: {
-                **r,
-                "policies": {
-                    p: {k: v for k, v in pr.items() if k != "qualitative"}
-                    for p, pr in r["policies"].items()
-                },
-            }
-            for s, r in scenes.items()
-        },
-    }
-    write_json(out / "results.json", {"run": run, **slim, "jaccard": rows})
-    write_text(out / "report.md", _report_text(reproduction, results, rows, run))
 
 
 def _report_text(reproduction, results, rows, run) -> str:
+    """The markdown of ``report.md``, section by section."""
     policies = reproduction.config.policies
+    lines = _header(reproduction, results, run)
+    lines += _scene_tables(results, policies)
+    lines += _control_section(results, policies)
+    lines += _optimal_section(results, policies)
+    lines += _closing_section(reproduction, rows)
+    return "\n".join(lines) + "\n"
+
+
+def _header(reproduction, results, run) -> list[str]:
     lines = [
         '# Reproduction of Reza & Kosecka, "Reinforcement Learning for Semantic Segmentation in '
         'Indoor Scenes"',
@@ -233,6 +255,11 @@ def _report_text(reproduction, results, rows, run) -> str:
             f"Categories without a positive training region, left out of the action sets: "
             f"{', '.join(results['untrainable'])}.",
         ]
+    return lines
+
+
+def _scene_tables(results, policies) -> list[str]:
+    lines: list[str] = []
     lines += [
         "",
         "## Mean reward after all actions, per scene",
@@ -265,6 +292,11 @@ def _report_text(reproduction, results, rows, run) -> str:
             + " |"
         )
     lines += ["", "![curves](curves.png)"]
+    return lines
+
+
+def _control_section(results, policies) -> list[str]:
+    lines: list[str] = []
     if results["control"]:
         lines += [
             "",
@@ -283,6 +315,11 @@ def _report_text(reproduction, results, rows, run) -> str:
                 + ", ".join(f"{p} {r['policies'][p]['curve'][-1]:.3f}" for p in policies)
             )
         lines += ["", "![control sets](control_sets.png)"]
+    return lines
+
+
+def _optimal_section(results, policies) -> list[str]:
+    lines: list[str] = []
     if results["optimal"]:
         o = results["optimal"]
         lines += [
@@ -297,9 +334,17 @@ def _report_text(reproduction, results, rows, run) -> str:
             "| policy | " + " | ".join(str(i) for i in range(len(o["objects"]) + 1)) + " |",
             "| --- |" + " ---: |" * (len(o["objects"]) + 1),
         ]
-        for p, r in o["policies"].items():
-            lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in r["curve"]) + " |")
+        # the run's policy order, whether the step was computed now or read back from its record
+        shown = [p for p in policies if p in o["policies"]] + ["optimal"]
+        for p in shown:
+            curve = o["policies"][p]["curve"]
+            lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in curve) + " |")
         lines += ["", "![optimal](optimal.png)"]
+    return lines
+
+
+def _closing_section(reproduction, rows) -> list[str]:
+    lines: list[str] = []
     lines += [
         "",
         "## Per-class Jaccard (LSPI, folds pooled) beside the paper",
@@ -317,7 +362,7 @@ def _report_text(reproduction, results, rows, run) -> str:
         lines += ["", "## Living-room examples", "", "![qualitative](qualitative.png)"]
     if (reproduction.out / "lspi_weights.png").is_file():
         lines += ["", "![LSPI weights](lspi_weights.png)"]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def describe_run(reproduction) -> dict:

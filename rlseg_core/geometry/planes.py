@@ -22,14 +22,23 @@ class PlaneParams:
     """
 
     max_planes: int = 6
+    """Planes found at most."""
     hypotheses: int = 160
+    """Triplets drawn per round."""
     sample_step: int = 5
+    """Points are sampled every ``sample_step`` pixels in each direction."""
     neighbourhood: int = 12
+    """Second and third points of a triplet lie this many grid cells from the first at most."""
     threshold: float = 0.03
+    """Inlier distance at zero depth (metres)."""
     threshold_z2: float = 0.004
+    """Growth of the inlier distance with squared depth (metres per square metre)."""
     max_normal_angle: float = 30.0
+    """An inlier's normal lies within this angle of the plane's (degrees)."""
     min_area: float = 0.02
+    """A plane's connected part must cover this fraction of the frame."""
     max_failures: int = 2
+    """Rounds that find no large part before the search stops."""
 
 
 def _inliers(points, normals, plane, params: PlaneParams):

@@ -77,14 +77,15 @@ def rlseg_register_feature_blocks(register: RegisterClass) -> None:
 
 @hookspec
 def rlseg_register_segmenters(register: RegisterClass) -> None:
-    """Register binary segmenter kinds.
+    """Register binary segmenter kinds, which categories name in their ``segmenter`` field.
 
     Parameters
     ----------
     register : callable
-        ``register(name, cls)`` with ``cls`` a
-        :class:`~rlseg_core.plugin.protocols.CategorySegmenter` (e.g. a subclass of
-        :class:`rlseg_core.segmenter.boosted_crf.BoostedCRFSegmenter`).
+        ``register(name, cls)``; ``cls`` follows
+        :class:`~rlseg_core.plugin.protocols.CategorySegmenter`. Subclassing
+        :class:`rlseg_core.segmenter.boosted_crf.BoostedCRFSegmenter` gives the paper's model
+        with other defaults (as ``geometric_surface`` does).
     """
 
 

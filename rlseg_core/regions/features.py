@@ -254,6 +254,7 @@ class FeatureExtractor:
 
 def make_extractor(
     registry,
+    *,
     superpixelizer: str | None = None,
     superpixelizer_params: dict | None = None,
     blocks: list[str] | None = None,

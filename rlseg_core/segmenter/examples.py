@@ -32,6 +32,7 @@ def region_examples(
     class_id: int,
     cooc: np.ndarray,
     rng: np.random.Generator,
+    *,
     positive_fraction: float = 0.8,
     negative_ratio: float = 1.0,
     mining: str = "cooccurrence",

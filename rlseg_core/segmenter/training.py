@@ -95,6 +95,7 @@ def train_categories(
     train_frames: Sequence[FrameFeatures],
     names: Sequence[str],
     models_dir: str | Path,
+    *,
     jobs: int = 1,
     progress: bool = True,
     reuse: bool = False,
