@@ -16,9 +16,9 @@ import cv2
 import numpy as np
 
 from rlseg_core.combine.mdp import observe
+from rlseg_core.combine.plan import plan_run
 from rlseg_core.combine.play import segment_observation
-from rlseg_core.combine.policy import choose_policy
-from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.combine.scenario import Scenario
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import FrameError
 from rlseg_core.io.frame import (
@@ -29,7 +29,6 @@ from rlseg_core.io.frame import (
     nyuv2_intrinsics,
 )
 from rlseg_core.regions.features import FeatureExtractor, make_extractor
-from rlseg_core.segmenter.training import load_models, trained_categories
 
 #: Width (pixels) of the frames the built-in models are trained on (NYUv2 at 320x240).
 WORKING_WIDTH = 320
@@ -81,7 +80,7 @@ class Segmenter:
     @classmethod
     def load(
         cls,
-        models: str | Path,
+        models: str | Path | None = None,
         labels: str | Sequence[str] | None = None,
         scene: str | None = None,
         policy: str | None = None,
@@ -93,34 +92,32 @@ class Segmenter:
 
         Parameters
         ----------
-        models : path-like
-            Models folder (one subfolder per category, from ``rlseg train``).
+        models : path-like, optional
+            Models folder (one subfolder per category, from ``rlseg train``); default: the
+            NYUv2 pack installed with rlseg.
         labels : str or list of str, optional
             Categories to segment, e.g. ``"wall,floor,chair"``; excludes ``scene``.
         scene : str, optional
             Segment the background and this scene's objects.
         policy : str, optional
-            A registered policy that needs no training (default: ``fixed`` without a policy file).
+            A registered policy that needs no training.
         policy_file : path-like, optional
-            A policy learned by ``rlseg train-policy``.
+            A policy learned by ``rlseg train-policy``. Without either, the models folder's
+            policy for ``scene`` (``policies/<scene>.json``, as in the pack) or else ``fixed``
+            (see :mod:`rlseg_core.combine.plan`).
         registry : Registry or path, optional
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
         """
-        if labels is not None and scene is not None:
-            raise FrameError("give labels or scene, not both")
-        if policy is not None and policy_file is not None:
-            raise FrameError("give policy or policy_file, not both")
         if not isinstance(registry, Registry):
             registry = Registry(registry)
         extractor = make_extractor(registry)
-        scenario = scenario_for(
-            registry, registry.choose(labels, scene, trained=trained_categories(models))
-        )
-        loaded = load_models(registry, models, scenario.names, extractor)
-        if policy is None and policy_file is None:
-            policy = "fixed"
-        chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
-        return cls(registry, extractor, loaded, chosen, allowed, played)
+        plan = plan_run(registry, extractor, models, labels, scene, policy, policy_file)
+        return cls.from_plan(registry, extractor, plan)
+
+    @classmethod
+    def from_plan(cls, registry: Registry, extractor: FeatureExtractor, plan) -> Segmenter:
+        """A segmenter of a resolved :class:`~rlseg_core.combine.plan.RunPlan`."""
+        return cls(registry, extractor, plan.models, plan.policy, plan.allowed, plan.played)
 
     def segment(
         self,

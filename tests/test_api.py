@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import rlseg_core
-from rlseg_core import FrameError, Segmenter
+from rlseg_core import FrameError, ParameterError, Segmenter
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +65,10 @@ def test_steps_and_bad_arrays(scene_models, frame):
         seg.segment(frame.rgb.astype(np.float32), frame.depth)
     with pytest.raises(FrameError, match="median depth .* outside the plausible"):
         seg.segment(frame.rgb, frame.depth * 1000)
-    with pytest.raises(FrameError, match="give labels or scene, not both"):
+    with pytest.raises(ParameterError, match="give labels or a scene, not both"):
         Segmenter.load(scene_models, labels="wall", scene="bedroom")
+    with pytest.raises(ParameterError, match="give a policy or a policy file, not both"):
+        Segmenter.load(scene_models, policy="fixed", policy_file="p.json")
 
 
 def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
@@ -98,3 +100,75 @@ def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
     label = np.array(Image.open(out))
     assert code == 0 and {int(k) for k in legend} == set(np.unique(label).tolist())
     assert legend["1"]["name"] == "wall" and len(legend["1"]["rgb"]) == 3
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tiff", ".npy", "-metres.tiff", "-metres.npy"])
+def test_cli_segments_a_frame_of_another_size_from_any_depth_format(
+    tmp_path, sample_path, scene_models, suffix
+):
+    """A 640x480 frame with its own intrinsics, depth as 16-bit or float metres, PNG/TIFF/npy:
+    the label map comes back at 640x480, the same map whatever the depth file type."""
+    import cv2
+    from PIL import Image
+
+    from rlseg_core.cli import main
+
+    rgb = cv2.imread(str(sample_path / "rgb" / "0060.jpg"))
+    mm = cv2.imread(str(sample_path / "depth" / "0060.png"), cv2.IMREAD_UNCHANGED)
+    big_rgb = cv2.resize(rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
+    big_mm = cv2.resize(mm, (640, 480), interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(tmp_path / "c.png"), big_rgb)
+    depth = tmp_path / f"d{suffix}"
+    metres = np.where(big_mm > 0, big_mm / 1000.0, 0).astype(np.float32)
+    if suffix == ".npy":
+        np.save(depth, big_mm)
+    elif suffix == "-metres.npy":
+        np.save(depth, metres)
+    elif suffix == "-metres.tiff":
+        cv2.imwrite(str(depth), metres)
+    else:
+        cv2.imwrite(str(depth), big_mm)
+    out = tmp_path / "out.png"
+    argv = [
+        "segment",
+        "--rgb",
+        str(tmp_path / "c.png"),
+        "--depth",
+        str(depth),
+        "--models",
+        str(scene_models),
+        "--labels",
+        "wall,floor,sofa,chair",
+        "-o",
+        str(out),
+    ]
+    camera = ["--fx", "518.86", "--fy", "519.47", "--cx", "325.58", "--cy", "253.74"]
+    assert main(argv + camera) == 0
+    label = np.asarray(Image.open(out))  # class ids of the palette PNG
+    assert label.shape == (480, 640) and set(np.unique(label)) <= {0, 1, 2, 5, 6}
+    reference = tmp_path / "reference.png"
+    if not reference.exists():
+        cv2.imwrite(str(tmp_path / "d-ref.png"), big_mm)
+        ref_argv = argv[:4] + [str(tmp_path / "d-ref.png")] + argv[5:-1] + [str(reference)]
+        assert main(ref_argv + camera) == 0
+    assert np.array_equal(label, np.asarray(Image.open(reference)))
+
+
+def test_camera_options_must_come_together(tmp_path, sample_path, scene_models, capsys):
+    from rlseg_core.cli import main
+
+    argv = [
+        "segment",
+        "--rgb",
+        str(sample_path / "rgb" / "0060.jpg"),
+        "--depth",
+        str(sample_path / "depth" / "0060.png"),
+        "--models",
+        str(scene_models),
+        "-o",
+        str(tmp_path / "o.png"),
+    ]
+    assert main(argv + ["--fx", "500"]) == 2
+    assert "give all of --fx --fy --cx --cy" in capsys.readouterr().err
+    assert main(argv + ["--fx", "500", "--intrinsics", "k.json"]) == 2
+    assert "not both" in capsys.readouterr().err

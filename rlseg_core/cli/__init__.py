@@ -1,7 +1,7 @@
 """The ``rlseg`` command line: one module per command group (:mod:`.data`, :mod:`.train`,
-:mod:`.segment`, :mod:`.reproduce`) over the shared options of :mod:`.common`; :func:`main` is
-the console script. Every error on bad input is one line naming the input; ``--debug`` shows
-the traceback."""
+:mod:`.models`, :mod:`.segment`, :mod:`.reproduce`) over the shared options of
+:mod:`.common`; :func:`main` is the console script. Every error on bad input is one line
+naming the input; ``--debug`` shows the traceback."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import signal
 import sys
 import threading
 
-from rlseg_core.cli import data, reproduce, segment, train
+from rlseg_core.cli import data, models, reproduce, segment, train
 from rlseg_core.cli.common import make_parents
 from rlseg_core.errors import RlsegError
 from rlseg_core.version import __version__
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rlseg {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     parents = make_parents()
-    for group in (data, train, segment, reproduce):
+    for group in (data, train, models, segment, reproduce):
         group.add_commands(sub, parents)
     return parser
 

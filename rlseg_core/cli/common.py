@@ -126,12 +126,14 @@ def refuse_conflicting_choices(args) -> None:
 
 
 def add_models_option(parser, required: bool = True) -> None:
-    """``--models``: the folder holding one trained model folder per category."""
+    """``--models``: the folder holding one trained model folder per category (optional where
+    the installed pack can serve)."""
+    default = "" if required else "; default: the NYUv2 pack installed with rlseg"
     parser.add_argument(
         "--models",
         required=required,
         type=Path,
-        help="models folder (one subfolder per category)",
+        help=f"models folder (one subfolder per category{default})",
     )
 
 

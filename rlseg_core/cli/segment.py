@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from tqdm.auto import tqdm
+
 from rlseg_core.cli.common import (
     add_models_option,
     add_split_option,
@@ -19,18 +21,15 @@ from rlseg_core.cli.common import (
 from rlseg_core.errors import RlsegError
 
 
-def _prepare(args, registry, extractor):
-    """The scenario, models, policy, allowed actions and played scenario of
-    ``--labels``/``--scene`` and ``--policy[-file]``."""
-    from rlseg_core.combine.policy import choose_policy
-    from rlseg_core.combine.scenario import scenario_for
-    from rlseg_core.segmenter.training import load_models, trained_categories
+def _plan(args, registry, extractor):
+    """The :class:`~rlseg_core.combine.plan.RunPlan` of ``--models``, ``--labels``/``--scene``
+    and ``--policy``/``--policy-file``."""
+    from rlseg_core.combine.plan import plan_run
 
-    names = registry.choose(args.labels, args.scene, trained=trained_categories(args.models))
-    scenario = scenario_for(registry, names)
-    models = load_models(registry, args.models, scenario.names, extractor)
-    policy, allowed, played = choose_policy(registry, scenario, args.policy, args.policy_file)
-    return scenario, models, policy, allowed, played
+    refuse_conflicting_choices(args)
+    return plan_run(
+        registry, extractor, args.models, args.labels, args.scene, args.policy, args.policy_file
+    )
 
 
 def _check_outputs(args) -> bool:
@@ -47,52 +46,60 @@ def _check_outputs(args) -> bool:
     return single
 
 
-def _single_frame(args):
-    """The frame of ``--rgb``/``--depth``/``--intrinsics``."""
-    from rlseg_core.io.frame import (
-        Intrinsics,
-        RGBDFrame,
-        nyuv2_intrinsics,
-        read_depth,
-        read_rgb,
-    )
+def _camera(args):
+    """Intrinsics of ``--intrinsics`` or ``--fx --fy --cx --cy`` (None: NYUv2's, scaled)."""
+    from rlseg_core.io.frame import Intrinsics
+
+    given = [args.fx, args.fy, args.cx, args.cy]
+    if args.intrinsics and any(v is not None for v in given):
+        raise RlsegError("give --intrinsics or --fx --fy --cx --cy, not both")
+    if args.intrinsics:
+        return Intrinsics.from_json(args.intrinsics)
+    if any(v is not None for v in given):
+        if any(v is None for v in given):
+            raise RlsegError("give all of --fx --fy --cx --cy (pixels of the colour image)")
+        return Intrinsics(*given)
+    return None
+
+
+def _segment_file(args, segmenter) -> None:
+    """Segment the frame of ``--rgb``/``--depth`` at any size and write its label PNGs."""
+    from rlseg_core.io.frame import read_depth, read_rgb
+    from rlseg_core.io.label_images import write_label_png
 
     rgb, depth = read_rgb(args.rgb), read_depth(args.depth, args.depth_scale)
     if depth.shape != rgb.shape[:2]:
         raise RlsegError(
             f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is "
-            f"{rgb.shape[1]}x{rgb.shape[0]}; they must match"
+            f"{rgb.shape[1]}x{rgb.shape[0]}; register depth to the colour image first"
         )
-    if args.intrinsics:
-        intrinsics = Intrinsics.from_json(args.intrinsics)
-    else:
-        intrinsics = nyuv2_intrinsics(rgb.shape[1])
-    return RGBDFrame(rgb, depth, intrinsics, frame_id=Path(args.rgb).stem, source=str(args.rgb))
+    result = segmenter.segment(rgb, depth, _camera(args), steps=args.steps)
+    write_label_png(args.output, result.label, rgb, segmenter.registry.class_names)
+    print(f"{args.output}: {' > '.join(result.order)}")
 
 
 def cmd_segment(args) -> int:
     from rlseg_core.combine.play import segment_features
+    from rlseg_core.inference import Segmenter
     from rlseg_core.io.label_images import write_label_png
     from rlseg_core.regions.features import make_extractor
 
-    refuse_conflicting_choices(args)
     single = _check_outputs(args)
     registry = open_registry(args)
     extractor = make_extractor(registry)
-    _, models, policy, allowed, played = _prepare(args, registry, extractor)
+    plan = _plan(args, registry, extractor)
     if single:
-        frame = _single_frame(args)
-        features, out_paths = [extractor.extract(frame)], [Path(args.output)]
-        rgb_of = lambda k: frame.rgb  # noqa: E731 - the one frame is read already
-    else:
-        dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
-        features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
-        out_paths = [Path(args.output) / f"{fid}.png" for fid in dataset.ids]
-        rgb_of = lambda k: dataset[k].rgb  # noqa: E731 - read each frame only when it is drawn
-    for k, (f, out) in enumerate(zip(features, out_paths, strict=True)):
-        label, order, _ = segment_features(f, models, policy, played, allowed, args.steps)
-        write_label_png(out, label, rgb_of(k), registry.class_names)
-        print(f"{out}: {' > '.join(played.background + order)}")
+        _segment_file(args, Segmenter.from_plan(registry, extractor, plan))
+        return 0
+    dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
+    features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
+    for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
+        out = Path(args.output) / f"{dataset.ids[k]}.png"
+        label, order, _ = segment_features(
+            f, plan.models, plan.policy, plan.played, plan.allowed, args.steps
+        )
+        write_label_png(out, label, dataset[k].rgb, registry.class_names)
+        tqdm.write(f"{out}: {' > '.join(plan.played.background + order)}")
     return 0
 
 
@@ -103,20 +110,19 @@ def cmd_evaluate(args) -> int:
     from rlseg_core.experiments.scenes import observe_frames
     from rlseg_core.metrics import region_confusion, scores
 
-    refuse_conflicting_choices(args)
-    if not args.policy and not args.policy_file:
-        args.policy = "fixed"
     registry = open_registry(args)
     cache = open_cache(args, registry)
-    scenario, models, policy, allowed, played = _prepare(args, registry, cache.extractor)
+    plan = _plan(args, registry, cache.extractor)
+    scenario, policy = plan.scenario, plan.policy
     dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
-    observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)
+    frames = cache.load_all(dataset, jobs=args.jobs)
+    observations = observe_frames(frames, plan.models, jobs=args.jobs)
     n = len(registry.class_names)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for obs in observations:
         if obs.features.label_hist is None:
             raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
-        episode, _ = play_policy(obs, policy, played, allowed)
+        episode, _ = play_policy(obs, policy, plan.played, plan.allowed)
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
     every = isinstance(args.labels, str) and args.labels.strip() == "all"
     if every:
@@ -155,14 +161,17 @@ def _print_scores(result: dict, n_classes: int) -> None:
         print(f"{name:>16}: IoU {'-' if v is None else f'{v:.1f}'}")
 
 
-def _add_choice_options(p, policy_default: str) -> None:
+def _add_choice_options(p) -> None:
     """``--labels``, ``--scene``, ``--policy`` and ``--policy-file``."""
     p.add_argument(
         "--labels",
         help="categories to lay (comma-separated, or 'all': every trained one)",
     )
     p.add_argument("--scene", help="the background and this scene's objects")
-    p.add_argument("--policy", help=f"policy plugin by name (default: {policy_default})")
+    p.add_argument(
+        "--policy",
+        help="policy plugin by name (default: the models' learned policy of --scene, else fixed)",
+    )
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
 
 
@@ -173,18 +182,27 @@ def add_commands(sub, parents) -> None:
         "segment", parents=on_work, help="segment one RGB-D frame, or a dataset's frames"
     )
     p.add_argument("--rgb", type=Path, help="colour image (instead of a dataset)")
-    p.add_argument("--depth", type=Path, help="16-bit depth PNG (with --rgb)")
+    p.add_argument(
+        "--depth",
+        type=Path,
+        help="depth registered to --rgb: 16-bit PNG/TIFF or integer .npy in --depth-scale units, "
+        "or float32 TIFF/.npy in metres",
+    )
     p.add_argument(
         "--depth-scale",
         type=positive_float,
         default=1000.0,
-        help="depth PNG units per metre (default: %(default)s)",
+        help="integer depth units per metre (default: %(default)s, millimetres)",
     )
     p.add_argument(
-        "--intrinsics", type=Path, help="intrinsics.json (default: NYUv2's, scaled to the width)"
+        "--intrinsics",
+        type=Path,
+        help="JSON file with fx, fy, cx, cy (default: NYUv2's colour camera, scaled to the width)",
     )
-    add_models_option(p)
-    _add_choice_options(p, "the registry's")
+    for name in ("fx", "fy", "cx", "cy"):
+        p.add_argument(f"--{name}", type=float, help=f"colour camera {name} in pixels")
+    add_models_option(p, required=False)
+    _add_choice_options(p)
     p.add_argument("--steps", type=non_negative_int, help="lay only the first K objects")
     add_split_option(p, "test", "with a dataset: which frames")
     p.add_argument("--scene-filter", help="with a dataset: only frames of this scene")
@@ -202,8 +220,8 @@ def add_commands(sub, parents) -> None:
         parents=on_work,
         help="pixel accuracy, mean accuracy, mIoU, fwIoU of the combined map",
     )
-    add_models_option(p)
-    _add_choice_options(p, "fixed")
+    add_models_option(p, required=False)
+    _add_choice_options(p)
     add_split_option(p, "test")
     p.add_argument("--scene-filter", help="only frames of this scene")
     p.add_argument("--confusion", type=Path, help="write the confusion matrix as a PNG here")

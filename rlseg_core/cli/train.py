@@ -56,6 +56,7 @@ def _trained_line(row: dict) -> str:
 
 
 def cmd_eval_binary(args) -> int:
+    from rlseg_core.io.pack import models_folder
     from rlseg_core.segmenter.training import (
         evaluate_binary,
         load_models,
@@ -66,8 +67,9 @@ def cmd_eval_binary(args) -> int:
     registry = open_registry(args)
     dataset = open_data(args, registry).subset(args.split)
     cache = open_cache(args, registry)
-    names = registry.choose(labels=args.categories, trained=trained_categories(args.models))
-    models = load_models(registry, args.models, names, cache.extractor)
+    folder = models_folder(args.models)
+    names = registry.choose(labels=args.categories, trained=trained_categories(folder))
+    models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
     rows = evaluate_binary(models, frames)
     summary = mean_row(rows)
@@ -90,6 +92,7 @@ def cmd_train_policy(args) -> int:
     from rlseg_core.combine.scenario import scenario_for
     from rlseg_core.experiments.figures import plot_policy_weights
     from rlseg_core.experiments.scenes import cross_validate, observe_frames
+    from rlseg_core.io.pack import models_folder
     from rlseg_core.segmenter.training import load_models
 
     registry = open_registry(args)
@@ -99,7 +102,7 @@ def cmd_train_policy(args) -> int:
     if len(dataset) == 0:
         raise RlsegError(f"no {args.split} frames of scene '{args.scene}' in {dataset.source}")
     cache = open_cache(args, registry)
-    models = load_models(registry, args.models, scenario.names, cache.extractor)
+    models = load_models(registry, models_folder(args.models), scenario.names, cache.extractor)
     observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)
     summary = {}
     if args.folds > 1:
@@ -143,7 +146,7 @@ def add_commands(sub, parents) -> None:
     p = sub.add_parser(
         "eval-binary", parents=on_work, help="per-category Jaccard, unary only vs CRF"
     )
-    add_models_option(p)
+    add_models_option(p, required=False)
     add_split_option(p, "test")
     p.add_argument("--categories", help="comma-separated (default: every trained category)")
     p.add_argument("--json", action="store_true")
@@ -152,7 +155,7 @@ def add_commands(sub, parents) -> None:
     p = sub.add_parser(
         "train-policy", parents=on_work, help="learn a combination policy for a scene"
     )
-    add_models_option(p)
+    add_models_option(p, required=False)
     p.add_argument(
         "--scene", required=True, help="scene whose frames train the policy and whose objects act"
     )

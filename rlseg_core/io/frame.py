@@ -196,15 +196,47 @@ def read_rgb(path: str | Path) -> np.ndarray:
     return cv2.cvtColor(_imread(Path(path), "rgb", cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
+#: Depth file types :func:`read_depth` reads.
+DEPTH_SUFFIXES = (".png", ".tif", ".tiff", ".npy")
+
+
 def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
-    """Read a 16-bit depth PNG (``value / depth_scale`` = metres, 0 = missing) as float32 metres."""
+    """Read a depth image as float32 metres (NaN = missing).
+
+    A 16-bit PNG or TIFF, or an integer ``.npy`` array, holds ``depth_scale`` units per metre
+    (1000: millimetres, as Kinect and RealSense tools write; 0 = missing); a float32 TIFF or a
+    float ``.npy`` array holds metres (0 or NaN = missing).
+    """
     path = Path(path)
-    raw = _imread(path, "depth", cv2.IMREAD_UNCHANGED)
+    if path.suffix.lower() not in DEPTH_SUFFIXES:
+        raise FrameError(f"{path}: depth must be one of {', '.join(DEPTH_SUFFIXES)}")
+    if path.suffix.lower() == ".npy":
+        raw = _read_npy(path)
+    else:
+        raw = _imread(path, "depth", cv2.IMREAD_UNCHANGED)
     if raw.ndim != 2:
-        raise FrameError(f"{path}: depth must be single-channel, got {raw.shape[2]} channels")
-    if raw.dtype != np.uint16:
-        raise FrameError(f"{path}: depth must be a 16-bit PNG of millimetres, got {raw.dtype}")
-    return depth_to_metres(raw, depth_scale, path)
+        raise FrameError(f"{path}: depth must be single-channel, got shape {raw.shape}")
+    if raw.dtype in (np.uint16, np.int32, np.int64, np.uint32):
+        return depth_to_metres(raw, depth_scale, path)
+    if raw.dtype in (np.float32, np.float64):
+        depth = raw.astype(np.float32)
+        depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+        check_depth_units(depth, path, 1.0)
+        return depth
+    raise FrameError(
+        f"{path}: depth must be 16-bit integers ({depth_scale:g} per metre) or float metres, "
+        f"got {raw.dtype}"
+    )
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    """A plain ``.npy`` array (no pickled objects)."""
+    if not path.is_file():
+        raise MissingFrameFileError(f"{path}: depth file not found")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise FrameError(f"{path}: not a plain .npy array ({exc})") from None
 
 
 def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:

@@ -1,0 +1,91 @@
+"""Commands about trained models: ``models list`` (what a models folder or the installed pack
+holds, with each category's held-out score) and ``models build`` (train a pack from a dataset)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rlseg_core.cli.common import backend, open_data, open_registry
+
+
+def cmd_models_list(args) -> int:
+    from rlseg_core.io.model_store import read_manifest
+    from rlseg_core.io.pack import models_folder, read_pack, scene_policy_file
+    from rlseg_core.segmenter.training import trained_categories
+
+    registry = open_registry(args)
+    folder = models_folder(args.models)
+    pack = read_pack(folder)
+    rows = []
+    for name in trained_categories(folder):
+        manifest = read_manifest(folder / name)
+        metrics = manifest.get("metrics", {})
+        rows.append(
+            {
+                "category": name,
+                "class_id": manifest.get("class_id"),
+                "segmenter": manifest.get("segmenter"),
+                "holdout_jaccard_crf": _percent(metrics.get("holdout_jaccard_crf")),
+                "frames_with_class": pack.class_frames.get(name) if pack else None,
+            }
+        )
+    scenes = [s for s in registry.config.scenes if scene_policy_file(folder, s)]
+    summary = {
+        "models": str(folder),
+        "pack": pack.manifest if pack else None,
+        "categories": rows,
+        "scene_policies": scenes,
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    if pack:
+        m = pack.manifest
+        print(
+            f"{folder}: pack trained on {m['train_frames']} frames of {m['data']} "
+            f"(fingerprint {m['data_fingerprint']}, features {m['feature_hash']})"
+        )
+    else:
+        print(f"{folder}:")
+    print(f"{'category':>16} {'class':>5} {'segmenter':>17} {'held-out CRF Jaccard %':>22}")
+    for r in rows:
+        score = "-" if r["holdout_jaccard_crf"] is None else f"{r['holdout_jaccard_crf']:.1f}"
+        print(f"{r['category']:>16} {r['class_id']:>5} {r['segmenter']:>17} {score:>22}")
+    print(f"learned policies for scenes: {', '.join(scenes) or 'none'}")
+    return 0
+
+
+def _percent(value) -> float | None:
+    return None if value is None else round(100 * float(value), 1)
+
+
+def cmd_models_build(args) -> int:
+    from rlseg_core.experiments.build_pack import build_pack
+
+    registry = open_registry(args)
+    dataset = open_data(args, registry)
+    with backend(args):
+        manifest = build_pack(registry, dataset, args.out, cache_dir=args.cache, jobs=args.jobs)
+    n, k = len(manifest["categories"]), len(manifest["policies"])
+    print(f"{args.out}: pack of {n} categories and {k} scene policies")
+    return 0
+
+
+def add_commands(sub, parents) -> None:
+    """Register this module's sub-commands on ``sub``."""
+    models = sub.add_parser("models", help="list trained models, or build a model pack")
+    models_sub = models.add_subparsers(dest="models_command", required=True)
+    p = models_sub.add_parser(
+        "list", parents=[parents.common], help="categories of a models folder (default: the pack)"
+    )
+    p.add_argument("--models", type=Path, help="models folder (default: the installed pack)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_models_list)
+    p = models_sub.add_parser(
+        "build",
+        parents=[parents.common, parents.data, parents.work],
+        help="train every category and a policy per scene on the train split into a pack",
+    )
+    p.add_argument("--out", required=True, type=Path, help="pack folder (a models folder)")
+    p.set_defaults(func=cmd_models_build)

@@ -1,0 +1,76 @@
+"""What a segmentation run lays and how: the categories of the user's choice, their loaded
+models and the policy that orders them, resolved once for the API and the command line.
+
+Without a models folder the installed pack is used; without a policy, the models folder's
+learned policy for the scene (``policies/<scene>.json``) or else the ``fixed`` order, which
+for a label subset lays the objects found in the most training frames first (when the models
+folder is a pack that records it) and otherwise in the order given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from rlseg_core.combine.policy import Policy, choose_policy
+from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.errors import ParameterError
+from rlseg_core.io.pack import models_folder, read_pack, scene_policy_file
+from rlseg_core.segmenter.training import load_models, trained_categories
+
+
+@dataclass
+class RunPlan:
+    """Resolved choices of one run.
+
+    Attributes
+    ----------
+    models_dir : Path
+    scenario : Scenario
+        The background and the objects chosen.
+    models : dict of str to segmenter
+    policy : Policy
+    allowed : list of int or None
+        Indices of the played actions a learned policy may take (None: all).
+    played : Scenario
+        The scenario the policy plays (a policy file's own action set).
+    """
+
+    models_dir: Path
+    scenario: Scenario
+    models: dict
+    policy: Policy
+    allowed: list[int] | None
+    played: Scenario
+
+
+def plan_run(
+    registry,
+    extractor,
+    models: str | Path | None = None,
+    labels: str | Sequence[str] | None = None,
+    scene: str | None = None,
+    policy: str | None = None,
+    policy_file: str | Path | None = None,
+) -> RunPlan:
+    """Resolve the categories, models and policy of a run (see the module docstring)."""
+    if labels is not None and scene is not None:
+        raise ParameterError("give labels or a scene, not both")
+    if policy is not None and policy_file is not None:
+        raise ParameterError("give a policy or a policy file, not both")
+    folder = models_folder(models)
+    names = registry.choose(labels, scene, trained=trained_categories(folder))
+    pack = read_pack(folder)
+    if scene is None and pack is not None:
+        frames = pack.class_frames
+        background = set(registry.background)
+        objects = sorted((n for n in names if n not in background), key=lambda n: -frames.get(n, 0))
+        names = [n for n in names if n in background] + objects
+    scenario = scenario_for(registry, names)
+    loaded = load_models(registry, folder, scenario.names, extractor)
+    if policy is None and policy_file is None:
+        policy_file = scene_policy_file(folder, scene)
+        policy = "fixed" if policy_file is None else None
+    chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
+    return RunPlan(folder, scenario, loaded, chosen, allowed, played)

@@ -1,0 +1,88 @@
+"""Building a model pack from a dataset: every trainable category trained on the train split,
+and a policy per scene learned on the same frames (see :mod:`rlseg_core.io.pack`).
+
+Train frames carry no scene type in NYUv2, so each scene's policy is learned on every train
+frame with that scene's objects as its actions; the test frames are never read.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.combine.policy import make_policy, save_policy
+from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.experiments.report import shown_path
+from rlseg_core.experiments.scenes import observe_frames
+from rlseg_core.io.atomic import write_json
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.examples import presence_matrix
+from rlseg_core.segmenter.training import (
+    load_models,
+    train_categories,
+    trainable_categories,
+    training_fingerprint,
+)
+from rlseg_core.version import __version__
+
+log = logging.getLogger(__name__)
+
+
+def build_pack(
+    registry, dataset, out: str | Path, *, cache_dir=None, policy: str = "lspi", jobs: int = 1
+) -> dict:
+    """Train every category and a policy per scene on ``dataset``'s train split into ``out``.
+
+    Up-to-date category folders already in ``out`` are kept. Returns the pack manifest, which
+    is written last (``pack.json``), so a pack without one is incomplete.
+    """
+    out = Path(out)
+    cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))
+    frames = cache.load_all(dataset.subset("train"), jobs=jobs)
+    names, untrainable = trainable_categories(registry, frames, list(registry.categories))
+    rows = train_categories(registry, cache, frames, names, out, jobs=jobs, reuse=True)
+    models = load_models(registry, out, names, cache.extractor)
+    observations = observe_frames(frames, models, jobs=jobs)
+    policies = {}
+    for scene in registry.config.scenes:
+        scenario = scenario_for(registry, [n for n in registry.choose(scene=scene) if n in models])
+        learned = make_policy(registry, policy, scenario).fit(observations)
+        save_policy(out / POLICY_FOLDER / f"{scene}.json", learned, scene=scene)
+        policies[scene] = f"{POLICY_FOLDER}/{scene}.json"
+        log.info("policy for %s: %s", scene, scenario.actions)
+    present = presence_matrix(frames, len(registry.class_names)).sum(axis=0)
+    metrics = {r["category"]: r for r in rows}
+    manifest = {
+        "format": PACK_FORMAT,
+        "rlseg": __version__,
+        "data": shown_path(dataset.source),
+        "data_fingerprint": training_fingerprint(frames),
+        "train_frames": len(frames),
+        "feature_hash": cache.extractor.config_hash,
+        "feature_config": cache.extractor.config,
+        "categories": {
+            n: {
+                "class_id": registry.category(n).class_id,
+                "frames_with_class": int(present[registry.category(n).class_id]),
+                **_scores(metrics.get(n, {})),
+            }
+            for n in names
+        },
+        "untrainable": untrainable,
+        "policies": policies,
+    }
+    write_json(out / PACK_FILE, manifest)
+    return manifest
+
+
+def _scores(row: dict) -> dict:
+    """The held-out Jaccards (percent) of a training row."""
+    return {
+        k: float(np.round(100 * row[k], 2))
+        for k in ("holdout_jaccard_unary", "holdout_jaccard_crf")
+        if k in row
+    }

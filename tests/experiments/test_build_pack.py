@@ -1,0 +1,88 @@
+"""Building a model pack on the bundled sample: categories, scene policies, the manifest, and
+runs that use them without naming a models folder or a policy."""
+
+import json
+
+import pytest
+import yaml
+
+from rlseg_core.cli import main
+from rlseg_core.combine.plan import plan_run
+from rlseg_core.config.registry import Registry, default_registry_path
+from rlseg_core.experiments.build_pack import build_pack
+from rlseg_core.io.pack import read_pack
+from rlseg_core.regions.features import make_extractor
+
+pytestmark = pytest.mark.slow  # trains six categories on the sample
+
+
+@pytest.fixture(scope="module")
+def small_registry(tmp_path_factory):
+    """The built-in registry cut to six categories and one scene, with fewer boosting rounds."""
+    data = yaml.safe_load(default_registry_path().read_text())
+    keep = ["wall", "floor", "ceiling", "bed", "pillow", "chair"]
+    data["categories"] = {k: v for k, v in data["categories"].items() if k in keep}
+    data["scenes"] = {"bedroom": ["bed", "pillow", "chair"]}
+    data["defaults"]["segmenter_params"]["n_estimators"] = 40
+    path = tmp_path_factory.mktemp("registry") / "registry.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def pack(tmp_path_factory, small_registry, sample):
+    out = tmp_path_factory.mktemp("pack")
+    cache = tmp_path_factory.mktemp("pack_cache")
+    manifest = build_pack(Registry(small_registry), sample, out, cache_dir=cache)
+    return out, manifest
+
+
+def test_pack_manifest_records_data_features_and_scores(pack, sample):
+    out, manifest = pack
+    info = read_pack(out)
+    assert info.manifest == manifest
+    assert manifest["train_frames"] == len(sample.subset("train"))
+    assert manifest["data"] == "<bundled NYUv2 sample>" and len(manifest["data_fingerprint"]) == 16
+    assert set(manifest["categories"]) == {"wall", "floor", "ceiling", "bed", "pillow", "chair"}
+    assert manifest["policies"] == {"bedroom": "policies/bedroom.json"}
+    assert info.class_frames["wall"] >= info.class_frames["bed"] > 0
+    policy = json.loads((out / "policies" / "bedroom.json").read_text())
+    assert policy["policy"] == "lspi" and policy["actions"] == ["bed", "pillow", "chair"]
+
+
+def test_a_scene_plays_the_packs_learned_policy_and_labels_the_frequency_order(
+    pack, small_registry
+):
+    out, manifest = pack
+    registry = Registry(small_registry)
+    extractor = make_extractor(registry)
+    scene = plan_run(registry, extractor, out, scene="bedroom")
+    assert scene.policy.name == "lspi" and scene.played.actions == ["bed", "pillow", "chair"]
+    subset = plan_run(registry, extractor, out, labels="chair,wall,pillow,bed")
+    frames = {n: manifest["categories"][n]["frames_with_class"] for n in ("chair", "pillow", "bed")}
+    expected = sorted(frames, key=lambda n: -frames[n])
+    assert subset.policy.name == "fixed"
+    assert subset.scenario.background == ["wall"] and subset.scenario.actions == expected
+
+
+def test_models_list_shows_each_category_with_its_held_out_score(pack, small_registry, capsys):
+    out, _ = pack
+    assert main(["models", "list", "--models", str(out), "--registry", str(small_registry)]) == 0
+    text = capsys.readouterr().out
+    assert "pack trained on 24 frames of <bundled NYUv2 sample>" in text
+    assert "learned policies for scenes: bedroom" in text
+    assert (
+        main(["models", "list", "--models", str(out), "--registry", str(small_registry), "--json"])
+        == 0
+    )
+    rows = json.loads(capsys.readouterr().out)["categories"]
+    assert {r["category"] for r in rows} == {"wall", "floor", "ceiling", "bed", "pillow", "chair"}
+    assert all(0 <= r["holdout_jaccard_crf"] <= 100 for r in rows)
+
+
+def test_rebuilding_keeps_up_to_date_categories_byte_identical(pack, small_registry, sample):
+    out, manifest = pack
+    before = {p: p.read_bytes() for p in out.glob("*/unary.npz")}
+    again = build_pack(Registry(small_registry), sample, out, cache_dir=out.parent / "c2")
+    assert {p: p.read_bytes() for p in out.glob("*/unary.npz")} == before
+    assert again["data_fingerprint"] == manifest["data_fingerprint"]

@@ -1,0 +1,94 @@
+"""The model pack installed with rlseg, and the validation of pack manifests."""
+
+import json
+import shutil
+
+import pytest
+
+from rlseg_core import Segmenter
+from rlseg_core.cli import main
+from rlseg_core.errors import ModelError
+from rlseg_core.io.pack import PACK_FILE, installed_pack_path, read_pack
+
+installed = pytest.mark.skipif(
+    not (installed_pack_path() / PACK_FILE).is_file(), reason="no pack installed"
+)
+
+
+@installed
+def test_installed_pack_covers_every_trainable_class_and_scene(registry):
+    info = read_pack(installed_pack_path())
+    assert len(info.manifest["categories"]) == 39 and info.manifest["untrainable"] == ["otherprop"]
+    assert info.manifest["train_frames"] == 795
+    assert set(info.manifest["policies"]) == set(registry.config.scenes)
+    size = sum(p.stat().st_size for p in installed_pack_path().rglob("*") if p.is_file())
+    assert size <= 15 * 2**20
+
+
+@installed
+def test_segment_works_out_of_the_box(tmp_path, sample_path, capsys):
+    out = tmp_path / "out.png"
+    rgb, depth = sample_path / "rgb" / "0060.jpg", sample_path / "depth" / "0060.png"
+    assert (
+        main(
+            [
+                "segment",
+                "--rgb",
+                str(rgb),
+                "--depth",
+                str(depth),
+                "--scene",
+                "bedroom",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert out.is_file() and (tmp_path / "out_legend.json").is_file()
+    assert capsys.readouterr().out.startswith(f"{out}: wall > floor > ceiling > ")
+
+
+@installed
+def test_api_loads_the_pack_and_its_scene_policy(sample):
+    seg = Segmenter.load(scene="bedroom")
+    assert seg.policy.name == "lspi" and len(seg.models) == 12
+    frame = sample.frame("0060")
+    result = seg.segment(frame.rgb, frame.depth)
+    assert result.label.shape == frame.depth.shape and len(result.order) == 12
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda m: m.update(format="other"), "not a pack manifest"),
+        (lambda m: m.update(data_fingerprint=3), "key 'data_fingerprint' must be a string"),
+        (lambda m: m["categories"]["wall"].update(frames_with_class=-1), "frames_with_class"),
+        (lambda m: m.update(policies={"bedroom": "../x.json"}), "key 'policies'"),
+    ],
+)
+def test_tampered_pack_manifest_is_refused(tmp_path, change, message):
+    manifest = {
+        "format": "rlseg-pack/1",
+        "feature_hash": "x",
+        "data_fingerprint": "y",
+        "data": "z",
+        "categories": {"wall": {"class_id": 1, "frames_with_class": 3}},
+        "policies": {"bedroom": "policies/bedroom.json"},
+    }
+    assert read_pack(tmp_path) is None
+    (tmp_path / PACK_FILE).write_text(json.dumps(manifest))
+    assert read_pack(tmp_path).class_frames == {"wall": 3}
+    change(manifest)
+    (tmp_path / PACK_FILE).write_text(json.dumps(manifest))
+    with pytest.raises(ModelError, match=message):
+        read_pack(tmp_path)
+
+
+def test_no_models_and_no_pack_is_one_clear_error(monkeypatch, tmp_path, capsys):
+    import rlseg_core.io.pack as pack
+
+    monkeypatch.setattr(pack, "installed_pack_path", lambda: tmp_path / "none")
+    assert main(["models", "list"]) == 2
+    assert "no model pack is installed" in capsys.readouterr().err
+    shutil.rmtree(tmp_path, ignore_errors=True)
