@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from tqdm.auto import tqdm
 
 from rlseg_core.cli.common import (
@@ -82,6 +83,7 @@ def cmd_segment(args) -> int:
     from rlseg_core.combine.play import segment_features
     from rlseg_core.inference import Segmenter
     from rlseg_core.io.label_images import write_label_png
+    from rlseg_core.metrics import region_confusion, scores
     from rlseg_core.regions.features import make_extractor
 
     single = _check_outputs(args)
@@ -93,6 +95,8 @@ def cmd_segment(args) -> int:
         return 0
     dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
     features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
+    n = len(registry.class_names)
+    conf = np.zeros((n + 1, n + 1), np.int64)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
         out = Path(args.output) / f"{dataset.ids[k]}.png"
         label, order, _ = segment_features(
@@ -100,11 +104,27 @@ def cmd_segment(args) -> int:
         )
         write_label_png(out, label, dataset[k].rgb, registry.class_names)
         tqdm.write(f"{out}: {' > '.join(plan.played.background + order)}")
+        if f.label_hist is not None:
+            conf += region_confusion(f.label_hist, _region_labels(f, label), n)
+    if conf.sum():
+        ids = [registry.category(name).class_id for name in plan.scenario.names]
+        m = scores(conf, ids)
+        print(
+            f"{len(features)} frames against their labels, {len(ids)} classes (percent): "
+            f"pixel accuracy {m['pixel_accuracy']:.1f}, mean accuracy {m['mean_accuracy']:.1f}, "
+            f"mIoU {m['mean_iou']:.1f}, fwIoU {m['fw_iou']:.1f}"
+        )
     return 0
 
 
+def _region_labels(features, label: np.ndarray) -> np.ndarray:
+    """The class of each region of a pixel label map laid region by region."""
+    out = np.zeros(features.n_regions, np.int64)
+    out[features.regions.ravel()] = label.ravel()
+    return out
+
+
 def cmd_evaluate(args) -> int:
-    import numpy as np
 
     from rlseg_core.combine.play import play_policy
     from rlseg_core.experiments.scenes import observe_frames

@@ -1,4 +1,5 @@
 import itertools
+import json
 import subprocess
 import sys
 
@@ -295,3 +296,38 @@ def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
     ]
     fixed = make_policy(registry, "lspi", scenario, {"select_bias": False}).fit(observations[:16])
     assert fixed.params["bias"] is False
+
+
+def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
+    tmp_path, sample_path, scene_models, cache, capsys
+):
+    from rlseg_core.cli import main
+
+    out = tmp_path / "maps"
+    argv = [
+        "segment",
+        str(sample_path),
+        "--models",
+        str(scene_models),
+        "--cache",
+        str(cache.folder),
+        "--labels",
+        "wall,floor,sofa,chair",
+        "--scene-filter",
+        "living_room",
+        "-o",
+        str(out),
+    ]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    living = [
+        line
+        for line in (sample_path / "frames.csv").read_text().splitlines()
+        if line.endswith(",living_room")
+    ]
+    assert len(list(out.glob("*_legend.json"))) == len(living)
+    assert f"{len(living)} frames against their labels, 4 classes (percent): pixel accuracy" in text
+    # the printed scores are those of `rlseg evaluate` on the same frames and policy
+    assert main(["evaluate", *argv[1:-2], "--json"]) == 0
+    measured = json.loads(capsys.readouterr().out)
+    assert f"mIoU {measured['mean_iou']:.1f}," in text
