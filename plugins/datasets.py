@@ -1,4 +1,5 @@
-"""Dataset readers: the NYUv2 folder layout and the official ``nyu_depth_v2_labeled.mat``."""
+"""Dataset readers: the NYUv2 folder layout, the official ``nyu_depth_v2_labeled.mat``, and a
+plain folder of colour and depth images from any RGB-D camera."""
 
 from __future__ import annotations
 
@@ -13,12 +14,14 @@ from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.atomic import read_json
 from rlseg_core.io.dataset import Dataset, FrameRecord
 from rlseg_core.io.frame import (
+    DEPTH_SUFFIXES,
     NYUV2_INTRINSICS_640,
     Intrinsics,
     RGBDFrame,
     read_depth,
     read_label,
     read_rgb,
+    to_working_width,
 )
 from rlseg_core.plugin.spec import hookimpl
 
@@ -296,7 +299,73 @@ class NYUMat(Dataset):
         return self._resize(self.mapping[raw], nearest=True)
 
 
+class RGBDFolder(Dataset):
+    """Colour and depth images from any RGB-D camera, without labels.
+
+    ``rgb/`` (or ``color/``) holds the colour images (``.jpg``/``.png``); ``depth/`` the depth
+    registered to them, same file stem (16-bit ``.png``/``.tif`` or integer ``.npy`` in
+    ``depth_scale`` units per metre, or float metres in ``.tif``/``.npy``); ``intrinsics.json``
+    the colour camera's ``fx, fy, cx, cy`` in pixels of those images and optionally
+    ``depth_scale`` (default 1000, millimetres). Frames are read at the models' working width
+    (:data:`~rlseg_core.io.frame.WORKING_WIDTH`), intrinsics scaled with them; colour images
+    without a depth image are reported by ``rlseg data info``.
+    """
+
+    COLOUR = ("rgb", "color")
+
+    def __init__(self, path: str | Path):
+        self.root = Path(path)
+        self.source = str(self.root)
+        self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
+        info = read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError)
+        self.depth_scale = float(info.get("depth_scale", 1000))
+        self.class_names = []
+        self.colour_dir = next(self.root / d for d in self.COLOUR if (self.root / d).is_dir())
+        images = sorted(
+            p for p in self.colour_dir.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png")
+        )
+        if not images:
+            raise DatasetError(f"{self.colour_dir}: no .jpg or .png colour images")
+        self.records = [FrameRecord(p.stem, None, None) for p in images]
+        self._colour = {p.stem: p for p in images}
+
+    @classmethod
+    def can_open(cls, path: Path) -> bool:
+        return (
+            path.is_dir()
+            and (path / "intrinsics.json").is_file()
+            and (path / "depth").is_dir()
+            and any((path / d).is_dir() for d in cls.COLOUR)
+            and not (path / "frames.csv").is_file()
+        )
+
+    def _depth_path(self, frame_id: str) -> Path | None:
+        found = [self.root / "depth" / f"{frame_id}{s}" for s in DEPTH_SUFFIXES]
+        return next((p for p in found if p.is_file()), None)
+
+    def problems(self, record: FrameRecord) -> list[str]:
+        if self._depth_path(record.frame_id) is None:
+            kinds = ", ".join(DEPTH_SUFFIXES)
+            return [f"no depth image depth/{record.frame_id} ({kinds}) for its colour image"]
+        return []
+
+    def _load(self, record: FrameRecord) -> RGBDFrame:
+        fid, rgb_path = record.frame_id, self._colour[record.frame_id]
+        depth_path = self._depth_path(fid)
+        if depth_path is None:
+            raise FrameError(f"{rgb_path}: no depth image depth/{fid} beside it")
+        rgb, depth = read_rgb(rgb_path), read_depth(depth_path, self.depth_scale)
+        if depth.shape != rgb.shape[:2]:
+            raise FrameError(
+                f"{depth_path}: depth is {depth.shape[1]}x{depth.shape[0]} but {rgb_path.name} "
+                f"is {rgb.shape[1]}x{rgb.shape[0]}; register depth to the colour image"
+            )
+        rgb, depth, intrinsics, _ = to_working_width(rgb, depth, self.intrinsics)
+        return RGBDFrame(rgb, depth, intrinsics, None, None, fid, source=str(rgb_path))
+
+
 @hookimpl
 def rlseg_register_datasets(register):
     register("nyuv2-folder", NYUFolder)
     register("nyuv2-mat", NYUMat)
+    register("rgbd-folder", RGBDFolder)

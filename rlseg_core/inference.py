@@ -27,11 +27,9 @@ from rlseg_core.io.frame import (
     check_depth_units,
     depth_to_metres,
     nyuv2_intrinsics,
+    to_working_width,
 )
 from rlseg_core.regions.features import FeatureExtractor, make_extractor
-
-#: Width (pixels) of the frames the built-in models are trained on (NYUv2 at 320x240).
-WORKING_WIDTH = 320
 
 
 @dataclass
@@ -152,13 +150,7 @@ class Segmenter:
         ):
             raise FrameError(f"steps must be a non-negative integer, got {steps!r}")
         h, w = depth.shape
-        k = _intrinsics(intrinsics, w)
-        scale = WORKING_WIDTH / w
-        if scale != 1.0:
-            size = (WORKING_WIDTH, max(1, int(round(h * scale))))
-            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
-            depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
-            k = k.scaled(scale)
+        rgb, depth, k, scale = to_working_width(rgb, depth, _intrinsics(intrinsics, w))
         features = self.extractor.extract(RGBDFrame(rgb, depth, k))
         obs = observe(features, self.models)
         label, order, maps = segment_observation(

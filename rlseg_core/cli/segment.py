@@ -93,7 +93,9 @@ def cmd_segment(args) -> int:
     if single:
         _segment_file(args, Segmenter.from_plan(registry, extractor, plan))
         return 0
-    dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
+    dataset = open_data(args, registry)
+    split = args.split if any(r.split for r in dataset.records) else "all"  # unsplit folders
+    dataset = dataset.subset(split, scenes=args.scene_filter)
     features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
     n = len(registry.class_names)
     conf = np.zeros((n + 1, n + 1), np.int64)

@@ -63,6 +63,25 @@ def nyuv2_intrinsics(width: int) -> Intrinsics:
     return NYUV2_INTRINSICS_640.scaled(width / 640.0)
 
 
+#: Width (pixels) of the frames models are trained and run on (NYUv2 at 320x240).
+WORKING_WIDTH = 320
+
+
+def to_working_width(
+    rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, width: int = WORKING_WIDTH
+) -> tuple[np.ndarray, np.ndarray, Intrinsics, float]:
+    """A frame resized to ``width`` (rgb by area averaging, depth by nearest neighbour), its
+    intrinsics scaled with it, and the factor (1.0: unchanged)."""
+    h, w = depth.shape
+    factor = width / w
+    if factor == 1.0:
+        return rgb, depth, intrinsics, factor
+    size = (width, max(1, int(round(h * factor))))
+    rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
+    return rgb, depth, intrinsics.scaled(factor), factor
+
+
 @dataclass
 class RGBDFrame:
     """One registered RGB-D frame.

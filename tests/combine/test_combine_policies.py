@@ -235,51 +235,25 @@ def test_third_party_policy_through_the_cli(tmp_path, sample_path, scene_models,
 
 
 def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
+    import cv2
+
     from rlseg_core.cli import main
 
     rgb, depth = sample_path / "rgb" / "0154.jpg", sample_path / "depth" / "0154.png"
-    base = [
-        "segment",
-        "--rgb",
-        str(rgb),
-        "--depth",
-        str(depth),
-        "--models",
-        str(scene_models),
-        "-o",
-        str(tmp_path / "o.png"),
-    ]
+    out = ["--models", str(scene_models), "-o", str(tmp_path / "o.png")]
+    base = ["segment", "--rgb", str(rgb), "--depth", str(depth), *out]
     assert main(base + ["--labels", "wall,bed"]) == 2
     assert "category 'bed' has no trained model" in capsys.readouterr().err
     assert main(base + ["--labels", "wall,sofa", "--policy", "nope"]) == 2
     assert "unknown policy 'nope'" in capsys.readouterr().err
-    import cv2
-
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), cv2.imread(str(depth), cv2.IMREAD_UNCHANGED)[:120, :160])
-    assert (
-        main(
-            [
-                "segment",
-                "--rgb",
-                str(rgb),
-                "--depth",
-                str(small),
-                "--models",
-                str(scene_models),
-                "--labels",
-                "wall,sofa",
-                "--policy",
-                "fixed",
-                "-o",
-                str(tmp_path / "o.png"),
-            ]
-        )
-        == 2
-    )
+    argv = ["segment", "--rgb", str(rgb), "--depth", str(small), *out, "--labels", "wall,sofa"]
+    assert main(argv) == 2
     assert "depth is 160x120 but" in capsys.readouterr().err
-    assert main(base + ["--labels", "wall,sofa"]) == 2
+    assert main(base + ["--labels", "wall,sofa", "--policy", "lspi"]) == 2
     assert "policy 'lspi' must be learned first" in capsys.readouterr().err
+    assert main(base + ["--labels", "wall,sofa"]) == 0  # no policy named: the fixed order
 
 
 def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):

@@ -1,3 +1,5 @@
+import json
+
 import cv2
 import numpy as np
 import pytest
@@ -47,7 +49,9 @@ def test_wrong_depth_dtype_is_named(sample_path, tmp_path):
     root = copy_sample(sample_path, tmp_path)
     cv2.imwrite(str(root / "depth" / "0003.png"), np.full((240, 320), 80, np.uint8))
     with pytest.raises(
-        FrameError, match=r"0003\.png: depth must be a 16-bit PNG of millimetres, got uint8"
+        FrameError,
+        match=r"0003\.png: depth must be 16-bit integers \(1000 per metre\) or float metres, "
+        r"got uint8",
     ):
         NYUFolder(root).frame("0003")
 
@@ -122,3 +126,85 @@ def test_unrecognised_dataset(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(DatasetError, match="not a dataset layout any installed reader recognises"):
         open_dataset(tmp_path / "empty", PluginHost())
+
+
+def _camera_folder(sample_path, tmp_path, frames=("0060", "0154")):
+    """A folder of 640x480 colour images and depth (16-bit PNG and millimetre .npy) with the
+    camera's intrinsics, as an RGB-D camera's tools would write it."""
+    root = tmp_path / "camera"
+    (root / "color").mkdir(parents=True)
+    (root / "depth").mkdir()
+    k = json.loads((sample_path / "intrinsics.json").read_text())
+    (root / "intrinsics.json").write_text(
+        json.dumps({**{f: 2 * k[f] for f in ("fx", "fy", "cx", "cy")}, "depth_scale": 1000})
+    )
+    for i, fid in enumerate(frames):
+        rgb = cv2.resize(cv2.imread(str(sample_path / "rgb" / f"{fid}.jpg")), (640, 480))
+        mm = cv2.imread(str(sample_path / "depth" / f"{fid}.png"), cv2.IMREAD_UNCHANGED)
+        mm = cv2.resize(mm, (640, 480), interpolation=cv2.INTER_NEAREST)
+        cv2.imwrite(str(root / "color" / f"frame{i}.png"), rgb)
+        if i == 0:
+            cv2.imwrite(str(root / "depth" / f"frame{i}.png"), mm)
+        else:
+            np.save(root / "depth" / f"frame{i}.npy", mm)
+    return root
+
+
+def test_camera_folder_is_read_at_the_working_width(sample_path, tmp_path, registry):
+    root = _camera_folder(sample_path, tmp_path)
+    dataset = open_dataset(root, registry.host)
+    assert type(dataset).__name__ == "RGBDFolder" and dataset.ids == ["frame0", "frame1"]
+    frame = dataset.frame("frame1")
+    assert frame.rgb.shape == (240, 320, 3) and frame.label is None
+    k = json.loads((sample_path / "intrinsics.json").read_text())
+    assert frame.intrinsics.fx == pytest.approx(k["fx"])
+    reference = open_dataset(sample_path, registry.host).frame("0154")
+    both = np.isfinite(frame.depth) & np.isfinite(reference.depth)
+    assert both.mean() > 0.9 and np.allclose(frame.depth[both], reference.depth[both], atol=0.05)
+
+
+@pytest.mark.slow
+def test_camera_folder_problems_and_segmentation(sample_path, tmp_path, capsys):
+    from rlseg_core.cli import main
+
+    root = _camera_folder(sample_path, tmp_path)
+    cv2.imwrite(str(root / "color" / "orphan.png"), np.zeros((480, 640, 3), np.uint8))
+    assert main(["data", "info", str(root)]) == 1
+    assert "frame orphan: no depth image depth/orphan" in capsys.readouterr().out
+    (root / "color" / "orphan.png").unlink()
+    out = tmp_path / "maps"
+    models = tmp_path / "models"
+    assert (
+        main(
+            [
+                "train",
+                str(sample_path),
+                "--categories",
+                "wall,floor",
+                "--models",
+                str(models),
+                "--cache",
+                str(tmp_path / "cache"),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "segment",
+                str(root),
+                "--models",
+                str(models),
+                "--cache",
+                str(tmp_path / "cache"),
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert sorted(p.name for p in out.glob("*_legend.json")) == [
+        "frame0_legend.json",
+        "frame1_legend.json",
+    ]

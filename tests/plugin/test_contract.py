@@ -1,6 +1,7 @@
 """The plugin contract suite on every built-in plugin and on the out-of-tree example plugin."""
 
 import importlib
+import shutil
 import sys
 from pathlib import Path
 
@@ -52,11 +53,22 @@ def test_builtin_plugins_keep_their_contracts(module, expected, frames):
     assert expected <= set(checked)
 
 
-def test_builtin_dataset_readers_keep_their_contracts(tmp_path, frames):
+def test_builtin_dataset_readers_keep_their_contracts(tmp_path, frames, sample_path):
     write_official_mat(tmp_path / "nyu.mat", (48, 64))
+    camera = tmp_path / "camera"
+    for sub in ("rgb", "depth"):
+        (camera / sub).mkdir(parents=True)
+    shutil.copy(sample_path / "intrinsics.json", camera)
+    shutil.copy(sample_path / "rgb" / "0060.jpg", camera / "rgb")
+    shutil.copy(sample_path / "depth" / "0060.png", camera / "depth")
     plugin = importlib.import_module("rlseg_plugins.datasets")
-    checked = check_plugin(plugin, frames, dataset_paths={"nyuv2-mat": tmp_path / "nyu.mat"})
-    assert set(checked) == {"datasets 'nyuv2-folder'", "datasets 'nyuv2-mat'"}
+    paths = {"nyuv2-mat": tmp_path / "nyu.mat", "rgbd-folder": camera}
+    checked = check_plugin(plugin, frames, dataset_paths=paths)
+    assert set(checked) == {
+        "datasets 'nyuv2-folder'",
+        "datasets 'nyuv2-mat'",
+        "datasets 'rgbd-folder'",
+    }
 
 
 def test_out_of_tree_example_plugin_keeps_its_contracts(shape_plugin, frames):
