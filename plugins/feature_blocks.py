@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.regions.features import RegionContext
@@ -214,6 +213,8 @@ class GeometryBlock:
         height_mean = mean_p[:, 0]
         labels2d = sp.labels
         index = np.arange(sp.n_regions)
+        from scipy import ndimage  # imported when first needed, not when plugins load
+
         hts = np.where(g.valid, g.height, np.nan)
         hmin = ndimage.minimum(np.nan_to_num(hts, nan=np.inf), labels2d, index)
         hmax = ndimage.maximum(np.nan_to_num(hts, nan=-np.inf), labels2d, index)

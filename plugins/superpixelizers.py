@@ -6,7 +6,6 @@ import warnings
 from dataclasses import asdict
 
 import numpy as np
-from skimage.segmentation import slic
 
 from rlseg_core.errors import FrameError
 from rlseg_core.geometry.gravity import Geometry
@@ -28,6 +27,8 @@ def _check_size(frame: RGBDFrame, n_segments: int) -> None:
 
 
 def _slic(rgb: np.ndarray, n_segments: int, compactness: float, iterations: int) -> np.ndarray:
+    from skimage.segmentation import slic  # imported when first needed, not when plugins load
+
     return slic(
         rgb,
         n_segments=max(int(n_segments), 1),

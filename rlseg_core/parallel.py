@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from joblib import Parallel, delayed
 from tqdm.auto import tqdm
 
 
@@ -18,6 +17,8 @@ def parallel_map(
     ``joblib.parallel_config(backend="dask")`` (or ``"ray"``) sends the work to a cluster.
     A progress bar counts finished items.
     """
+    from joblib import Parallel, delayed  # imported when first needed: it costs 70 ms
+
     items = list(items)
     if jobs == 1:
         return [function(item) for item in tqdm(items, desc=desc, disable=not progress)]

@@ -115,6 +115,10 @@ def default_registry_path() -> Path:
     return Path(str(resources.files("rlseg_core").joinpath("registry.yaml")))
 
 
+#: PyYAML's safe loader, in C where PyYAML was built with libyaml (ten times faster).
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
     """Read and check a registry file.
 
@@ -131,8 +135,8 @@ def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
     except FileNotFoundError:
         raise MissingRegistryError(f"{path}: registry file not found") from None
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        node = yaml.compose(text, Loader=_SAFE_LOADER)
+        data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise RegistryError(f"{path}: not valid YAML: {exc}") from None
     lines = _key_lines(node)

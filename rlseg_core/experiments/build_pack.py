@@ -59,7 +59,7 @@ def build_pack(
     manifest = {
         "format": PACK_FORMAT,
         "rlseg": __version__,
-        "data": shown_path(dataset.source),
+        "data": _data_name(dataset.source),
         "data_fingerprint": training_fingerprint(frames),
         "train_frames": len(frames),
         "feature_hash": cache.extractor.config_hash,
@@ -77,6 +77,12 @@ def build_pack(
     }
     write_json(out / PACK_FILE, manifest)
     return manifest
+
+
+def _data_name(source: str) -> str:
+    """How the pack names its data: as a report shows it, without a machine's absolute path."""
+    shown = shown_path(source)
+    return Path(shown).name if Path(shown).is_absolute() else shown
 
 
 def _scores(row: dict) -> dict:

@@ -9,8 +9,6 @@ one way.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 
 def group_mean(
@@ -67,6 +65,9 @@ def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -
 
 def connected_groups(n: int, edges: np.ndarray) -> np.ndarray:
     """Group id of each of ``n`` nodes: the connected components of the undirected ``edges``."""
+    from scipy.sparse import coo_matrix  # imported when first needed: it costs 0.2 s
+    from scipy.sparse.csgraph import connected_components
+
     edges = np.asarray(edges).reshape(-1, 2)
     ones = np.ones(len(edges))
     graph = coo_matrix((ones, (edges[:, 0], edges[:, 1])), shape=(n, n))
