@@ -1,0 +1,82 @@
+"""Does focusing on a task's labels help? Per scene, the IoU of the scene's classes when only
+they are segmented (the background and the scene's objects, the pack's learned policy of the
+scene) against the same classes in the 40-class map (every trained category, the fixed order
+by training frequency), on the scene's NYUv2 test frames, with the installed pack.
+
+Run: ``python benchmarks/subset_vs_all.py --cache CACHE [--scenes bedroom,kitchen] [--jobs 2]``
+(writes ``benchmarks/results/subset_vs_all.json``).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from common import parser, print_table, save
+
+from rlseg_core import Registry
+from rlseg_core.combine.plan import plan_run
+from rlseg_core.combine.play import play_policy
+from rlseg_core.experiments.scenes import observe_frames
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.metrics import region_confusion, scores
+from rlseg_core.regions.features import make_extractor
+
+
+def main() -> None:
+    p = parser(__doc__.splitlines()[0], "subset_vs_all.json")
+    p.add_argument("--cache", required=True)
+    p.add_argument("--scenes", default="bedroom,living_room,kitchen,office")
+    p.add_argument("--jobs", type=int, default=2)
+    args = p.parse_args()
+    registry = Registry()
+    extractor = make_extractor(registry)
+    cache = FeatureCache(args.cache, extractor)
+    dataset = open_dataset(args.data, registry.host)
+    everything = plan_run(registry, extractor, labels="all")
+    n = len(registry.class_names)
+    rows, per_scene = [], {}
+    for scene in args.scenes.split(","):
+        focused = plan_run(registry, extractor, scene=scene)
+        frames = cache.load_all(dataset.subset("test", scenes=scene), jobs=args.jobs)
+        observations = observe_frames(frames, everything.models, jobs=args.jobs)
+        confusions = {"scene only": np.zeros((n + 1, n + 1), np.int64)}
+        confusions["all 39"] = confusions["scene only"].copy()
+        for obs in observations:
+            for name, plan in (("scene only", focused), ("all 39", everything)):
+                episode, _ = play_policy(obs, plan.policy, plan.played, plan.allowed)
+                confusions[name] += region_confusion(
+                    obs.features.label_hist, episode.canvas.label, n
+                )
+        ids = [registry.category(c).class_id for c in focused.scenario.names]
+        measured = {k: scores(c, ids) for k, c in confusions.items()}
+        per_class = {
+            registry.class_names[c - 1]: {k: m["per_class_iou"][c] for k, m in measured.items()}
+            for c in ids
+        }
+        per_scene[scene] = {"frames": len(frames), "classes": per_class, "scores": measured}
+        better = sum(
+            v["scene only"] > v["all 39"]
+            for v in per_class.values()
+            if v["scene only"] is not None and v["all 39"] is not None
+        )
+        rows.append(
+            {
+                "scene": scene,
+                "frames": len(frames),
+                "mIoU scene only": measured["scene only"]["mean_iou"],
+                "mIoU in all 39": measured["all 39"]["mean_iou"],
+                "classes better alone": f"{better}/{len(ids)}",
+            }
+        )
+    print_table(rows, list(rows[0]))
+    save(
+        args.out,
+        {"scenes": per_scene, "rows": rows},
+        "python benchmarks/subset_vs_all.py " + " ".join(sys.argv[1:]),
+    )
+
+
+if __name__ == "__main__":
+    main()
