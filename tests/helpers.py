@@ -96,3 +96,13 @@ def write_official_mat(path, frames, n_raw_classes=5):
             refs.append(ds.ref)
         f.create_dataset("sceneTypes", data=np.array([refs], dtype=h5py.ref_dtype))
     return images, depths, labels
+
+
+def frame_args(sample_path, frame_id="0060"):
+    """``--rgb`` and ``--depth`` of one frame of the bundled sample, as CLI arguments."""
+    return [
+        "--rgb",
+        str(sample_path / "rgb" / f"{frame_id}.jpg"),
+        "--depth",
+        str(sample_path / "depth" / f"{frame_id}.png"),
+    ]

@@ -3,6 +3,7 @@
 import cv2
 import numpy as np
 import pytest
+from helpers import frame_args
 
 import rlseg_core
 from rlseg_core import FrameError, ParameterError, Segmenter
@@ -80,10 +81,7 @@ def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
     code = main(
         [
             "segment",
-            "--rgb",
-            str(sample_path / "rgb" / "0060.jpg"),
-            "--depth",
-            str(sample_path / "depth" / "0060.png"),
+            *frame_args(sample_path),
             "--models",
             str(scene_models),
             "--labels",
@@ -159,10 +157,7 @@ def test_camera_options_must_come_together(tmp_path, sample_path, scene_models, 
 
     argv = [
         "segment",
-        "--rgb",
-        str(sample_path / "rgb" / "0060.jpg"),
-        "--depth",
-        str(sample_path / "depth" / "0060.png"),
+        *frame_args(sample_path),
         "--models",
         str(scene_models),
         "-o",

@@ -10,7 +10,7 @@ import time
 import cv2
 import numpy as np
 import pytest
-from helpers import copy_sample
+from helpers import copy_sample, frame_args
 
 from rlseg_core.cli import main
 from rlseg_core.errors import FrameError
@@ -103,14 +103,10 @@ def test_conflicting_options_are_refused(capsys, tmp_path, extra, message):
 
 
 def test_outputs_of_the_wrong_kind_are_refused(capsys, tmp_path, sample_path, scene_models):
-    rgb, depth = sample_path / "rgb" / "0060.jpg", sample_path / "depth" / "0060.png"
     code, _, err = run(
         capsys,
         "segment",
-        "--rgb",
-        rgb,
-        "--depth",
-        depth,
+        *frame_args(sample_path),
         "--models",
         scene_models,
         "--labels",
@@ -130,13 +126,9 @@ def test_outputs_of_the_wrong_kind_are_refused(capsys, tmp_path, sample_path, sc
 
 @pytest.mark.parametrize("target", ["registry", "policy"])
 def test_a_folder_given_for_a_file_is_one_line(capsys, tmp_path, sample_path, scene_models, target):
-    rgb, depth = sample_path / "rgb" / "0060.jpg", sample_path / "depth" / "0060.png"
     argv = [
         "segment",
-        "--rgb",
-        rgb,
-        "--depth",
-        depth,
+        *frame_args(sample_path),
         "--models",
         scene_models,
         "--labels",
