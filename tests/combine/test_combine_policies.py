@@ -305,3 +305,33 @@ def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
     assert main(["evaluate", *argv[1:-2], "--json"]) == 0
     measured = json.loads(capsys.readouterr().out)
     assert f"mIoU {measured['mean_iou']:.1f}," in text
+
+
+def test_lspi_orders_all_37_objects_of_the_40_class_map(registry):
+    """``--labels all`` lays 37 objects after the background: LSPI's block features have
+    K (1 + 2K) = 2775 entries; it learns on real-shaped episodes and orders every object, and
+    the optimal policy keeps refusing K! orders."""
+    names = [n for n in registry.categories if n not in registry.background]
+    assert len(names) == 37
+    scenario = Scenario(["wall"], names)
+    ids = {n: registry.category(n).class_id for n in ["wall", *names]}
+    rng = np.random.default_rng(3)
+    observations = []
+    for k in range(12):
+        present = rng.choice(37, 3, replace=False)
+        gt = np.array([1] * 10 + [ids[names[i]] for i in present for _ in range(3)])
+        f = chain_features(gt, frame_id=f"f{k}")
+        r = gt.size
+        masks = {"wall": mask(r, range(10))}
+        for i, n in enumerate(names):
+            where = np.flatnonzero(gt == ids[n]) if i in present else rng.choice(10, 2)
+            masks[n] = mask(r, where)
+        prior = {n: (0.8 if i in present else 0.1) for i, n in enumerate(names)} | {"wall": 1.0}
+        probs = {n: np.full(r, 0.5) for n in masks}
+        observations.append(Observation(f, masks, probs, prior, dict(prior), ids))
+    lspi = make_policy(registry, "lspi", scenario, {"iterations": 3}).fit(observations)
+    assert lspi.weights.shape == (2775,) and np.isfinite(lspi.weights).all()
+    order = lspi.order(observations[0])
+    assert sorted(order) == list(range(37))
+    with pytest.raises(RlsegError, match="refusing more than 7 actions"):
+        make_policy(registry, "optimal", scenario)
