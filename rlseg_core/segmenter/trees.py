@@ -171,21 +171,24 @@ class TreeEnsemble:
                 f"{X.shape}"
             )
         t, width = self.feature.shape
-        flat = {
-            k: getattr(self, k).ravel()
-            for k in ("feature", "threshold", "left", "right", "missing_left", "value")
-        }
+        feature, threshold = self.feature.ravel(), self.threshold.ravel()
         offset = (np.arange(t) * width)[None, :]
+        # children[node, 1] is the left child, [node, 0] the right, both as flat node indices
+        children = (
+            np.stack([self.right, self.left], axis=-1).reshape(-1, 2)
+            + np.repeat(offset.ravel(), width)[:, None]
+        )
         row_start = (np.arange(X.shape[0]) * X.shape[1])[:, None]
         values = X.ravel()
         node = np.broadcast_to(offset, (X.shape[0], t))
+        missing = bool(np.isnan(values).any())  # without missing values, one comparison decides
         for _ in range(self.depth):
-            x = values[row_start + flat["feature"][node]]
-            go_left = np.where(
-                np.isnan(x), flat["missing_left"][node], x <= flat["threshold"][node]
-            )
-            node = offset + np.where(go_left, flat["left"][node], flat["right"][node])
-        return self.bias + flat["value"][node].sum(axis=1)
+            x = values[row_start + feature[node]]
+            go_left = x <= threshold[node]
+            if missing:
+                go_left = np.where(np.isnan(x), self.missing_left.ravel()[node], go_left)
+            node = children[node, go_left.view(np.uint8)]
+        return self.bias + self.value.ravel()[node].sum(axis=1)
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """Probability of the positive class, ``sigmoid(decision)`` (both ensembles' binary
