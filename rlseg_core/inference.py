@@ -24,8 +24,8 @@ from rlseg_core.errors import FrameError
 from rlseg_core.io.frame import (
     Intrinsics,
     RGBDFrame,
-    check_depth_units,
     depth_to_metres,
+    float_depth_to_metres,
     nyuv2_intrinsics,
     to_working_width,
 )
@@ -183,10 +183,7 @@ def _metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
         raise FrameError(
             f"depth must be float metres or an integer array with depth_scale, got {depth.dtype}"
         )
-    out = depth.astype(np.float32)
-    out[out == 0] = np.nan
-    check_depth_units(out, "depth", 1.0)
-    return out
+    return float_depth_to_metres(depth, "depth")
 
 
 def _intrinsics(intrinsics, width: int) -> Intrinsics:

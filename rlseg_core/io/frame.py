@@ -238,10 +238,7 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
     if raw.dtype in (np.uint16, np.int32, np.int64, np.uint32):
         return depth_to_metres(raw, depth_scale, path)
     if raw.dtype in (np.float32, np.float64):
-        depth = raw.astype(np.float32)
-        depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
-        check_depth_units(depth, path, 1.0)
-        return depth
+        return float_depth_to_metres(raw, path)
     raise FrameError(
         f"{path}: depth must be 16-bit integers ({depth_scale:g} per metre) or float metres, "
         f"got {raw.dtype}"
@@ -269,6 +266,15 @@ def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
     depth[raw == 0] = np.nan
     check_depth_units(depth, where, depth_scale)
     return depth
+
+
+def float_depth_to_metres(depth: np.ndarray, where) -> np.ndarray:
+    """Float depth in metres as float32 with NaN where missing (0, negative or not finite),
+    checked for plausible units (:func:`check_depth_units`)."""
+    out = depth.astype(np.float32)
+    out[~np.isfinite(out) | (out <= 0)] = np.nan
+    check_depth_units(out, where, 1.0)
+    return out
 
 
 def check_depth_units(depth: np.ndarray, path, depth_scale: float) -> None:

@@ -16,6 +16,7 @@ lies after its parent (so every walk ends at a leaf), and nothing in it can choo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -171,13 +172,8 @@ class TreeEnsemble:
                 f"{X.shape}"
             )
         t, width = self.feature.shape
-        feature, threshold = self.feature.ravel(), self.threshold.ravel()
+        feature, threshold, children = self.feature.ravel(), self.threshold.ravel(), self._children
         offset = (np.arange(t) * width)[None, :]
-        # children[node, 1] is the left child, [node, 0] the right, both as flat node indices
-        children = (
-            np.stack([self.right, self.left], axis=-1).reshape(-1, 2)
-            + np.repeat(offset.ravel(), width)[:, None]
-        )
         row_start = (np.arange(X.shape[0]) * X.shape[1])[:, None]
         values = X.ravel()
         node = np.broadcast_to(offset, (X.shape[0], t))
@@ -189,6 +185,14 @@ class TreeEnsemble:
                 go_left = np.where(np.isnan(x), self.missing_left.ravel()[node], go_left)
             node = children[node, go_left.view(np.uint8)]
         return self.bias + self.value.ravel()[node].sum(axis=1)
+
+    @cached_property
+    def _children(self) -> np.ndarray:
+        """``(trees * nodes, 2)`` flat node indices: ``[node, 1]`` the left child, ``[node, 0]``
+        the right (computed once per ensemble, not per call)."""
+        t, width = self.feature.shape
+        offset = np.repeat(np.arange(t) * width, width)[:, None]
+        return np.stack([self.right, self.left], axis=-1).reshape(-1, 2) + offset
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """Probability of the positive class, ``sigmoid(decision)`` (both ensembles' binary
