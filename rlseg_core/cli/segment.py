@@ -80,7 +80,8 @@ def _segment_file(args, segmenter) -> None:
 
 
 def cmd_segment(args) -> int:
-    from rlseg_core.combine.play import segment_features
+    from rlseg_core.combine.mdp import observe
+    from rlseg_core.combine.play import play_policy
     from rlseg_core.inference import Segmenter
     from rlseg_core.io.label_images import write_label_png
     from rlseg_core.metrics import region_confusion, scores
@@ -101,13 +102,12 @@ def cmd_segment(args) -> int:
     conf = np.zeros((n + 1, n + 1), np.int64)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
         out = Path(args.output) / f"{dataset.ids[k]}.png"
-        label, order, _ = segment_features(
-            f, plan.models, plan.policy, plan.played, plan.allowed, args.steps
-        )
-        write_label_png(out, label, dataset[k].rgb, registry.class_names)
+        obs = observe(f, {name: plan.models[name] for name in plan.played.names})
+        episode, order = play_policy(obs, plan.policy, plan.played, plan.allowed, args.steps)
+        write_label_png(out, episode.canvas.pixels(), dataset[k].rgb, registry.class_names)
         tqdm.write(f"{out}: {' > '.join(plan.played.background + order)}")
         if f.label_hist is not None:
-            conf += region_confusion(f.label_hist, _region_labels(f, label), n)
+            conf += region_confusion(f.label_hist, episode.canvas.label, n)
     if conf.sum():
         ids = [registry.category(name).class_id for name in plan.scenario.names]
         m = scores(conf, ids)
@@ -117,13 +117,6 @@ def cmd_segment(args) -> int:
             f"mIoU {m['mean_iou']:.1f}, fwIoU {m['fw_iou']:.1f}"
         )
     return 0
-
-
-def _region_labels(features, label: np.ndarray) -> np.ndarray:
-    """The class of each region of a pixel label map laid region by region."""
-    out = np.zeros(features.n_regions, np.int64)
-    out[features.regions.ravel()] = label.ravel()
-    return out
 
 
 def cmd_evaluate(args) -> int:
