@@ -29,6 +29,10 @@ from rlseg_core.segmenter.training import (
     train_categories,
 )
 
+#: Categories every table shows one by one (the issue's quick-check set).
+SHOWN = ["wall", "floor", "ceiling", "bed", "chair", "table", "sofa", "pillow"]
+
+
 BASE = {
     "classifier": "adaboost",
     "n_estimators": 100,
@@ -42,6 +46,9 @@ MORE_DATA = {"max_positives": 12000, "negative_ratio": 3.0, "negative_frames": "
 CONTEXT = {"context": ["neighbours", "frame"]}
 HGB = {"classifier": "hgb", "n_estimators": 300, "max_depth": 6, "max_leaf_nodes": 31}
 GATE = {"gate_grid": [0.0, 0.2, 0.3, 0.4, 0.5, 0.6]}
+ALL_DATA = {"max_positives": None, "min_negatives": 40000}
+AUTO = {"auto_context_folds": 2}
+NORMAL = {"normal_grid": [0.0, 0.5, 1.0, 2.0, 4.0]}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -53,7 +60,18 @@ VARIANTS = {
     "adaboost 100x2, context": {**BASE, **CONTEXT},
     "adaboost 100x2, context, presence gate": {**BASE, **CONTEXT, **GATE},
     "hgb, more data, random negatives": {**BASE, **MORE_DATA, **HGB, "mining": "random"},
+    "hgb, all positives, >= 40000 negatives": {**BASE, **MORE_DATA, **HGB, **ALL_DATA},
+    "hgb, all data, auto-context": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **AUTO},
+    "hgb, all data, context": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **CONTEXT},
+    "hgb, more data, auto-context": {**BASE, **MORE_DATA, **HGB, **AUTO},
+    "hgb, all data, CRF normal term": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **NORMAL},
 }
+
+
+def paper_categories(registry) -> list[str]:
+    """The background and every scene's objects: the 29 categories of the paper's tables."""
+    scenes = registry.config.scenes
+    return list(dict.fromkeys(registry.config.background + [n for s in scenes.values() for n in s]))
 
 
 def validation_split(frames, fraction: float = 0.2, seed: int = 0):
@@ -66,7 +84,11 @@ def validation_split(frames, fraction: float = 0.2, seed: int = 0):
 def main():
     p = parser(__doc__, "accuracy_ablation.json")
     p.add_argument("--cache", type=Path, required=True)
-    p.add_argument("--categories", default="wall,floor,ceiling,bed,chair,table,sofa,pillow")
+    p.add_argument(
+        "--categories",
+        default=",".join(SHOWN),
+        help="comma-separated categories, or 'paper': the background and every scene's objects",
+    )
     p.add_argument(
         "--variants", help="comma-separated indices into the variant list (default: all)"
     )
@@ -82,15 +104,19 @@ def main():
     )
     p.add_argument(
         "--before",
-        type=Path,
-        help="binary_jaccard.json of the earlier configuration, for --markdown",
+        nargs="*",
+        default=[],
+        metavar="LABEL=JSON",
+        help="binary_jaccard.json files of earlier configurations, for --markdown",
     )
     args = p.parse_args()
     if args.markdown:
         return markdown(args.results, args.markdown, args.test, args.before)
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
-    names = registry.select(args.categories)
+    names = registry.select(
+        paper_categories(registry) if args.categories == "paper" else args.categories
+    )
     cache = FeatureCache(args.cache, make_extractor(registry))
     fit, val = validation_split(cache.load_all(dataset.subset("train"), progress=False))
     chosen = list(VARIANTS.items())
@@ -139,36 +165,30 @@ def main():
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 
 
-def markdown(
-    results: list[Path], target: Path, test: Path | None, before: Path | None = None
-) -> None:
-    """``target``: the validation rows of every results file, and the chosen configuration's test
-    numbers."""
+def markdown(results: list[Path], target: Path, test: Path | None, before: list[str]) -> None:
+    """``target``: the validation rows of every results file, and the test numbers of the chosen
+    configuration beside earlier ones (``before``: ``LABEL=binary_jaccard.json`` entries)."""
     from rlseg_core.io.atomic import read_json, write_text
 
     runs = [read_json(p, "ablation results", ValueError) for p in results]
-    names = runs[0]["categories"]
     split = runs[0]["split"]
     lines = [
         "# Accuracy levers of the category segmenters",
         "",
         f"Validation: a seeded split of the 795 train frames, {split['fit_frames']} to fit and "
-        f"{split['validation_frames']} to validate",
-        f"(seed {split['seed']}); the test frames are not read. Pooled Jaccard (percent) of "
-        f"{', '.join(names)}, unary (`p > 0.5`)",
-        "and after the CRF; training time for the 8 categories with 2 jobs. One seed and one "
-        "split: differences under about",
-        "2 points are noise (sofa alone moves by 18 points between neighbouring variants). "
-        "`--variants` takes indices into",
-        "the script's list; `5,4` was run while two AdaBoost-capacity variants were still listed "
-        "(they are 3,2 now). Made by:",
+        f"{split['validation_frames']} to validate (seed {split['seed']}); the test frames are "
+        "not read. Pooled Jaccard (percent) per category, unary (`p > 0.5`) and after the CRF, "
+        "its mean over the run's categories (8: the columns shown; 29: the background and every "
+        "scene's objects, the categories of the paper's tables), and the training time of the "
+        "run's categories with 2 jobs. One seed and one split: differences under about 2 points "
+        "are noise (sofa alone moves by 18 points between neighbouring variants). Made by:",
         "",
         "```",
         *[r["command"] for r in runs],
         "```",
         "",
-        "| variant | unary | CRF | " + " | ".join(names) + " | train s |",
-        "| --- | ---: | ---: |" + " ---: |" * len(names) + " ---: |",
+        "| variant | categories | unary | CRF | " + " | ".join(SHOWN) + " | train s |",
+        "| --- | ---: | ---: | ---: |" + " ---: |" * len(SHOWN) + " ---: |",
     ]
     for run in runs:
         for row in run["rows"]:
@@ -176,32 +196,27 @@ def markdown(
                 r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]
             }
             lines.append(
-                f"| {row['variant']} | {row['unary']:.1f} | {row['crf']:.1f} | "
-                + " | ".join(f"{per[n]:.1f}" for n in names)
+                f"| {row['variant']} | {len(run['categories'])} | {row['unary']:.1f} | "
+                f"{row['crf']:.1f} | "
+                + " | ".join(f"{per[n]:.1f}" if n in per else "" for n in SHOWN)
                 + f" | {row['train_s']:.0f} |"
             )
     if test is not None:
-        t = read_json(test, "binary Jaccard results", ValueError)
-        by = {r["category"]: r for r in t["rows"]}
+        tables = [("chosen", test)] + [tuple(b.split("=", 1)) for b in before]
         lines += [
             "",
-            "Test split, the chosen configuration (all 29 categories trained on the 795 train "
-            "frames; see",
-            "[binary_jaccard.md](binary_jaccard.md)):",
+            "Test split (all 29 categories trained on the 795 train frames; see",
+            "[binary_jaccard.md](binary_jaccard.md)), CRF masks:",
             "",
-            "| | mean of 29 | " + " | ".join(names) + " |",
-            "| --- | ---: |" + " ---: |" * len(names),
-            f"| chosen, CRF | {100 * t['mean']['jaccard_crf']:.1f} | "
-            + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in names)
-            + " |",
+            "| configuration | mean of 29 | " + " | ".join(SHOWN) + " |",
+            "| --- | ---: |" + " ---: |" * len(SHOWN),
         ]
-        if before is not None:
-            b = read_json(before, "binary Jaccard results", ValueError)
-            old = {r["category"]: r for r in b["rows"]}
+        for label, path in tables:
+            t = read_json(Path(path), "binary Jaccard results", ValueError)
+            by = {r["category"]: r for r in t["rows"]}
             lines.append(
-                f"| before (AdaBoost 100x2, 4000 positives), CRF | "
-                f"{100 * b['mean']['jaccard_crf']:.1f} | "
-                + " | ".join(f"{100 * old[n]['jaccard_crf']:.1f}" for n in names)
+                f"| {label} | {100 * t['mean']['jaccard_crf']:.1f} | "
+                + " | ".join(f"{100 * by[n]['jaccard_crf']:.1f}" for n in SHOWN)
                 + " |"
             )
     write_text(target, "\n".join(lines) + "\n")

@@ -39,7 +39,7 @@ class Segmentation:
     Attributes
     ----------
     label : (H, W) uint8
-        Class ids at the input's size (0 = nothing laid).
+        Class ids at the input's size (0 = nothing laid, unless filled).
     order : list of str
         The background categories, then the objects in the order laid.
     steps : list of (H, W) uint8
@@ -124,6 +124,7 @@ class Segmenter:
         intrinsics: Intrinsics | dict | None = None,
         depth_scale: float = 1000.0,
         steps: int | None = None,
+        fill: bool = False,
     ) -> Segmentation:
         """Segment one frame.
 
@@ -139,6 +140,9 @@ class Segmenter:
             Of the input frame; default NYUv2's colour camera scaled to the input width.
         steps : int, optional
             Lay only the first ``steps`` objects.
+        fill : bool
+            Give the pixels no laid mask covers the most probable laid category (a complete
+            map, e.g. for all 40 classes), instead of 0.
         """
         rgb, depth = np.asarray(rgb), _metres(np.asarray(depth), depth_scale)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
@@ -154,7 +158,7 @@ class Segmenter:
         features = self.extractor.extract(RGBDFrame(rgb, depth, k))
         obs = observe(features, self.models)
         label, order, maps = segment_observation(
-            obs, self.policy, self.scenario, self.allowed, steps
+            obs, self.policy, self.scenario, self.allowed, steps, fill
         )
         back = (
             (lambda a: a)

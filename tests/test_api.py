@@ -45,6 +45,20 @@ def test_segment_numpy_frame_in_metres_and_millimetres(scene_models, frame):
     assert (again.label == result.label).mean() > 0.95  # the same frame up to millimetre rounding
 
 
+def test_fill_labels_every_pixel_with_a_laid_category(scene_models, frame):
+    seg = Segmenter.load(scene_models, labels="wall,floor,sofa,chair")
+    plain, filled = (
+        seg.segment(frame.rgb, frame.depth),
+        seg.segment(frame.rgb, frame.depth, fill=True),
+    )
+    laid = {seg.registry.category(n).class_id for n in plain.order}
+    assert (plain.label == 0).any() and not (filled.label == 0).any()
+    assert set(np.unique(filled.label)) <= laid
+    kept = plain.label > 0
+    assert np.array_equal(filled.label[kept], plain.label[kept])
+    assert np.array_equal(filled.steps[-1], plain.label)  # the steps are the maps before the fill
+
+
 def test_frames_of_another_size_come_back_at_their_size(scene_models, frame):
     seg = Segmenter.load(scene_models, labels="wall,floor")
     big_rgb = cv2.resize(frame.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)

@@ -74,7 +74,7 @@ def _segment_file(args, segmenter) -> None:
             f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is "
             f"{rgb.shape[1]}x{rgb.shape[0]}; register depth to the colour image first"
         )
-    result = segmenter.segment(rgb, depth, _camera(args), steps=args.steps)
+    result = segmenter.segment(rgb, depth, _camera(args), steps=args.steps, fill=args.fill)
     write_label_png(args.output, result.label, rgb, segmenter.registry.class_names)
     print(f"{args.output}: {' > '.join(result.order)}")
 
@@ -103,7 +103,9 @@ def cmd_segment(args) -> int:
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
         out = Path(args.output) / f"{dataset.ids[k]}.png"
         obs = observe(f, {name: plan.models[name] for name in plan.played.names})
-        episode, order = play_policy(obs, plan.policy, plan.played, plan.allowed, args.steps)
+        episode, order = play_policy(
+            obs, plan.policy, plan.played, plan.allowed, args.steps, fill=args.fill
+        )
         write_label_png(out, episode.canvas.pixels(), dataset[k].rgb, registry.class_names)
         tqdm.write(f"{out}: {' > '.join(plan.played.background + order)}")
         if f.label_hist is not None:
@@ -137,7 +139,7 @@ def cmd_evaluate(args) -> int:
     for obs in observations:
         if obs.features.label_hist is None:
             raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
-        episode, _ = play_policy(obs, policy, plan.played, plan.allowed)
+        episode, _ = play_policy(obs, policy, plan.played, plan.allowed, fill=args.fill)
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
     every = isinstance(args.labels, str) and args.labels.strip() == "all"
     if every:
@@ -150,6 +152,7 @@ def cmd_evaluate(args) -> int:
         "split": args.split,
         "frames": len(observations),
         "policy": policy.name,
+        "fill": bool(args.fill),
         "categories": scenario.names,
         **measured,
         "per_class_iou": per_class,
@@ -177,7 +180,7 @@ def _print_scores(result: dict, n_classes: int) -> None:
 
 
 def _add_choice_options(p) -> None:
-    """``--labels``, ``--scene``, ``--policy`` and ``--policy-file``."""
+    """``--labels``, ``--scene``, ``--policy``, ``--policy-file`` and ``--fill``."""
     p.add_argument(
         "--labels",
         help="categories to lay (comma-separated, or 'all': every trained one)",
@@ -188,6 +191,11 @@ def _add_choice_options(p) -> None:
         help="policy plugin by name (default: the models' learned policy of --scene, else fixed)",
     )
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
+    p.add_argument(
+        "--fill",
+        action="store_true",
+        help="give pixels no laid mask covers the most probable laid category (default: 0)",
+    )
 
 
 def add_commands(sub, parents) -> None:

@@ -63,6 +63,14 @@ class Canvas:
         self.label[free] = class_id
         self.segment[free] = new_ids[free]
 
+    def fill(self, class_ids: list[int], probs: list[np.ndarray]) -> None:
+        """Give every region still without a label the class of ``class_ids`` whose ``(R,)``
+        object probability in ``probs`` is the largest there (the first on ties)."""
+        free = self.label == 0
+        if free.any() and class_ids:
+            best = np.argmax(np.stack([p[free] for p in probs]), axis=0)
+            self.label[free] = np.asarray(class_ids, np.int64)[best]
+
     def fork(self) -> Canvas:
         """An independent copy (for search over orders)."""
         twin = Canvas.__new__(Canvas)

@@ -124,6 +124,14 @@ class Episode:
         previous, self.value = self.value, self._score()
         return self.value if self.scenario.reward == "total" else self.value - previous
 
+    def fill_leftovers(self) -> None:
+        """Label the regions no laid mask covers with the most probable laid category, for a
+        complete map (as a 40-class evaluation wants); re-scores the episode if labelled."""
+        names = self.scenario.background + [self.scenario.actions[a] for a in self.taken]
+        self.canvas.fill([self.obs.class_ids[n] for n in names], [self.obs.probs[n] for n in names])
+        if self.obs.features.label_hist is not None:
+            self.value = self._score()
+
 
 def play(obs: Observation, scenario: Scenario, order: Sequence[int]) -> np.ndarray:
     """Scores of the map (frequency-weighted Jaccard) after each action of ``order``."""

@@ -18,9 +18,12 @@ def play_policy(
     allowed=None,
     steps: int | None = None,
     on_step=None,
+    fill: bool = False,
 ) -> tuple[Episode, list[str]]:
     """Lay the background and the policy's first ``steps`` objects; returns the episode and the
-    objects in the order laid. ``on_step(episode)`` is called after each object."""
+    objects in the order laid. ``on_step(episode)`` is called after each object. With ``fill``,
+    regions left without a label then take the most probable laid category
+    (:meth:`~rlseg_core.combine.mdp.Episode.fill_leftovers`)."""
     labelled = obs.features.label_hist is not None
     if policy.needs_ground_truth and not labelled:
         raise RlsegError(
@@ -35,22 +38,31 @@ def play_policy(
         episode.step(a, scored=labelled)
         if on_step is not None:
             on_step(episode)
+    if fill:
+        episode.fill_leftovers()
     return episode, [scenario.actions[a] for a in order]
 
 
 def segment_observation(
-    obs: Observation, policy: Policy, scenario: Scenario, allowed=None, steps: int | None = None
+    obs: Observation,
+    policy: Policy,
+    scenario: Scenario,
+    allowed=None,
+    steps: int | None = None,
+    fill: bool = False,
 ) -> tuple[np.ndarray, list[str], list[np.ndarray]]:
-    """Label map (H, W) after laying the background and the policy's first ``steps`` objects.
+    """Label map (H, W) after laying the background and the policy's first ``steps`` objects
+    (and, with ``fill``, giving the leftover regions their most probable laid category).
 
-    Returns the map, the objects in the order laid, and the map after each step.
+    Returns the map, the objects in the order laid, and the map after each step (before the
+    fill).
     """
     maps: list[np.ndarray] = []
 
     def keep_map(episode: Episode) -> None:
         maps.append(episode.canvas.pixels())
 
-    episode, order = play_policy(obs, policy, scenario, allowed, steps, on_step=keep_map)
+    episode, order = play_policy(obs, policy, scenario, allowed, steps, keep_map, fill)
     return episode.canvas.pixels(), order, maps
 
 

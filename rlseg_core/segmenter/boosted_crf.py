@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import platform
 from collections.abc import Sequence
-from dataclasses import asdict, fields
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,12 @@ from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.model_store import load_ensembles, read_manifest, save_model_folder
 from rlseg_core.metrics import pooled_jaccard
-from rlseg_core.regions.context import check_context, design_matrix
+from rlseg_core.regions.context import (
+    AUTO_CONTEXT_COLUMNS,
+    auto_context,
+    check_context,
+    design_matrix,
+)
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components
 from rlseg_core.segmenter import crf
@@ -31,6 +36,9 @@ from rlseg_core.segmenter.presence import (
 )
 from rlseg_core.segmenter.trees import TreeEnsemble
 from rlseg_core.version import __version__
+
+#: Feature columns holding a region's mean surface normal (for the CRF's normal term).
+NORMAL_FEATURES = ("geometry.normal_up", "geometry.normal_fwd", "geometry.normal_lat")
 
 
 class BoostedCRFSegmenter:
@@ -55,12 +63,19 @@ class BoostedCRFSegmenter:
         neighbours' and of the whole frame's ``context_blocks`` columns.
     context_blocks : list of str
         Feature blocks whose columns serve as context.
+    auto_context_folds : int
+        0: one boosted unary. k >= 2: two stages (auto-context); the second also sees the first
+        stage's decision values of the region, its neighbours and the frame
+        (:func:`~rlseg_core.regions.context.auto_context`), which on the training frames come from
+        k-fold cross-fitting so that the second stage learns from honest first-stage values.
     mining : {"cooccurrence", "random"}
         Negative mining (see :func:`rlseg_core.segmenter.examples.region_examples`).
     negative_frames : {"with_class", "all"}
         Frames negatives are drawn from.
     positive_fraction, negative_ratio : float
         Example selection.
+    min_negatives : int
+        Negative examples drawn at least (all candidates if fewer).
     max_positives : int or None
         Cap on positive regions per category (a uniform sample is kept); None keeps all.
     holdout : float
@@ -68,6 +83,9 @@ class BoostedCRFSegmenter:
         and train the presence classifier.
     crf_grid : sequence of float
         Candidate colour and spatial weights.
+    normal_grid : sequence of float
+        Candidate weights of the surface-normal term, searched after the colour and spatial
+        weights (``(0.0,)``: no normal term).
     bias_grid : sequence of float
         Candidate unary threshold shifts (logit units). Bias, then the pairwise weights, then
         the bias again are chosen for the best held-out pooled Jaccard (coordinate search).
@@ -94,13 +112,16 @@ class BoostedCRFSegmenter:
         feature_blocks: Sequence[str] | None = None,
         context: Sequence[str] = (),
         context_blocks: Sequence[str] = ("colour", "geometry", "perspective"),
+        auto_context_folds: int = 0,
         mining: str = "cooccurrence",
         negative_frames: str = "with_class",
         positive_fraction: float = 0.8,
         negative_ratio: float = 1.0,
+        min_negatives: int = 0,
         max_positives: int | None = 4000,
         holdout: float = 0.25,
         crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+        normal_grid: Sequence[float] = (0.0,),
         bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
         presence_estimators: int = 50,
         gate_grid: Sequence[float] = (0.0,),
@@ -121,13 +142,16 @@ class BoostedCRFSegmenter:
             feature_blocks=list(feature_blocks) if feature_blocks else None,
             context=check_context(context, where),
             context_blocks=list(context_blocks),
+            auto_context_folds=int(auto_context_folds),
             mining=mining,
             negative_frames=negative_frames,
             positive_fraction=float(positive_fraction),
             negative_ratio=float(negative_ratio),
+            min_negatives=int(min_negatives),
             max_positives=None if max_positives is None else int(max_positives),
             holdout=float(holdout),
             crf_grid=[float(g) for g in crf_grid],
+            normal_grid=[float(g) for g in normal_grid],
             bias_grid=[float(g) for g in bias_grid],
             presence_estimators=int(presence_estimators),
             gate_grid=[float(g) for g in gate_grid],
@@ -137,10 +161,17 @@ class BoostedCRFSegmenter:
             self.params["n_estimators"] < 1
             or self.params["max_depth"] < 0
             or not 0 < self.params["holdout"] < 1
+            or self.params["auto_context_folds"] == 1
+            or self.params["auto_context_folds"] < 0
         ):
             raise ParameterError(
-                f"{where}: n_estimators must be >= 1, max_depth >= 0 and holdout in (0, 1)"
+                f"{where}: n_estimators must be >= 1, max_depth >= 0, holdout in (0, 1) and "
+                "auto_context_folds 0 or at least 2"
             )
+        self.first_stage_: TreeEnsemble | None = None
+        self.normal_columns_ = [
+            self.feature_names.index(n) for n in NORMAL_FEATURES if n in self.feature_names
+        ]
         self.columns_ = self._block_mask(self.params["feature_blocks"], where)
         self.context_columns_ = self._block_mask(self.params["context_blocks"], where)
 
@@ -175,14 +206,29 @@ class BoostedCRFSegmenter:
             random_state=p["seed"],
         )
 
-    def design(self, features: FrameFeatures) -> np.ndarray:
-        """The unary's ``(R, D)`` input rows of a frame: the selected columns and their context."""
+    def _first_design(self, features: FrameFeatures) -> np.ndarray:
+        """The first stage's ``(R, D)`` input rows: the selected columns and their context."""
         return design_matrix(features, self.columns_, self.context_columns_, self.params["context"])
+
+    def design(self, features: FrameFeatures) -> np.ndarray:
+        """The unary's ``(R, D)`` input rows of a frame: the selected columns, their context and,
+        with auto-context, the first stage's verdicts."""
+        rows = self._first_design(features)
+        if self.first_stage_ is None:
+            return rows
+        decision = self.first_stage_.decision_function(rows)
+        return np.concatenate([rows, auto_context(features, decision)], axis=1)
+
+    @property
+    def n_first_inputs(self) -> int:
+        """Width of the first stage's input rows."""
+        return int(self.columns_.sum() + len(self.params["context"]) * self.context_columns_.sum())
 
     @property
     def n_inputs(self) -> int:
         """Width of :meth:`design`."""
-        return int(self.columns_.sum() + len(self.params["context"]) * self.context_columns_.sum())
+        auto = AUTO_CONTEXT_COLUMNS if self.params["auto_context_folds"] else 0
+        return self.n_first_inputs + auto
 
     def _decision(self, rows: np.ndarray) -> np.ndarray:
         return self.unary_.decision_function(rows)
@@ -204,9 +250,7 @@ class BoostedCRFSegmenter:
         prob = self.unary(features)
         if not use_crf:
             return prob > 0.5, prob
-        mask = crf.solve(
-            prob, crf.RegionGraph.from_features(features, self.crf_weights_), self.crf_weights_
-        )
+        mask = crf.solve(prob, self._graph(features, self.crf_weights_), self.crf_weights_)
         if gate and self.presence_threshold_ > 0:
             comp = components(features, mask)
             if comp.max() >= 0:
@@ -217,6 +261,12 @@ class BoostedCRFSegmenter:
                     self.presence_threshold_,
                 )
         return mask, prob
+
+    def _graph(self, features: FrameFeatures, weights: crf.CRFWeights) -> crf.RegionGraph:
+        """The CRF's region graph of a frame (with normals when the normal term is in use)."""
+        use_normals = len(self.normal_columns_) == 3 and any(self.params["normal_grid"])
+        normals = features.X[:, self.normal_columns_] if use_normals else None
+        return crf.RegionGraph.from_features(features, weights, normals)
 
     def _component_presence(
         self, features: FrameFeatures, comp: np.ndarray, prob: np.ndarray
@@ -253,17 +303,13 @@ class BoostedCRFSegmenter:
         example_args = dict(
             positive_fraction=p["positive_fraction"],
             negative_ratio=p["negative_ratio"],
+            min_negatives=p["min_negatives"],
             mining=p["mining"],
             max_positives=p["max_positives"],
             negative_frames=p["negative_frames"],
             design=self.design,
         )
-        X, y = region_examples(fit_frames, cid, cooc, rng, **example_args)
-        if len(np.unique(y)) < 2:
-            raise RlsegError(
-                f"category '{self.category.name}': training examples have a single class"
-            )
-        self.unary_ = TreeEnsemble.from_estimator(self._new_classifier().fit(X, y))
+        y = self._fit_unary(fit_frames, cooc, rng, example_args)
         self.metrics_ = {
             "positives": int(y.sum()),
             "negatives": int((1 - y).sum()),
@@ -279,6 +325,42 @@ class BoostedCRFSegmenter:
         self.metrics_.update(crf_metrics)
         self.presence_threshold_ = self._fit_gate(hold)
         return self
+
+    def _fit_unary(self, fit_frames, cooc, rng, example_args) -> np.ndarray:
+        """Fit the unary (both stages with auto-context); returns the final stage's targets."""
+        folds = self.params["auto_context_folds"]
+        self.first_stage_ = None
+        if folds:
+            out_of_fold = {}
+            for k in range(folds):
+                held = fit_frames[k::folds]
+                rest = [f for i, f in enumerate(fit_frames) if i % folds != k]
+                stage = self._boost(rest, cooc, rng, example_args, self._first_design)
+                for f in held:
+                    out_of_fold[id(f)] = stage.decision_function(self._first_design(f))
+            first = self._boost(fit_frames, cooc, rng, example_args, self._first_design)
+
+            def design(f):
+                rows = self._first_design(f)
+                return np.concatenate([rows, auto_context(f, out_of_fold[id(f)])], axis=1)
+        else:
+            design = self._first_design
+        self.unary_, y = self._boost(fit_frames, cooc, rng, example_args, design, targets=True)
+        if folds:
+            self.first_stage_ = first
+        return y
+
+    def _boost(self, frames, cooc, rng, example_args, design, targets=False):
+        """A boosted classifier (as a :class:`TreeEnsemble`) on ``frames``' region examples."""
+        X, y = region_examples(
+            frames, self.category.class_id, cooc, rng, **{**example_args, "design": design}
+        )
+        if len(np.unique(y)) < 2:
+            raise RlsegError(
+                f"category '{self.category.name}': training examples have a single class"
+            )
+        ensemble = TreeEnsemble.from_estimator(self._new_classifier().fit(X, y))
+        return (ensemble, y) if targets else ensemble
 
     def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:
         """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on
@@ -317,14 +399,14 @@ class BoostedCRFSegmenter:
             self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
 
     def _fit_crf(self, hold: Sequence[FrameFeatures]) -> tuple[crf.CRFWeights, dict]:
-        """Coordinate search of bias, pairwise weights, bias for the best held-out pooled
-        Jaccard."""
+        """Coordinate search of bias, colour and spatial weights, normal weight, bias for the best
+        held-out pooled Jaccard."""
         cid = self.category.class_id
         base = crf.CRFWeights()
         if not hold:
             return base, {}
         probs = [self.unary(f) for f in hold]
-        graphs = [crf.RegionGraph.from_features(f, base) for f in hold]
+        graphs = [self._graph(f, base) for f in hold]
 
         def score(w: crf.CRFWeights) -> float:
             return pooled_jaccard(
@@ -341,12 +423,8 @@ class BoostedCRFSegmenter:
         best_j, _, best = best_of(
             [crf.CRFWeights(bias=best.bias, colour=wc, spatial=ws) for wc, ws in pairs]
         )
-        best_j, _, best = best_of(
-            [
-                crf.CRFWeights(bias=b, colour=best.colour, spatial=best.spatial)
-                for b in self.params["bias_grid"]
-            ]
-        )
+        best_j, _, best = best_of([replace(best, normal=wn) for wn in self.params["normal_grid"]])
+        best_j, _, best = best_of([replace(best, bias=b) for b in self.params["bias_grid"]])
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
     def _fit_presence(self, hold: Sequence[FrameFeatures]):
@@ -390,6 +468,8 @@ class BoostedCRFSegmenter:
         import sklearn
 
         ensembles = {"unary": self.unary_}
+        if self.first_stage_ is not None:
+            ensembles["first_stage"] = self.first_stage_
         if self.presence_ is not None:
             ensembles["presence"] = self.presence_
         manifest = {
@@ -458,22 +538,26 @@ class BoostedCRFSegmenter:
             )
         model.presence_threshold_ = float(threshold)
         parts = load_ensembles(folder, manifest)
-        if "unary" not in parts or set(parts) - {"unary", "presence"}:
+        expected = {"unary"} | ({"first_stage"} if params.get("auto_context_folds") else set())
+        if set(parts) - {"presence"} != expected:
             raise ModelError(
-                f"{where}: model parts {sorted(parts)}; expected 'unary' and optionally 'presence'"
+                f"{where}: model parts {sorted(parts)}; expected {sorted(expected)} and "
+                "optionally 'presence'"
             )
-        n_columns = model.n_inputs
-        if parts["unary"].n_features != n_columns:
-            raise ModelError(
-                f"{where}: unary ensemble takes {parts['unary'].n_features} features, the feature "
-                f"config gives {n_columns}"
-            )
+        widths = {"unary": model.n_inputs, "first_stage": model.n_first_inputs}
+        for part in sorted(expected):
+            if parts[part].n_features != widths[part]:
+                raise ModelError(
+                    f"{where}: {part} ensemble takes {parts[part].n_features} features, the "
+                    f"feature config gives {widths[part]}"
+                )
         if "presence" in parts and parts["presence"].n_features != len(feature_names) + 4:
             raise ModelError(
                 f"{where}: presence ensemble takes {parts['presence'].n_features} features, "
                 f"expected {len(feature_names) + 4}"
             )
         model.unary_, model.presence_ = parts["unary"], parts.get("presence")
+        model.first_stage_ = parts.get("first_stage")
         metrics = manifest.get("metrics", {})
         model.metrics_ = metrics if isinstance(metrics, dict) else {}
         model.manifest_ = manifest
@@ -517,8 +601,8 @@ def _crf_weights(value, where) -> crf.CRFWeights:
         raise ModelError(f"{where}: key 'crf_weights' must hold finite numbers")
     weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
     if (
-        min(weights.unary, weights.colour, weights.spatial) < 0
-        or min(weights.colour_scale, weights.spatial_scale) <= 0
+        min(weights.unary, weights.colour, weights.spatial, weights.normal) < 0
+        or min(weights.colour_scale, weights.spatial_scale, weights.normal_scale) <= 0
     ):
         raise ModelError(
             f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got "

@@ -35,6 +35,7 @@ def region_examples(
     *,
     positive_fraction: float = 0.8,
     negative_ratio: float = 1.0,
+    min_negatives: int = 0,
     mining: str = "cooccurrence",
     max_positives: int | None = None,
     negative_frames: str = "with_class",
@@ -47,7 +48,9 @@ def region_examples(
     ``mining="cooccurrence"``, negatives are drawn from each other class (by the region's
     majority class) in proportion to how often that class co-occurs with this one in the
     training frames (so *bookshelf* regions are drawn more for *books* than *toilet* regions);
-    with ``"random"`` they are drawn uniformly. About ``negative_ratio`` negatives per positive.
+    with ``"random"`` they are drawn uniformly. About ``negative_ratio`` negatives per positive,
+    and at least ``min_negatives`` (rare classes have few positives, and a few hundred negatives
+    cannot show the classifier what the rest of the world looks like).
     With ``max_positives``, a uniform sample of at most that many positives is kept (large
     surfaces such as walls give tens of thousands of regions). Negatives come from the frames
     that contain the class (``negative_frames="with_class"``, the paper's choice) or from every
@@ -85,7 +88,7 @@ def region_examples(
     P, N, NC = np.concatenate(pos), np.concatenate(neg), np.concatenate(neg_class)
     if max_positives is not None and len(P) > max_positives:
         P = P[np.sort(rng.choice(len(P), size=max_positives, replace=False))]
-    n_neg = min(len(N), int(round(negative_ratio * len(P))))
+    n_neg = min(len(N), max(int(round(negative_ratio * len(P))), int(min_negatives)))
     if mining == "cooccurrence":
         weight = cooc[class_id, NC].astype(np.float64)
         counts = np.bincount(NC, minlength=cooc.shape[0]).astype(np.float64)

@@ -46,6 +46,18 @@ def test_large_new_segment_loses_overlap_with_a_small_existing_one_and_vice_vers
     assert canvas.label.tolist() == [7] * 8 + [5, 5]
 
 
+def test_fill_gives_leftover_regions_their_most_probable_laid_class():
+    f = chain_features([1] * 4)
+    canvas = Canvas(f)
+    canvas.add(5, mask(4, [0]))
+    canvas.fill([5, 7], [np.array([0.9, 0.2, 0.6, 0.5]), np.array([0.1, 0.3, 0.4, 0.5])])
+    # laid regions keep their label; the others take the larger probability (the first on ties)
+    assert canvas.label.tolist() == [5, 7, 5, 5]
+    empty = Canvas(f)
+    empty.fill([], [])
+    assert empty.label.tolist() == [0] * 4
+
+
 def test_reward_is_the_frequency_weighted_jaccard():
     f = chain_features([1] * 5 + [2] * 5)
     label = np.array([1] * 6 + [2] * 4)
@@ -304,7 +316,11 @@ def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
     # the printed scores are those of `rlseg evaluate` on the same frames and policy
     assert main(["evaluate", *argv[1:-2], "--json"]) == 0
     measured = json.loads(capsys.readouterr().out)
-    assert f"mIoU {measured['mean_iou']:.1f}," in text
+    assert f"mIoU {measured['mean_iou']:.1f}," in text and measured["fill"] is False
+    # filling the leftover pixels labels more of them, and some correctly
+    assert main(["evaluate", *argv[1:-2], "--json", "--fill"]) == 0
+    filled = json.loads(capsys.readouterr().out)
+    assert filled["fill"] is True and filled["pixel_accuracy"] > measured["pixel_accuracy"]
 
 
 def test_lspi_orders_all_37_objects_of_the_40_class_map(registry):

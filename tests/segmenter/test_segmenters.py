@@ -129,12 +129,32 @@ def test_cooccurrence_mining_prefers_classes_seen_together(train_features, regis
     assert 0.4 < y.mean() <= 0.5 + 1e-9
 
 
+def test_min_negatives_draws_at_least_that_many(train_features):
+    cooc = cooccurrence(train_features, 40)
+    args = dict(negative_ratio=1.0, negative_frames="all")
+    _, y = region_examples(train_features, 4, cooc, np.random.default_rng(0), **args)
+    _, y_more = region_examples(
+        train_features, 4, cooc, np.random.default_rng(0), min_negatives=600, **args
+    )
+    assert y.sum() == y_more.sum() < 600 and (1 - y_more).sum() == 600
+    _, y_all = region_examples(
+        train_features, 4, cooc, np.random.default_rng(0), min_negatives=10**9, **args
+    )
+    candidates = sum(
+        int(((f.label_hist[:, 1:].sum(1) > 0) & (f.region_fraction(4) < 0.2)).sum())
+        for f in train_features
+    )
+    assert (1 - y_all).sum() == candidates
+
+
 def test_graph_cut_is_the_exact_minimum():
     rng = np.random.default_rng(3)
     n = 8
     edges = np.array([(i, j) for i, j in itertools.combinations(range(n), 2) if rng.random() < 0.5])
-    graph = crf.RegionGraph(edges, rng.random(len(edges)), rng.random(len(edges)))
-    weights = crf.CRFWeights(bias=-0.7, colour=0.7, spatial=0.4)
+    graph = crf.RegionGraph(
+        edges, rng.random(len(edges)), rng.random(len(edges)), rng.random(len(edges))
+    )
+    weights = crf.CRFWeights(bias=-0.7, colour=0.7, spatial=0.4, normal=0.5)
     prob = rng.random(n)
 
     def energy(x):
@@ -143,13 +163,25 @@ def test_graph_cut_is_the_exact_minimum():
         cut = x[edges[:, 0]] != x[edges[:, 1]]
         return (
             unary
-            + (weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity)[
-                cut
-            ].sum()
+            + (
+                weights.colour * graph.colour_affinity
+                + weights.spatial * graph.spatial_affinity
+                + weights.normal * graph.normal_affinity
+            )[cut].sum()
         )
 
     best = min((np.array(b, bool) for b in itertools.product([0, 1], repeat=n)), key=energy)
     assert np.array_equal(crf.solve(prob, graph, weights), best)
+
+
+def test_normal_affinity_is_high_across_flat_boundaries_and_low_across_creases():
+    from helpers import chain_features
+
+    f = chain_features([1, 1, 2], sizes=[10, 10, 10])
+    normals = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # 0-1 flat, 1-2 crease
+    graph = crf.RegionGraph.from_features(f, crf.CRFWeights(), normals)
+    assert np.allclose(graph.normal_affinity, [1.0, np.exp(-1 / 0.2)])
+    assert crf.RegionGraph.from_features(f, crf.CRFWeights()).normal_affinity is None
 
 
 def test_presence_is_higher_on_components_that_are_the_object(
