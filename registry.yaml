@@ -75,9 +75,11 @@ defaults:
   superpixelizer_params: {}
   # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen on a
   # seeded 20% validation split of the train frames (benchmarks/accuracy_ablation.py): histogram
-  # gradient boosting on up to 12000 positives and 3x negatives from every train frame.
+  # gradient boosting on every positive region and 3 negatives per positive, but at least 40000,
+  # from every train frame.
   segmenter_params: {classifier: hgb, n_estimators: 300, max_depth: 6, max_leaf_nodes: 31,
-                     max_positives: 12000, negative_ratio: 3.0, negative_frames: all}
+                     max_positives: null, negative_ratio: 3.0, min_negatives: 40000,
+                     negative_frames: all}
   feature_blocks: [colour, texture, geometry, perspective]
   policy: lspi
   seed: 0

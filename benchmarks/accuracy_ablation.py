@@ -68,12 +68,6 @@ VARIANTS = {
 }
 
 
-def paper_categories(registry) -> list[str]:
-    """The background and every scene's objects: the 29 categories of the paper's tables."""
-    scenes = registry.config.scenes
-    return list(dict.fromkeys(registry.config.background + [n for s in scenes.values() for n in s]))
-
-
 def validation_split(frames, fraction: float = 0.2, seed: int = 0):
     """A fixed, seeded split of the train frames into fitting and validation frames."""
     order = np.random.default_rng(seed).permutation(len(frames))
@@ -115,7 +109,7 @@ def main():
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
     names = registry.select(
-        paper_categories(registry) if args.categories == "paper" else args.categories
+        registry.scene_categories() if args.categories == "paper" else args.categories
     )
     cache = FeatureCache(args.cache, make_extractor(registry))
     fit, val = validation_split(cache.load_all(dataset.subset("train"), progress=False))
@@ -181,7 +175,9 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         "its mean over the run's categories (8: the columns shown; 29: the background and every "
         "scene's objects, the categories of the paper's tables), and the training time of the "
         "run's categories with 2 jobs. One seed and one split: differences under about 2 points "
-        "are noise (sofa alone moves by 18 points between neighbouring variants). Made by:",
+        "are noise (sofa alone moves by 18 points between neighbouring variants). `--variants` "
+        "takes indices into the script's list; `5,4` was run while two AdaBoost-capacity "
+        "variants were still listed (they are 3,2 now). Made by:",
         "",
         "```",
         *[r["command"] for r in runs],

@@ -31,12 +31,7 @@ def main():
     p.add_argument("--markdown", type=Path, default=Path("docs/binary_jaccard.md"))
     args = p.parse_args()
     registry = Registry()
-    names = list(
-        dict.fromkeys(
-            registry.background
-            + [o for s in registry.config.scenes for o in registry.scene_objects(s)]
-        )
-    )
+    names = registry.scene_categories()
     cache = FeatureCache(args.cache, make_extractor(registry))
     frames = cache.load_all(open_dataset(args.data, registry.host).subset("test"), progress=False)
     models = {n: load_segmenter(registry, args.models, n, cache.extractor) for n in names}

@@ -48,13 +48,14 @@ def _class_counts(conf: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.nda
     return gt, hit, gt + pred - hit
 
 
-def class_iou(conf: np.ndarray, class_ids: Sequence[int]) -> dict[int, float]:
-    """Jaccard (IoU, a fraction) of each class of a confusion matrix; NaN for a class neither
-    labelled nor predicted."""
+def class_iou(conf: np.ndarray, class_ids: Sequence[int]) -> dict[int, float | None]:
+    """Jaccard (IoU, a fraction) of each class of a confusion matrix; None (JSON null) for a
+    class neither labelled nor predicted."""
     ids = np.asarray(list(class_ids), np.int64)
     _, hit, union = _class_counts(conf, ids)
-    iou = np.where(union > 0, hit / np.maximum(union, 1), np.nan)
-    return {int(c): float(v) for c, v in zip(ids, iou, strict=True)}
+    return {
+        int(c): (float(h / u) if u > 0 else None) for c, h, u in zip(ids, hit, union, strict=True)
+    }
 
 
 def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:

@@ -7,7 +7,7 @@ import pytest
 from sklearn.metrics import accuracy_score, jaccard_score, recall_score
 
 from rlseg_core.cli import main
-from rlseg_core.metrics import region_confusion, scores
+from rlseg_core.metrics import class_iou, region_confusion, scores
 
 
 def test_metrics_equal_sklearn_on_small_arrays():
@@ -31,6 +31,16 @@ def test_metrics_equal_sklearn_on_small_arrays():
     freq = np.array([(gt[m] == c).sum() for c in present]) / m.sum()
     assert got["fw_iou"] == pytest.approx(100 * (freq * iou).sum())
     assert got["per_class_iou"][4] is None or got["per_class_iou"][4] == pytest.approx(0.0)
+
+
+def test_class_iou_of_a_class_neither_labelled_nor_laid_is_null():
+    gt = np.array([1, 1, 2, 0])
+    pred = np.array([1, 2, 2, 3])  # class 3 only on an unlabelled pixel, class 4 nowhere
+    hist = np.zeros((4, 5), np.int64)
+    hist[np.arange(4), gt] = 1
+    iou = class_iou(region_confusion(hist, pred, 4), [1, 2, 3, 4])
+    assert iou == {1: 0.5, 2: 0.5, 3: None, 4: None}
+    assert json.loads(json.dumps(iou)) == {"1": 0.5, "2": 0.5, "3": None, "4": None}
 
 
 def test_evaluate_command_reports_the_standard_metrics(

@@ -417,6 +417,15 @@ class Registry:
             )
         return list(self.config.scenes[scene])
 
+    def scene_categories(self) -> list[str]:
+        """The background and every scene's objects, each once (NYUv2: the 29 categories of the
+        paper's tables)."""
+        return list(
+            dict.fromkeys(
+                self.background + [o for s in self.config.scenes for o in self.scene_objects(s)]
+            )
+        )
+
     def select(self, labels: str | Sequence[str] | None) -> list[str]:
         """Parse a task's label subset (``"chair,table"`` or a list) into category names.
 

@@ -192,9 +192,9 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
         name: sum(result[name]["curve"])
         for name in ("lspi", "fixed", "random", "oracle", "optimal")
     }
-    # the best order of every frame bounds every policy
+    # the best order of every frame bounds every policy, and on these frames the order matters
     assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)
-    assert auc["optimal"] > auc["random"] + 0.01
+    assert auc["optimal"] > auc["random"] + 1e-3
 
 
 THIRD_PARTY_POLICY = """

@@ -43,6 +43,17 @@ def test_default_registry_has_the_papers_scenes(registry):
     ]
     assert len(registry.config.scenes) == 9
     assert registry.category("night stand").class_id == 32
+    # the paper's tables: the background and the 26 distinct objects of the 9 scenes
+    every = registry.scene_categories()
+    assert len(every) == len(set(every)) == 29 and every[:4] == [
+        "wall",
+        "floor",
+        "ceiling",
+        "cabinet",
+    ]
+    assert set(every) == {"wall", "floor", "ceiling"}.union(
+        *(registry.scene_objects(s) for s in registry.config.scenes)
+    )
 
 
 def test_label_subset_keeps_only_selected_classes(registry):
