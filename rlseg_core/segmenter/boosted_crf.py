@@ -216,8 +216,7 @@ class BoostedCRFSegmenter:
         rows = self._first_design(features)
         if self.first_stage_ is None:
             return rows
-        decision = self.first_stage_.decision_function(rows)
-        return np.concatenate([rows, auto_context(features, decision)], axis=1)
+        return _with_auto_context(features, rows, self.first_stage_.decision_function(rows))
 
     @property
     def n_first_inputs(self) -> int:
@@ -250,7 +249,8 @@ class BoostedCRFSegmenter:
         prob = self.unary(features)
         if not use_crf:
             return prob > 0.5, prob
-        mask = crf.solve(prob, self._graph(features, self.crf_weights_), self.crf_weights_)
+        weights = self.crf_weights_
+        mask = crf.solve(prob, self._graph(features, weights, weights.normal > 0), weights)
         if gate and self.presence_threshold_ > 0:
             comp = components(features, mask)
             if comp.max() >= 0:
@@ -262,11 +262,15 @@ class BoostedCRFSegmenter:
                 )
         return mask, prob
 
-    def _graph(self, features: FrameFeatures, weights: crf.CRFWeights) -> crf.RegionGraph:
-        """The CRF's region graph of a frame (with normals when the normal term is in use)."""
-        use_normals = len(self.normal_columns_) == 3 and any(self.params["normal_grid"])
-        normals = features.X[:, self.normal_columns_] if use_normals else None
-        return crf.RegionGraph.from_features(features, weights, normals)
+    def _graph(
+        self, features: FrameFeatures, weights: crf.CRFWeights, with_normals: bool
+    ) -> crf.RegionGraph:
+        """The CRF's region graph of a frame, with the normal affinities if ``with_normals`` (and
+        the features hold normals)."""
+        use = with_normals and len(self.normal_columns_) == 3
+        return crf.RegionGraph.from_features(
+            features, weights, features.X[:, self.normal_columns_] if use else None
+        )
 
     def _component_presence(
         self, features: FrameFeatures, comp: np.ndarray, prob: np.ndarray
@@ -335,23 +339,23 @@ class BoostedCRFSegmenter:
             for k in range(folds):
                 held = fit_frames[k::folds]
                 rest = [f for i, f in enumerate(fit_frames) if i % folds != k]
-                stage = self._boost(rest, cooc, rng, example_args, self._first_design)
+                stage, _ = self._boost(rest, cooc, rng, example_args, self._first_design)
                 for f in held:
                     out_of_fold[id(f)] = stage.decision_function(self._first_design(f))
-            first = self._boost(fit_frames, cooc, rng, example_args, self._first_design)
+            first, _ = self._boost(fit_frames, cooc, rng, example_args, self._first_design)
 
             def design(f):
-                rows = self._first_design(f)
-                return np.concatenate([rows, auto_context(f, out_of_fold[id(f)])], axis=1)
+                return _with_auto_context(f, self._first_design(f), out_of_fold[id(f)])
         else:
             design = self._first_design
-        self.unary_, y = self._boost(fit_frames, cooc, rng, example_args, design, targets=True)
+        self.unary_, y = self._boost(fit_frames, cooc, rng, example_args, design)
         if folds:
             self.first_stage_ = first
         return y
 
-    def _boost(self, frames, cooc, rng, example_args, design, targets=False):
-        """A boosted classifier (as a :class:`TreeEnsemble`) on ``frames``' region examples."""
+    def _boost(self, frames, cooc, rng, example_args, design) -> tuple[TreeEnsemble, np.ndarray]:
+        """A boosted classifier (as a :class:`TreeEnsemble`) on ``frames``' region examples, and
+        the examples' targets."""
         X, y = region_examples(
             frames, self.category.class_id, cooc, rng, **{**example_args, "design": design}
         )
@@ -359,8 +363,7 @@ class BoostedCRFSegmenter:
             raise RlsegError(
                 f"category '{self.category.name}': training examples have a single class"
             )
-        ensemble = TreeEnsemble.from_estimator(self._new_classifier().fit(X, y))
-        return (ensemble, y) if targets else ensemble
+        return TreeEnsemble.from_estimator(self._new_classifier().fit(X, y)), y
 
     def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:
         """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on
@@ -406,7 +409,7 @@ class BoostedCRFSegmenter:
         if not hold:
             return base, {}
         probs = [self.unary(f) for f in hold]
-        graphs = [self._graph(f, base) for f in hold]
+        graphs = [self._graph(f, base, any(self.params["normal_grid"])) for f in hold]
 
         def score(w: crf.CRFWeights) -> float:
             return pooled_jaccard(
@@ -562,6 +565,14 @@ class BoostedCRFSegmenter:
         model.metrics_ = metrics if isinstance(metrics, dict) else {}
         model.manifest_ = manifest
         return model
+
+
+def _with_auto_context(
+    features: FrameFeatures, rows: np.ndarray, decision: np.ndarray
+) -> np.ndarray:
+    """``rows`` followed by the :func:`~rlseg_core.regions.context.auto_context` of a first-stage
+    ``decision``."""
+    return np.concatenate([rows, auto_context(features, decision)], axis=1)
 
 
 def _gated(

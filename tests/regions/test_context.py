@@ -116,7 +116,7 @@ def test_auto_context_and_normal_term_segmenter_trains_saves_and_loads(
     )
     assert (
         model.crf_weights_.normal in (0.0, 1.0)
-        and model._graph(f, model.crf_weights_).normal_affinity is not None
+        and model._graph(f, model.crf_weights_, True).normal_affinity is not None
     )
     for g in test_features[:3]:
         assert np.array_equal(loaded.unary(g), model.unary(g))
