@@ -1,11 +1,13 @@
-"""Accuracy levers of the category segmenters, measured on a validation split of the train frames.
+"""Accuracy levers of the category segmenters, measured by validation on the train frames.
 
-The 795 train frames are split once (seed 0) into 80% for fitting and 20% for validation; the
-test frames are never read. Each variant overrides segmenter parameters of the measured
-categories, is trained on the fitting frames (which hold out their own calibration frames
-inside ``fit``) and scored by the pooled Jaccard (percent) of its unary (``p > 0.5``) and CRF
-masks on the validation frames.
-Run: ``python benchmarks/accuracy_ablation.py --cache CACHE [--variants a,b] [--jobs 2]``.
+The 795 train frames are split once (seed 0) into 80% for fitting and 20% for validation, or
+with ``--folds k`` into k folds, each validated by models fitted on the others; the test frames
+are never read. Each variant overrides segmenter parameters of the measured categories, is
+trained on the fitting frames (which hold out their own calibration frames inside ``fit``) and
+scored by the pooled Jaccard (percent) of its unary (``p > 0.5``) and CRF masks on the
+validation frames (with folds: pooled over all of them, so every train frame is validated once).
+Run: ``python benchmarks/accuracy_ablation.py --cache CACHE [--variants a,b] [--folds k]
+[--jobs 2]``.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ from common import parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
+from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.training import (
+    binary_masks,
     evaluate_binary,
     load_segmenter,
     train_categories,
@@ -49,6 +53,8 @@ GATE = {"gate_grid": [0.0, 0.2, 0.3, 0.4, 0.5, 0.6]}
 ALL_DATA = {"max_positives": None, "min_negatives": 40000}
 AUTO = {"auto_context_folds": 2}
 NORMAL = {"normal_grid": [0.0, 0.5, 1.0, 2.0, 4.0]}
+REFIT = {"refit": True}
+WIDE_BIAS = {"bias_grid": [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -65,6 +71,17 @@ VARIANTS = {
     "hgb, all data, context": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **CONTEXT},
     "hgb, more data, auto-context": {**BASE, **MORE_DATA, **HGB, **AUTO},
     "hgb, all data, CRF normal term": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **NORMAL},
+    "hgb, all data, unary refit on all frames": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **REFIT},
+    "hgb, all data, context, refit": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **CONTEXT, **REFIT},
+    "hgb, all data, bias up to +4": {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **WIDE_BIAS},
+    "hgb, all data, context, bias up to +4": {
+        **BASE,
+        **MORE_DATA,
+        **HGB,
+        **ALL_DATA,
+        **CONTEXT,
+        **WIDE_BIAS,
+    },
 }
 
 
@@ -73,6 +90,43 @@ def validation_split(frames, fraction: float = 0.2, seed: int = 0):
     order = np.random.default_rng(seed).permutation(len(frames))
     n_val = int(round(fraction * len(frames)))
     return [frames[i] for i in sorted(order[n_val:])], [frames[i] for i in sorted(order[:n_val])]
+
+
+def validation_folds(frames, folds: int, seed: int = 0):
+    """``[(fit, validate)]``: the seeded 80/20 split (``folds=1``) or a seeded k-fold partition
+    of the train frames."""
+    if folds == 1:
+        return [validation_split(frames, seed=seed)]
+    order = np.random.default_rng(seed).permutation(len(frames))
+    parts = [sorted(order[k::folds]) for k in range(folds)]
+    return [
+        ([frames[i] for i in sorted(set(order) - set(part))], [frames[i] for i in part])
+        for part in parts
+    ]
+
+
+def validate(registry, cache, splits, names, jobs) -> tuple[list[dict], float]:
+    """Per-category pooled Jaccard over the validation frames of ``splits``, and the training
+    seconds summed over them."""
+    seconds, frames, masks = 0.0, [], {n: ([], []) for n in names}
+    for fit, val in splits:
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            train_categories(registry, cache, fit, names, tmp, jobs=jobs, progress=False)
+            seconds += time.perf_counter() - start
+            models = {n: load_segmenter(registry, tmp, n, cache.extractor) for n in names}
+            # one category's masks per job
+            per = parallel_map(
+                lambda name: binary_masks({name: models[name]}, val)[name],  # noqa: B023
+                names,
+                jobs=jobs,
+                progress=False,
+            )
+            for name, (unary, crf_masks) in zip(names, per, strict=True):
+                masks[name][0].extend(unary)
+                masks[name][1].extend(crf_masks)
+        frames += val
+    return evaluate_binary(models, frames, masks), seconds
 
 
 def main():
@@ -87,6 +141,9 @@ def main():
         "--variants", help="comma-separated indices into the variant list (default: all)"
     )
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument(
+        "--folds", type=int, default=1, help="k-fold validation (1: one seeded 80/20 split)"
+    )
     p.add_argument(
         "--markdown", type=Path, help="instead of measuring: write this table from --results files"
     )
@@ -112,7 +169,7 @@ def main():
         registry.scene_categories() if args.categories == "paper" else args.categories
     )
     cache = FeatureCache(args.cache, make_extractor(registry))
-    fit, val = validation_split(cache.load_all(dataset.subset("train"), progress=False))
+    splits = validation_folds(cache.load_all(dataset.subset("train"), progress=False), args.folds)
     chosen = list(VARIANTS.items())
     if args.variants:
         chosen = [chosen[int(i)] for i in args.variants.split(",")]
@@ -123,12 +180,7 @@ def main():
             registry.categories[name] = replace(
                 original[name], params={**original[name].params, **params}
             )
-        with tempfile.TemporaryDirectory() as tmp:
-            start = time.perf_counter()
-            train_categories(registry, cache, fit, names, tmp, jobs=args.jobs, progress=False)
-            seconds = time.perf_counter() - start
-            models = {n: load_segmenter(registry, tmp, n, cache.extractor) for n in names}
-            result = evaluate_binary(models, val)
+        result, seconds = validate(registry, cache, splits, names, args.jobs)
         per_category[variant] = result
         rows.append(
             {
@@ -148,7 +200,12 @@ def main():
         save(
             args.out,
             {
-                "split": {"fit_frames": len(fit), "validation_frames": len(val), "seed": 0},
+                "split": {
+                    "folds": args.folds,
+                    "fit_frames": len(splits[0][0]),
+                    "validation_frames": sum(len(v) for _, v in splits),
+                    "seed": 0,
+                },
                 "categories": names,
                 "rows": rows,
                 "per_category": per_category,
@@ -165,34 +222,38 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
     from rlseg_core.io.atomic import read_json, write_text
 
     runs = [read_json(p, "ablation results", ValueError) for p in results]
-    split = runs[0]["split"]
     lines = [
         "# Accuracy levers of the category segmenters",
         "",
-        f"Validation: a seeded split of the 795 train frames, {split['fit_frames']} to fit and "
-        f"{split['validation_frames']} to validate (seed {split['seed']}); the test frames are "
-        "not read. Pooled Jaccard (percent) per category, unary (`p > 0.5`) and after the CRF, "
-        "its mean over the run's categories (8: the columns shown; 29: the background and every "
-        "scene's objects, the categories of the paper's tables), and the training time of the "
-        "run's categories with 2 jobs. One seed and one split: differences under about 2 points "
-        "are noise (sofa alone moves by 18 points between neighbouring variants). `--variants` "
-        "takes indices into the script's list; `5,4` was run while two AdaBoost-capacity "
-        "variants were still listed (they are 3,2 now). Made by:",
+        "Validation on the 795 train frames only; the test frames are not read. *80/20*: one "
+        "seeded split (seed 0), 636 frames to fit and 159 to validate. *2-fold*: a seeded "
+        "partition into two halves, each validated by models fitted on the other, so every train "
+        "frame is validated once and the rare categories are scored on five times as many frames "
+        "(the models see half the frames, so every score is lower than with 636). Pooled Jaccard "
+        "(percent) per category, unary (`p > 0.5`) and after the CRF, its mean over the run's "
+        "categories (8: the columns shown; 29: the background and every scene's objects, the "
+        "categories of the paper's tables), and the training time of the run's categories with 2 "
+        "jobs (summed over folds). On one 80/20 split, differences under about 2 points are noise "
+        "(sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices "
+        "into the script's list; `5,4` was run while two AdaBoost-capacity variants were still "
+        "listed (they are 3,2 now). Made by:",
         "",
         "```",
         *[r["command"] for r in runs],
         "```",
         "",
-        "| variant | categories | unary | CRF | " + " | ".join(SHOWN) + " | train s |",
-        "| --- | ---: | ---: | ---: |" + " ---: |" * len(SHOWN) + " ---: |",
+        "| variant | validation | categories | unary | CRF | " + " | ".join(SHOWN) + " | train s |",
+        "| --- | --- | ---: | ---: | ---: |" + " ---: |" * len(SHOWN) + " ---: |",
     ]
     for run in runs:
+        folds = run["split"].get("folds", 1)
+        scheme = "80/20" if folds == 1 else f"{folds}-fold"
         for row in run["rows"]:
             per = {
                 r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]
             }
             lines.append(
-                f"| {row['variant']} | {len(run['categories'])} | {row['unary']:.1f} | "
+                f"| {row['variant']} | {scheme} | {len(run['categories'])} | {row['unary']:.1f} | "
                 f"{row['crf']:.1f} | "
                 + " | ".join(f"{per[n]:.1f}" if n in per else "" for n in SHOWN)
                 + f" | {row['train_s']:.0f} |"

@@ -20,6 +20,7 @@ from rlseg_core.errors import CacheError
 from rlseg_core.io.atomic import write_json, write_with
 from rlseg_core.io.dataset import Dataset
 from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.features import FeatureExtractor, FrameFeatures
 
@@ -141,6 +142,7 @@ class _ExtractInto:
         self.cache, self.dataset = cache, dataset
 
     def __call__(self, i: int) -> tuple[str, bool]:
+        check_reachable(self.cache.folder, "feature cache", writable=True)
         frame = self.dataset[i]
         key = frame.content_hash
         if self.cache.has(key):

@@ -67,7 +67,9 @@ class BoostedCRFSegmenter:
         0: one boosted unary. k >= 2: two stages (auto-context); the second also sees the first
         stage's decision values of the region, its neighbours and the frame
         (:func:`~rlseg_core.regions.context.auto_context`), which on the training frames come from
-        k-fold cross-fitting so that the second stage learns from honest first-stage values.
+        k-fold cross-fitting so that the second stage learns from honest first-stage values. At
+        run time the first stage is the mean of the k fold models, so the second stage reads
+        values of the kind it learned on.
     mining : {"cooccurrence", "random"}
         Negative mining (see :func:`rlseg_core.segmenter.examples.region_examples`).
     negative_frames : {"with_class", "all"}
@@ -81,6 +83,9 @@ class BoostedCRFSegmenter:
     holdout : float
         Fraction of training frames held out to calibrate the sigmoid, learn the CRF weights
         and train the presence classifier.
+    refit : bool
+        After that calibration, fit the unary again on every training frame (the held-out ones
+        too), keeping the calibration: rare categories get a third more examples.
     crf_grid : sequence of float
         Candidate colour and spatial weights.
     normal_grid : sequence of float
@@ -120,6 +125,7 @@ class BoostedCRFSegmenter:
         min_negatives: int = 0,
         max_positives: int | None = 4000,
         holdout: float = 0.25,
+        refit: bool = False,
         crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
         normal_grid: Sequence[float] = (0.0,),
         bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
@@ -150,6 +156,7 @@ class BoostedCRFSegmenter:
             min_negatives=int(min_negatives),
             max_positives=None if max_positives is None else int(max_positives),
             holdout=float(holdout),
+            refit=bool(refit),
             crf_grid=[float(g) for g in crf_grid],
             normal_grid=[float(g) for g in normal_grid],
             bias_grid=[float(g) for g in bias_grid],
@@ -328,6 +335,11 @@ class BoostedCRFSegmenter:
         self.presence_ = self._fit_presence(hold)
         self.metrics_.update(crf_metrics)
         self.presence_threshold_ = self._fit_gate(hold)
+        if p["refit"]:
+            y = self._fit_unary(list(frames), cooc, rng, example_args)
+            self.metrics_.update(
+                positives=int(y.sum()), negatives=int((1 - y).sum()), fit_frames=len(frames)
+            )
         return self
 
     def _fit_unary(self, fit_frames, cooc, rng, example_args) -> np.ndarray:
@@ -335,14 +347,13 @@ class BoostedCRFSegmenter:
         folds = self.params["auto_context_folds"]
         self.first_stage_ = None
         if folds:
-            out_of_fold = {}
+            out_of_fold, stages = {}, []
             for k in range(folds):
                 held = fit_frames[k::folds]
                 rest = [f for i, f in enumerate(fit_frames) if i % folds != k]
-                stage, _ = self._boost(rest, cooc, rng, example_args, self._first_design)
+                stages.append(self._boost(rest, cooc, rng, example_args, self._first_design)[0])
                 for f in held:
-                    out_of_fold[id(f)] = stage.decision_function(self._first_design(f))
-            first, _ = self._boost(fit_frames, cooc, rng, example_args, self._first_design)
+                    out_of_fold[id(f)] = stages[-1].decision_function(self._first_design(f))
 
             def design(f):
                 return _with_auto_context(f, self._first_design(f), out_of_fold[id(f)])
@@ -350,7 +361,7 @@ class BoostedCRFSegmenter:
             design = self._first_design
         self.unary_, y = self._boost(fit_frames, cooc, rng, example_args, design)
         if folds:
-            self.first_stage_ = first
+            self.first_stage_ = TreeEnsemble.mean(stages)
         return y
 
     def _boost(self, frames, cooc, rng, example_args, design) -> tuple[TreeEnsemble, np.ndarray]:

@@ -68,17 +68,18 @@ def region_examples(
             f"unknown negative_frames '{negative_frames}'; expected with_class or all"
         )
     design = design or (lambda f: f.X)
+    # Candidates are (frame, region) pairs; only the chosen rows are ever built, so the rest of the
+    # frames' rows are never copied.
     pos, neg, neg_class = [], [], []
-    for f in frames:
+    for k, f in enumerate(frames):
         has_class = f.label_hist[:, class_id].sum() > 0
         if not has_class and negative_frames == "with_class":
             continue
-        rows = design(f)
         frac = f.region_fraction(class_id)
         labelled = f.label_hist[:, 1:].sum(axis=1) > 0
-        pos.append(rows[labelled & (frac > positive_fraction)])
+        pos.append(_pairs(k, labelled & (frac > positive_fraction)))
         is_neg = labelled & (frac < 1 - positive_fraction)
-        neg.append(rows[is_neg])
+        neg.append(_pairs(k, is_neg))
         neg_class.append(f.majority_class()[is_neg])
     if not pos or sum(len(p) for p in pos) == 0:
         raise RlsegError(
@@ -98,6 +99,26 @@ def region_examples(
         chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
     else:
         chosen = rng.choice(len(N), size=n_neg, replace=False)
-    X = np.concatenate([P, N[chosen]]).astype(np.float32)
+    X = _rows(frames, np.concatenate([P, N[chosen]]), design)
     y = np.concatenate([np.ones(len(P), int), np.zeros(n_neg, int)])
     return X, y
+
+
+def _pairs(frame: int, mask: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` int64 ``(frame, region)`` pairs of the regions where ``mask`` holds."""
+    regions = np.flatnonzero(mask)
+    return np.stack([np.full(len(regions), frame), regions], axis=1)
+
+
+def _rows(frames, pairs: np.ndarray, design) -> np.ndarray:
+    """``(n, D)`` float32 design rows of ``(frame, region)`` pairs, in their order."""
+    order = np.argsort(pairs[:, 0], kind="stable")
+    starts = np.flatnonzero(np.diff(pairs[order, 0], prepend=-1))
+    out = None
+    for a, b in zip(starts, list(starts[1:]) + [len(order)], strict=True):
+        at = order[a:b]
+        rows = design(frames[int(pairs[at[0], 0])])[pairs[at, 1]]
+        if out is None:
+            out = np.empty((len(pairs), rows.shape[1]), np.float32)
+        out[at] = rows
+    return out

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +11,9 @@ import numpy as np
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import MissingModelError, ModelError, ParameterError, RlsegError
 from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.frame_store import FrameStore
 from rlseg_core.io.model_store import category_folder, read_manifest
+from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.features import FrameFeatures
@@ -27,12 +28,6 @@ def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
         + (frames[0].config_hash if frames else "")
     )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def without_pixels(features: FrameFeatures) -> FrameFeatures:
-    """``features`` without the per-pixel region map, which training never reads (it is most of a
-    frame's memory, and every training job receives the frames)."""
-    return replace(features, regions=np.zeros((0, 0), np.int32))
 
 
 def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
@@ -65,6 +60,7 @@ class _TrainOne:
         )
 
     def __call__(self, model) -> dict:
+        check_reachable(self.models_dir, "models folder", writable=True)
         model.fit(self.frames, self.cooc)
         model.save(
             category_folder(self.models_dir, model.category.name),
@@ -129,10 +125,11 @@ def train_categories(
     else:
         skipped = []
     cooc = cooccurrence(train_frames, len(registry.class_names))
-    job = _TrainOne(
-        models_dir, [without_pixels(f) for f in train_frames], cooc, cache.extractor.config_hash
-    )
-    rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
+    Path(models_dir).mkdir(parents=True, exist_ok=True)
+    # every job maps the same files instead of receiving a copy of the frames
+    with FrameStore.temporary(train_frames, cache.folder) as store:
+        job = _TrainOne(models_dir, store, cooc, cache.extractor.config_hash)
+        rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
     return rows + [
         {
             "category": m.category.name,
@@ -184,16 +181,25 @@ def load_models(
     return {n: load_segmenter(registry, models_dir, n, extractor) for n in names}
 
 
-def evaluate_binary(models: dict, frames: Sequence[FrameFeatures]) -> list[dict]:
-    """Pooled test Jaccard of each category, unary only (``p > 0.5``) and with the CRF."""
-    rows = []
+def binary_masks(models: dict, frames: Sequence[FrameFeatures]) -> dict:
+    """``{name: (unary_masks, crf_masks)}``: each category's region masks of ``frames``, the
+    unary's (``p > 0.5``) and the CRF's."""
+    out = {}
     for name, model in models.items():
-        cid = model.category.class_id
-        unary, crf_masks = [], []
-        for f in frames:
-            mask, prob = model.segment(f)
-            unary.append(prob > 0.5)
-            crf_masks.append(mask)
+        cut = [model.segment(f) for f in frames]
+        out[name] = ([prob > 0.5 for _, prob in cut], [mask for mask, _ in cut])
+    return out
+
+
+def evaluate_binary(
+    models: dict, frames: Sequence[FrameFeatures], masks: dict | None = None
+) -> list[dict]:
+    """Pooled Jaccard of each category, unary only (``p > 0.5``) and with the CRF, on ``frames``
+    (of ``masks`` from :func:`binary_masks` if given, else of the models' masks)."""
+    masks = binary_masks(models, frames) if masks is None else masks
+    rows = []
+    for name, (unary, crf_masks) in masks.items():
+        cid = models[name].category.class_id
         rows.append(
             {
                 "category": name,

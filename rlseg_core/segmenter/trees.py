@@ -162,6 +162,27 @@ class TreeEnsemble:
             out["value"][k, :c] = np.where(leaf, value, 0.0)
         return cls(**out, bias=float(bias), n_features=int(n_features))
 
+    @classmethod
+    def mean(cls, ensembles: list[TreeEnsemble]) -> TreeEnsemble:
+        """One ensemble whose decision value is the mean of ``ensembles``' (same inputs)."""
+        widths = {e.n_features for e in ensembles}
+        if len(widths) != 1:
+            raise ModelError(f"cannot average tree ensembles of different widths {sorted(widths)}")
+        width = max(e.feature.shape[1] for e in ensembles)
+        out = {}
+        for name in ("feature", "threshold", "left", "right", "missing_left", "value"):
+            parts = []
+            for e in ensembles:
+                a = getattr(e, name)
+                pad = np.zeros((a.shape[0], width - a.shape[1]), a.dtype)
+                if name in ("left", "right"):
+                    pad[:] = np.arange(a.shape[1], width)
+                parts.append(np.concatenate([a, pad], axis=1))
+            out[name] = np.concatenate(parts)
+        out["value"] = out["value"] / len(ensembles)
+        bias = float(np.mean([e.bias for e in ensembles]))
+        return cls(**out, bias=bias, n_features=widths.pop())
+
     # -- evaluation -----------------------------------------------------------------------------
     def decision_function(self, X: np.ndarray) -> np.ndarray:
         """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's."""
@@ -290,11 +311,16 @@ def _validated_depth(e: TreeEnsemble, where) -> int:
         raise ModelError(f"{where}: split features must lie in [0, {e.n_features})")
     if (e.value[inner] != 0).any():
         raise ModelError(f"{where}: inner nodes must carry no leaf value")
-    level = np.zeros(shape, np.int64)
-    rows = np.arange(shape[0])
-    for i in range(width):
-        has = inner[:, i]
-        for child in (e.left, e.right):
-            c = child[has, i]
-            level[rows[has], c] = np.maximum(level[rows[has], c], level[has, i] + 1)
+    # Longest root-to-node path, relaxed once per level (children lie after their parents, so
+    # this ends after at most ``width`` rounds): every inner node's children get its level + 1.
+    flat = np.arange(shape[0])[:, None] * width
+    level = np.zeros(shape[0] * width, np.int64)
+    parents = np.tile((flat + col)[inner], 2)
+    kids = np.concatenate([(flat + e.left)[inner], (flat + e.right)[inner]])
+    for _ in range(width):
+        relaxed = level.copy()
+        np.maximum.at(relaxed, kids, level[parents] + 1)
+        if np.array_equal(relaxed, level):
+            break
+        level = relaxed
     return int(level.max())

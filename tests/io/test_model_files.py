@@ -55,6 +55,31 @@ def test_tree_ensemble_equals_the_estimator_it_was_made_from(tmp_path, examples,
     assert np.allclose(loaded.predict_proba(data), estimator.predict_proba(data)[:, 1], atol=1e-9)
 
 
+def test_mean_of_ensembles_gives_the_mean_decision_value(examples):
+    from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
+    from sklearn.tree import DecisionTreeClassifier
+
+    X, y = examples
+    parts = [
+        TreeEnsemble.from_estimator(HistGradientBoostingClassifier(max_iter=15).fit(X, y)),
+        TreeEnsemble.from_estimator(
+            AdaBoostClassifier(DecisionTreeClassifier(max_depth=3), n_estimators=10).fit(X, y)
+        ),
+    ]
+    mean = TreeEnsemble.mean(parts)
+    expected = (parts[0].decision_function(X) + parts[1].decision_function(X)) / 2
+    assert mean.feature.shape[0] == 25 and np.allclose(mean.decision_function(X), expected)
+    with pytest.raises(ModelError, match="different widths"):
+        TreeEnsemble.mean(
+            [
+                parts[0],
+                TreeEnsemble.from_estimator(
+                    HistGradientBoostingClassifier(max_iter=2).fit(X[:, :5], y)
+                ),
+            ]
+        )
+
+
 def _rewrite(folder, part, **changes):
     """Change arrays of a stored ensemble and re-sign the manifest, as an attacker would."""
     path = folder / f"{part}.npz"

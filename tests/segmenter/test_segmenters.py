@@ -9,6 +9,7 @@ from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.io.model_store import load_ensembles, read_manifest
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
+from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence, region_examples
 from rlseg_core.segmenter.training import (
     evaluate_binary,
@@ -147,6 +148,40 @@ def test_min_negatives_draws_at_least_that_many(train_features):
     assert (1 - y_all).sum() == candidates
 
 
+def test_examples_are_the_frames_own_rows(train_features):
+    """Only the chosen rows are gathered: the same as stacking every frame's rows and picking."""
+    cooc = cooccurrence(train_features, 40)
+    X, y = region_examples(
+        train_features,
+        4,
+        cooc,
+        np.random.default_rng(0),
+        mining="random",
+        negative_frames="all",
+        min_negatives=10**9,
+        max_positives=None,
+    )
+    labelled = [f.label_hist[:, 1:].sum(1) > 0 for f in train_features]
+    pos = np.concatenate(
+        [
+            f.X[m & (f.region_fraction(4) > 0.8)]
+            for f, m in zip(train_features, labelled, strict=True)
+        ]
+    )
+    neg = np.concatenate(
+        [
+            f.X[m & (f.region_fraction(4) < 0.2)]
+            for f, m in zip(train_features, labelled, strict=True)
+        ]
+    )
+    assert np.array_equal(X[y == 1], pos)  # positives in frame and region order
+
+    def rows_sorted(a):
+        return a[np.lexsort(a.T[::-1])]
+
+    assert np.array_equal(rows_sorted(X[y == 0]), rows_sorted(neg))  # every candidate, shuffled
+
+
 def test_graph_cut_is_the_exact_minimum():
     rng = np.random.default_rng(3)
     n = 8
@@ -273,3 +308,18 @@ def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
     )
     f = test_features[0]
     assert np.allclose(loaded.unary(f), model.unary(f))
+
+
+def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_features):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    models = [
+        BoostedCRFSegmenter(
+            registry.category("floor"), names, n_estimators=10, max_positives=None, refit=refit
+        ).fit(train_features, cooc)
+        for refit in (False, True)
+    ]
+    once, refitted = (m.metrics_ for m in models)
+    assert once["fit_frames"] + once["holdout_frames"] == refitted["fit_frames"]
+    assert refitted["positives"] > once["positives"]
+    # the calibration learned on the held-out frames is kept
+    assert models[1].crf_weights_ == models[0].crf_weights_

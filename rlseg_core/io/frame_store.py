@@ -1,0 +1,118 @@
+"""Training frames packed into memory-mapped arrays that every training job shares.
+
+Training sends the training frames to every category job. As a list of
+:class:`~rlseg_core.regions.features.FrameFeatures` they would be copied into each worker
+(hundreds of MB each on NYUv2). A :class:`FrameStore` instead writes them once, into the
+feature cache's folder, as one ``.npy`` file per array (the frames' rows stacked) plus an
+index; what a job receives is the folder's path, and each worker maps the files read-only, so
+the operating system shares their pages between the workers of a machine. On a cluster the
+cache must lie on a path every worker can read; a worker that cannot read it says so.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.errors import CacheError
+from rlseg_core.io.shared_path import check_reachable
+from rlseg_core.regions.features import FrameFeatures
+
+#: Arrays with one row per region, and with one row per region-graph edge.
+REGION_ARRAYS = ("kinds", "X", "pixel_count", "lab_mean", "xyz_mean", "label_hist")
+EDGE_ARRAYS = ("edges", "boundary")
+_INDEX = "index.json"
+
+
+class FrameStore(Sequence):
+    """A read-only sequence of labelled training frames (without their pixel region maps),
+    backed by memory-mapped files.
+
+    Parameters
+    ----------
+    folder : path-like
+        A folder written by :meth:`write`.
+    """
+
+    def __init__(self, folder: str | Path):
+        self.folder = check_reachable(folder, "training-frame store (in the feature cache)")
+        try:
+            index = json.loads((self.folder / _INDEX).read_text())
+            self._meta = index["frames"]
+            self._region_offsets = np.asarray(index["region_offsets"], np.int64)
+            self._edge_offsets = np.asarray(index["edge_offsets"], np.int64)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CacheError(
+                f"{self.folder}: training-frame store not readable here ({type(exc).__name__}: "
+                f"{exc}); every worker needs read access to the feature cache's folder"
+            ) from None
+        self._arrays: dict[str, np.ndarray] = {}
+
+    @classmethod
+    @contextmanager
+    def temporary(cls, frames: Sequence[FrameFeatures], parent: str | Path) -> Iterator[FrameStore]:
+        """Store labelled ``frames`` in a new folder under ``parent`` for the duration of the
+        ``with`` block (removed afterwards)."""
+        if not frames or any(f.label_hist is None for f in frames):
+            raise CacheError("a training-frame store needs labelled frames")
+        folder = Path(tempfile.mkdtemp(prefix=".train-frames-", dir=parent))
+        try:
+            for name in REGION_ARRAYS + EDGE_ARRAYS:
+                np.save(folder / f"{name}.npy", np.concatenate([getattr(f, name) for f in frames]))
+            np.save(folder / "up.npy", np.stack([f.up for f in frames]))
+            index = {
+                "frames": [[f.frame_id, f.config_hash, f.scene, f.content_key] for f in frames],
+                "region_offsets": np.cumsum([0] + [f.n_regions for f in frames]).tolist(),
+                "edge_offsets": np.cumsum([0] + [len(f.edges) for f in frames]).tolist(),
+            }
+            (folder / _INDEX).write_text(json.dumps(index))
+            yield cls(folder)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+
+    def _array(self, name: str) -> np.ndarray:
+        if name not in self._arrays:
+            path = self.folder / f"{name}.npy"
+            try:
+                self._arrays[name] = np.load(path, mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise CacheError(
+                    f"{path}: training-frame store array not readable here ({exc}); every "
+                    "worker needs read access to the feature cache's folder"
+                ) from None
+        return self._arrays[name]
+
+    def __len__(self) -> int:
+        return len(self._meta)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        frame_id, config_hash, scene, content_key = self._meta[i]
+        r0, r1 = self._region_offsets[i], self._region_offsets[i + 1]
+        e0, e1 = self._edge_offsets[i], self._edge_offsets[i + 1]
+        rows = {n: self._array(n)[r0:r1] for n in REGION_ARRAYS}
+        links = {n: self._array(n)[e0:e1] for n in EDGE_ARRAYS}
+        return FrameFeatures(
+            frame_id=frame_id,
+            config_hash=config_hash,
+            scene=scene,
+            content_key=content_key,
+            regions=np.zeros((0, 0), np.int32),
+            up=np.asarray(self._array("up")[i]),
+            **rows,
+            **links,
+        )
+
+    def __getstate__(self) -> dict:
+        """What a job receives: the folder, never the arrays."""
+        return {"folder": str(self.folder)}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["folder"])

@@ -1,0 +1,80 @@
+"""The shared training-frame store: the same frames as the cache gives, a path in every job."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from rlseg_core.errors import CacheError
+from rlseg_core.io.frame_store import EDGE_ARRAYS, REGION_ARRAYS, FrameStore
+from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
+from rlseg_core.segmenter.examples import cooccurrence
+
+
+def test_store_gives_back_the_frames_and_pickles_as_a_path(tmp_path, train_features):
+    with FrameStore.temporary(train_features, tmp_path) as store:
+        assert len(store) == len(train_features)
+        sent = pickle.dumps(store)
+        assert len(sent) < 500  # a job receives the folder, not the arrays
+        received = pickle.loads(sent)
+        for original, stored in zip(train_features, received, strict=True):
+            assert (stored.frame_id, stored.scene, stored.content_key, stored.config_hash) == (
+                original.frame_id,
+                original.scene,
+                original.content_key,
+                original.config_hash,
+            )
+            for name in REGION_ARRAYS + EDGE_ARRAYS + ("up",):
+                assert np.array_equal(getattr(stored, name), getattr(original, name)), name
+            assert not stored.X.flags.writeable
+        folder = store.folder
+        assert folder.parent == tmp_path
+    assert not folder.exists()  # removed after the block
+
+
+def test_training_from_the_store_equals_training_from_the_frames(
+    tmp_path, registry, cache, train_features, test_features
+):
+    names = cache.extractor.feature_names
+    cooc = cooccurrence(train_features, 40)
+
+    def fit(frames):
+        return BoostedCRFSegmenter(registry.category("floor"), names, n_estimators=10).fit(
+            frames, cooc
+        )
+
+    direct = fit(train_features)
+    with FrameStore.temporary(train_features, tmp_path) as store:
+        stored = fit(store)
+    assert stored.crf_weights_ == direct.crf_weights_ and stored.sigmoid_ == direct.sigmoid_
+    for f in test_features[:4]:
+        assert np.array_equal(stored.segment(f)[0], direct.segment(f)[0])
+
+
+def test_a_worker_that_cannot_read_the_store_says_so(tmp_path, train_features):
+    with FrameStore.temporary(train_features[:2], tmp_path) as store:
+        sent = pickle.dumps(store)
+    with pytest.raises(CacheError, match="not reachable from this worker.*shared folder"):
+        pickle.loads(sent)
+
+
+def test_a_worker_without_the_cache_or_models_folder_says_so(tmp_path, registry, cache, sample):
+    from rlseg_core.io.cache import _ExtractInto
+    from rlseg_core.segmenter.training import _TrainOne, make_segmenter
+
+    job = _TrainOne(tmp_path / "not-mounted", [], None, cache.extractor.config_hash)
+    model = make_segmenter(registry, "chair", cache.extractor.feature_names)
+    with pytest.raises(CacheError, match="not-mounted: the models folder is not reachable"):
+        job(model)
+    elsewhere = type(cache).__new__(type(cache))
+    elsewhere.extractor, elsewhere.folder = cache.extractor, tmp_path / "no-cache"
+    with pytest.raises(CacheError, match="no-cache: the feature cache is not reachable"):
+        _ExtractInto(elsewhere, sample)(0)
+
+
+def test_store_refuses_unlabelled_frames(tmp_path, test_features):
+    from dataclasses import replace
+
+    with pytest.raises(CacheError, match="labelled frames"):
+        with FrameStore.temporary([replace(test_features[0], label_hist=None)], tmp_path):
+            pass
