@@ -73,13 +73,15 @@ scenes:
 defaults:
   superpixelizer: variegated
   superpixelizer_params: {}
-  # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen on a
-  # seeded 20% validation split of the train frames (benchmarks/accuracy_ablation.py): histogram
-  # gradient boosting on every positive region and 3 negatives per positive, but at least 40000,
-  # from every train frame.
+  # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen by
+  # validation on the train frames (benchmarks/accuracy_ablation.py): histogram gradient
+  # boosting on every positive region and 3 negatives per positive, but at least 40000, from
+  # every train frame; unary threshold shifts up to +4 logits (2-fold validation over the 795
+  # train frames: 18.7 vs 17.7 with the segmenter's own grid, which stops at +1).
   segmenter_params: {classifier: hgb, n_estimators: 300, max_depth: 6, max_leaf_nodes: 31,
                      max_positives: null, negative_ratio: 3.0, min_negatives: 40000,
-                     negative_frames: all}
+                     negative_frames: all,
+                     bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
   feature_blocks: [colour, texture, geometry, perspective]
   policy: lspi
   seed: 0

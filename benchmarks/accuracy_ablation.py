@@ -236,7 +236,8 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         "jobs (summed over folds). On one 80/20 split, differences under about 2 points are noise "
         "(sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices "
         "into the script's list; `5,4` was run while two AdaBoost-capacity variants were still "
-        "listed (they are 3,2 now). Made by:",
+        "listed (they are 3,2 now); a run stopped early lists the variants it finished. Made "
+        "by:",
         "",
         "```",
         *[r["command"] for r in runs],
