@@ -84,6 +84,20 @@ def comparable(results: dict) -> dict:
     return out
 
 
+def differences(a, b, path: str = "") -> list[str]:
+    """Paths (``key/key/index``) at which ``a`` and ``b`` differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        keys = sorted(set(a) | set(b))
+        return [d for k in keys for d in differences(a.get(k), b.get(k), f"{path}/{k}")]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [
+            d
+            for i, (x, y) in enumerate(zip(a, b, strict=True))
+            for d in differences(x, y, f"{path}/{i}")
+        ]
+    return [] if a == b else [path]
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0], "dask_cluster.json")
     p.add_argument("--train", type=int, default=200, help="train frames in the subset")
@@ -110,13 +124,16 @@ def main() -> None:
             read_json(tmp / run / "report" / "results.json", "results", ValueError)
             for run in ("local", "dask")
         )
-    identical = comparable(local) == comparable(on_cluster)
+    differ = differences(comparable(local), comparable(on_cluster))
+    identical = not differ
     rows = [
         {"run": "local processes (--jobs 2)", "seconds": local_s},
         {"run": "Dask LocalCluster, 2 workers", "seconds": dask_s},
     ]
     print_table(rows, ["run", "seconds"])
     print(f"frames {n_frames}, scenes {args.scenes}: results identical: {identical}")
+    for path in differ[:20]:
+        print(f"  differs: {path}")
     save(
         args.out,
         {
@@ -124,6 +141,7 @@ def main() -> None:
             "frames": n_frames,
             "rows": rows,
             "identical": identical,
+            "differences": differ,
         },
         " ".join(["python"] + sys.argv),
     )

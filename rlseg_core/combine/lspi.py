@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from functools import lru_cache
 
 import numpy as np
 
@@ -108,9 +109,22 @@ def lstdq(
     phi: np.ndarray, reward: np.ndarray, nxt: np.ndarray, gamma: float, ridge: float
 ) -> np.ndarray:
     """LSTDQ: the weights ``w`` of the projected Bellman fixed point
-    ``Phi^T (r + gamma Phi' w - Phi w) = ridge w`` over the samples."""
-    A = ridge * np.eye(phi.shape[1]) + phi.T @ (phi - gamma * nxt)
-    return np.linalg.solve(A, phi.T @ reward)
+    ``Phi^T (r + gamma Phi' w - Phi w) = ridge w`` over the samples.
+
+    The products run on one BLAS thread, so the weights do not depend on how many threads the
+    process (a local job or a cluster worker) gives BLAS: multi-threaded sums round differently.
+    """
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        A = ridge * np.eye(phi.shape[1]) + phi.T @ (phi - gamma * nxt)
+        return np.linalg.solve(A, phi.T @ reward)
+
+
+@lru_cache(maxsize=1)
+def _blas_controller():
+    """The process's thread-pool controller (inspecting the loaded libraries once)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
 @dataclass(frozen=True)
