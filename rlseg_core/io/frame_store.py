@@ -37,7 +37,7 @@ class FrameStore(Sequence):
     Parameters
     ----------
     folder : path-like
-        A folder written by :meth:`write`.
+        A folder written by :meth:`temporary`.
     """
 
     def __init__(self, folder: str | Path):
@@ -49,8 +49,8 @@ class FrameStore(Sequence):
             self._edge_offsets = np.asarray(index["edge_offsets"], np.int64)
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise CacheError(
-                f"{self.folder}: training-frame store not readable here ({type(exc).__name__}: "
-                f"{exc}); every worker needs read access to the feature cache's folder"
+                f"{self.folder}: unreadable training-frame store index ({type(exc).__name__}: "
+                f"{exc})"
             ) from None
         self._arrays: dict[str, np.ndarray] = {}
 
@@ -82,10 +82,7 @@ class FrameStore(Sequence):
             try:
                 self._arrays[name] = np.load(path, mmap_mode="r", allow_pickle=False)
             except (OSError, ValueError) as exc:
-                raise CacheError(
-                    f"{path}: training-frame store array not readable here ({exc}); every "
-                    "worker needs read access to the feature cache's folder"
-                ) from None
+                raise CacheError(f"{path}: unreadable training-frame store array ({exc})") from None
         return self._arrays[name]
 
     def __len__(self) -> int:
