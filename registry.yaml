@@ -14,10 +14,12 @@ background: [wall, floor, ceiling]
 
 # Each category is one independent binary object/background segmenter. `segmenter` names a
 # registered segmenter plugin; `params` override that plugin's defaults for this category.
+# The surfaces use every feature block too (`geometric_surface`, which leaves out texture,
+# scored lower by validation on the train frames).
 categories:
-  wall:           {class: wall, segmenter: geometric_surface}
-  floor:          {class: floor, segmenter: geometric_surface}
-  ceiling:        {class: ceiling, segmenter: geometric_surface}
+  wall:           {class: wall, segmenter: boosted_crf}
+  floor:          {class: floor, segmenter: boosted_crf}
+  ceiling:        {class: ceiling, segmenter: boosted_crf}
   cabinet:        {class: cabinet, segmenter: boosted_crf}
   bed:            {class: bed, segmenter: boosted_crf}
   chair:          {class: chair, segmenter: boosted_crf}
@@ -82,7 +84,7 @@ defaults:
                      max_positives: null, negative_ratio: 3.0, min_negatives: 40000,
                      negative_frames: all,
                      bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
-  feature_blocks: [colour, texture, geometry, perspective]
+  feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]
   policy: lspi
   seed: 0
   models_dir: models

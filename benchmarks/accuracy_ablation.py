@@ -33,7 +33,10 @@ from rlseg_core.segmenter.training import (
     train_categories,
 )
 
-#: Categories every table shows one by one (the issue's quick-check set).
+#: Feature blocks of the runs made before the cache recorded its blocks.
+FIRST_BLOCKS = ["colour", "texture", "geometry", "perspective"]
+
+#: Categories every table shows one by one: the background and five frequent objects.
 SHOWN = ["wall", "floor", "ceiling", "bed", "chair", "table", "sofa", "pillow"]
 
 
@@ -55,6 +58,8 @@ AUTO = {"auto_context_folds": 2}
 NORMAL = {"normal_grid": [0.0, 0.5, 1.0, 2.0, 4.0]}
 REFIT = {"refit": True}
 WIDE_BIAS = {"bias_grid": [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
+CHOSEN = {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **WIDE_BIAS}
+ALL_BLOCKS = {"feature_blocks": None}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -81,6 +86,12 @@ VARIANTS = {
         **ALL_DATA,
         **CONTEXT,
         **WIDE_BIAS,
+    },
+    "hgb, all data, bias up to +4, every feature block (surfaces too)": {**CHOSEN, **ALL_BLOCKS},
+    "hgb, all data, bias up to +4, every feature block (surfaces too), context": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        **CONTEXT,
     },
 }
 
@@ -207,6 +218,7 @@ def main():
                     "seed": 0,
                 },
                 "categories": names,
+                "feature_blocks": [name for name, _ in cache.extractor.blocks],
                 "rows": rows,
                 "per_category": per_category,
             },
@@ -233,7 +245,9 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         "(percent) per category, unary (`p > 0.5`) and after the CRF, its mean over the run's "
         "categories (8: the columns shown; 29: the background and every scene's objects, the "
         "categories of the paper's tables), and the training time of the run's categories with 2 "
-        "jobs (summed over folds). On one 80/20 split, differences under about 2 points are noise "
+        "jobs (summed over folds). *features*: the feature blocks of the cache the run read (4 "
+        "blocks: colour, texture, geometry, perspective). On one 80/20 split, differences under "
+        "about 2 points are noise "
         "(sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices "
         "into the script's list; `5,4` was run while two AdaBoost-capacity variants were still "
         "listed (they are 3,2 now); a run stopped early lists the variants it finished. Made "
@@ -243,18 +257,24 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         *[r["command"] for r in runs],
         "```",
         "",
-        "| variant | validation | categories | unary | CRF | " + " | ".join(SHOWN) + " | train s |",
-        "| --- | --- | ---: | ---: | ---: |" + " ---: |" * len(SHOWN) + " ---: |",
+        "| variant | features | validation | categories | unary | CRF | "
+        + " | ".join(SHOWN)
+        + " | train s |",
+        "| --- | --- | --- | ---: | ---: | ---: |" + " ---: |" * len(SHOWN) + " ---: |",
     ]
     for run in runs:
         folds = run["split"].get("folds", 1)
         scheme = "80/20" if folds == 1 else f"{folds}-fold"
+        blocks = run.get("feature_blocks", FIRST_BLOCKS)
+        extra = [b for b in blocks if b not in FIRST_BLOCKS]
+        features = " + ".join(["4 blocks"] + extra)
         for row in run["rows"]:
             per = {
                 r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]
             }
             lines.append(
-                f"| {row['variant']} | {scheme} | {len(run['categories'])} | {row['unary']:.1f} | "
+                f"| {row['variant']} | {features} | {scheme} | {len(run['categories'])} | "
+                f"{row['unary']:.1f} | "
                 f"{row['crf']:.1f} | "
                 + " | ".join(f"{per[n]:.1f}" if n in per else "" for n in SHOWN)
                 + f" | {row['train_s']:.0f} |"

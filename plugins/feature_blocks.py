@@ -1,4 +1,5 @@
-"""Built-in per-region feature blocks: colour, texture, geometry, perspective.
+"""Built-in per-region feature blocks: colour, texture, local patterns, geometry, surface shape,
+perspective.
 
 Each block is a class with ``names`` (its feature names), ``config`` (what determines its
 output) and ``compute(ctx) -> (R, len(names))`` over a
@@ -120,6 +121,60 @@ class TextureBlock:
                     ctx.histogram(np.searchsorted(edges, response), self.n_bins, self.stride)
                 )
         return np.hstack(out)
+
+
+def _uniform_pattern_table(n_neighbours: int) -> np.ndarray:
+    """Rotation-invariant uniform code of every ``n_neighbours``-bit pattern: its number of set
+    bits when it has at most two 0/1 transitions around the circle, else ``n_neighbours + 1``."""
+    codes = np.arange(2**n_neighbours)
+    bits = (codes[:, None] >> np.arange(n_neighbours)) & 1
+    transitions = (bits != np.roll(bits, 1, axis=1)).sum(axis=1)
+    return np.where(transitions <= 2, bits.sum(axis=1), n_neighbours + 1).astype(np.int64)
+
+
+class LocalPatternBlock:
+    """Histograms of rotation-invariant uniform local binary patterns of the lightness.
+
+    At each radius ``r`` a pixel's 8 neighbours ``r`` pixels away (the corners of the square of
+    side ``2r + 1`` and the midpoints of its sides) are compared with the pixel; the uniform
+    rotation-invariant code (Ojala et al., 2002) has 10 values (flat, edge, corner, spot ...
+    patterns and one for all non-uniform ones), histogrammed per region (``10 * len(radii)``
+    features). Comparisons are made on the Lab lightness smoothed by ``sigma``, with a margin of
+    ``tolerance`` lightness units, so sensor noise on flat surfaces reads as flat.
+    """
+
+    _OFFSETS = ((-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1))
+
+    def __init__(self, radii=(1, 3), sigma: float = 0.8, tolerance: float = 1.0):
+        self.radii = tuple(int(r) for r in radii)
+        self.sigma, self.tolerance = float(sigma), float(tolerance)
+        if not self.radii or min(self.radii) < 1:
+            raise ValueError(f"local pattern radii must be positive integers, got {list(radii)}")
+        self._table = _uniform_pattern_table(len(self._OFFSETS))
+
+    @property
+    def config(self) -> dict:
+        return {"radii": list(self.radii), "sigma": self.sigma, "tolerance": self.tolerance}
+
+    @property
+    def names(self) -> list[str]:
+        return [f"r{r}_u{u}" for r in self.radii for u in range(len(self._OFFSETS) + 2)]
+
+    def codes(self, lightness: np.ndarray, radius: int) -> np.ndarray:
+        """``(H, W)`` uniform pattern code (0..9) of every pixel at ``radius`` (edge-padded)."""
+        h, w = lightness.shape
+        padded = np.pad(lightness, radius, mode="edge")
+        pattern = np.zeros((h, w), np.int64)
+        for bit, (dy, dx) in enumerate(self._OFFSETS):
+            y0, x0 = radius + dy * radius, radius + dx * radius
+            neighbour = padded[y0 : y0 + h, x0 : x0 + w]
+            pattern |= (neighbour >= lightness + self.tolerance).astype(np.int64) << bit
+        return self._table[pattern]
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        lightness = cv2.GaussianBlur(ctx.lab[..., 0], (0, 0), self.sigma)
+        n_codes = len(self._OFFSETS) + 2
+        return np.hstack([ctx.histogram(self.codes(lightness, r), n_codes) for r in self.radii])
 
 
 class GeometryBlock:
@@ -265,6 +320,83 @@ class GeometryBlock:
         )
 
 
+class SurfaceShapeBlock:
+    """Distributions of 3D shape inside each region, over its pixels with geometry.
+
+    Three histograms: the orientation of the surface normal to gravity (``|n . up|`` in
+    ``orientation_bins`` equal bins: walls, slopes, tops), the height above the floor (bins with
+    edges ``height_edges`` metres) and the bending of the surface, ``1 - n . m`` for the region's
+    mean normal ``m`` (edges ``bend_edges``: flat panels, folded cloth, round objects). Where
+    the region's mean features say *where* and *which way*, these say *how it is shaped*. Each
+    histogram is normalised over the region's pixels with geometry (zeros without any); taken on
+    every ``stride``-th pixel.
+    """
+
+    def __init__(
+        self,
+        orientation_bins: int = 6,
+        height_edges=(0.1, 0.3, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0),
+        bend_edges=(0.002, 0.01, 0.03, 0.1, 0.3),
+        stride: int = 2,
+    ):
+        self.orientation_bins, self.stride = int(orientation_bins), int(stride)
+        self.height_edges = tuple(float(e) for e in height_edges)
+        self.bend_edges = tuple(float(e) for e in bend_edges)
+        for name, edges in (("height_edges", self.height_edges), ("bend_edges", self.bend_edges)):
+            if not edges or np.any(np.diff(edges) <= 0):
+                raise ValueError(f"surface shape {name} must increase strictly, got {list(edges)}")
+
+    @property
+    def config(self) -> dict:
+        return {
+            "orientation_bins": self.orientation_bins,
+            "height_edges": list(self.height_edges),
+            "bend_edges": list(self.bend_edges),
+            "stride": self.stride,
+        }
+
+    @property
+    def names(self) -> list[str]:
+        return (
+            [f"orient{i}" for i in range(self.orientation_bins)]
+            + [f"height{i}" for i in range(len(self.height_edges) + 1)]
+            + [f"bend{i}" for i in range(len(self.bend_edges) + 1)]
+        )
+
+    def _valid_histogram(self, ctx, bins, n_bins, valid) -> np.ndarray:
+        """Per-region histogram of ``bins`` over the ``valid`` pixels (normalised over them)."""
+        hist = ctx.histogram(np.where(valid, bins, n_bins), n_bins + 1, self.stride)[:, :n_bins]
+        total = hist.sum(axis=1, keepdims=True)
+        return np.divide(hist, total, out=np.zeros_like(hist), where=total > 0)
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        g, s = ctx.geometry, self.stride
+        valid = g.valid[::s, ::s]
+        normals = np.nan_to_num(g.normals[::s, ::s])
+        cos_up = np.abs(normals @ g.up.astype(np.float32))
+        mean = ctx.mean(normals, valid_only=True, stride=s)
+        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-9)
+        labels = ctx.superpixels.labels[::s, ::s]
+        bend = 1.0 - np.einsum("hwc,hwc->hw", normals, mean[labels].astype(np.float32))
+        height = np.nan_to_num(g.height[::s, ::s])
+        return np.hstack(
+            [
+                self._valid_histogram(
+                    ctx, _binned(cos_up, 0, 1, self.orientation_bins), self.orientation_bins, valid
+                ),
+                self._valid_histogram(
+                    ctx,
+                    np.searchsorted(self.height_edges, height),
+                    len(self.height_edges) + 1,
+                    valid,
+                ),
+                self._valid_histogram(
+                    ctx, np.searchsorted(self.bend_edges, bend), len(self.bend_edges) + 1, valid
+                ),
+            ]
+        )
+
+
 class PerspectiveBlock:
     """Straight lines and their alignment with the scene's three vanishing directions.
 
@@ -376,5 +508,7 @@ class PerspectiveBlock:
 def rlseg_register_feature_blocks(register):
     register("colour", ColourBlock)
     register("texture", TextureBlock)
+    register("local_pattern", LocalPatternBlock)
     register("geometry", GeometryBlock)
+    register("surface_shape", SurfaceShapeBlock)
     register("perspective", PerspectiveBlock)

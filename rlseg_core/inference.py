@@ -84,6 +84,7 @@ class Segmenter:
         policy: str | None = None,
         policy_file: str | Path | None = None,
         registry: Registry | str | Path | None = None,
+        overlap: str = "size_ratio",
     ) -> Segmenter:
         """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
         trained one, and a policy by name or from a policy file.
@@ -105,11 +106,16 @@ class Segmenter:
             (see :mod:`rlseg_core.combine.plan`).
         registry : Registry or path, optional
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
+        overlap : {"size_ratio", "probability"}
+            Who gets a region two laid masks cover: the paper's segment-size-ratio rule, or the
+            category with the larger unary probability there.
         """
         if not isinstance(registry, Registry):
             registry = Registry(registry)
         extractor = make_extractor(registry)
-        plan = plan_run(registry, extractor, models, labels, scene, policy, policy_file)
+        plan = plan_run(
+            registry, extractor, models, labels, scene, policy, policy_file, overlap=overlap
+        )
         return cls.from_plan(registry, extractor, plan)
 
     @classmethod

@@ -60,6 +60,30 @@ def test_fill_labels_every_pixel_with_a_laid_category(scene_models, frame):
     assert np.array_equal(filled.steps[-1], plain.label)  # the steps are the maps before the fill
 
 
+def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, sample):
+    labels = "wall,floor,ceiling,sofa,table,chair"
+    size_ratio = Segmenter.load(scene_models, labels=labels)
+    seg = Segmenter.load(scene_models, labels=labels, overlap="probability")
+    assert seg.scenario.overlap == "probability"
+    names = {seg.registry.category(n).class_id: n for n in seg.scenario.names}
+    disagreements = 0
+    for frame in sample.subset("test"):
+        by_size, by_prob = (s.segment(frame.rgb, frame.depth) for s in (size_ratio, seg))
+        # the same pixels are covered; where the rules disagree, the probability rule's pick is
+        # the likelier one
+        assert np.array_equal(by_size.label > 0, by_prob.label > 0)
+        differ = np.flatnonzero((by_size.label != by_prob.label).ravel())
+        disagreements += differ.size
+        probs = {c: by_prob.probabilities[n].ravel()[differ] for c, n in names.items()}
+
+        picked = [
+            np.array([probs[c][i] for i, c in enumerate(r.label.ravel()[differ])])
+            for r in (by_prob, by_size)
+        ]
+        assert (picked[0] >= picked[1]).all()
+    assert disagreements > 0
+
+
 def test_frames_of_another_size_come_back_at_their_size(scene_models, frame):
     seg = Segmenter.load(scene_models, labels="wall,floor")
     big_rgb = cv2.resize(frame.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)

@@ -43,12 +43,15 @@ def test_class_iou_of_a_class_neither_labelled_nor_laid_is_null():
     assert json.loads(json.dumps(iou)) == {"1": 0.5, "2": 0.5, "3": None, "4": None}
 
 
+@pytest.mark.parametrize("overlap", ["size_ratio", "probability"])
 def test_evaluate_command_reports_the_standard_metrics(
-    capsys, tmp_path, sample_path, scene_models, cache
+    capsys, tmp_path, sample_path, scene_models, cache, overlap
 ):
     code = main(
         [
             "evaluate",
+            "--overlap",
+            overlap,
             str(sample_path),
             "--models",
             str(scene_models),
@@ -62,7 +65,7 @@ def test_evaluate_command_reports_the_standard_metrics(
         ]
     )
     out = json.loads(capsys.readouterr().out)
-    assert code == 0 and out["frames"] == 16
+    assert code == 0 and out["frames"] == 16 and out["overlap"] == overlap
     assert 0 < out["mean_iou"] <= out["fw_iou"] + 50 and 0 < out["pixel_accuracy"] <= 100
     assert set(out["per_class_iou"]) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
     assert out["per_class_iou"]["floor"] > 30

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from rlseg_core.cli.common import at_least_two, backend, open_registry
+from rlseg_core.combine.canvas import OVERLAP_RULES
 from rlseg_core.io.dataset import sample_dataset_path
 
 
@@ -36,7 +37,11 @@ def cmd_reproduce(args) -> int:
 
     scenes = [s.strip() for s in args.scenes.split(",")] if args.scenes else None
     config = ReproduceConfig(
-        scenes=scenes, folds=args.folds, jobs=args.jobs, control_sets=not args.no_control
+        scenes=scenes,
+        folds=args.folds,
+        jobs=args.jobs,
+        control_sets=not args.no_control,
+        overlap=args.overlap,
     )
     return _run(args, config, args.data or sample_dataset_path())
 
@@ -74,6 +79,12 @@ def add_commands(sub, parents) -> None:
         "--no-control",
         action="store_true",
         help="skip the living-room control sets and the optimal-order comparison",
+    )
+    p.add_argument(
+        "--overlap",
+        choices=OVERLAP_RULES,
+        default="size_ratio",
+        help="who gets a region two laid masks cover (default: the paper's %(default)s)",
     )
     p.set_defaults(func=cmd_reproduce)
 

@@ -19,6 +19,7 @@ from rlseg_core.cli.common import (
     positive_float,
     refuse_conflicting_choices,
 )
+from rlseg_core.combine.canvas import OVERLAP_RULES
 from rlseg_core.errors import RlsegError
 
 
@@ -29,7 +30,14 @@ def _plan(args, registry, extractor):
 
     refuse_conflicting_choices(args)
     return plan_run(
-        registry, extractor, args.models, args.labels, args.scene, args.policy, args.policy_file
+        registry,
+        extractor,
+        args.models,
+        args.labels,
+        args.scene,
+        args.policy,
+        args.policy_file,
+        overlap=args.overlap,
     )
 
 
@@ -153,6 +161,7 @@ def cmd_evaluate(args) -> int:
         "frames": len(observations),
         "policy": policy.name,
         "fill": bool(args.fill),
+        "overlap": plan.played.overlap,
         "categories": scenario.names,
         **measured,
         "per_class_iou": per_class,
@@ -180,7 +189,8 @@ def _print_scores(result: dict, n_classes: int) -> None:
 
 
 def _add_choice_options(p) -> None:
-    """``--labels``, ``--scene``, ``--policy``, ``--policy-file`` and ``--fill``."""
+    """``--labels``, ``--scene``, ``--policy``, ``--policy-file``, ``--overlap`` and
+    ``--fill``."""
     p.add_argument(
         "--labels",
         help="categories to lay (comma-separated, or 'all': every trained one)",
@@ -191,6 +201,13 @@ def _add_choice_options(p) -> None:
         help="policy plugin by name (default: the models' learned policy of --scene, else fixed)",
     )
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
+    p.add_argument(
+        "--overlap",
+        choices=OVERLAP_RULES,
+        default="size_ratio",
+        help="who gets a region two laid masks cover: the paper's segment-size ratio, or the "
+        "category of the larger unary probability",
+    )
     p.add_argument(
         "--fill",
         action="store_true",

@@ -1,18 +1,33 @@
-"""Sequential combination of binary masks into one label map, with the segment-size-ratio rule.
+"""Sequential combination of binary masks into one label map, with a rule for overlaps.
 
 Masks are sets of regions of one superpixel map, so the combination works on regions
 (weighted by their pixel counts) and is exact at pixel level. Background categories are laid
 first, then objects in a policy's order. A new segment ``B`` (a connected component of the
-new mask) takes the free regions it covers; for every existing segment ``A`` it overlaps, the
-overlap ``C`` goes to the label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small
-object lying on a large one (a pillow on a bed) wins its overlap.
+new mask) takes the free regions it covers. Where it overlaps laid regions, one of
+:data:`OVERLAP_RULES` decides: ``"size_ratio"`` (the paper's) gives the overlap ``C`` with an
+existing segment ``A`` to the label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small
+object lying on a large one (a pillow on a bed) wins its overlap; ``"probability"`` gives each
+overlapped region to the category whose unary probability there is the larger.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import components
+
+#: How a new mask's overlap with laid regions is resolved.
+OVERLAP_RULES = ("size_ratio", "probability")
+
+
+def check_overlap_rule(rule: str) -> str:
+    """``rule``, refusing an unknown one with the known ones."""
+    if rule not in OVERLAP_RULES:
+        raise ParameterError(
+            f"unknown overlap rule '{rule}'; expected one of {', '.join(OVERLAP_RULES)}"
+        )
+    return rule
 
 
 class Canvas:
@@ -22,17 +37,24 @@ class Canvas:
     ----------
     features : FrameFeatures
         Supplies the region graph and pixel counts.
+    overlap : {"size_ratio", "probability"}
+        The rule for overlaps (see :data:`OVERLAP_RULES`).
     """
 
-    def __init__(self, features):
-        self.features = features
+    def __init__(self, features, overlap: str = "size_ratio"):
+        self.features, self.overlap = features, check_overlap_rule(overlap)
         self.size = features.pixel_count.astype(np.float64)
         self.label = np.zeros(features.n_regions, np.int64)
         self.segment = np.full(features.n_regions, -1, np.int64)
+        self.prob = np.zeros(features.n_regions, np.float64)
         self._next_segment = 0
 
-    def add(self, class_id: int, mask: np.ndarray) -> None:
-        """Lay the connected components of region ``mask`` as segments of ``class_id``."""
+    def add(self, class_id: int, mask: np.ndarray, prob: np.ndarray | None = None) -> None:
+        """Lay the connected components of region ``mask`` as segments of ``class_id``;
+        ``prob`` holds the category's ``(R,)`` unary probabilities (the ``"probability"`` rule
+        needs them)."""
+        if self.overlap == "probability" and prob is None:
+            raise ParameterError("the probability overlap rule needs the category's probabilities")
         comp = components(self.features, mask)
         n_new = comp.max() + 1
         if n_new <= 0:
@@ -42,7 +64,9 @@ class Canvas:
         inside = comp >= 0
         free = inside & (self.segment < 0)
         clash = inside & (self.segment >= 0)
-        if clash.any():
+        if clash.any() and self.overlap == "probability":
+            free |= clash & (prob > self.prob)
+        elif clash.any():
             old, new = self.segment[clash], new_ids[clash]
             seg_size = np.bincount(
                 self.segment[self.segment >= 0],
@@ -62,6 +86,8 @@ class Canvas:
             free |= take
         self.label[free] = class_id
         self.segment[free] = new_ids[free]
+        if prob is not None:
+            self.prob[free] = prob[free]
 
     def fill(self, class_ids: list[int], probs: list[np.ndarray]) -> None:
         """Give every region still without a label the class of ``class_ids`` whose ``(R,)``
@@ -74,10 +100,11 @@ class Canvas:
     def fork(self) -> Canvas:
         """An independent copy (for search over orders)."""
         twin = Canvas.__new__(Canvas)
-        twin.features, twin.size = self.features, self.size
-        twin.label, twin.segment, twin._next_segment = (
+        twin.features, twin.size, twin.overlap = self.features, self.size, self.overlap
+        twin.label, twin.segment, twin.prob, twin._next_segment = (
             self.label.copy(),
             self.segment.copy(),
+            self.prob.copy(),
             self._next_segment,
         )
         return twin

@@ -90,9 +90,9 @@ class Episode:
     def __init__(self, obs: Observation, scenario: Scenario):
         scenario.check(obs)
         self.obs, self.scenario = obs, scenario
-        self.canvas = Canvas(obs.features)
+        self.canvas = Canvas(obs.features, scenario.overlap)
         for name in scenario.background:
-            self.canvas.add(obs.class_ids[name], obs.masks[name])
+            self.canvas.add(obs.class_ids[name], obs.masks[name], obs.probs[name])
         self.class_ids = [obs.class_ids[n] for n in scenario.background]
         self.taken: list[int] = []
         self.value = self._score() if obs.features.label_hist is not None else 0.0
@@ -116,7 +116,7 @@ class Episode:
         if action in self.taken:
             raise RlsegError(f"action {self.scenario.actions[action]!r} was already taken")
         name = self.scenario.actions[action]
-        self.canvas.add(self.obs.class_ids[name], self.obs.masks[name])
+        self.canvas.add(self.obs.class_ids[name], self.obs.masks[name], self.obs.probs[name])
         self.class_ids.append(self.obs.class_ids[name])
         self.taken.append(action)
         if not scored:

@@ -53,8 +53,10 @@ def plan_run(
     scene: str | None = None,
     policy: str | None = None,
     policy_file: str | Path | None = None,
+    overlap: str = "size_ratio",
 ) -> RunPlan:
-    """Resolve the categories, models and policy of a run (see the module docstring)."""
+    """Resolve the categories, models and policy of a run (see the module docstring); masks'
+    overlaps are resolved by ``overlap`` (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`)."""
     if labels is not None and scene is not None:
         raise ParameterError("give labels or a scene, not both")
     if policy is not None and policy_file is not None:
@@ -67,7 +69,7 @@ def plan_run(
         background = set(registry.background)
         objects = sorted((n for n in names if n not in background), key=lambda n: -frames.get(n, 0))
         names = [n for n in names if n in background] + objects
-    scenario = scenario_for(registry, names)
+    scenario = scenario_for(registry, names, overlap)
     loaded = load_models(registry, folder, scenario.names, extractor)
     if policy is None and policy_file is None:
         policy_file = scene_policy_file(folder, scene)

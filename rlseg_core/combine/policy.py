@@ -109,7 +109,11 @@ def choose_policy(
                 f"{policy_file}: policy was learned for actions {known}; it cannot order {unknown}"
             )
         allowed = [known.index(a) for a in scenario.actions]
-        return learned, allowed, Scenario(scenario.background, known, learned.scenario.reward)
+        return (
+            learned,
+            allowed,
+            Scenario(scenario.background, known, learned.scenario.reward, scenario.overlap),
+        )
     chosen = make_policy(registry, policy or registry.config.defaults["policy"], scenario)
     if chosen.needs_fitting:
         raise RlsegError(

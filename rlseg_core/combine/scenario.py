@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from rlseg_core.combine.canvas import check_overlap_rule
 from rlseg_core.errors import ParameterError, RlsegError
 
 REWARDS = ("total", "improvement")
@@ -18,14 +19,18 @@ class Scenario:
     ``reward`` is what a step earns while learning: ``"improvement"`` (default), the change of the
     map's frequency-weighted Jaccard, or ``"total"``, the score itself as in the paper's MDP.
     The improvement gave LSPI policies with larger reward curves on NYUv2 (see README).
+    ``overlap`` is the rule for a mask's overlap with laid regions
+    (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`; the paper's segment-size ratio by default).
     """
 
     background: list[str]
     actions: list[str]
     reward: str = "improvement"
+    overlap: str = "size_ratio"
     names: list[str] = field(init=False)
 
     def __post_init__(self):
+        check_overlap_rule(self.overlap)
         if self.reward not in REWARDS:
             raise ParameterError(
                 f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}"
@@ -51,8 +56,9 @@ class Scenario:
             )
 
 
-def scenario_for(registry, names: Sequence[str]) -> Scenario:
+def scenario_for(registry, names: Sequence[str], overlap: str = "size_ratio") -> Scenario:
     """The scenario laying ``names``: the registry's background categories among them first (in
-    the registry's order), the others as actions (in the given order)."""
+    the registry's order), the others as actions (in the given order), overlaps resolved by
+    ``overlap``."""
     background = [b for b in registry.background if b in names]
-    return Scenario(background, [n for n in names if n not in background])
+    return Scenario(background, [n for n in names if n not in background], overlap=overlap)

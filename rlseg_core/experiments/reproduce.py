@@ -45,7 +45,8 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ReproduceConfig:
-    """What to run. The defaults are the paper's protocol."""
+    """What to run. The defaults are the paper's protocol; ``overlap`` is the combination's rule
+    for overlapping masks (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`)."""
 
     scenes: list[str] | None = None
     folds: int = 3
@@ -56,6 +57,7 @@ class ReproduceConfig:
     optimal_objects: int = 5
     qualitative_frames: int = 4
     jobs: int = 1
+    overlap: str = "size_ratio"
 
 
 class Reproduction:
@@ -224,6 +226,7 @@ class Reproduction:
             "background": scenario.background,
             "actions": scenario.actions,
             "reward": scenario.reward,
+            "overlap": scenario.overlap,
             "folds": self.config.folds,
             "policies": params,
             "seed": self.registry.config.defaults["seed"],
@@ -235,6 +238,7 @@ class Reproduction:
         return scenario_for(
             self.registry,
             [n for n in self.registry.background + list(objects) if n in self.trained],
+            self.config.overlap,
         )
 
     def _train(self, names: list[str]) -> dict:

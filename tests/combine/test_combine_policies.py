@@ -17,7 +17,7 @@ from rlseg_core.combine.policy import (
     save_policy,
 )
 from rlseg_core.combine.scenario import Scenario, scenario_for
-from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.experiments.scenes import cross_validate, observe_frames
 from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.segmenter.training import load_models
@@ -44,6 +44,33 @@ def test_large_new_segment_loses_overlap_with_a_small_existing_one_and_vice_vers
     canvas.add(7, mask(10, range(0, 9)))  # big A
     canvas.add(5, mask(10, [8, 9]))  # small B: |C|/|B| = 1/2 > |C|/|A| = 1/9
     assert canvas.label.tolist() == [7] * 8 + [5, 5]
+
+
+def test_probability_rule_gives_each_overlapped_region_to_the_more_probable_category():
+    f = chain_features([1] * 6)
+    canvas = Canvas(f, overlap="probability")
+    canvas.add(7, mask(6, range(6)), np.array([0.9, 0.9, 0.4, 0.4, 0.6, 0.6]))
+    # a small segment would win all its overlap by size ratio; here only where it is likelier
+    canvas.add(5, mask(6, [1, 2, 3]), np.array([0.0, 0.8, 0.5, 0.3, 0.0, 0.0]))
+    assert canvas.label.tolist() == [7, 7, 5, 7, 7, 7]
+    assert canvas.prob.tolist() == [0.9, 0.9, 0.5, 0.4, 0.6, 0.6]
+    twin = canvas.fork()
+    twin.add(9, mask(6, [5]), np.array([0, 0, 0, 0, 0, 0.7]))
+    assert twin.label[5] == 9 and canvas.label[5] == 7 and canvas.prob[5] == 0.6
+    size_ratio = Canvas(f)
+    size_ratio.add(7, mask(6, range(6)))
+    size_ratio.add(5, mask(6, [1, 2, 3]))
+    assert size_ratio.label.tolist() == [7, 5, 5, 5, 7, 7]
+
+
+def test_unknown_overlap_rule_and_missing_probabilities_are_refused():
+    f = chain_features([1] * 3)
+    with pytest.raises(ParameterError, match="unknown overlap rule 'votes'.*size_ratio"):
+        Canvas(f, overlap="votes")
+    with pytest.raises(ParameterError, match="unknown overlap rule"):
+        Scenario(["wall"], ["bed"], overlap="votes")
+    with pytest.raises(ParameterError, match="needs the category's probabilities"):
+        Canvas(f, overlap="probability").add(5, mask(3, [0]))
 
 
 def test_fill_gives_leftover_regions_their_most_probable_laid_class():

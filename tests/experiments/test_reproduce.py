@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -72,3 +73,16 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     )
     again.run()
     assert again.ran == []
+
+    # another overlap rule is another experiment: the scene step runs again, features and
+    # models are reused
+    other = Reproduction(
+        registry,
+        sample,
+        out,
+        replace(config, overlap="probability"),
+        cache_dir=cache.folder.parent,
+        models_dir=tmp_path / "models",
+    )
+    other.run()
+    assert other.ran == ["scene-living_room"] and other.skipped == ["features", "models"]
