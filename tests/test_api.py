@@ -40,7 +40,8 @@ def test_segment_numpy_frame_in_metres_and_millimetres(scene_models, frame):
     assert len(result.steps) == 3 and np.array_equal(result.steps[-1], result.label)
     assert set(result.probabilities) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
     # every laid background class is in the map (models trained on 18 sample frames: no more)
-    assert result.class_names[0] == "wall" and {1, 2} <= set(np.unique(result.label).tolist())
+    laid = set(np.unique(result.label).tolist()) - {0}
+    assert result.class_names[0] == "wall" and 1 in laid and len(laid) >= 3
     millimetres = np.nan_to_num(frame.depth * 1000).round().astype(np.uint16)
     again = seg.segment(frame.rgb, millimetres, depth_scale=1000)
     assert (again.label == result.label).mean() > 0.95  # the same frame up to millimetre rounding

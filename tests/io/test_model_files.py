@@ -136,13 +136,16 @@ def _cycle(left):
 )
 @pytest.mark.parametrize("part", ["unary", "presence"])
 def test_tree_indices_and_values_are_checked_before_use(
-    chair_copy, registry, cache, part, attack, message
+    tmp_path, scene_models, registry, cache, part, attack, message
 ):
-    with np.load(chair_copy / f"{part}.npz") as data:
+    name = "chair" if part == "unary" else "wall"  # the sample's wall has a presence classifier
+    folder = tmp_path / name
+    shutil.copytree(scene_models / name, folder)
+    with np.load(folder / f"{part}.npz") as data:
         arrays = {k: data[k] for k in data.files}
-    _rewrite(chair_copy, part, **attack(arrays))
+    _rewrite(folder, part, **attack(arrays))
     with pytest.raises(ModelError, match=message):
-        load_segmenter(registry, chair_copy.parent, "chair", cache.extractor)
+        load_segmenter(registry, tmp_path, name, cache.extractor)
 
 
 class _Payload:
