@@ -157,8 +157,13 @@ class LocalPatternBlock:
         return {"radii": list(self.radii), "sigma": self.sigma, "tolerance": self.tolerance}
 
     @property
+    def n_codes(self) -> int:
+        """Uniform codes per radius: 0..8 set bits, and one for every non-uniform pattern."""
+        return len(self._OFFSETS) + 2
+
+    @property
     def names(self) -> list[str]:
-        return [f"r{r}_u{u}" for r in self.radii for u in range(len(self._OFFSETS) + 2)]
+        return [f"r{r}_u{u}" for r in self.radii for u in range(self.n_codes)]
 
     def codes(self, lightness: np.ndarray, radius: int) -> np.ndarray:
         """``(H, W)`` uniform pattern code (0..9) of every pixel at ``radius`` (edge-padded)."""
@@ -173,8 +178,9 @@ class LocalPatternBlock:
 
     def compute(self, ctx: RegionContext) -> np.ndarray:
         lightness = cv2.GaussianBlur(ctx.lab[..., 0], (0, 0), self.sigma)
-        n_codes = len(self._OFFSETS) + 2
-        return np.hstack([ctx.histogram(self.codes(lightness, r), n_codes) for r in self.radii])
+        return np.hstack(
+            [ctx.histogram(self.codes(lightness, r), self.n_codes) for r in self.radii]
+        )
 
 
 class GeometryBlock:

@@ -137,6 +137,19 @@ def add_models_option(parser, required: bool = True) -> None:
     )
 
 
+def add_overlap_option(parser) -> None:
+    """``--overlap``: the combination's rule for a region two laid masks cover."""
+    from rlseg_core.combine.canvas import OVERLAP_RULES
+
+    parser.add_argument(
+        "--overlap",
+        choices=OVERLAP_RULES,
+        default=OVERLAP_RULES[0],
+        help="who gets a region two laid masks cover: the paper's segment-size ratio (default) "
+        "or the category of the larger unary probability",
+    )
+
+
 def add_split_option(parser, default: str, help: str = "frames of this split") -> None:
     """``--split``: train, test or all frames."""
     parser.add_argument("--split", choices=["train", "test", "all"], default=default, help=help)

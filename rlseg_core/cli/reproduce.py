@@ -7,8 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from rlseg_core.cli.common import at_least_two, backend, open_registry
-from rlseg_core.combine.canvas import OVERLAP_RULES
+from rlseg_core.cli.common import add_overlap_option, at_least_two, backend, open_registry
 from rlseg_core.io.dataset import sample_dataset_path
 
 
@@ -80,12 +79,7 @@ def add_commands(sub, parents) -> None:
         action="store_true",
         help="skip the living-room control sets and the optimal-order comparison",
     )
-    p.add_argument(
-        "--overlap",
-        choices=OVERLAP_RULES,
-        default="size_ratio",
-        help="who gets a region two laid masks cover (default: the paper's %(default)s)",
-    )
+    add_overlap_option(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(

@@ -11,6 +11,7 @@ from tqdm.auto import tqdm
 
 from rlseg_core.cli.common import (
     add_models_option,
+    add_overlap_option,
     add_split_option,
     non_negative_int,
     open_cache,
@@ -19,7 +20,6 @@ from rlseg_core.cli.common import (
     positive_float,
     refuse_conflicting_choices,
 )
-from rlseg_core.combine.canvas import OVERLAP_RULES
 from rlseg_core.errors import RlsegError
 
 
@@ -201,13 +201,7 @@ def _add_choice_options(p) -> None:
         help="policy plugin by name (default: the models' learned policy of --scene, else fixed)",
     )
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
-    p.add_argument(
-        "--overlap",
-        choices=OVERLAP_RULES,
-        default="size_ratio",
-        help="who gets a region two laid masks cover: the paper's segment-size ratio, or the "
-        "category of the larger unary probability",
-    )
+    add_overlap_option(p)
     p.add_argument(
         "--fill",
         action="store_true",
