@@ -93,6 +93,11 @@ VARIANTS = {
         **ALL_BLOCKS,
         **CONTEXT,
     },
+    "hgb, all data, bias up to +4, every feature block, early stopping": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "early_stopping": True,
+    },
 }
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.mdp import observe
 from rlseg_core.combine.plan import plan_run
 from rlseg_core.combine.play import segment_observation
@@ -84,7 +85,7 @@ class Segmenter:
         policy: str | None = None,
         policy_file: str | Path | None = None,
         registry: Registry | str | Path | None = None,
-        overlap: str = "size_ratio",
+        overlap: str = DEFAULT_OVERLAP,
     ) -> Segmenter:
         """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
         trained one, and a policy by name or from a policy file.
@@ -106,9 +107,9 @@ class Segmenter:
             (see :mod:`rlseg_core.combine.plan`).
         registry : Registry or path, optional
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
-        overlap : {"size_ratio", "probability"}
-            Who gets a region two laid masks cover: the paper's segment-size-ratio rule, or the
-            category with the larger unary probability there.
+        overlap : {"probability", "size_ratio"}
+            Who gets a region two laid masks cover: the category with the larger unary
+            probability there (default), or the paper's segment-size-ratio rule.
         """
         if not isinstance(registry, Registry):
             registry = Registry(registry)

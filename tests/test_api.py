@@ -63,9 +63,9 @@ def test_fill_labels_every_pixel_with_a_laid_category(scene_models, frame):
 
 def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, sample):
     labels = "wall,floor,ceiling,sofa,table,chair"
-    size_ratio = Segmenter.load(scene_models, labels=labels)
-    seg = Segmenter.load(scene_models, labels=labels, overlap="probability")
-    assert seg.scenario.overlap == "probability"
+    size_ratio = Segmenter.load(scene_models, labels=labels, overlap="size_ratio")
+    seg = Segmenter.load(scene_models, labels=labels)
+    assert seg.scenario.overlap == "probability" and size_ratio.scenario.overlap == "size_ratio"
     names = {seg.registry.category(n).class_id: n for n in seg.scenario.names}
     disagreements = 0
     for frame in sample.subset("test"):

@@ -139,14 +139,14 @@ def add_models_option(parser, required: bool = True) -> None:
 
 def add_overlap_option(parser) -> None:
     """``--overlap``: the combination's rule for a region two laid masks cover."""
-    from rlseg_core.combine.canvas import OVERLAP_RULES
+    from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
 
     parser.add_argument(
         "--overlap",
         choices=OVERLAP_RULES,
-        default=OVERLAP_RULES[0],
-        help="who gets a region two laid masks cover: the paper's segment-size ratio (default) "
-        "or the category of the larger unary probability",
+        default=DEFAULT_OVERLAP,
+        help="who gets a region two laid masks cover: the category of the larger unary "
+        "probability, or by the paper's segment-size ratio (default: %(default)s)",
     )
 
 

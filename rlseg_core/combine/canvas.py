@@ -4,10 +4,11 @@ Masks are sets of regions of one superpixel map, so the combination works on reg
 (weighted by their pixel counts) and is exact at pixel level. Background categories are laid
 first, then objects in a policy's order. A new segment ``B`` (a connected component of the
 new mask) takes the free regions it covers. Where it overlaps laid regions, one of
-:data:`OVERLAP_RULES` decides: ``"size_ratio"`` (the paper's) gives the overlap ``C`` with an
+:data:`OVERLAP_RULES` decides: ``"probability"`` (:data:`DEFAULT_OVERLAP`) gives each
+overlapped region to the category whose unary probability there is the larger, so the final
+map does not depend on the order; ``"size_ratio"`` (the paper's) gives the overlap ``C`` with an
 existing segment ``A`` to the label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small
-object lying on a large one (a pillow on a bed) wins its overlap; ``"probability"`` gives each
-overlapped region to the category whose unary probability there is the larger.
+object lying on a large one (a pillow on a bed) wins its overlap.
 """
 
 from __future__ import annotations
@@ -18,7 +19,13 @@ from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import components
 
 #: How a new mask's overlap with laid regions is resolved.
-OVERLAP_RULES = ("size_ratio", "probability")
+OVERLAP_RULES = ("probability", "size_ratio")
+
+#: The rule of every run unless it says otherwise. Chosen by 2-fold validation over the 795
+#: train frames (``benchmarks/combination_validation.py``, every trainable category laid):
+#: pixel accuracy 49.8 vs 44.8, mIoU 18.4 vs 16.1 and the paper's reward 0.371 vs 0.310 with
+#: the paper's rule.
+DEFAULT_OVERLAP = "probability"
 
 
 def check_overlap_rule(rule: str) -> str:
@@ -37,11 +44,11 @@ class Canvas:
     ----------
     features : FrameFeatures
         Supplies the region graph and pixel counts.
-    overlap : {"size_ratio", "probability"}
+    overlap : {"probability", "size_ratio"}
         The rule for overlaps (see :data:`OVERLAP_RULES`).
     """
 
-    def __init__(self, features, overlap: str = "size_ratio"):
+    def __init__(self, features, overlap: str = DEFAULT_OVERLAP):
         self.features, self.overlap = features, check_overlap_rule(overlap)
         self.size = features.pixel_count.astype(np.float64)
         self.label = np.zeros(features.n_regions, np.int64)

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import Policy, choose_policy
 from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.errors import ParameterError
@@ -53,7 +54,7 @@ def plan_run(
     scene: str | None = None,
     policy: str | None = None,
     policy_file: str | Path | None = None,
-    overlap: str = "size_ratio",
+    overlap: str = DEFAULT_OVERLAP,
 ) -> RunPlan:
     """Resolve the categories, models and policy of a run (see the module docstring); masks'
     overlaps are resolved by ``overlap`` (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`)."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from rlseg_core.combine.canvas import check_overlap_rule
+from rlseg_core.combine.canvas import DEFAULT_OVERLAP, check_overlap_rule
 from rlseg_core.errors import ParameterError, RlsegError
 
 REWARDS = ("total", "improvement")
@@ -26,7 +26,7 @@ class Scenario:
     background: list[str]
     actions: list[str]
     reward: str = "improvement"
-    overlap: str = "size_ratio"
+    overlap: str = DEFAULT_OVERLAP
     names: list[str] = field(init=False)
 
     def __post_init__(self):
@@ -56,7 +56,7 @@ class Scenario:
             )
 
 
-def scenario_for(registry, names: Sequence[str], overlap: str = "size_ratio") -> Scenario:
+def scenario_for(registry, names: Sequence[str], overlap: str = DEFAULT_OVERLAP) -> Scenario:
     """The scenario laying ``names``: the registry's background categories among them first (in
     the registry's order), the others as actions (in the given order), overlaps resolved by
     ``overlap``."""

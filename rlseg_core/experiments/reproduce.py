@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.errors import RlsegError
@@ -45,8 +46,9 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ReproduceConfig:
-    """What to run. The defaults are the paper's protocol; ``overlap`` is the combination's rule
-    for overlapping masks (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`)."""
+    """What to run. The defaults are the paper's protocol, except ``overlap``, the combination's
+    rule for overlapping masks: :data:`~rlseg_core.combine.canvas.DEFAULT_OVERLAP`, chosen by
+    validation on the train frames (``"size_ratio"`` is the paper's)."""
 
     scenes: list[str] | None = None
     folds: int = 3
@@ -57,7 +59,7 @@ class ReproduceConfig:
     optimal_objects: int = 5
     qualitative_frames: int = 4
     jobs: int = 1
-    overlap: str = "size_ratio"
+    overlap: str = DEFAULT_OVERLAP
 
 
 class Reproduction:

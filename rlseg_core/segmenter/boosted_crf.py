@@ -56,6 +56,9 @@ class BoostedCRFSegmenter:
         AdaBoost learning rate (histogram gradient boosting uses 0.1).
     max_leaf_nodes : int
         Leaves per histogram-gradient-boosting tree.
+    early_stopping : bool
+        Histogram gradient boosting only: stop adding trees once the loss on a tenth of the
+        examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
     feature_blocks : list of str, optional
         Use only these feature blocks' columns (default: all).
     context : list of {"neighbours", "frame"}
@@ -114,6 +117,7 @@ class BoostedCRFSegmenter:
         max_depth: int = 2,
         learning_rate: float = 0.5,
         max_leaf_nodes: int = 31,
+        early_stopping: bool = False,
         feature_blocks: Sequence[str] | None = None,
         context: Sequence[str] = (),
         context_blocks: Sequence[str] = ("colour", "geometry", "perspective"),
@@ -145,6 +149,7 @@ class BoostedCRFSegmenter:
             max_depth=int(max_depth),
             learning_rate=float(learning_rate),
             max_leaf_nodes=int(max_leaf_nodes),
+            early_stopping=bool(early_stopping),
             feature_blocks=list(feature_blocks) if feature_blocks else None,
             context=check_context(context, where),
             context_blocks=list(context_blocks),
@@ -203,7 +208,9 @@ class BoostedCRFSegmenter:
                 max_depth=p["max_depth"] or None,
                 max_leaf_nodes=p["max_leaf_nodes"],
                 learning_rate=0.1,
-                early_stopping=False,
+                early_stopping=p["early_stopping"],
+                validation_fraction=0.1,
+                n_iter_no_change=10,
                 random_state=p["seed"],
             )
         return AdaBoostClassifier(

@@ -78,11 +78,22 @@ def is_current(folder: Path, model, feature_hash: str, fingerprint: str) -> bool
         return False
     return (
         manifest.get("segmenter") == model.name
-        and manifest.get("params") == model.params
+        and _same_params(model, manifest.get("params"))
         and manifest.get("feature_hash") == feature_hash
         and manifest.get("training_fingerprint") == fingerprint
         and manifest.get("class_id") == model.category.class_id
     )
+
+
+def _same_params(model, stored) -> bool:
+    """Whether a model file's ``stored`` parameters are ``model``'s (a parameter the segmenter
+    gained after the file was written counts at its default)."""
+    if not isinstance(stored, dict):
+        return False
+    try:
+        return type(model)(model.category, model.feature_names, **stored).params == model.params
+    except (RlsegError, TypeError, ValueError):
+        return False
 
 
 def train_categories(

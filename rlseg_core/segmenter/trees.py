@@ -37,6 +37,30 @@ ARRAYS = {
 }
 
 
+#: Deepest ensemble walked on its complete layout (``2**depth`` leaf positions a tree); deeper
+#: ones, whose complete trees would be too large, are walked node by node.
+COMPLETE_DEPTH_LIMIT = 12
+
+
+class _Flat:
+    """The rows of ``X`` flattened for the level-by-level walk of ``trees`` trees of ``width``
+    positions each."""
+
+    def __init__(self, X: np.ndarray, trees: int, width: int):
+        self.values = X.ravel()
+        self.row_start = (np.arange(X.shape[0]) * X.shape[1])[:, None]
+        self.tree_offset = (np.arange(trees) * width)[None, :]
+        # without missing values, one comparison decides
+        self.missing = bool(np.isnan(self.values).any())
+
+    def goes_left(self, at, feature, threshold, missing_left) -> np.ndarray:
+        """Whether each row goes left at the nodes ``at`` (flat indices into the flat node
+        arrays ``feature``, ``threshold`` and ``missing_left``, the side of a NaN)."""
+        x = self.values[self.row_start + feature[at]]
+        go_left = x <= threshold[at]
+        return np.where(np.isnan(x), missing_left[at], go_left) if self.missing else go_left
+
+
 @dataclass(frozen=True, eq=False)
 class TreeEnsemble:
     """An additive ensemble of binary decision trees, padded to a common node count.
@@ -185,27 +209,66 @@ class TreeEnsemble:
 
     # -- evaluation -----------------------------------------------------------------------------
     def decision_function(self, X: np.ndarray) -> np.ndarray:
-        """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's."""
+        """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's.
+
+        Ensembles of at most :data:`COMPLETE_DEPTH_LIMIT` levels are walked on their complete
+        layout (:attr:`_complete`), deeper ones node by node (:meth:`_walk_nodes`); both give
+        the same numbers.
+        """
         X = np.asarray(X)
         if X.ndim != 2 or X.shape[1] != self.n_features:
             raise ModelError(
                 f"tree ensemble expects {self.n_features} feature columns, got an array of shape "
                 f"{X.shape}"
             )
-        t, width = self.feature.shape
-        feature, threshold, children = self.feature.ravel(), self.threshold.ravel(), self._children
-        offset = (np.arange(t) * width)[None, :]
-        row_start = (np.arange(X.shape[0]) * X.shape[1])[:, None]
-        values = X.ravel()
-        node = np.broadcast_to(offset, (X.shape[0], t))
-        missing = bool(np.isnan(values).any())  # without missing values, one comparison decides
+        if self.depth > COMPLETE_DEPTH_LIMIT:
+            return self._walk_nodes(X)
+        feature, threshold, missing_left, leaf_value = self._complete
+        t, inner = feature.shape
+        nodes = (feature.ravel(), threshold.ravel(), missing_left.ravel())
+        flat = _Flat(X, t, inner)
+        node = np.zeros((X.shape[0], t), np.intp)  # heap position: children of p are 2p+1, 2p+2
         for _ in range(self.depth):
-            x = values[row_start + feature[node]]
-            go_left = x <= threshold[node]
-            if missing:
-                go_left = np.where(np.isnan(x), self.missing_left.ravel()[node], go_left)
-            node = children[node, go_left.view(np.uint8)]
+            at = flat.tree_offset + node
+            node = 2 * node + 2 - flat.goes_left(at, *nodes)
+        leaf = (np.arange(t) * (inner + 1))[None, :] + node - inner
+        return self.bias + leaf_value.ravel()[leaf].sum(axis=1)
+
+    def _walk_nodes(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`decision_function` by following each tree's child indices, level by level."""
+        t, width = self.feature.shape
+        flat = _Flat(X, t, width)
+        node = np.broadcast_to(flat.tree_offset, (X.shape[0], t))
+        for _ in range(self.depth):
+            go_left = flat.goes_left(
+                node, self.feature.ravel(), self.threshold.ravel(), self.missing_left.ravel()
+            )
+            node = self._children[node, go_left.view(np.uint8)]
         return self.bias + self.value.ravel()[node].sum(axis=1)
+
+    @cached_property
+    def _complete(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The trees as complete binary trees of :attr:`depth` levels, in heap order: split
+        feature, threshold and missing side of the ``2**depth - 1`` inner positions ``(T, I)``
+        and the value of the ``2**depth`` leaf positions ``(T, I + 1)``. A leaf reached before
+        the last level fills every position below it (its children are itself), so a walk of
+        exactly ``depth`` levels ends on its value (computed once per ensemble)."""
+        t = self.feature.shape[0]
+        trees = np.arange(t)[:, None]
+        node = np.zeros((t, 1), np.int64)
+        levels = []
+        for _ in range(self.depth):
+            levels.append(node)
+            # position i of a level has children 2i and 2i + 1 on the next
+            node = np.stack([self.left[trees, node], self.right[trees, node]], axis=-1)
+            node = node.reshape(t, -1)
+        inner = np.concatenate(levels, axis=1) if levels else np.zeros((t, 0), np.int64)
+        return (
+            self.feature[trees, inner],
+            self.threshold[trees, inner],
+            self.missing_left[trees, inner],
+            self.value[trees, node],
+        )
 
     @cached_property
     def _children(self) -> np.ndarray:

@@ -27,7 +27,7 @@ def test_small_object_on_a_big_one_wins_its_overlap_either_way():
     f = chain_features([4] * 8 + [18] * 2)  # a bed (4) with a pillow (18) on it
     bed, pillow = mask(10, range(10)), mask(10, [8, 9])
     for first, second in (((4, bed), (18, pillow)), ((18, pillow), (4, bed))):
-        canvas = Canvas(f)
+        canvas = Canvas(f, overlap="size_ratio")
         canvas.add(*first)
         canvas.add(*second)
         assert canvas.label.tolist() == [4] * 8 + [18] * 2
@@ -35,12 +35,12 @@ def test_small_object_on_a_big_one_wins_its_overlap_either_way():
 
 def test_large_new_segment_loses_overlap_with_a_small_existing_one_and_vice_versa():
     f = chain_features([1] * 10)
-    canvas = Canvas(f)
+    canvas = Canvas(f, overlap="size_ratio")
     canvas.add(5, mask(10, [0, 1, 2]))  # small segment A
     # big B overlaps A at region 2: |C|/|A| = 1/3 > |C|/|B| = 1/8
     canvas.add(7, mask(10, range(2, 10)))
     assert canvas.label.tolist() == [5, 5, 5] + [7] * 7
-    canvas = Canvas(f)
+    canvas = Canvas(f, overlap="size_ratio")
     canvas.add(7, mask(10, range(0, 9)))  # big A
     canvas.add(5, mask(10, [8, 9]))  # small B: |C|/|B| = 1/2 > |C|/|A| = 1/9
     assert canvas.label.tolist() == [7] * 8 + [5, 5]
@@ -57,7 +57,7 @@ def test_probability_rule_gives_each_overlapped_region_to_the_more_probable_cate
     twin = canvas.fork()
     twin.add(9, mask(6, [5]), np.array([0, 0, 0, 0, 0, 0.7]))
     assert twin.label[5] == 9 and canvas.label[5] == 7 and canvas.prob[5] == 0.6
-    size_ratio = Canvas(f)
+    size_ratio = Canvas(f, overlap="size_ratio")
     size_ratio.add(7, mask(6, range(6)))
     size_ratio.add(5, mask(6, [1, 2, 3]))
     assert size_ratio.label.tolist() == [7, 5, 5, 5, 7, 7]
@@ -70,12 +70,12 @@ def test_unknown_overlap_rule_and_missing_probabilities_are_refused():
     with pytest.raises(ParameterError, match="unknown overlap rule"):
         Scenario(["wall"], ["bed"], overlap="votes")
     with pytest.raises(ParameterError, match="needs the category's probabilities"):
-        Canvas(f, overlap="probability").add(5, mask(3, [0]))
+        Canvas(f).add(5, mask(3, [0]))  # the default rule is the probability rule
 
 
 def test_fill_gives_leftover_regions_their_most_probable_laid_class():
     f = chain_features([1] * 4)
-    canvas = Canvas(f)
+    canvas = Canvas(f, overlap="size_ratio")
     canvas.add(5, mask(4, [0]))
     canvas.fill([5, 7], [np.array([0.9, 0.2, 0.6, 0.5]), np.array([0.1, 0.3, 0.4, 0.5])])
     # laid regions keep their label; the others take the larger probability (the first on ties)
@@ -98,7 +98,8 @@ def synthetic_scenario(n_frames=30, seed=0):
     """Three objects; in each frame one is really there (high prior, correct mask), two are false
     alarms."""
     rng = np.random.default_rng(seed)
-    scenario = Scenario(["wall"], ["sofa", "table", "chair"])
+    # every probability is 0.5, so overlaps go by the segment-size ratio
+    scenario = Scenario(["wall"], ["sofa", "table", "chair"], overlap="size_ratio")
     ids = {"wall": 1, "sofa": 6, "table": 7, "chair": 5}
     observations = []
     for n in range(n_frames):

@@ -80,7 +80,7 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
         registry,
         sample,
         out,
-        replace(config, overlap="probability"),
+        replace(config, overlap="size_ratio"),
         cache_dir=cache.folder.parent,
         models_dir=tmp_path / "models",
     )

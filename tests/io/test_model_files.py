@@ -53,6 +53,25 @@ def test_tree_ensemble_equals_the_estimator_it_was_made_from(tmp_path, examples,
     loaded = TreeEnsemble.load(tmp_path / "e.npz")
     assert np.allclose(loaded.decision_function(data), estimator.decision_function(data), atol=1e-9)
     assert np.allclose(loaded.predict_proba(data), estimator.predict_proba(data)[:, 1], atol=1e-9)
+    # the complete-tree walk gives exactly the node walk's numbers, missing values included
+    assert np.array_equal(loaded.decision_function(data), loaded._walk_nodes(data))
+
+
+def test_deep_ensembles_are_walked_node_by_node_with_the_same_numbers(examples, monkeypatch):
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from rlseg_core.segmenter import trees
+
+    X, y = examples
+    estimator = HistGradientBoostingClassifier(max_iter=10, max_leaf_nodes=63, random_state=0)
+    estimator.fit(X, y)
+    complete = TreeEnsemble.from_estimator(estimator).decision_function(X)
+    monkeypatch.setattr(trees, "COMPLETE_DEPTH_LIMIT", 3)
+    deep = TreeEnsemble.from_estimator(estimator)
+    assert deep.depth > 3
+    assert np.array_equal(deep.decision_function(X), complete)
+    assert "_complete" not in vars(deep)  # its complete layout was never built
+    assert np.allclose(complete, estimator.decision_function(X), atol=1e-9)
 
 
 def test_mean_of_ensembles_gives_the_mean_decision_value(examples):

@@ -323,3 +323,44 @@ def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_f
     assert refitted["positives"] > once["positives"]
     # the calibration learned on the held-out frames is kept
     assert models[1].crf_weights_ == models[0].crf_weights_
+
+
+def test_early_stopping_keeps_fewer_trees(registry, cache, train_features):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    sizes = [
+        BoostedCRFSegmenter(
+            registry.category("floor"),
+            names,
+            classifier="hgb",
+            n_estimators=200,
+            early_stopping=stop,
+        )
+        .fit(train_features, cooc)
+        .unary_.feature.shape[0]
+        for stop in (False, True)
+    ]
+    assert sizes[0] == 200 and 10 < sizes[1] < 200
+
+
+def test_a_model_file_from_before_a_new_parameter_is_still_current(
+    tmp_path, models, registry, cache, train_features
+):
+    import shutil
+
+    from rlseg_core.segmenter.training import is_current, make_segmenter, training_fingerprint
+
+    folder = tmp_path / "floor"
+    shutil.copytree(models / "floor", folder)
+    fingerprint = training_fingerprint(train_features)
+    model = make_segmenter(registry, "floor", cache.extractor.feature_names)
+    assert is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    del manifest["params"]["early_stopping"]  # as written before the parameter existed
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    manifest["params"]["early_stopping"] = True  # another value is another model
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert not is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    manifest["params"]["no_such_parameter"] = 1
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert not is_current(folder, model, cache.extractor.config_hash, fingerprint)

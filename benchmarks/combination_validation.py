@@ -1,0 +1,140 @@
+"""Combination rules of the binary masks, measured by validation on the train frames.
+
+The 795 train frames are split into seeded folds (``--folds``, default 2); each fold's frames
+are segmented by category models trained on the other folds (kept under ``--models-root`` and
+reused when current), and the test frames are never read. Every category with labelled pixels
+in each fitting part is laid (``--categories``: ``all`` or a comma-separated list), the
+background first and the objects by how many fitting frames contain them (the ``fixed`` order
+of a label subset). Each combination (overlap rule, with or without filling the regions no mask
+covers) is scored over the pooled validation frames: pixel accuracy, mean class accuracy, mIoU
+and fwIoU (percent, over the laid classes), and the paper's reward (the frequency-weighted
+Jaccard of the map) after the background, after the first object and after every object.
+Run: ``python benchmarks/combination_validation.py --cache CACHE --models-root DIR [--jobs 2]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from accuracy_ablation import validation_folds
+from common import parser, print_table, save
+
+from rlseg_core.combine.canvas import OVERLAP_RULES
+from rlseg_core.combine.mdp import Episode
+from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.config.registry import Registry
+from rlseg_core.experiments.scenes import observe_frames
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.dataset import open_dataset
+from rlseg_core.metrics import region_confusion, scores
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.examples import presence_matrix
+from rlseg_core.segmenter.training import load_models, train_categories
+
+#: Every combination measured: (overlap rule, fill the leftover regions).
+COMBINATIONS = [(rule, fill) for rule in OVERLAP_RULES for fill in (False, True)]
+
+
+def has_positive_region(frames, class_id: int, fraction: float = 0.8) -> bool:
+    """Whether some region of ``frames`` is more than ``fraction`` class ``class_id`` (the
+    segmenters' positive examples)."""
+    return any((f.region_fraction(class_id) > fraction).any() for f in frames)
+
+
+def laid_names(registry, splits, names) -> list[str]:
+    """``names`` with positive regions in every fitting part, background first, then objects by
+    how many frames of the fitting parts contain them (most first)."""
+    usable = [
+        n
+        for n in names
+        if all(has_positive_region(fit, registry.category(n).class_id) for fit, _ in splits)
+    ]
+    frames = [f for fit, _ in splits for f in fit]
+    counts = presence_matrix(frames, len(registry.class_names)).sum(axis=0)
+    background = [n for n in registry.background if n in usable]
+    objects = sorted(
+        (n for n in usable if n not in background),
+        key=lambda n: -counts[registry.category(n).class_id],
+    )
+    return background + objects
+
+
+def fold_observations(registry, cache, splits, names, root: Path, jobs: int) -> list:
+    """Observations of every validation frame under the models of its fold."""
+    observations = []
+    for k, (fit, val) in enumerate(splits):
+        folder = root / f"fold{k}"
+        train_categories(registry, cache, fit, names, folder, jobs=jobs, reuse=True)
+        models = load_models(registry, folder, names, cache.extractor)
+        observations += observe_frames(val, models, jobs=jobs)
+    return observations
+
+
+def score_combination(registry, observations, names, overlap: str, fill: bool) -> dict:
+    """Metrics of laying ``names`` in order on every observation (see the module docstring)."""
+    scenario = scenario_for(registry, names, overlap)
+    n = len(registry.class_names)
+    conf = np.zeros((n + 1, n + 1), np.int64)
+    background, first, final = [], [], []
+    for obs in observations:
+        episode = Episode(obs, scenario)
+        background.append(episode.value)
+        for a in range(scenario.k):
+            episode.step(a)
+            if a == 0:
+                first.append(episode.value)
+        if fill:
+            episode.fill_leftovers()
+        final.append(episode.value)
+        conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
+    measured = scores(conf, [registry.category(name).class_id for name in names])
+    return {
+        "overlap": overlap,
+        "fill": fill,
+        "pixel_accuracy": measured["pixel_accuracy"],
+        "mean_accuracy": measured["mean_accuracy"],
+        "mean_iou": measured["mean_iou"],
+        "fw_iou": measured["fw_iou"],
+        "reward_background": float(np.mean(background)),
+        "reward_first": float(np.mean(first)),
+        "reward_final": float(np.mean(final)),
+        "per_class_iou": {
+            registry.class_names[c - 1]: v for c, v in measured["per_class_iou"].items()
+        },
+    }
+
+
+def main():
+    p = parser(__doc__, "combination_validation.json")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--models-root", type=Path, required=True, help="fold models (reused)")
+    p.add_argument("--categories", default="all", help="'all' or comma-separated categories")
+    p.add_argument("--folds", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=2)
+    args = p.parse_args()
+    registry = Registry()
+    dataset = open_dataset(args.data, registry.host)
+    cache = FeatureCache(args.cache, make_extractor(registry))
+    frames = cache.load_all(dataset.subset("train"), progress=False)
+    splits = validation_folds(frames, args.folds)
+    names = laid_names(registry, splits, registry.choose(args.categories))
+    observations = fold_observations(registry, cache, splits, names, args.models_root, args.jobs)
+    rows = [score_combination(registry, observations, names, o, f) for o, f in COMBINATIONS]
+    columns = ["overlap", "fill", "pixel_accuracy", "mean_accuracy", "mean_iou", "fw_iou"]
+    columns += ["reward_background", "reward_first", "reward_final"]
+    print_table(rows, columns)
+    save(
+        args.out,
+        {
+            "split": {"folds": args.folds, "validation_frames": len(observations), "seed": 0},
+            "categories": names,
+            "rows": rows,
+        },
+        " ".join(["python"] + sys.argv),
+    )
+
+
+if __name__ == "__main__":
+    main()
