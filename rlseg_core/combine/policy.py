@@ -160,6 +160,7 @@ def save_policy(
             "background": policy.scenario.background,
             "actions": policy.scenario.actions,
             "reward": policy.scenario.reward,
+            "overlap": policy.scenario.overlap,
             "params": policy.params,
             "state": policy.state(),
             **(extra or {}),
@@ -186,7 +187,13 @@ def load_policy(
     # an unknown policy is a plugin error, not a malformed file
     registry.host.get("policies", data["policy"])
     try:
-        scenario = Scenario(data["background"], data["actions"], data.get("reward", "total"))
+        # files from before the overlap rule was recorded were learned with the paper's rule
+        scenario = Scenario(
+            data["background"],
+            data["actions"],
+            data.get("reward", "total"),
+            data.get("overlap", "size_ratio"),
+        )
         policy = make_policy(
             registry, data["policy"], scenario, data.get("params", {}), seed=data.get("seed", 0)
         )

@@ -180,6 +180,15 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
     save_policy(tmp_path / "p.json", lspi, scene="living_room")
     loaded, data = load_policy(tmp_path / "p.json", registry, actions=["sofa", "table", "chair"])
     assert np.array_equal(loaded.weights, lspi.weights) and data["scene"] == "living_room"
+    # the file records the overlap rule the policy learned with (synthetic_scenario's)
+    assert data["overlap"] == "size_ratio" and loaded.scenario.overlap == "size_ratio"
+    del data["overlap"]  # a file from before the rule was recorded: the paper's rule
+    (tmp_path / "old.json").write_text(json.dumps(data))
+    assert load_policy(tmp_path / "old.json", registry)[0].scenario.overlap == "size_ratio"
+    data["overlap"] = "votes"
+    (tmp_path / "bad.json").write_text(json.dumps(data))
+    with pytest.raises(ModelError, match=r"bad\.json: malformed policy file.*unknown overlap rule"):
+        load_policy(tmp_path / "bad.json", registry)
     with pytest.raises(
         ModelError,
         match=r"p\.json: policy was learned for actions \['sofa', 'table', 'chair'\], "

@@ -23,6 +23,30 @@ def test_neighbour_mean_weights_by_boundary_length():
     assert np.array_equal(lonely, values)
 
 
+def test_group_mean_equals_a_weighted_bincount_per_column(test_features):
+    from rlseg_core.regions.reductions import group_mean
+
+    f = test_features[0]
+    groups = np.arange(f.n_regions) % 7
+    groups[groups == 3] = 5  # group 3 stays empty
+    w = f.pixel_count.astype(np.float64)
+    for weights in (w, None):
+        mean, total = group_mean(groups, f.X, 7, weights)
+        by_column = np.stack(
+            [
+                np.bincount(groups, (1 if weights is None else w) * f.X[:, c], 7)
+                for c in range(f.X.shape[1])
+            ],
+            axis=1,
+        )
+        expected_total = np.bincount(groups, weights, 7)
+        assert np.array_equal(total, expected_total)
+        assert np.array_equal(mean, by_column / np.maximum(expected_total, 1)[:, None])
+        assert (mean[3] == 0).all()
+        single, _ = group_mean(groups, f.X[:, 0], 7, weights)
+        assert np.array_equal(single, mean[:, 0])
+
+
 def test_design_matrix_appends_neighbour_and_frame_context():
     f = chain_features([1, 1, 2], sizes=[10, 10, 20])
     f.X = np.array([[1.0, 5.0], [3.0, 6.0], [5.0, 7.0]], np.float32)
