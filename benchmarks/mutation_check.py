@@ -152,6 +152,30 @@ MUTANTS = [
         "np.add.at(num, j, w[:, None] * flat[j])",
         ["regions/test_context.py"],
     ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "node = 2 * node + 2 - flat.goes_left(at, *nodes)",
+        "node = 2 * node + 1 + flat.goes_left(at, *nodes)",
+        ["io/test_model_files.py"],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        'order = np.argsort(groups, kind="stable")',
+        "order = np.arange(len(groups))",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/combine/canvas.py",
+        "free |= clash & (prob > self.prob)",
+        "free |= clash & (prob < self.prob)",
+        ["combine/test_combine_policies.py"],
+    ),
+    (
+        "rlseg_core/segmenter/training.py",
+        "return type(model)(model.category, model.feature_names, **stored).params == model.params",
+        "return True",
+        ["segmenter/test_segmenters.py"],
+    ),
 ]
 
 
