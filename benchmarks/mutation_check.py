@@ -160,8 +160,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/reductions.py",
-        'order = np.argsort(groups, kind="stable")',
-        "order = np.arange(len(groups))",
+        "codes = (groups * width)[:, None] + np.arange(width)",
+        "codes = (groups * width)[:, None] + np.arange(width)[::-1]",
         ["regions/test_context.py"],
     ),
     (

@@ -35,19 +35,15 @@ def group_mean(
     flat = values[:, None] if values.ndim == 1 else values
     if weights is None:
         total = np.bincount(groups, minlength=n_groups).astype(np.float64)
-        terms = flat.astype(np.float64)
+        terms = flat
     else:
         total = np.bincount(groups, weights, n_groups)
         terms = weights[:, None] * flat
-    # the items of each group summed in their order, one group's rows at a time (as a bincount
-    # per column would, without a pass over the items per column)
-    order = np.argsort(groups, kind="stable")
-    count = np.bincount(groups, minlength=n_groups)
-    present = np.flatnonzero(count)
-    sums = np.zeros((n_groups, flat.shape[1]))
-    if present.size:
-        starts = np.concatenate([[0], np.cumsum(count)[:-1]])[present]
-        sums[present] = np.add.reduceat(terms[order], starts, axis=0)
+    # one bincount over (group, column) codes: each sum runs over the items in their order, as a
+    # bincount per column would, without a pass over the items per column
+    width = flat.shape[1]
+    codes = (groups * width)[:, None] + np.arange(width)
+    sums = np.bincount(codes.ravel(), terms.ravel(), n_groups * width).reshape(n_groups, width)
     mean = sums / np.maximum(total, 1)[:, None]
     return (mean[:, 0] if values.ndim == 1 else mean), total
 

@@ -27,24 +27,29 @@ def test_group_mean_equals_a_weighted_bincount_per_column(test_features):
     from rlseg_core.regions.reductions import group_mean
 
     f = test_features[0]
-    groups = np.arange(f.n_regions) % 7
-    groups[groups == 3] = 5  # group 3 stays empty
-    w = f.pixel_count.astype(np.float64)
-    for weights in (w, None):
-        mean, total = group_mean(groups, f.X, 7, weights)
+    rng = np.random.default_rng(0)
+    regions = np.arange(f.n_regions) % 7
+    regions[regions == 3] = 5  # group 3 stays empty
+    pixels = rng.integers(0, 7, 20000)  # many items, few columns, as for per-pixel means
+    pixels[pixels == 3] = 5
+    cases = [
+        (regions, f.X, f.pixel_count.astype(np.float64)),
+        (regions, f.X, None),
+        (pixels, rng.normal(size=(20000, 3)), None),
+        (pixels, rng.normal(size=20000), rng.random(20000)),
+    ]
+    for groups, values, weights in cases:
+        mean, total = group_mean(groups, values, 7, weights)
+        flat = values.reshape(len(values), -1)
+        w = 1 if weights is None else weights
         by_column = np.stack(
-            [
-                np.bincount(groups, (1 if weights is None else w) * f.X[:, c], 7)
-                for c in range(f.X.shape[1])
-            ],
-            axis=1,
+            [np.bincount(groups, w * flat[:, c], 7) for c in range(flat.shape[1])], axis=1
         )
         expected_total = np.bincount(groups, weights, 7)
         assert np.array_equal(total, expected_total)
-        assert np.array_equal(mean, by_column / np.maximum(expected_total, 1)[:, None])
+        expected = by_column / np.maximum(expected_total, 1)[:, None]
+        assert np.array_equal(mean, expected[:, 0] if values.ndim == 1 else expected)
         assert (mean[3] == 0).all()
-        single, _ = group_mean(groups, f.X[:, 0], 7, weights)
-        assert np.array_equal(single, mean[:, 0])
 
 
 def test_design_matrix_appends_neighbour_and_frame_context():
