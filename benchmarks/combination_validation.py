@@ -31,34 +31,31 @@ from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import region_confusion, scores
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
-from rlseg_core.segmenter.training import load_models, train_categories
+from rlseg_core.segmenter.training import load_models, make_segmenter, train_categories
 
 #: Every combination measured: (overlap rule, fill the leftover regions).
 COMBINATIONS = [(rule, fill) for rule in OVERLAP_RULES for fill in (False, True)]
 
 
-def has_positive_region(frames, class_id: int, fraction: float = 0.8) -> bool:
+def has_positive_region(frames, class_id: int, fraction: float) -> bool:
     """Whether some region of ``frames`` is more than ``fraction`` class ``class_id`` (the
     segmenters' positive examples)."""
     return any((f.region_fraction(class_id) > fraction).any() for f in frames)
 
 
-def laid_names(registry, splits, names) -> list[str]:
-    """``names`` with positive regions in every fitting part, background first, then objects by
-    how many frames of the fitting parts contain them (most first)."""
-    usable = [
-        n
-        for n in names
-        if all(has_positive_region(fit, registry.category(n).class_id) for fit, _ in splits)
-    ]
+def laid_names(registry, feature_names, splits, names) -> list[str]:
+    """``names`` with positive regions (by each category's own ``positive_fraction``) in every
+    fitting part, by how many frames of the fitting parts contain them (most first);
+    :func:`scenario_for` then lays the background among them first."""
+    usable = []
+    for n in names:
+        fraction = make_segmenter(registry, n, feature_names).params["positive_fraction"]
+        class_id = registry.category(n).class_id
+        if all(has_positive_region(fit, class_id, fraction) for fit, _ in splits):
+            usable.append(n)
     frames = [f for fit, _ in splits for f in fit]
     counts = presence_matrix(frames, len(registry.class_names)).sum(axis=0)
-    background = [n for n in registry.background if n in usable]
-    objects = sorted(
-        (n for n in usable if n not in background),
-        key=lambda n: -counts[registry.category(n).class_id],
-    )
-    return background + objects
+    return sorted(usable, key=lambda n: -counts[registry.category(n).class_id])
 
 
 def fold_observations(registry, cache, splits, names, root: Path, jobs: int) -> list:
@@ -119,7 +116,10 @@ def main():
     cache = FeatureCache(args.cache, make_extractor(registry))
     frames = cache.load_all(dataset.subset("train"), progress=False)
     splits = validation_folds(frames, args.folds)
-    names = laid_names(registry, splits, registry.choose(args.categories))
+    chosen = laid_names(
+        registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
+    )
+    names = scenario_for(registry, chosen).names  # the background first
     observations = fold_observations(registry, cache, splits, names, args.models_root, args.jobs)
     rows = [score_combination(registry, observations, names, o, f) for o, f in COMBINATIONS]
     columns = ["overlap", "fill", "pixel_accuracy", "mean_accuracy", "mean_iou", "fw_iou"]
