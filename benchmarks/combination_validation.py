@@ -2,8 +2,8 @@
 
 The 795 train frames are split into seeded folds (``--folds``, default 2); each fold's frames
 are segmented by category models trained on the other folds (kept under ``--models-root`` and
-reused when current), and the test frames are never read. Every category with labelled pixels
-in each fitting part is laid (``--categories``: ``all`` or a comma-separated list), the
+reused when current), and the test frames are never read. Every category that each fitting
+part can train is laid (``--categories``: ``all`` or a comma-separated list), the
 background first and the objects by how many fitting frames contain them (the ``fixed`` order
 of a label subset). Each combination (overlap rule, with or without filling the regions no mask
 covers) is scored over the pooled validation frames: pixel accuracy, mean class accuracy, mIoU
@@ -31,28 +31,21 @@ from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import region_confusion, scores
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
-from rlseg_core.segmenter.training import load_models, make_segmenter, train_categories
+from rlseg_core.segmenter.training import load_models, train_categories, trainable_categories
 
 #: Every combination measured: (overlap rule, fill the leftover regions).
 COMBINATIONS = [(rule, fill) for rule in OVERLAP_RULES for fill in (False, True)]
 
 
-def has_positive_region(frames, class_id: int, fraction: float) -> bool:
-    """Whether some region of ``frames`` is more than ``fraction`` class ``class_id`` (the
-    segmenters' positive examples)."""
-    return any((f.region_fraction(class_id) > fraction).any() for f in frames)
-
-
 def laid_names(registry, feature_names, splits, names) -> list[str]:
-    """``names`` with positive regions (by each category's own ``positive_fraction``) in every
-    fitting part, by how many frames of the fitting parts contain them (most first);
-    :func:`scenario_for` then lays the background among them first."""
-    usable = []
-    for n in names:
-        fraction = make_segmenter(registry, n, feature_names).params["positive_fraction"]
-        class_id = registry.category(n).class_id
-        if all(has_positive_region(fit, class_id, fraction) for fit, _ in splits):
-            usable.append(n)
+    """``names`` that every fitting part can train (:func:`trainable_categories`), by how many
+    frames of the fitting parts contain them (most first); :func:`scenario_for` then lays the
+    background among them first."""
+    usable = [
+        n
+        for n in names
+        if all(trainable_categories(registry, fit, [n], feature_names)[0] for fit, _ in splits)
+    ]
     frames = [f for fit, _ in splits for f in fit]
     counts = presence_matrix(frames, len(registry.class_names)).sum(axis=0)
     return sorted(usable, key=lambda n: -counts[registry.category(n).class_id])

@@ -33,9 +33,13 @@ def cmd_train(args) -> int:
     with backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs)
         if args.all:
-            names, untrainable = trainable_categories(registry, frames, names)
+            names, untrainable = trainable_categories(
+                registry, frames, names, cache.extractor.feature_names
+            )
             for name in untrainable:
-                print(f"{name:>16}: skipped, no labelled pixel of its class in the training frames")
+                print(
+                    f"{name:>16}: skipped, no training region of its class in the training frames"
+                )
         rows = train_categories(
             registry, cache, frames, names, args.models, jobs=args.jobs, reuse=not args.retrain
         )

@@ -43,7 +43,9 @@ def build_pack(
     out = Path(out)
     cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))
     frames = cache.load_all(dataset.subset("train"), jobs=jobs)
-    names, untrainable = trainable_categories(registry, frames, list(registry.categories))
+    names, untrainable = trainable_categories(
+        registry, frames, list(registry.categories), cache.extractor.feature_names
+    )
     rows = train_categories(registry, cache, frames, names, out, jobs=jobs, reuse=True)
     models = load_models(registry, out, names, cache.extractor)
     observations = observe_frames(frames, models, jobs=jobs)

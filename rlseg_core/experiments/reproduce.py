@@ -31,6 +31,7 @@ from rlseg_core.experiments.scenes import cross_validate, observe_frames
 from rlseg_core.io.atomic import write_json
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import Dataset
+from rlseg_core.io.pack import installed_pack_path
 from rlseg_core.metrics import class_iou, summed_confusion
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.training import (
@@ -245,7 +246,9 @@ class Reproduction:
 
     def _train(self, names: list[str]) -> dict:
         train = self.features("train")
-        trainable, untrainable = trainable_categories(self.registry, train, names)
+        trainable, untrainable = trainable_categories(
+            self.registry, train, names, self.cache.extractor.feature_names
+        )
         rows = train_categories(
             self.registry,
             self.cache,
@@ -254,6 +257,7 @@ class Reproduction:
             self.models_dir,
             jobs=self.config.jobs,
             reuse=True,
+            read_only=self.models_dir.resolve() == installed_pack_path().resolve(),
         )
         return {"trained": trainable, "untrainable": untrainable, "metrics": rows}
 

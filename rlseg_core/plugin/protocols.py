@@ -88,6 +88,8 @@ class CategorySegmenter(Protocol):
 
     ``cls(category, feature_names, **params)`` makes an unfitted model of one category;
     ``params`` are the registry's ``defaults.segmenter_params`` and the category's own.
+    Optionally, ``can_fit(frames) -> bool`` says whether labelled frames hold enough to train
+    on; categories it refuses are skipped (and listed) instead of failing the whole run.
     """
 
     name: ClassVar[str]

@@ -106,6 +106,7 @@ def train_categories(
     jobs: int = 1,
     progress: bool = True,
     reuse: bool = False,
+    read_only: bool = False,
 ) -> list[dict]:
     """Train each category in ``names`` on ``train_frames`` and store it under
     ``models_dir/<name>``.
@@ -113,7 +114,8 @@ def train_categories(
     Categories are independent jobs (joblib, so ``parallel_config`` can send them to a Dask
     cluster); folders of categories not named are never touched. With ``reuse``, a category
     whose folder already holds the same model trained on the same frames and features is
-    skipped.
+    skipped. With ``read_only`` (and ``reuse``), nothing is written: a category that would be
+    trained is an error.
     """
     if not train_frames:
         raise RlsegError("no training frames: the dataset selection is empty")
@@ -135,6 +137,13 @@ def train_categories(
         models = [m for m in models if m not in skipped]
     else:
         skipped = []
+    if read_only and models:
+        raise ModelError(
+            f"{models_dir}: would retrain {', '.join(m.category.name for m in models)} (the "
+            "stored models differ from the registry's segmenter parameters, the features or the "
+            "training frames), but this folder is not to be written; give a models folder of "
+            "your own"
+        )
     cooc = cooccurrence(train_frames, len(registry.class_names))
     Path(models_dir).mkdir(parents=True, exist_ok=True)
     # every job maps the same files instead of receiving a copy of the frames
@@ -152,11 +161,25 @@ def train_categories(
 
 
 def trainable_categories(
-    registry: Registry, frames: Sequence[FrameFeatures], names: Sequence[str]
+    registry: Registry,
+    frames: Sequence[FrameFeatures],
+    names: Sequence[str],
+    feature_names: Sequence[str],
 ) -> tuple[list[str], list[str]]:
-    """``names`` split into those whose class is labelled in ``frames`` and those never labelled."""
+    """``names`` split into those that ``frames`` can train and those they cannot.
+
+    A category is untrainable when its class is never labelled in ``frames`` or, for a segmenter
+    with a ``can_fit(frames)`` method, when that says no (the built-in one needs a region mostly
+    of the class).
+    """
     present = presence_matrix(frames, len(registry.class_names)).any(axis=0)
-    trainable = [n for n in names if present[registry.category(n).class_id]]
+    trainable = []
+    for n in names:
+        if not present[registry.category(n).class_id]:
+            continue
+        can_fit = getattr(make_segmenter(registry, n, feature_names), "can_fit", None)
+        if can_fit is None or can_fit(frames):
+            trainable.append(n)
     return trainable, [n for n in names if n not in trainable]
 
 

@@ -86,3 +86,20 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     )
     other.run()
     assert other.ran == ["scene-living_room"] and other.skipped == ["features", "models"]
+
+
+def test_reproduction_never_retrains_the_installed_pack(tmp_path, registry, sample, cache):
+    from rlseg_core.errors import ModelError
+    from rlseg_core.io.pack import installed_pack_path
+
+    pack = installed_pack_path()
+    before = {p: p.stat().st_mtime_ns for p in pack.rglob("*")}
+    config = ReproduceConfig(scenes=["living_room"], folds=2, control_sets=False)
+    run = Reproduction(
+        registry, sample, tmp_path / "run", config, cache_dir=cache.folder.parent, models_dir=pack
+    )
+    # the pack was trained on all of NYUv2's train frames, not the sample's
+    with pytest.raises(ModelError, match="would retrain wall, floor, ceiling"):
+        run.run()
+    assert run.ran == ["features"]
+    assert {p: p.stat().st_mtime_ns for p in pack.rglob("*")} == before
