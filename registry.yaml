@@ -86,6 +86,12 @@ defaults:
                      bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
   feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]
   policy: lspi
+  # Settings of a policy by its name, over the policy's own defaults, e.g.
+  # {lspi: {gamma: 0.9, bias: true}}; `rlseg reproduce` and `rlseg train-policy` learn with them.
+  policy_params: {}
+  # Settings of a policy by its name, over the policy's own defaults, e.g.
+  # {lspi: {gamma: 0.9, bias: true}}; `rlseg reproduce` and `rlseg train-policy` learn with them.
+  policy_params: {}
   seed: 0
   models_dir: models
   cache_dir: .rlseg_cache

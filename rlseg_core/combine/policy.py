@@ -82,12 +82,14 @@ class Policy:
 def make_policy(
     registry, name: str, scenario: Scenario, params: dict | None = None, seed: int | None = None
 ) -> Policy:
-    """An instance of the registered policy ``name`` for ``scenario`` (``seed`` default: the
+    """An instance of the registered policy ``name`` for ``scenario``: the registry's
+    ``defaults.policy_params[name]`` overridden by ``params`` (``seed`` default: the
     registry's)."""
     cls = registry.host.get("policies", name)
     seed = registry.config.defaults["seed"] if seed is None else seed
+    params = {**registry.config.defaults["policy_params"].get(name, {}), **(params or {})}
     try:
-        return cls(scenario, seed=seed, **(params or {}))
+        return cls(scenario, seed=seed, **params)
     except TypeError as exc:
         raise ParameterError(f"policy '{name}': bad parameters {params}: {exc}") from None
 

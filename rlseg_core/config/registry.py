@@ -33,6 +33,7 @@ _DEFAULTS = {
     "segmenter_params": {},
     "feature_blocks": ["colour", "texture", "geometry", "perspective"],
     "policy": "lspi",
+    "policy_params": {},
     "seed": 0,
     "models_dir": "models",
     "cache_dir": ".rlseg_cache",
@@ -303,6 +304,15 @@ class _Parser:
                     "defaults",
                     key,
                 )
+            if key == "policy_params":
+                for name, params in value.items():
+                    if not isinstance(params, dict):
+                        raise self.fail(
+                            f"must map a policy name to its parameters, got {params!r}",
+                            "defaults",
+                            key,
+                            name,
+                        )
             self.cfg.defaults[key] = value
 
 
