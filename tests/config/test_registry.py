@@ -136,3 +136,23 @@ def test_yaml_syntax_error(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(RegistryError, match="registry file not found"):
         load_config(tmp_path / "nope.yaml")
+
+
+def test_policy_params_reach_the_policy_and_are_checked(tmp_path):
+    from rlseg_core.combine.policy import make_policy
+    from rlseg_core.combine.scenario import scenario_for
+    from rlseg_core.errors import ParameterError
+
+    settings = "defaults:\n  policy_params: {lspi: {gamma: 0.9, bias: true}}\n"
+    registry = Registry(write(tmp_path, MINIMAL + settings))
+    scenario = scenario_for(registry, ["wall", "floor", "ceiling", "chair"])
+    lspi = make_policy(registry, "lspi", scenario)
+    assert lspi.params["gamma"] == 0.9 and lspi.params["bias"] is True
+    assert make_policy(registry, "lspi", scenario, {"gamma": 0.2}).params["gamma"] == 0.2
+    assert make_policy(registry, "fixed", scenario).params == {"by_frequency": False}
+    bad = Registry(write(tmp_path, MINIMAL + "defaults:\n  policy_params: {lspi: {gama: 1}}\n"))
+    with pytest.raises(ParameterError, match="lspi: unknown setting.*gama"):
+        make_policy(bad, "lspi", scenario_for(bad, ["wall", "floor", "ceiling", "chair"]))
+    path = write(tmp_path, MINIMAL + "defaults:\n  policy_params: {lspi: 0.9}\n")
+    with pytest.raises(RegistryError, match=r"defaults\.policy_params\.lspi.*must map a policy"):
+        load_config(path)
