@@ -98,6 +98,11 @@ VARIANTS = {
         **ALL_BLOCKS,
         "early_stopping": True,
     },
+    "hgb, all data, bias up to +4, every feature block, pixel-weighted examples": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "example_weight": "pixels",
+    },
 }
 
 

@@ -37,6 +37,9 @@ from rlseg_core.segmenter.presence import (
 from rlseg_core.segmenter.trees import TreeEnsemble
 from rlseg_core.version import __version__
 
+#: Ways to weight the unary's training examples (see ``example_weight``).
+EXAMPLE_WEIGHTS = ("none", "pixels")
+
 #: Feature columns holding a region's mean surface normal (for the CRF's normal term).
 NORMAL_FEATURES = ("geometry.normal_up", "geometry.normal_fwd", "geometry.normal_lat")
 
@@ -79,6 +82,9 @@ class BoostedCRFSegmenter:
         Frames negatives are drawn from.
     positive_fraction, negative_ratio : float
         Example selection.
+    example_weight : {"none", "pixels"}
+        Weight of each training example in the unary and its sigmoid: equal, or the region's
+        pixel count (relative to the mean), so the loss counts pixels as the Jaccard does.
     min_negatives : int
         Negative examples drawn at least (all candidates if fewer).
     max_positives : int or None
@@ -126,6 +132,7 @@ class BoostedCRFSegmenter:
         negative_frames: str = "with_class",
         positive_fraction: float = 0.8,
         negative_ratio: float = 1.0,
+        example_weight: str = "none",
         min_negatives: int = 0,
         max_positives: int | None = 4000,
         holdout: float = 0.25,
@@ -141,6 +148,11 @@ class BoostedCRFSegmenter:
         if classifier not in ("adaboost", "hgb"):
             raise ParameterError(
                 f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb"
+            )
+        if example_weight not in EXAMPLE_WEIGHTS:
+            raise ParameterError(
+                f"{where}: unknown example_weight '{example_weight}'; expected "
+                + " or ".join(EXAMPLE_WEIGHTS)
             )
         self.category, self.feature_names = category, list(feature_names)
         self.params = dict(
@@ -158,6 +170,7 @@ class BoostedCRFSegmenter:
             negative_frames=negative_frames,
             positive_fraction=float(positive_fraction),
             negative_ratio=float(negative_ratio),
+            example_weight=example_weight,
             min_negatives=int(min_negatives),
             max_positives=None if max_positives is None else int(max_positives),
             holdout=float(holdout),
@@ -308,6 +321,12 @@ class BoostedCRFSegmenter:
         return {"prior": prior, "present": float(per.max()), "components": per.tolist()}
 
     # -- training ---------------------------------------------------------------------------
+    def can_fit(self, frames: Sequence[FrameFeatures]) -> bool:
+        """Whether ``frames`` hold a positive example: a region more than ``positive_fraction``
+        of the category's class."""
+        cid, fraction = self.category.class_id, self.params["positive_fraction"]
+        return any((f.region_fraction(cid) > fraction).any() for f in frames)
+
     def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> BoostedCRFSegmenter:
         """Train unary, sigmoid, CRF weights and presence classifier on training-frame features."""
         if not frames:
@@ -374,14 +393,22 @@ class BoostedCRFSegmenter:
     def _boost(self, frames, cooc, rng, example_args, design) -> tuple[TreeEnsemble, np.ndarray]:
         """A boosted classifier (as a :class:`TreeEnsemble`) on ``frames``' region examples, and
         the examples' targets."""
-        X, y = region_examples(
-            frames, self.category.class_id, cooc, rng, **{**example_args, "design": design}
-        )
+        X, y, weight = self._examples(frames, cooc, rng, {**example_args, "design": design})
         if len(np.unique(y)) < 2:
             raise RlsegError(
                 f"category '{self.category.name}': training examples have a single class"
             )
-        return TreeEnsemble.from_estimator(self._new_classifier().fit(X, y)), y
+        fitted = self._new_classifier().fit(X, y, sample_weight=weight)
+        return TreeEnsemble.from_estimator(fitted), y
+
+    def _examples(self, frames, cooc, rng, example_args):
+        """``(X, y, weight)``: region examples and their weights (None: equal)."""
+        X, y, pixels = region_examples(
+            frames, self.category.class_id, cooc, rng, **example_args, with_pixels=True
+        )
+        if self.params["example_weight"] == "none" or len(y) == 0:
+            return X, y, None
+        return X, y, pixels / pixels.mean()
 
     def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:
         """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on
@@ -410,13 +437,15 @@ class BoostedCRFSegmenter:
         """Platt scaling of the decision value on held-out examples (a fixed slope if too few)."""
         self.sigmoid_ = (2.0, 0.0)
         try:
-            X, y = region_examples(hold_frames, self.category.class_id, cooc, rng, **example_args)
+            X, y, weight = self._examples(hold_frames, cooc, rng, example_args)
         except RlsegError:
             return
         if len(np.unique(y)) == 2 and len(y) >= 10:
             from sklearn.linear_model import LogisticRegression
 
-            lr = LogisticRegression(C=10.0).fit(self._decision(X).reshape(-1, 1), y)
+            lr = LogisticRegression(C=10.0).fit(
+                self._decision(X).reshape(-1, 1), y, sample_weight=weight
+            )
             self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
 
     def _fit_crf(self, hold: Sequence[FrameFeatures]) -> tuple[crf.CRFWeights, dict]:

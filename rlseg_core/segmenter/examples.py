@@ -40,7 +40,8 @@ def region_examples(
     max_positives: int | None = None,
     negative_frames: str = "with_class",
     design: Callable[[FrameFeatures], np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+    with_pixels: bool = False,
+) -> tuple[np.ndarray, ...]:
     """Region examples of one category: its regions, and negatives mined by co-occurrence.
 
     A region is positive when more than ``positive_fraction`` of its labelled pixels are the
@@ -60,6 +61,8 @@ def region_examples(
     Returns
     -------
     X : (N, D) float32, y : (N,) int (1 = positive)
+    pixels : (N,) float64, with ``with_pixels``
+        Each example region's pixel count.
     """
     if mining not in ("cooccurrence", "random"):
         raise ParameterError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
@@ -99,9 +102,13 @@ def region_examples(
         chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
     else:
         chosen = rng.choice(len(N), size=n_neg, replace=False)
-    X = _rows(frames, np.concatenate([P, N[chosen]]), design)
+    pairs = np.concatenate([P, N[chosen]])
+    X = _rows(frames, pairs, design)
     y = np.concatenate([np.ones(len(P), int), np.zeros(n_neg, int)])
-    return X, y
+    if not with_pixels:
+        return X, y
+    pixels = _rows(frames, pairs, lambda f: f.pixel_count[:, None])[:, 0]
+    return X, y, pixels.astype(np.float64)
 
 
 def _pairs(frame: int, mask: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.model_store import load_ensembles, read_manifest
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
@@ -151,7 +151,7 @@ def test_min_negatives_draws_at_least_that_many(train_features):
 def test_examples_are_the_frames_own_rows(train_features):
     """Only the chosen rows are gathered: the same as stacking every frame's rows and picking."""
     cooc = cooccurrence(train_features, 40)
-    X, y = region_examples(
+    X, y, pixels = region_examples(
         train_features,
         4,
         cooc,
@@ -160,6 +160,7 @@ def test_examples_are_the_frames_own_rows(train_features):
         negative_frames="all",
         min_negatives=10**9,
         max_positives=None,
+        with_pixels=True,
     )
     labelled = [f.label_hist[:, 1:].sum(1) > 0 for f in train_features]
     pos = np.concatenate(
@@ -180,6 +181,13 @@ def test_examples_are_the_frames_own_rows(train_features):
         return a[np.lexsort(a.T[::-1])]
 
     assert np.array_equal(rows_sorted(X[y == 0]), rows_sorted(neg))  # every candidate, shuffled
+    positive_pixels = np.concatenate(
+        [
+            f.pixel_count[m & (f.region_fraction(4) > 0.8)]
+            for f, m in zip(train_features, labelled, strict=True)
+        ]
+    )
+    assert np.array_equal(pixels[y == 1], positive_pixels)
 
 
 def test_graph_cut_is_the_exact_minimum():
@@ -325,6 +333,30 @@ def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_f
     assert models[1].crf_weights_ == models[0].crf_weights_
 
 
+def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, train_features):
+    from sklearn.metrics import log_loss
+
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    X, y, pixels = region_examples(
+        train_features, 5, cooc, np.random.default_rng(0), with_pixels=True
+    )
+    losses = {}
+    for weight in ("none", "pixels"):
+        model = BoostedCRFSegmenter(
+            registry.category("chair"),
+            names,
+            classifier="hgb",
+            n_estimators=30,
+            example_weight=weight,
+        )
+        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
+        p = 1 / (1 + np.exp(-unary.decision_function(X)))
+        losses[weight] = log_loss(y, p, sample_weight=pixels)
+    assert losses["pixels"] < losses["none"]
+    with pytest.raises(ParameterError, match="example_weight 'area'"):
+        BoostedCRFSegmenter(registry.category("chair"), names, example_weight="area")
+
+
 def test_early_stopping_keeps_fewer_trees(registry, cache, train_features):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
     sizes = [
@@ -364,3 +396,31 @@ def test_a_model_file_from_before_a_new_parameter_is_still_current(
     manifest["params"]["no_such_parameter"] = 1
     (folder / "manifest.json").write_text(json.dumps(manifest))
     assert not is_current(folder, model, cache.extractor.config_hash, fingerprint)
+
+
+def test_categories_without_a_positive_region_are_untrainable(registry, cache, train_features):
+    from dataclasses import replace
+
+    from rlseg_core.segmenter.training import make_segmenter, trainable_categories
+
+    names = cache.extractor.feature_names
+    labelled = [f for f in train_features if f.label_hist[:, 4].sum() > 0]
+    assert labelled  # bed is labelled in the sample ...
+    assert trainable_categories(registry, train_features, ["bed", "otherprop"], names) == (
+        ["bed"],
+        ["otherprop"],
+    )
+    # ... but no region can be more than 100% bed: the category is listed, not trained
+    strict = replace(registry.categories["bed"], params={"positive_fraction": 1.0})
+    registry.categories["bed"], original = strict, registry.categories["bed"]
+    try:
+        assert trainable_categories(registry, train_features, ["bed", "chair"], names) == (
+            ["chair"],
+            ["bed"],
+        )
+        with pytest.raises(RlsegError, match="no positive training regions"):
+            make_segmenter(registry, "bed", names).fit(
+                train_features, cooccurrence(train_features, 40)
+            )
+    finally:
+        registry.categories["bed"] = original
