@@ -96,6 +96,15 @@ def score_combination(registry, observations, names, overlap: str, fill: bool) -
     }
 
 
+def fold_setup(args):
+    """``(registry, cache, train frames, folds)`` of a fold-model benchmark's arguments."""
+    registry = Registry()
+    dataset = open_dataset(args.data, registry.host)
+    cache = FeatureCache(args.cache, make_extractor(registry))
+    frames = cache.load_all(dataset.subset("train"), progress=False)
+    return registry, cache, frames, validation_folds(frames, args.folds)
+
+
 def main():
     p = parser(__doc__, "combination_validation.json")
     p.add_argument("--cache", type=Path, required=True)
@@ -104,11 +113,7 @@ def main():
     p.add_argument("--folds", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
-    registry = Registry()
-    dataset = open_dataset(args.data, registry.host)
-    cache = FeatureCache(args.cache, make_extractor(registry))
-    frames = cache.load_all(dataset.subset("train"), progress=False)
-    splits = validation_folds(frames, args.folds)
+    registry, cache, _, splits = fold_setup(args)
     chosen = laid_names(
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
     )

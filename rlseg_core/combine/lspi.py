@@ -147,6 +147,10 @@ class LSPIParams:
     bias : bool
         Add a constant feature to every action block
         (see :func:`~rlseg_core.combine.mdp.block_features`).
+    keep_best : bool
+        Return the iterate whose greedy policy has the largest mean area under the score curve
+        on the training observations (:func:`greedy_area`), not the last one: approximate
+        policy iteration need not improve from one iteration to the next.
     """
 
     gamma: float = 0.5
@@ -156,6 +160,7 @@ class LSPIParams:
     ridge: float = 1e-3
     tol: float = 1e-3
     bias: bool = False
+    keep_best: bool = False
 
     @classmethod
     def checked(cls, **values) -> LSPIParams:
@@ -183,22 +188,42 @@ def lspi(
     ridge, tol = params.ridge, params.tol
     w = np.zeros(scenario.k * block_size(scenario.k, bias))
     result = LSPIResult(w)
+    best = (-np.inf, w)
     for it in range(iterations):
         eps = epsilon * epsilon_decay**it
         phi, reward, nxt, returns = collect_samples(observations, scenario, w, eps, rng, bias)
         w_new = lstdq(phi, reward, nxt, gamma, ridge)
         change = float(np.linalg.norm(w_new - w) / max(np.linalg.norm(w_new), 1e-12))
         w = w_new
-        result.history.append(
-            {
-                "iteration": it,
-                "epsilon": eps,
-                "weight_change": change,
-                "mean_return": float(np.mean(returns)) if returns else 0.0,
-            }
-        )
+        record = {
+            "iteration": it,
+            "epsilon": eps,
+            "weight_change": change,
+            "mean_return": float(np.mean(returns)) if returns else 0.0,
+        }
+        if params.keep_best:
+            record["greedy_area"] = greedy_area(observations, scenario, w, bias)
+            if record["greedy_area"] > best[0]:
+                best = (record["greedy_area"], w)
+        result.history.append(record)
         if change < tol:
             result.converged = True
             break
-    result.weights = w
+    result.weights = best[1] if params.keep_best else w
     return result
+
+
+def greedy_area(
+    observations: Sequence[Observation], scenario: Scenario, w: np.ndarray, bias: bool = False
+) -> float:
+    """Mean over ``observations`` of the summed map scores after each action of the greedy
+    policy of ``w`` (the area under its score curve)."""
+    everything = list(range(scenario.k))
+    areas = []
+    for obs in observations:
+        episode, area = Episode(obs, scenario), 0.0
+        while episode.available:
+            episode.step(greedy(w, obs, scenario, episode.taken, everything, bias))
+            area += episode.value
+        areas.append(area)
+    return float(np.mean(areas)) if areas else 0.0

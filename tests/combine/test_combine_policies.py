@@ -158,6 +158,20 @@ def test_lspi_learns_the_known_best_order(registry):
     assert firsts == [int(np.argmax([o.prior[a] for a in scenario.actions])) for o in test]
 
 
+def test_lspi_can_keep_its_best_iterate_when_policy_iteration_oscillates(registry):
+    from rlseg_core.combine.lspi import greedy_area
+
+    scenario, observations = synthetic_scenario(20)
+    last = make_policy(registry, "lspi", scenario).fit(observations)
+    kept = make_policy(registry, "lspi", scenario, {"keep_best": True}).fit(observations)
+    # the same iterations (the choice draws nothing from the random stream) ...
+    assert [h["weight_change"] for h in kept.history] == [h["weight_change"] for h in last.history]
+    areas = [h["greedy_area"] for h in kept.history]
+    # ... which oscillate here: the last iterate is not the best
+    assert greedy_area(observations, scenario, last.weights) == areas[-1] < max(areas)
+    assert greedy_area(observations, scenario, kept.weights) == max(areas)
+
+
 def test_policies_are_deterministic(registry):
     scenario, observations = synthetic_scenario(20)
     for name in ("lspi", "random", "fixed", "oracle", "max-confidence"):
@@ -232,6 +246,26 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
     # the best order of every frame bounds every policy, and on these frames the order matters
     assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)
     assert auc["optimal"] > auc["random"] + 1e-3
+
+
+def test_policies_can_learn_from_other_frames_than_the_scored_ones(
+    registry, cache, scene_models, train_features, test_features
+):
+    living = [f for f in test_features if f.scene == "living_room"]
+    scenario = scenario_for(registry, registry.choose(labels="wall,floor,ceiling,sofa,table,chair"))
+    models = load_models(registry, scene_models, scenario.names, cache.extractor)
+    scored = observe_frames(living, models, progress=False)
+    learn = observe_frames(train_features, models, progress=False)
+    result = cross_validate(registry, scenario, scored, ["lspi"], folds=2, learn_from=learn)
+    alone = make_policy(registry, "lspi", scenario).fit(learn)
+    # one policy, learned from the other frames, scores every fold
+    assert result["lspi"]["weights"] == [alone.weights.tolist()]
+    expected, _ = evaluate(alone, [scored[i] for i in range(len(scored))])
+    by_id = {o.features.frame_id: row for o, row in zip(scored, expected, strict=True)}
+    order = [i for fold in result["folds"] for i in fold]
+    assert np.allclose(result["lspi"]["curve"], np.mean([by_id[i] for i in order], axis=0))
+    folds_only = cross_validate(registry, scenario, scored, ["lspi"], folds=2)
+    assert len(folds_only["lspi"]["weights"]) == 2
 
 
 THIRD_PARTY_POLICY = """

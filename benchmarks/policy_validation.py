@@ -1,0 +1,140 @@
+"""LSPI against the fixed order, measured by validation on the train frames.
+
+The 795 train frames are split into the seeded folds of ``combination_validation.py`` and each
+is segmented by the category models trained on the other folds (``--models-root``, reused when
+current), so the policies see the kind of masks they meet at run time; the test frames are
+never read. Train frames carry no scene type, so every scene's policies play all of them, as
+the pack's scene policies are learned. The frames are split again into two seeded halves: each
+policy is fitted on one half (or on a seeded sample of it, to see how many frames LSPI needs)
+and scored on the other, then the other way round. The score is the area under the reward
+curve: the mean over frames of the map's score summed over the action steps, as in the
+reproduction's report. Each LSPI variant is a set of ``LSPIPolicy`` parameters and the number
+of frames it is fitted on. With ``--in-sample-models DIR`` (models trained on all 795 train
+frames, such as the installed pack), one more variant learns from the fitting half's
+observations under those models, which have seen the frames (as the pack's scene policies
+learn), and is scored on the held-out half's honest observations like the others.
+Run: ``python benchmarks/policy_validation.py --cache CACHE --models-root DIR [--jobs 2]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from combination_validation import fold_observations, fold_setup
+from common import parser, print_table, save
+
+from rlseg_core.combine.policy import evaluate, make_policy
+from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.experiments.scenes import folds_of, observe_frames
+from rlseg_core.parallel import parallel_map
+from rlseg_core.segmenter.training import load_models
+
+#: The LSPI variants compared with the fixed order: ``lspi`` parameters over its defaults, and
+#: how many of the fitting half's frames it learns from (None: all).
+VARIANTS = {
+    "lspi, 16 frames": ({}, 16),
+    "lspi, 64 frames": ({}, 64),
+    "lspi": ({}, None),
+    "lspi, best iterate": ({"keep_best": True}, None),
+}
+
+#: The variant learning from observations under models that saw the frames.
+IN_SAMPLE = "lspi, in-sample observations"
+
+
+class _Scene:
+    """Picklable job: the areas of the fixed order and of every variant in one scene."""
+
+    def __init__(self, registry, observations, names, variants, in_sample=None):
+        self.registry, self.observations, self.names = registry, observations, names
+        self.variants, self.in_sample = variants, in_sample
+
+    def __call__(self, scene: str) -> dict:
+        objects = self.registry.choose(scene=scene)
+        scenario = scenario_for(self.registry, [n for n in objects if n in self.names])
+        frames, seed = self.observations, self.registry.config.defaults["seed"]
+        halves = folds_of(len(frames), 2, seed)
+        row = {"scene": scene, "frames": len(frames)}
+        variants = {"fixed": ({}, None), **self.variants}
+        if self.in_sample is not None:
+            variants[IN_SAMPLE] = ({}, None)
+        for name, (params, n_fit) in variants.items():
+            learn_from = self.in_sample if name == IN_SAMPLE else frames
+            area = 0.0
+            for k in range(2):
+                fit = halves[1 - k]
+                if n_fit is not None:
+                    fit = np.random.default_rng(seed).choice(fit, min(n_fit, len(fit)), False)
+                policy = make_policy(
+                    self.registry, "fixed" if name == "fixed" else "lspi", scenario, params
+                ).fit([learn_from[i] for i in fit])
+                area += float(evaluate(policy, [frames[i] for i in halves[k]])[0][:, 1:].sum())
+            row[name] = area / len(frames)
+        return row
+
+
+def main():
+    p = parser(__doc__, "policy_validation.json")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--models-root", type=Path, required=True, help="fold models (reused)")
+    p.add_argument("--scenes", help="comma-separated scenes (default: every scene)")
+    p.add_argument("--folds", type=int, default=2)
+    p.add_argument(
+        "--variants",
+        help="comma-separated indices into the variant list (default: all; 'none': only the "
+        "fixed order and the in-sample variant)",
+    )
+    p.add_argument(
+        "--in-sample-models", type=Path, help="models trained on every train frame (the pack)"
+    )
+    p.add_argument("--jobs", type=int, default=2)
+    args = p.parse_args()
+    registry, cache, frames, splits = fold_setup(args)
+    scenes = args.scenes.split(",") if args.scenes else list(registry.config.scenes)
+    names = scenario_for(registry, registry.select(registry.scene_categories())).names
+    observations = fold_observations(registry, cache, splits, names, args.models_root, args.jobs)
+    chosen = list(VARIANTS.items())
+    if args.variants:
+        chosen = (
+            [] if args.variants == "none" else [chosen[int(i)] for i in args.variants.split(",")]
+        )
+    in_sample, variants = None, dict(chosen)
+    if args.in_sample_models:
+        models = load_models(registry, args.in_sample_models, names, cache.extractor)
+        seen = {o.features.frame_id: o for o in observe_frames(frames, models, jobs=args.jobs)}
+        in_sample = [seen[o.features.frame_id] for o in observations]
+        variants[IN_SAMPLE] = ({}, None)
+    rows = parallel_map(
+        _Scene(registry, observations, names, dict(chosen), in_sample),
+        scenes,
+        jobs=args.jobs,
+        desc="scenes",
+    )
+    summary = {
+        name: {
+            "scenes_at_least_fixed": int(sum(r[name] >= r["fixed"] for r in rows)),
+            "mean_area": float(np.mean([r[name] for r in rows])),
+        }
+        for name in variants
+    }
+    print_table(rows, ["scene", "frames", "fixed", *variants])
+    print_table(
+        [{"variant": n, **s} for n, s in summary.items()],
+        ["variant", "scenes_at_least_fixed", "mean_area"],
+    )
+    save(
+        args.out,
+        {
+            "split": {"folds": args.folds, "halves_per_scene": 2, "seed": 0},
+            "variants": {n: {"params": p, "fit_frames": f} for n, (p, f) in variants.items()},
+            "rows": rows,
+            "summary": summary,
+        },
+        " ".join(["python"] + sys.argv),
+    )
+
+
+if __name__ == "__main__":
+    main()
