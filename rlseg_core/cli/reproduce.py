@@ -41,6 +41,7 @@ def cmd_reproduce(args) -> int:
         jobs=args.jobs,
         control_sets=not args.no_control,
         overlap=args.overlap,
+        policy_frames=args.policy_frames,
     )
     return _run(args, config, args.data or sample_dataset_path())
 
@@ -72,7 +73,14 @@ def add_commands(sub, parents) -> None:
         "--folds",
         type=at_least_two,
         default=3,
-        help="cross-validation folds (default: %(default)s)",
+        help="folds of each scene's test frames (default: %(default)s)",
+    )
+    p.add_argument(
+        "--policy-frames",
+        default="train",
+        metavar="{train,scene}",
+        help="what the policies learn from: every train frame, or the other folds of the "
+        "scene's test frames (default: %(default)s)",
     )
     p.add_argument(
         "--no-control",

@@ -153,7 +153,9 @@ def _write_figures(reproduction, results: dict) -> None:
     plot_curves(
         out / "curves.png",
         {s: {p: r["policies"][p]["curve"] for p in policies} for s, r in scenes.items()},
-        f"{reproduction.config.folds}-fold cross-validation per scene",
+        "policies learned on the train frames, scored on each scene's test frames"
+        if reproduction.config.policy_frames == "train"
+        else f"{reproduction.config.folds}-fold cross-validation per scene",
     )
     if results["control"]:
         plot_curves(
@@ -242,10 +244,15 @@ def _header(reproduction, results, run) -> list[str]:
         f"{', '.join(results['steps_run']) or 'none'}; reused: "
         f"{', '.join(results['steps_skipped']) or 'none'}.",
         "",
-        "Segmenters are trained on the train split; each scene's policies are cross-validated on "
-        "that scene's test frames",
-        f"({reproduction.config.folds} folds: learn on the others, score the held-out fold). The "
-        f"reward is the paper's pixel-wise",
+        "Segmenters are trained on the train split; "
+        + (
+            "each scene's policies learn from every train frame (observed by those segmenters) "
+            "and are scored on all of the scene's test frames"
+            if reproduction.config.policy_frames == "train"
+            else "each scene's policies are cross-validated on that scene's test frames "
+            f"({reproduction.config.folds} folds: learn on the others, score the held-out fold)"
+        )
+        + ". The reward is the paper's pixel-wise",
         "frequency-weighted Jaccard of the map after background (wall, floor, ceiling) and each "
         "action.",
     ]

@@ -24,7 +24,7 @@ import numpy as np
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import Scenario, scenario_for
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.experiments.paper import CONTROL_OBJECTS, CONTROL_PAIRS
 from rlseg_core.experiments.report import shown_path, write_report
 from rlseg_core.experiments.scenes import cross_validate, observe_frames
@@ -47,9 +47,13 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ReproduceConfig:
-    """What to run. The defaults are the paper's protocol, except ``overlap``, the combination's
-    rule for overlapping masks: :data:`~rlseg_core.combine.canvas.DEFAULT_OVERLAP`, chosen by
-    validation on the train frames (``"size_ratio"`` is the paper's)."""
+    """What to run. The defaults are the paper's protocol, except two choices made by
+    validation on the train frames: ``overlap``, the combination's rule for overlapping masks
+    (:data:`~rlseg_core.combine.canvas.DEFAULT_OVERLAP`; ``"size_ratio"`` is the paper's), and
+    ``policy_frames``, the frames the policies learn from: ``"train"``, every train frame (the
+    segmenters' own, observed by the models trained on them, as the pack's scene policies
+    learn; each scene's test frames are then only scored), or ``"scene"``, the other folds of
+    the scene's test frames (train frames have no scene type)."""
 
     scenes: list[str] | None = None
     folds: int = 3
@@ -61,6 +65,11 @@ class ReproduceConfig:
     qualitative_frames: int = 4
     jobs: int = 1
     overlap: str = DEFAULT_OVERLAP
+    policy_frames: str = "train"
+
+
+#: Where a reproduction's policies can learn from (see :class:`ReproduceConfig`).
+POLICY_FRAMES = ("train", "scene")
 
 
 class Reproduction:
@@ -89,6 +98,11 @@ class Reproduction:
     ):
         self.registry, self.dataset, self.out = registry, dataset, Path(out)
         self.config = config or ReproduceConfig()
+        if self.config.policy_frames not in POLICY_FRAMES:
+            raise ParameterError(
+                f"unknown policy_frames '{self.config.policy_frames}'; expected "
+                + " or ".join(POLICY_FRAMES)
+            )
         self.scenes = self.config.scenes or list(registry.config.scenes)
         for scene in self.scenes:
             registry.scene_objects(scene)
@@ -97,6 +111,7 @@ class Reproduction:
         self.steps_dir = self.out / "steps"
         self._features: dict[str, object] = {}
         self._observations: dict[str, object] = {}
+        self._train_observations: list | None = None
         self.ran: list[str] = []
         self.skipped: list[str] = []
         self.command = (
@@ -165,6 +180,19 @@ class Reproduction:
             self._observations[scene] = observe_frames(frames, models, jobs=self.config.jobs)
         return self._observations[scene]
 
+    def learn_from(self, keep=None) -> list | None:
+        """The observations policies learn from: every train frame under every trained model
+        (memoised), those ``keep(obs)`` accepts; None when they learn from the scene's folds."""
+        if self.config.policy_frames == "scene":
+            return None
+        if self._train_observations is None:
+            names = [n for n in self.needed_categories() if n in self.trained]
+            models = load_models(self.registry, self.models_dir, names, self.cache.extractor)
+            self._train_observations = observe_frames(
+                self.features("train"), models, jobs=self.config.jobs
+            )
+        return [o for o in self._train_observations if keep is None or keep(o)]
+
     # -- steps ------------------------------------------------------------------------------
     def run(self) -> dict:
         """Run (or resume) every step and write the figures, tables and report."""
@@ -231,6 +259,7 @@ class Reproduction:
             "reward": scenario.reward,
             "overlap": scenario.overlap,
             "folds": self.config.folds,
+            "policy_frames": self.config.policy_frames,
             "policies": params,
             "seed": self.registry.config.defaults["seed"],
             "models": self.trained,
@@ -261,11 +290,21 @@ class Reproduction:
         )
         return {"trained": trainable, "untrainable": untrainable, "metrics": rows}
 
+    def _policies_on(self, scenario: Scenario, scored, keep=None) -> dict:
+        """Every policy of the run scored on ``scored`` (in folds), learning from the train
+        frames ``keep`` accepts or from the other folds (see ``policy_frames``)."""
+        return cross_validate(
+            self.registry,
+            scenario,
+            scored,
+            self.config.policies,
+            folds=self.config.folds,
+            learn_from=self.learn_from(keep),
+        )
+
     def _cross_validate(self, scene: str, scenario: Scenario) -> dict:
         obs = self.observations(scene)
-        cv = cross_validate(
-            self.registry, scenario, obs, self.config.policies, folds=self.config.folds
-        )
+        cv = self._policies_on(scenario, obs)
         n_classes = len(self.registry.class_names)
         ids = [self.registry.category(n).class_id for n in scenario.names]
         out = {
@@ -297,20 +336,21 @@ class Reproduction:
     def _control(self, scenario: Scenario, pair) -> dict:
         obs = self.observations("living_room")
         a, b = (self.registry.category(n).class_id for n in pair)
-        chosen = [
-            o
-            for o in obs
-            if not (o.features.label_hist[:, a].sum() > 0 and o.features.label_hist[:, b].sum() > 0)
-        ]
-        cv = cross_validate(
-            self.registry, scenario, chosen, self.config.policies, folds=self.config.folds
-        )
+
+        def without_both(o) -> bool:
+            return not (
+                o.features.label_hist[:, a].sum() > 0 and o.features.label_hist[:, b].sum() > 0
+            )
+
+        chosen = [o for o in obs if without_both(o)]
+        cv = self._policies_on(scenario, chosen, without_both)
         return {
             "pair": list(pair),
             "frames": len(chosen),
             "of": len(obs),
             "actions": scenario.actions,
-            "rule": "living-room test frames that do not contain both objects of the pair",
+            "rule": "living-room test frames (and, with policy_frames 'train', train frames) "
+            "that do not contain both objects of the pair",
             "policies": {
                 name: {"curve": cv[name]["curve"], "per_fold": cv[name]["per_fold"]}
                 for name in self.config.policies
@@ -331,9 +371,7 @@ class Reproduction:
             : self.config.optimal_objects
         ]
         scenario = self._scenario(top)
-        cv = cross_validate(
-            self.registry, scenario, obs_all, self.config.policies, folds=self.config.folds
-        )
+        cv = self._policies_on(scenario, obs_all)
         optimal_curve, _ = evaluate(make_policy(self.registry, "optimal", scenario), obs_all)
         return {
             "objects": top,

@@ -47,8 +47,12 @@ def cross_validate(
     policies: Sequence[str],
     folds: int = 3,
     params: dict | None = None,
+    learn_from: Sequence[Observation] | None = None,
 ) -> dict:
     """K-fold cross-validation of each policy: train on the other folds, score the held-out one.
+
+    With ``learn_from``, each policy is fitted once on those observations instead (frames of
+    another split), and every fold is scored by that one policy.
 
     Returns ``{policy: {"curve": mean score after 0 (background only) ..K actions,
     "per_fold": [...], "finals": [Episode per frame, in fold order], "frames": [...]}}`` plus
@@ -59,15 +63,18 @@ def cross_validate(
     out: dict = {"folds": [[observations[i].features.frame_id for i in part] for part in parts]}
     for name in policies:
         curves, per_fold, finals, weights = [], [], [], []
+        learned = None
+        if learn_from is not None:
+            learned = make_policy(registry, name, scenario, params.get(name)).fit(learn_from)
         for k, part in enumerate(parts):
             train = [observations[i] for j, p in enumerate(parts) if j != k for i in p]
             test = [observations[i] for i in part]
-            policy = make_policy(registry, name, scenario, params.get(name)).fit(train)
+            policy = learned or make_policy(registry, name, scenario, params.get(name)).fit(train)
             c, episodes = evaluate(policy, test)
             curves.append(c)
             per_fold.append(c.mean(axis=0).tolist())
             finals += episodes
-            if policy.weights is not None:
+            if policy.weights is not None and (learned is None or k == 0):
                 weights.append(policy.weights.tolist())
         all_curves = np.concatenate(curves)
         out[name] = {

@@ -103,3 +103,10 @@ def test_reproduction_never_retrains_the_installed_pack(tmp_path, registry, samp
         run.run()
     assert run.ran == ["features"]
     assert {p: p.stat().st_mtime_ns for p in pack.rglob("*")} == before
+
+
+def test_unknown_policy_frames_are_refused(tmp_path, registry, sample):
+    from rlseg_core.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="unknown policy_frames 'test'; expected train or"):
+        Reproduction(registry, sample, tmp_path, ReproduceConfig(policy_frames="test"))
