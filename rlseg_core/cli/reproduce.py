@@ -77,10 +77,10 @@ def add_commands(sub, parents) -> None:
     )
     p.add_argument(
         "--policy-frames",
-        default="train",
-        metavar="{train,scene}",
-        help="what the policies learn from: every train frame, or the other folds of the "
-        "scene's test frames (default: %(default)s)",
+        default="scene",
+        metavar="{scene,train}",
+        help="what the policies learn from: the other folds of the scene's test frames, or "
+        "every train frame as the trained models see them (default: %(default)s)",
     )
     p.add_argument(
         "--no-control",

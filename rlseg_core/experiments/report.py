@@ -246,7 +246,7 @@ def _header(reproduction, results, run) -> list[str]:
         "",
         "Segmenters are trained on the train split; "
         + (
-            "each scene's policies learn from every train frame (observed by those segmenters) "
+            "each scene's policies learn from every train frame (as those segmenters see them) "
             "and are scored on all of the scene's test frames"
             if reproduction.config.policy_frames == "train"
             else "each scene's policies are cross-validated on that scene's test frames "

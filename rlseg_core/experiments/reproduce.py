@@ -47,13 +47,13 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ReproduceConfig:
-    """What to run. The defaults are the paper's protocol, except two choices made by
-    validation on the train frames: ``overlap``, the combination's rule for overlapping masks
-    (:data:`~rlseg_core.combine.canvas.DEFAULT_OVERLAP`; ``"size_ratio"`` is the paper's), and
-    ``policy_frames``, the frames the policies learn from: ``"train"``, every train frame (the
-    segmenters' own, observed by the models trained on them, as the pack's scene policies
-    learn; each scene's test frames are then only scored), or ``"scene"``, the other folds of
-    the scene's test frames (train frames have no scene type)."""
+    """What to run. The defaults are the paper's protocol, except ``overlap``, the combination's
+    rule for overlapping masks: :data:`~rlseg_core.combine.canvas.DEFAULT_OVERLAP`, chosen by
+    validation on the train frames (``"size_ratio"`` is the paper's). ``policy_frames`` is
+    what the policies learn from: ``"scene"``, the other folds of the scene's test frames (train
+    frames have no scene type), or ``"train"``, every train frame as observed by the models
+    trained on them (the way the pack's scene policies learn; validation on the train frames
+    found these policies worse than the fixed order in 6 of 9 scenes, see README)."""
 
     scenes: list[str] | None = None
     folds: int = 3
@@ -65,11 +65,11 @@ class ReproduceConfig:
     qualitative_frames: int = 4
     jobs: int = 1
     overlap: str = DEFAULT_OVERLAP
-    policy_frames: str = "train"
+    policy_frames: str = "scene"
 
 
 #: Where a reproduction's policies can learn from (see :class:`ReproduceConfig`).
-POLICY_FRAMES = ("train", "scene")
+POLICY_FRAMES = ("scene", "train")
 
 
 class Reproduction:

@@ -87,6 +87,19 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     other.run()
     assert other.ran == ["scene-living_room"] and other.skipped == ["features", "models"]
 
+    # policies learned from the train frames: another experiment, reported as such
+    learned = Reproduction(
+        registry,
+        sample,
+        out,
+        replace(config, policy_frames="train"),
+        cache_dir=cache.folder.parent,
+        models_dir=tmp_path / "models",
+    )
+    learned.run()
+    assert learned.ran == ["scene-living_room"]
+    assert "learn from every train frame" in (out / "report.md").read_text()
+
 
 def test_reproduction_never_retrains_the_installed_pack(tmp_path, registry, sample, cache):
     from rlseg_core.errors import ModelError
@@ -108,5 +121,7 @@ def test_reproduction_never_retrains_the_installed_pack(tmp_path, registry, samp
 def test_unknown_policy_frames_are_refused(tmp_path, registry, sample):
     from rlseg_core.errors import ParameterError
 
-    with pytest.raises(ParameterError, match="unknown policy_frames 'test'; expected train or"):
+    with pytest.raises(
+        ParameterError, match="unknown policy_frames 'test'; expected scene or train"
+    ):
         Reproduction(registry, sample, tmp_path, ReproduceConfig(policy_frames="test"))
