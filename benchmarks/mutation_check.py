@@ -176,6 +176,36 @@ MUTANTS = [
         "return True",
         ["segmenter/test_segmenters.py"],
     ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "return any((f.region_fraction(cid) > fraction).any() for f in frames)",
+        "return any((f.region_fraction(cid) >= fraction).any() for f in frames)",
+        ["segmenter/test_segmenters.py::test_categories_without_a_positive_region_are_untrainable"],
+    ),
+    (
+        "rlseg_core/combine/policy.py",
+        'params = {**registry.config.defaults["policy_params"].get(name, {}), **(params or {})}',
+        "params = dict(params or {})",
+        ["config/test_registry.py"],
+    ),
+    (
+        "rlseg_core/combine/lspi.py",
+        "result.weights = best[1] if params.keep_best else w",
+        "result.weights = w",
+        [
+            "combine/test_combine_policies.py::test_lspi_can_keep_its_best_iterate_when_policy_iter"
+            "ation_oscillates"
+        ],
+    ),
+    (
+        "rlseg_core/experiments/scenes.py",
+        "policy = learned or make_policy(registry, name, scenario, params.get(name)).fit(train)",
+        "policy = make_policy(registry, name, scenario, params.get(name)).fit(train)",
+        [
+            "combine/test_combine_policies.py::test_policies_can_learn_from_other_frames_than_the_"
+            "scored_ones"
+        ],
+    ),
 ]
 
 
