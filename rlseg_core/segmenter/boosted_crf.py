@@ -403,11 +403,14 @@ class BoostedCRFSegmenter:
 
     def _examples(self, frames, cooc, rng, example_args):
         """``(X, y, weight)``: region examples and their weights (None: equal)."""
+        if self.params["example_weight"] == "none":
+            return (
+                *region_examples(frames, self.category.class_id, cooc, rng, **example_args),
+                None,
+            )
         X, y, pixels = region_examples(
             frames, self.category.class_id, cooc, rng, **example_args, with_pixels=True
         )
-        if self.params["example_weight"] == "none" or len(y) == 0:
-            return X, y, None
         return X, y, pixels / pixels.mean()
 
     def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:

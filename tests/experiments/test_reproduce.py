@@ -74,29 +74,25 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     again.run()
     assert again.ran == []
 
+    def rerun(**changes) -> Reproduction:
+        run = Reproduction(
+            registry,
+            sample,
+            out,
+            replace(config, **changes),
+            cache_dir=cache.folder.parent,
+            models_dir=tmp_path / "models",
+        )
+        run.run()
+        return run
+
     # another overlap rule is another experiment: the scene step runs again, features and
     # models are reused
-    other = Reproduction(
-        registry,
-        sample,
-        out,
-        replace(config, overlap="size_ratio"),
-        cache_dir=cache.folder.parent,
-        models_dir=tmp_path / "models",
-    )
-    other.run()
+    other = rerun(overlap="size_ratio")
     assert other.ran == ["scene-living_room"] and other.skipped == ["features", "models"]
 
     # policies learned from the train frames: another experiment, reported as such
-    learned = Reproduction(
-        registry,
-        sample,
-        out,
-        replace(config, policy_frames="train"),
-        cache_dir=cache.folder.parent,
-        models_dir=tmp_path / "models",
-    )
-    learned.run()
+    learned = rerun(policy_frames="train")
     assert learned.ran == ["scene-living_room"]
     assert "learn from every train frame" in (out / "report.md").read_text()
 
