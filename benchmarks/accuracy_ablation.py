@@ -22,6 +22,7 @@ import numpy as np
 from common import parser, print_table, save
 
 from rlseg_core.config.registry import Registry
+from rlseg_core.experiments.cross_fit import kfold_frames
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.parallel import parallel_map
@@ -118,12 +119,7 @@ def validation_folds(frames, folds: int, seed: int = 0):
     of the train frames."""
     if folds == 1:
         return [validation_split(frames, seed=seed)]
-    order = np.random.default_rng(seed).permutation(len(frames))
-    parts = [sorted(order[k::folds]) for k in range(folds)]
-    return [
-        ([frames[i] for i in sorted(set(order) - set(part))], [frames[i] for i in part])
-        for part in parts
-    ]
+    return kfold_frames(frames, folds, seed)
 
 
 def validate(registry, cache, splits, names, jobs) -> tuple[list[dict], float]:

@@ -25,13 +25,13 @@ from rlseg_core.combine.canvas import OVERLAP_RULES
 from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
-from rlseg_core.experiments.scenes import observe_frames
+from rlseg_core.experiments.cross_fit import cross_fitted_observations
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import region_confusion, scores
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
-from rlseg_core.segmenter.training import load_models, train_categories, trainable_categories
+from rlseg_core.segmenter.training import trainable_categories
 
 #: Every combination measured: (overlap rule, fill the leftover regions).
 COMBINATIONS = [(rule, fill) for rule in OVERLAP_RULES for fill in (False, True)]
@@ -49,17 +49,6 @@ def laid_names(registry, feature_names, splits, names) -> list[str]:
     frames = [f for fit, _ in splits for f in fit]
     counts = presence_matrix(frames, len(registry.class_names)).sum(axis=0)
     return sorted(usable, key=lambda n: -counts[registry.category(n).class_id])
-
-
-def fold_observations(registry, cache, splits, names, root: Path, jobs: int) -> list:
-    """Observations of every validation frame under the models of its fold."""
-    observations = []
-    for k, (fit, val) in enumerate(splits):
-        folder = root / f"fold{k}"
-        train_categories(registry, cache, fit, names, folder, jobs=jobs, reuse=True)
-        models = load_models(registry, folder, names, cache.extractor)
-        observations += observe_frames(val, models, jobs=jobs)
-    return observations
 
 
 def score_combination(registry, observations, names, overlap: str, fill: bool) -> dict:
@@ -118,7 +107,9 @@ def main():
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
     )
     names = scenario_for(registry, chosen).names  # the background first
-    observations = fold_observations(registry, cache, splits, names, args.models_root, args.jobs)
+    observations = cross_fitted_observations(
+        registry, cache, splits, names, args.models_root, jobs=args.jobs
+    )
     rows = [score_combination(registry, observations, names, o, f) for o, f in COMBINATIONS]
     columns = ["overlap", "fill", "pixel_accuracy", "mean_accuracy", "mean_iou", "fw_iou"]
     columns += ["reward_background", "reward_first", "reward_final"]

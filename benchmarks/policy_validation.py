@@ -22,11 +22,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from combination_validation import fold_observations, fold_setup
+from combination_validation import fold_setup
 from common import parser, print_table, save
 
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.experiments.cross_fit import cross_fitted_observations
 from rlseg_core.experiments.scenes import folds_of, observe_frames
 from rlseg_core.parallel import parallel_map
 from rlseg_core.segmenter.training import load_models
@@ -94,7 +95,9 @@ def main():
     registry, cache, frames, splits = fold_setup(args)
     scenes = args.scenes.split(",") if args.scenes else list(registry.config.scenes)
     names = scenario_for(registry, registry.select(registry.scene_categories())).names
-    observations = fold_observations(registry, cache, splits, names, args.models_root, args.jobs)
+    observations = cross_fitted_observations(
+        registry, cache, splits, names, args.models_root, jobs=args.jobs
+    )
     chosen = list(VARIANTS.items())
     if args.variants:
         chosen = (

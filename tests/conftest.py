@@ -3,8 +3,9 @@
 from pathlib import Path
 
 import pytest
+import yaml
 
-from rlseg_core.config.registry import Registry
+from rlseg_core.config.registry import Registry, default_registry_path
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.regions.features import make_extractor
@@ -65,3 +66,16 @@ def scene_models(tmp_path_factory, registry, cache, train_features):
         progress=False,
     )
     return folder
+
+
+@pytest.fixture(scope="session")
+def small_registry(tmp_path_factory):
+    """The built-in registry cut to six categories and one scene, with fewer boosting rounds."""
+    data = yaml.safe_load(default_registry_path().read_text())
+    keep = ["wall", "floor", "ceiling", "bed", "pillow", "chair"]
+    data["categories"] = {k: v for k, v in data["categories"].items() if k in keep}
+    data["scenes"] = {"bedroom": ["bed", "pillow", "chair"]}
+    data["defaults"]["segmenter_params"]["n_estimators"] = 40
+    path = tmp_path_factory.mktemp("registry") / "registry.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from rlseg_core.cli.common import add_overlap_option, at_least_two, backend, open_registry
+from rlseg_core.experiments.reproduce import POLICY_FRAMES
 from rlseg_core.io.dataset import sample_dataset_path
 
 
@@ -19,7 +20,9 @@ def _run(args, config, data) -> int:
     dataset = open_dataset(data, registry.host)
     start = time.perf_counter()
     with backend(args):
-        run = Reproduction(registry, dataset, args.out, config, args.cache, args.models)
+        run = Reproduction(
+            registry, dataset, args.out, config, args.cache, args.models, args.fold_models
+        )
         if Path(sys.argv[0]).name == "rlseg":
             run.command = "rlseg " + " ".join(sys.argv[1:])
         else:
@@ -77,10 +80,18 @@ def add_commands(sub, parents) -> None:
     )
     p.add_argument(
         "--policy-frames",
-        default="scene",
-        metavar="{scene,train}",
-        help="what the policies learn from: the other folds of the scene's test frames, or "
-        "every train frame as the trained models see them (default: %(default)s)",
+        default="cross-fitted",
+        choices=POLICY_FRAMES,
+        help="what the policies learn from: every train frame as models trained on the other "
+        "folds of the train frames see it (cross-fitted), the other folds of the scene's test "
+        "frames (scene, the paper's), or every train frame as the trained models see it "
+        "(train) (default: %(default)s)",
+    )
+    p.add_argument(
+        "--fold-models",
+        type=Path,
+        help="models of the cross-fitted policy frames (default OUT/fold-models); up-to-date "
+        "ones are reused",
     )
     p.add_argument(
         "--no-control",
@@ -97,4 +108,4 @@ def add_commands(sub, parents) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("rlseg-demo"), help="output folder")
     p.add_argument("--models", type=Path, help="models folder (default OUT/models)")
-    p.set_defaults(func=cmd_demo, cache=None)
+    p.set_defaults(func=cmd_demo, cache=None, fold_models=None)

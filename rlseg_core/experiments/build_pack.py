@@ -2,7 +2,9 @@
 and a policy per scene learned on the same frames (see :mod:`rlseg_core.io.pack`).
 
 Train frames carry no scene type in NYUv2, so each scene's policy is learned on every train
-frame with that scene's objects as its actions; the test frames are never read.
+frame with that scene's objects as its actions, each frame as models trained on the other
+folds of the train frames see it (:mod:`~rlseg_core.experiments.cross_fit`, the choice of
+validation on the train frames); the test frames are never read.
 """
 
 from __future__ import annotations
@@ -14,15 +16,19 @@ import numpy as np
 
 from rlseg_core.combine.policy import make_policy, save_policy
 from rlseg_core.combine.scenario import scenario_for
+from rlseg_core.experiments.cross_fit import (
+    CROSS_FIT_FOLDS,
+    cross_fitted_observations,
+    kfold_frames,
+    observing_all,
+)
 from rlseg_core.experiments.report import shown_path
-from rlseg_core.experiments.scenes import observe_frames
 from rlseg_core.io.atomic import write_json
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
 from rlseg_core.segmenter.training import (
-    load_models,
     train_categories,
     trainable_categories,
     training_fingerprint,
@@ -33,12 +39,23 @@ log = logging.getLogger(__name__)
 
 
 def build_pack(
-    registry, dataset, out: str | Path, *, cache_dir=None, policy: str = "lspi", jobs: int = 1
+    registry,
+    dataset,
+    out: str | Path,
+    *,
+    cache_dir=None,
+    fold_models_dir=None,
+    policy: str = "lspi",
+    folds: int = CROSS_FIT_FOLDS,
+    jobs: int = 1,
 ) -> dict:
     """Train every category and a policy per scene on ``dataset``'s train split into ``out``.
 
-    Up-to-date category folders already in ``out`` are kept. Returns the pack manifest, which
-    is written last (``pack.json``), so a pack without one is incomplete.
+    The policies learn from cross-fitted observations, whose ``folds`` models go to
+    ``fold_models_dir`` (default ``OUT/.fold-models``, not part of the pack). Up-to-date
+    category folders already there are kept. A scene none of whose train frames every fold
+    could observe gets no policy (its runs take the ``fixed`` order). Returns the pack
+    manifest, which is written last (``pack.json``), so a pack without one is incomplete.
     """
     out = Path(out)
     cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))
@@ -47,12 +64,22 @@ def build_pack(
         registry, frames, list(registry.categories), cache.extractor.feature_names
     )
     rows = train_categories(registry, cache, frames, names, out, jobs=jobs, reuse=True)
-    models = load_models(registry, out, names, cache.extractor)
-    observations = observe_frames(frames, models, jobs=jobs)
+    observations = cross_fitted_observations(
+        registry,
+        cache,
+        kfold_frames(frames, folds, registry.config.defaults["seed"]),
+        names,
+        fold_models_dir or out / ".fold-models",
+        jobs=jobs,
+    )
     policies = {}
     for scene in registry.config.scenes:
-        scenario = scenario_for(registry, [n for n in registry.choose(scene=scene) if n in models])
-        learned = make_policy(registry, policy, scenario).fit(observations)
+        scenario = scenario_for(registry, [n for n in registry.choose(scene=scene) if n in names])
+        learn_from = observing_all(observations, scenario.names)
+        if not learn_from:
+            log.warning("no policy for %s: no train frame observed all of its categories", scene)
+            continue
+        learned = make_policy(registry, policy, scenario).fit(learn_from)
         save_policy(out / POLICY_FOLDER / f"{scene}.json", learned, scene=scene)
         policies[scene] = f"{POLICY_FOLDER}/{scene}.json"
         log.info("policy for %s: %s", scene, scenario.actions)
@@ -76,6 +103,8 @@ def build_pack(
         },
         "untrainable": untrainable,
         "policies": policies,
+        "policy_frames": "cross-fitted",
+        "cross_fit_folds": folds,
     }
     write_json(out / PACK_FILE, manifest)
     return manifest

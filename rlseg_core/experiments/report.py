@@ -144,6 +144,28 @@ def write_report(reproduction, results: dict) -> None:
     write_text(out / "report.md", _report_text(reproduction, results, rows, run))
 
 
+def _protocol(config) -> tuple[str, str]:
+    """How the run's policies learn and are scored: a plot title and a report sentence."""
+    if config.policy_frames == "scene":
+        return (
+            f"{config.folds}-fold cross-validation per scene",
+            "each scene's policies are cross-validated on that scene's test frames "
+            f"({config.folds} folds: learn on the others, score the held-out fold)",
+        )
+    seen = (
+        "models trained on the other folds of a "
+        f"{config.cross_fit_folds}-fold split of the train frames"
+        if config.policy_frames == "cross-fitted"
+        else "those segmenters"
+    )
+    return (
+        f"policies learned on the train frames ({config.policy_frames}), scored on each "
+        "scene's test frames",
+        f"each scene's policies learn from every train frame (as {seen} see them) and are "
+        "scored on all of the scene's test frames",
+    )
+
+
 def _write_figures(reproduction, results: dict) -> None:
     """``curves.png``, ``control_sets.png``, ``optimal.png``, ``qualitative.png`` and
     ``lspi_weights.png`` (each where its results exist)."""
@@ -153,9 +175,7 @@ def _write_figures(reproduction, results: dict) -> None:
     plot_curves(
         out / "curves.png",
         {s: {p: r["policies"][p]["curve"] for p in policies} for s, r in scenes.items()},
-        "policies learned on the train frames, scored on each scene's test frames"
-        if reproduction.config.policy_frames == "train"
-        else f"{reproduction.config.folds}-fold cross-validation per scene",
+        _protocol(reproduction.config)[0],
     )
     if results["control"]:
         plot_curves(
@@ -245,13 +265,7 @@ def _header(reproduction, results, run) -> list[str]:
         f"{', '.join(results['steps_skipped']) or 'none'}.",
         "",
         "Segmenters are trained on the train split; "
-        + (
-            "each scene's policies learn from every train frame (as those segmenters see them) "
-            "and are scored on all of the scene's test frames"
-            if reproduction.config.policy_frames == "train"
-            else "each scene's policies are cross-validated on that scene's test frames "
-            f"({reproduction.config.folds} folds: learn on the others, score the held-out fold)"
-        )
+        + _protocol(reproduction.config)[1]
         + ". The reward is the paper's pixel-wise",
         "frequency-weighted Jaccard of the map after background (wall, floor, ceiling) and each "
         "action.",

@@ -25,6 +25,12 @@ from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.errors import ParameterError, RlsegError
+from rlseg_core.experiments.cross_fit import (
+    CROSS_FIT_FOLDS,
+    cross_fitted_observations,
+    kfold_frames,
+    observing_all,
+)
 from rlseg_core.experiments.paper import CONTROL_OBJECTS, CONTROL_PAIRS
 from rlseg_core.experiments.report import shown_path, write_report
 from rlseg_core.experiments.scenes import cross_validate, observe_frames
@@ -49,11 +55,14 @@ log = logging.getLogger(__name__)
 class ReproduceConfig:
     """What to run. The defaults are the paper's protocol, except ``overlap``, the combination's
     rule for overlapping masks: :data:`~rlseg_core.combine.canvas.DEFAULT_OVERLAP`, chosen by
-    validation on the train frames (``"size_ratio"`` is the paper's). ``policy_frames`` is
-    what the policies learn from: ``"scene"``, the other folds of the scene's test frames (train
-    frames have no scene type), or ``"train"``, every train frame as observed by the models
-    trained on them (the way the pack's scene policies learn; validation on the train frames
-    found these policies worse than the fixed order in 6 of 9 scenes, see README)."""
+    validation on the train frames (``"size_ratio"`` is the paper's), and ``policy_frames``,
+    what the policies learn from. The paper's is ``"scene"``, the other folds of the scene's
+    test frames (train frames have no scene type), a few dozen frames in most scenes; the
+    default, ``"cross-fitted"``, is every train frame as observed by models trained on the other
+    ``cross_fit_folds`` folds of the train frames, the choice of validation on the train frames
+    (LSPI at least the fixed order in 9 of 9 scenes, against 3 of 9 learning from 16 frames,
+    see README); ``"train"`` is every train frame as observed by the models trained on them
+    (validation found those policies worse than the fixed order in 6 of 9 scenes)."""
 
     scenes: list[str] | None = None
     folds: int = 3
@@ -65,11 +74,12 @@ class ReproduceConfig:
     qualitative_frames: int = 4
     jobs: int = 1
     overlap: str = DEFAULT_OVERLAP
-    policy_frames: str = "scene"
+    policy_frames: str = "cross-fitted"
+    cross_fit_folds: int = CROSS_FIT_FOLDS
 
 
 #: Where a reproduction's policies can learn from (see :class:`ReproduceConfig`).
-POLICY_FRAMES = ("scene", "train")
+POLICY_FRAMES = ("cross-fitted", "scene", "train")
 
 
 class Reproduction:
@@ -85,6 +95,9 @@ class Reproduction:
     config : ReproduceConfig
     cache_dir, models_dir : path-like, optional
         Feature cache and models (default ``OUT/cache`` and ``OUT/models``).
+    fold_models_dir : path-like, optional
+        The cross-fitted models of policy frames ``"cross-fitted"`` (default
+        ``OUT/fold-models``, one folder per fold; up-to-date ones are reused).
     """
 
     def __init__(
@@ -95,19 +108,25 @@ class Reproduction:
         config: ReproduceConfig | None = None,
         cache_dir=None,
         models_dir=None,
+        fold_models_dir=None,
     ):
         self.registry, self.dataset, self.out = registry, dataset, Path(out)
         self.config = config or ReproduceConfig()
         if self.config.policy_frames not in POLICY_FRAMES:
             raise ParameterError(
                 f"unknown policy_frames '{self.config.policy_frames}'; expected "
-                + " or ".join(POLICY_FRAMES)
+                + ", ".join(POLICY_FRAMES)
+            )
+        if self.config.cross_fit_folds < 2:
+            raise ParameterError(
+                f"cross_fit_folds must be at least 2, got {self.config.cross_fit_folds}"
             )
         self.scenes = self.config.scenes or list(registry.config.scenes)
         for scene in self.scenes:
             registry.scene_objects(scene)
         self.cache = FeatureCache(cache_dir or self.out / "cache", make_extractor(registry))
         self.models_dir = Path(models_dir or self.out / "models")
+        self.fold_models_dir = Path(fold_models_dir or self.out / "fold-models")
         self.steps_dir = self.out / "steps"
         self._features: dict[str, object] = {}
         self._observations: dict[str, object] = {}
@@ -180,18 +199,47 @@ class Reproduction:
             self._observations[scene] = observe_frames(frames, models, jobs=self.config.jobs)
         return self._observations[scene]
 
-    def learn_from(self, keep=None) -> list | None:
-        """The observations policies learn from: every train frame under every trained model
-        (memoised), those ``keep(obs)`` accepts; None when they learn from the scene's folds."""
-        if self.config.policy_frames == "scene":
-            return None
+    def train_observations(self) -> list:
+        """Every train frame under every trained category's model: cross-fitted or in-sample,
+        as ``policy_frames`` says (memoised)."""
         if self._train_observations is None:
             names = [n for n in self.needed_categories() if n in self.trained]
-            models = load_models(self.registry, self.models_dir, names, self.cache.extractor)
-            self._train_observations = observe_frames(
-                self.features("train"), models, jobs=self.config.jobs
+            frames = self.features("train")
+            if self.config.policy_frames == "cross-fitted":
+                splits = kfold_frames(
+                    frames, self.config.cross_fit_folds, self.registry.config.defaults["seed"]
+                )
+                self._train_observations = cross_fitted_observations(
+                    self.registry,
+                    self.cache,
+                    splits,
+                    names,
+                    self.fold_models_dir,
+                    jobs=self.config.jobs,
+                )
+            else:
+                models = load_models(self.registry, self.models_dir, names, self.cache.extractor)
+                self._train_observations = observe_frames(frames, models, jobs=self.config.jobs)
+        return self._train_observations
+
+    def learn_from(self, scenario: Scenario, keep=None) -> list | None:
+        """The observations the policies of ``scenario`` learn from: the train frames that
+        every laid category observed and ``keep(obs)`` accepts; None when they learn from the
+        scene's folds."""
+        if self.config.policy_frames == "scene":
+            return None
+        chosen = [
+            o
+            for o in observing_all(self.train_observations(), scenario.names)
+            if keep is None or keep(o)
+        ]
+        if not chosen:
+            raise RlsegError(
+                f"{self.dataset.source}: no train frame to learn policies of "
+                f"{', '.join(scenario.actions)} from (policy frames "
+                f"'{self.config.policy_frames}'); try --policy-frames scene"
             )
-        return [o for o in self._train_observations if keep is None or keep(o)]
+        return chosen
 
     # -- steps ------------------------------------------------------------------------------
     def run(self) -> dict:
@@ -260,6 +308,7 @@ class Reproduction:
             "overlap": scenario.overlap,
             "folds": self.config.folds,
             "policy_frames": self.config.policy_frames,
+            "cross_fit_folds": self.config.cross_fit_folds,
             "policies": params,
             "seed": self.registry.config.defaults["seed"],
             "models": self.trained,
@@ -299,7 +348,7 @@ class Reproduction:
             scored,
             self.config.policies,
             folds=self.config.folds,
-            learn_from=self.learn_from(keep),
+            learn_from=self.learn_from(scenario, keep),
         )
 
     def _cross_validate(self, scene: str, scenario: Scenario) -> dict:

@@ -262,7 +262,8 @@ class BoostedCRFSegmenter:
     def unary(self, features: FrameFeatures) -> np.ndarray:
         """Object probability of each region: a sigmoid of the boosted decision value."""
         d = self._decision(self.design(features))
-        return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
+        with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
+            return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
 
     def segment(
         self, features: FrameFeatures, use_crf: bool = True, gate: bool = True
@@ -322,10 +323,33 @@ class BoostedCRFSegmenter:
 
     # -- training ---------------------------------------------------------------------------
     def can_fit(self, frames: Sequence[FrameFeatures]) -> bool:
-        """Whether ``frames`` hold a positive example: a region more than ``positive_fraction``
-        of the category's class."""
-        cid, fraction = self.category.class_id, self.params["positive_fraction"]
-        return any((f.region_fraction(cid) > fraction).any() for f in frames)
+        """Whether every classifier :meth:`fit` boosts on ``frames`` gets a positive example
+        (a region more than ``positive_fraction`` of the category's class): the fitting frames
+        left by the hold-out, each auto-context first-stage part of them and, with ``refit``, of
+        all frames."""
+        p, cid = self.params, self.category.class_id
+        _, fit_frames = self._holdout_split(frames, np.random.default_rng([p["seed"], cid]))
+        parts = [fit_frames] + [rest for _, rest in self._first_stage_parts(fit_frames)]
+        if p["refit"]:
+            parts += [rest for _, rest in self._first_stage_parts(list(frames))]
+        return all(
+            any((f.region_fraction(cid) > p["positive_fraction"]).any() for f in part)
+            for part in parts
+        )
+
+    def _holdout_split(self, frames, rng) -> tuple[list, list]:
+        """``(held out, fitting)`` frames: a seeded ``holdout`` fraction held out."""
+        order = rng.permutation(len(frames))
+        n_hold = int(round(self.params["holdout"] * len(frames)))
+        return [frames[i] for i in order[:n_hold]], [frames[i] for i in order[n_hold:]]
+
+    def _first_stage_parts(self, fit_frames) -> list[tuple[list, list]]:
+        """``[(held, rest)]`` of the auto-context folds (none without auto-context)."""
+        folds = self.params["auto_context_folds"]
+        return [
+            (fit_frames[k::folds], [f for i, f in enumerate(fit_frames) if i % folds != k])
+            for k in range(folds)
+        ]
 
     def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> BoostedCRFSegmenter:
         """Train unary, sigmoid, CRF weights and presence classifier on training-frame features."""
@@ -333,10 +357,7 @@ class BoostedCRFSegmenter:
             raise RlsegError(f"category '{self.category.name}': no training frames")
         p, cid = self.params, self.category.class_id
         rng = np.random.default_rng([p["seed"], cid])
-        order = rng.permutation(len(frames))
-        n_hold = int(round(p["holdout"] * len(frames)))
-        hold = [frames[i] for i in order[:n_hold]]
-        fit_frames = [frames[i] for i in order[n_hold:]]
+        hold, fit_frames = self._holdout_split(frames, rng)
         example_args = dict(
             positive_fraction=p["positive_fraction"],
             negative_ratio=p["negative_ratio"],
@@ -370,13 +391,11 @@ class BoostedCRFSegmenter:
 
     def _fit_unary(self, fit_frames, cooc, rng, example_args) -> np.ndarray:
         """Fit the unary (both stages with auto-context); returns the final stage's targets."""
-        folds = self.params["auto_context_folds"]
+        parts = self._first_stage_parts(fit_frames)
         self.first_stage_ = None
-        if folds:
+        if parts:
             out_of_fold, stages = {}, []
-            for k in range(folds):
-                held = fit_frames[k::folds]
-                rest = [f for i, f in enumerate(fit_frames) if i % folds != k]
+            for held, rest in parts:
                 stages.append(self._boost(rest, cooc, rng, example_args, self._first_design)[0])
                 for f in held:
                     out_of_fold[id(f)] = stages[-1].decision_function(self._first_design(f))
@@ -386,7 +405,7 @@ class BoostedCRFSegmenter:
         else:
             design = self._first_design
         self.unary_, y = self._boost(fit_frames, cooc, rng, example_args, design)
-        if folds:
+        if parts:
             self.first_stage_ = TreeEnsemble.mean(stages)
         return y
 

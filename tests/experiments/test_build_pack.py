@@ -4,29 +4,15 @@ runs that use them without naming a models folder or a policy."""
 import json
 
 import pytest
-import yaml
 
 from rlseg_core.cli import main
 from rlseg_core.combine.plan import plan_run
-from rlseg_core.config.registry import Registry, default_registry_path
+from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.build_pack import build_pack
 from rlseg_core.io.pack import read_pack
 from rlseg_core.regions.features import make_extractor
 
 pytestmark = pytest.mark.slow  # trains six categories on the sample
-
-
-@pytest.fixture(scope="module")
-def small_registry(tmp_path_factory):
-    """The built-in registry cut to six categories and one scene, with fewer boosting rounds."""
-    data = yaml.safe_load(default_registry_path().read_text())
-    keep = ["wall", "floor", "ceiling", "bed", "pillow", "chair"]
-    data["categories"] = {k: v for k, v in data["categories"].items() if k in keep}
-    data["scenes"] = {"bedroom": ["bed", "pillow", "chair"]}
-    data["defaults"]["segmenter_params"]["n_estimators"] = 40
-    path = tmp_path_factory.mktemp("registry") / "registry.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +31,12 @@ def test_pack_manifest_records_data_features_and_scores(pack, sample):
     assert manifest["data"] == "<bundled NYUv2 sample>" and len(manifest["data_fingerprint"]) == 16
     assert set(manifest["categories"]) == {"wall", "floor", "ceiling", "bed", "pillow", "chair"}
     assert manifest["policies"] == {"bedroom": "policies/bedroom.json"}
+    # the policies learn from each train frame as the models of the other fold see it
+    assert manifest["policy_frames"] == "cross-fitted" and manifest["cross_fit_folds"] == 2
+    for k in (0, 1):
+        assert {p.name for p in (out / ".fold-models" / f"fold{k}").iterdir()} <= set(
+            manifest["categories"]
+        )
     assert info.class_frames["wall"] >= info.class_frames["bed"] > 0
     policy = json.loads((out / "policies" / "bedroom.json").read_text())
     assert policy["policy"] == "lspi" and policy["actions"] == ["bed", "pillow", "chair"]
@@ -82,7 +74,8 @@ def test_models_list_shows_each_category_with_its_held_out_score(pack, small_reg
 
 def test_rebuilding_keeps_up_to_date_categories_byte_identical(pack, small_registry, sample):
     out, manifest = pack
-    before = {p: p.read_bytes() for p in out.glob("*/unary.npz")}
+    before = {p: p.read_bytes() for p in out.rglob("unary.npz")}
+    assert any(".fold-models" in p.parts for p in before)
     again = build_pack(Registry(small_registry), sample, out, cache_dir=out.parent / "c2")
-    assert {p: p.read_bytes() for p in out.glob("*/unary.npz")} == before
+    assert {p: p.read_bytes() for p in out.rglob("unary.npz")} == before
     assert again["data_fingerprint"] == manifest["data_fingerprint"]

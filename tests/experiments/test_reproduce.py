@@ -18,7 +18,11 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     tmp_path, registry, sample, cache, scene_models, monkeypatch
 ):
     config = ReproduceConfig(
-        scenes=["living_room"], folds=2, control_sets=False, qualitative_frames=2
+        scenes=["living_room"],
+        folds=2,
+        control_sets=False,
+        qualitative_frames=2,
+        policy_frames="scene",
     )
     out = tmp_path / "run"
 
@@ -74,6 +78,10 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     again.run()
     assert again.ran == []
 
+    def lspi_weights() -> list:
+        saved = json.loads((out / "results.json").read_text())
+        return saved["scenes"]["living_room"]["policies"]["lspi"]["weights"]
+
     def rerun(**changes) -> Reproduction:
         run = Reproduction(
             registry,
@@ -94,7 +102,48 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     # policies learned from the train frames: another experiment, reported as such
     learned = rerun(policy_frames="train")
     assert learned.ran == ["scene-living_room"]
-    assert "learn from every train frame" in (out / "report.md").read_text()
+    assert (
+        "learn from every train frame (as those segmenters see them)"
+        in (out / "report.md").read_text()
+    )
+    assert not (out / "fold-models").exists()
+
+
+def test_cross_fitted_policies_learn_from_frames_the_models_of_other_folds_observe(
+    tmp_path, small_registry, sample, cache
+):
+    from rlseg_core.config.registry import Registry
+    from rlseg_core.experiments.cross_fit import kfold_frames
+    from rlseg_core.segmenter.training import trainable_categories, training_fingerprint
+
+    registry = Registry(small_registry)
+    config = ReproduceConfig(scenes=["bedroom"], folds=2, control_sets=False, qualitative_frames=1)
+    assert config.policy_frames == "cross-fitted"
+
+    def run(**changes) -> tuple[Reproduction, list]:
+        reproduction = Reproduction(
+            registry, sample, tmp_path / "run", replace(config, **changes), cache.folder.parent
+        )
+        reproduction.run()
+        saved = json.loads((tmp_path / "run" / "results.json").read_text())
+        return reproduction, saved["scenes"]["bedroom"]["policies"]["lspi"]["weights"]
+
+    crossed, crossed_weights = run()
+    assert crossed.ran == ["features", "models", "scene-bedroom"]
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "as models trained on the other folds of a 2-fold split" in report
+    fits = [fit for fit, _ in kfold_frames(crossed.features("train"), 2)]
+    names = crossed.cache.extractor.feature_names
+    for k, fit in enumerate(fits):
+        folder = tmp_path / "run" / "fold-models" / f"fold{k}"
+        # the categories this fold's fitting frames can train (a half may lack some objects)
+        expected, _ = trainable_categories(registry, fit, crossed.trained, names)
+        assert {p.name for p in folder.iterdir()} == set(expected) >= {"wall", "floor"}
+        manifest = json.loads((folder / "wall" / "manifest.json").read_text())
+        assert manifest["training_fingerprint"] == training_fingerprint(fit)
+
+    in_sample, in_sample_weights = run(policy_frames="train")
+    assert in_sample.ran == ["scene-bedroom"] and in_sample_weights != crossed_weights
 
 
 def test_reproduction_never_retrains_the_installed_pack(tmp_path, registry, sample, cache):
@@ -118,6 +167,6 @@ def test_unknown_policy_frames_are_refused(tmp_path, registry, sample):
     from rlseg_core.errors import ParameterError
 
     with pytest.raises(
-        ParameterError, match="unknown policy_frames 'test'; expected scene or train"
+        ParameterError, match="unknown policy_frames 'test'; expected cross-fitted, scene, train"
     ):
         Reproduction(registry, sample, tmp_path, ReproduceConfig(policy_frames="test"))

@@ -424,3 +424,21 @@ def test_categories_without_a_positive_region_are_untrainable(registry, cache, t
             )
     finally:
         registry.categories["bed"] = original
+
+
+def test_a_category_is_untrainable_when_its_only_positive_frame_is_held_out(
+    registry, cache, train_features
+):
+    from rlseg_core.segmenter.training import make_segmenter
+
+    names = cache.extractor.feature_names
+    model = make_segmenter(registry, "bed", names)
+    cut = model.params["positive_fraction"]
+    positive = next(f for f in train_features if (f.region_fraction(4) > cut).any())
+    others = [f for f in train_features if not (f.region_fraction(4) > cut).any()]
+    # the one positive frame at every position: fit holds out a fixed share of the positions
+    lists = [others[:i] + [positive] + others[i:] for i in range(len(others) + 1)]
+    held = [frames for frames in lists if not model.can_fit(frames)]
+    assert len(held) == round(model.params["holdout"] * len(lists[0])) > 0
+    with pytest.raises(RlsegError, match="no positive training regions"):
+        model.fit(held[0], cooccurrence(held[0], 40))
