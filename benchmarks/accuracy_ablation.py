@@ -104,6 +104,11 @@ VARIANTS = {
         **ALL_BLOCKS,
         "example_weight": "pixels",
     },
+    "hgb, all data, bias up to +4, every feature block, auto-context": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        **AUTO,
+    },
 }
 
 

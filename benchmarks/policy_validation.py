@@ -19,6 +19,7 @@ Run: ``python benchmarks/policy_validation.py --cache CACHE --models-root DIR [-
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,13 +33,17 @@ from rlseg_core.experiments.scenes import folds_of, observe_frames
 from rlseg_core.parallel import parallel_map
 from rlseg_core.segmenter.training import load_models
 
-#: The LSPI variants compared with the fixed order: ``lspi`` parameters over its defaults, and
-#: how many of the fitting half's frames it learns from (None: all).
+#: The LSPI variants compared with the fixed order: ``lspi`` parameters over its defaults (and
+#: ``reward``, the scenario's learning reward), and how many of the fitting half's frames it
+#: learns from (None: all).
 VARIANTS = {
     "lspi, 16 frames": ({}, 16),
     "lspi, 64 frames": ({}, 64),
     "lspi": ({}, None),
     "lspi, best iterate": ({"keep_best": True}, None),
+    "lspi, bias feature": ({"bias": True}, None),
+    "lspi, bias feature selected": ({"select_bias": True}, None),
+    "lspi, total reward": ({"reward": "total"}, None),
 }
 
 #: The variant learning from observations under models that saw the frames.
@@ -63,13 +68,15 @@ class _Scene:
             variants[IN_SAMPLE] = ({}, None)
         for name, (params, n_fit) in variants.items():
             learn_from = self.in_sample if name == IN_SAMPLE else frames
+            params = dict(params)
+            played = replace(scenario, reward=params.pop("reward", scenario.reward))
             area = 0.0
             for k in range(2):
                 fit = halves[1 - k]
                 if n_fit is not None:
                     fit = np.random.default_rng(seed).choice(fit, min(n_fit, len(fit)), False)
                 policy = make_policy(
-                    self.registry, "fixed" if name == "fixed" else "lspi", scenario, params
+                    self.registry, "fixed" if name == "fixed" else "lspi", played, params
                 ).fit([learn_from[i] for i in fit])
                 area += float(evaluate(policy, [frames[i] for i in halves[k]])[0][:, 1:].sum())
             row[name] = area / len(frames)

@@ -66,7 +66,14 @@ def cmd_models_build(args) -> int:
     registry = open_registry(args)
     dataset = open_data(args, registry)
     with backend(args):
-        manifest = build_pack(registry, dataset, args.out, cache_dir=args.cache, jobs=args.jobs)
+        manifest = build_pack(
+            registry,
+            dataset,
+            args.out,
+            cache_dir=args.cache,
+            fold_models_dir=args.fold_models,
+            jobs=args.jobs,
+        )
     n, k = len(manifest["categories"]), len(manifest["policies"])
     print(f"{args.out}: pack of {n} categories and {k} scene policies")
     return 0
@@ -88,4 +95,10 @@ def add_commands(sub, parents) -> None:
         help="train every category and a policy per scene on the train split into a pack",
     )
     p.add_argument("--out", required=True, type=Path, help="pack folder (a models folder)")
+    p.add_argument(
+        "--fold-models",
+        type=Path,
+        help="models of the cross-fitted observations the scene policies learn from (default "
+        "OUT/.fold-models, not part of the pack); up-to-date ones are reused",
+    )
     p.set_defaults(func=cmd_models_build)

@@ -79,6 +79,10 @@ def test_depth_in_the_wrong_units_names_the_file_and_the_option(
             ["reproduce", "d", "--out", "o", "--folds", "1"],
             "--folds: expected an integer of at least 2",
         ),
+        (
+            ["reproduce", "d", "--out", "o", "--policy-frames", "test"],
+            "--policy-frames: invalid choice: 'test' (choose from",
+        ),
     ],
 )
 def test_options_are_range_checked_by_the_parser(capsys, argv, message):

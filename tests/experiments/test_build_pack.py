@@ -72,10 +72,22 @@ def test_models_list_shows_each_category_with_its_held_out_score(pack, small_reg
     assert all(0 <= r["holdout_jaccard_crf"] <= 100 for r in rows)
 
 
-def test_rebuilding_keeps_up_to_date_categories_byte_identical(pack, small_registry, sample):
+def test_rebuilding_keeps_up_to_date_categories_byte_identical(pack, small_registry, sample_path):
     out, manifest = pack
     before = {p: p.read_bytes() for p in out.rglob("unary.npz")}
     assert any(".fold-models" in p.parts for p in before)
-    again = build_pack(Registry(small_registry), sample, out, cache_dir=out.parent / "c2")
+    # the command line, with another feature cache and the fold models named
+    argv = [
+        "models",
+        "build",
+        str(sample_path),
+        "--out",
+        str(out),
+        "--cache",
+        str(out.parent / "c2"),
+    ]
+    argv += ["--fold-models", str(out / ".fold-models"), "--registry", str(small_registry)]
+    assert main(argv) == 0
     assert {p: p.read_bytes() for p in out.rglob("unary.npz")} == before
+    again = read_pack(out).manifest
     assert again["data_fingerprint"] == manifest["data_fingerprint"]

@@ -21,6 +21,7 @@ def test_installed_pack_covers_every_trainable_class_and_scene(registry):
     assert len(info.manifest["categories"]) == 39 and info.manifest["untrainable"] == ["otherprop"]
     assert info.manifest["train_frames"] == 795
     assert set(info.manifest["policies"]) == set(registry.config.scenes)
+    assert info.manifest["policy_frames"] == "cross-fitted"
     size = sum(p.stat().st_size for p in installed_pack_path().rglob("*") if p.is_file())
     assert size <= 15 * 2**20
 
