@@ -206,6 +206,27 @@ MUTANTS = [
             "scored_ones"
         ],
     ),
+    (
+        "rlseg_core/experiments/cross_fit.py",
+        "            fit,\n            trainable,\n",
+        "            held_out,\n            trainable,\n",
+        ["experiments/test_cross_fit.py"],
+    ),
+    (
+        "rlseg_core/experiments/cross_fit.py",
+        "return [o for o in observations if all(n in o.masks for n in names)]",
+        "return [o for o in observations if any(n in o.masks for n in names)]",
+        ["experiments/test_cross_fit.py"],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "parts = [fit_frames] + [rest for _, rest in self._first_stage_parts(fit_frames)]",
+        "parts = [list(frames)]",
+        [
+            "segmenter/test_segmenters.py::test_a_category_is_untrainable_when_its_only_positive_"
+            "frame_is_held_out"
+        ],
+    ),
 ]
 
 
