@@ -199,8 +199,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/experiments/scenes.py",
-        "policy = learned or make_policy(registry, name, scenario, params.get(name)).fit(",
-        "policy = make_policy(registry, name, scenario, params.get(name)).fit(",
+        "            policy = learned\n            if policy is None:",
+        "            policy = None\n            if policy is None:",
         [
             "combine/test_combine_policies.py::test_policies_can_learn_from_other_frames_than_the_"
             "scored_ones"

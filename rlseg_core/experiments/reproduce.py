@@ -398,7 +398,7 @@ class Reproduction:
             "frames": len(chosen),
             "of": len(obs),
             "actions": scenario.actions,
-            "rule": "living-room test frames (and, with policy_frames 'train', train frames) "
+            "rule": "living-room test frames (and, unless policy_frames is 'scene', train frames) "
             "that do not contain both objects of the pair",
             "policies": {
                 name: {"curve": cv[name]["curve"], "per_fold": cv[name]["per_fold"]}

@@ -67,9 +67,11 @@ def cross_validate(
         if learn_from is not None:
             learned = make_policy(registry, name, scenario, params.get(name)).fit(learn_from)
         for k, part in enumerate(parts):
-            policy = learned or make_policy(registry, name, scenario, params.get(name)).fit(
-                [observations[i] for j, p in enumerate(parts) if j != k for i in p]
-            )
+            policy = learned
+            if policy is None:
+                policy = make_policy(registry, name, scenario, params.get(name)).fit(
+                    [observations[i] for j, p in enumerate(parts) if j != k for i in p]
+                )
             test = [observations[i] for i in part]
             c, episodes = evaluate(policy, test)
             curves.append(c)

@@ -28,7 +28,7 @@ from rlseg_core.regions.context import (
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components
 from rlseg_core.segmenter import crf
-from rlseg_core.segmenter.examples import region_examples
+from rlseg_core.segmenter.examples import positive_regions, region_examples
 from rlseg_core.segmenter.presence import (
     component_features,
     component_targets,
@@ -333,7 +333,7 @@ class BoostedCRFSegmenter:
         if p["refit"]:
             parts += [rest for _, rest in self._first_stage_parts(list(frames))]
         return all(
-            any((f.region_fraction(cid) > p["positive_fraction"]).any() for f in part)
+            any(positive_regions(f, cid, p["positive_fraction"]).any() for f in part)
             for part in parts
         )
 

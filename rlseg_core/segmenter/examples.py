@@ -27,6 +27,15 @@ def cooccurrence(frames: Sequence[FrameFeatures], n_classes: int) -> np.ndarray:
     return present.T @ present
 
 
+def positive_regions(
+    features: FrameFeatures, class_id: int, positive_fraction: float
+) -> np.ndarray:
+    """Regions of a frame that are positive examples of ``class_id``: more than
+    ``positive_fraction`` of their labelled pixels are the class."""
+    labelled = features.label_hist[:, 1:].sum(axis=1) > 0
+    return labelled & (features.region_fraction(class_id) > positive_fraction)
+
+
 def region_examples(
     frames: Sequence[FrameFeatures],
     class_id: int,
@@ -80,7 +89,7 @@ def region_examples(
             continue
         frac = f.region_fraction(class_id)
         labelled = f.label_hist[:, 1:].sum(axis=1) > 0
-        pos.append(_pairs(k, labelled & (frac > positive_fraction)))
+        pos.append(_pairs(k, positive_regions(f, class_id, positive_fraction)))
         is_neg = labelled & (frac < 1 - positive_fraction)
         neg.append(_pairs(k, is_neg))
         neg_class.append(f.majority_class()[is_neg])
