@@ -85,10 +85,10 @@ defaults:
                      negative_frames: all,
                      bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
   feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]
+  # Parameters of a feature block by its name, e.g. {texton: {codebook: my_textons.npz}} for a
+  # codebook made by `rlseg textons` (a relative path is read from the working folder).
+  feature_block_params: {}
   policy: lspi
-  # Settings of a policy by its name, over the policy's own defaults, e.g.
-  # {lspi: {gamma: 0.9, bias: true}}; `rlseg reproduce` and `rlseg train-policy` learn with them.
-  policy_params: {}
   # Settings of a policy by its name, over the policy's own defaults, e.g.
   # {lspi: {gamma: 0.9, bias: true}}; `rlseg reproduce` and `rlseg train-policy` learn with them.
   policy_params: {}

@@ -61,6 +61,9 @@ REFIT = {"refit": True}
 WIDE_BIAS = {"bias_grid": [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
 CHOSEN = {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **WIDE_BIAS}
 ALL_BLOCKS = {"feature_blocks": None}
+SIX_BLOCKS = ["colour", "texture", "local_pattern", "geometry", "surface_shape", "perspective"]
+TEXTONS = {"feature_blocks": [*SIX_BLOCKS, "texton"]}
+BOTH_TEXTONS = {"feature_blocks": [*SIX_BLOCKS, "texton", "geometry_texton"]}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -108,6 +111,16 @@ VARIANTS = {
         **CHOSEN,
         **ALL_BLOCKS,
         **AUTO,
+    },
+    "hgb, all data, bias up to +4, six feature blocks and textons": {**CHOSEN, **TEXTONS},
+    "hgb, all data, bias up to +4, six feature blocks and textons, context": {
+        **CHOSEN,
+        **TEXTONS,
+        **CONTEXT,
+    },
+    "hgb, all data, bias up to +4, six feature blocks, colour and geometry textons": {
+        **CHOSEN,
+        **BOTH_TEXTONS,
     },
 }
 

@@ -1,10 +1,10 @@
-"""The unary's tree ensembles: walked on their complete-tree layout against node by node.
+"""The unary's tree ensembles: the compiled walk, numpy's complete-tree walk and the node walk.
 
 For each category of a scene, its unary ensemble's decision values on the region rows of the
-scene's first test frames, by :meth:`TreeEnsemble.decision_function` (the complete layout: a
-child's position is computed, not looked up) and by the node-by-node walk it replaces; both
-must give the same numbers. Medians in milliseconds per call, one core, beside one bare
-``slic(rgb, n_segments=400)`` call on the same frames.
+scene's first test frames, by :meth:`TreeEnsemble.decision_function` (the compiled walk of the
+complete layout), by numpy on the complete layout (a child's position is computed, not looked
+up) and by numpy node by node; all three must give the same numbers. Medians in milliseconds per
+call, one core, beside one bare ``slic(rgb, n_segments=400)`` call on the same frames.
 
 Run: ``python benchmarks/tree_walk.py --cache CACHE [--models M] [--scene bedroom] [--frames 20]``.
 """
@@ -25,6 +25,7 @@ from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.pack import models_folder
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.training import load_models
+from rlseg_core.segmenter.trees import native_walk
 
 
 def median_ms(call, repeats: int = 5) -> float:
@@ -54,6 +55,8 @@ def main():
     frames = FeatureCache(args.cache, extractor).load_all(dataset, progress=False)
     names = registry.choose(scene=args.scene)
     models = load_models(registry, models_folder(args.models), names, extractor)
+    if native_walk() is None:
+        sys.exit("the compiled tree walk was not built: reinstall rlseg with a C compiler")
     rows = []
     with threadpool_limits(1):
         slic_ms = float(
@@ -62,33 +65,30 @@ def main():
         for name in names:
             ensemble = models[name].unary_
             designs = [models[name].design(f) for f in frames]
+            walks = {
+                "compiled_ms": ensemble.decision_function,
+                "complete_ms": ensemble._walk_complete,
+                "node_walk_ms": ensemble._walk_nodes,
+            }
             for X in designs:
-                assert np.array_equal(ensemble.decision_function(X), ensemble._walk_nodes(X))
-            complete = np.median(
-                [median_ms(lambda X=X, e=ensemble: e.decision_function(X)) for X in designs]
-            )
-            nodes = np.median(
-                [median_ms(lambda X=X, e=ensemble: e._walk_nodes(X)) for X in designs]
-            )
-            rows.append(
-                {
-                    "category": name,
-                    "trees": int(ensemble.feature.shape[0]),
-                    "depth": int(ensemble.depth),
-                    "complete_ms": float(complete),
-                    "node_walk_ms": float(nodes),
-                    "speedup": float(nodes / complete),
-                }
-            )
-    print_table(rows, ["category", "trees", "depth", "complete_ms", "node_walk_ms", "speedup"])
-    summary = {
-        "slic_ms": slic_ms,
-        "complete_ms": float(np.median([r["complete_ms"] for r in rows])),
-        "node_walk_ms": float(np.median([r["node_walk_ms"] for r in rows])),
-    }
+                values = [walk(X) for walk in walks.values()]
+                assert all(np.array_equal(values[0], v) for v in values[1:])
+            row = {
+                "category": name,
+                "trees": int(ensemble.feature.shape[0]),
+                "depth": int(ensemble.depth),
+            }
+            for key, walk in walks.items():
+                row[key] = float(np.median([median_ms(lambda X=X, w=walk: w(X)) for X in designs]))
+            row["speedup"] = row["complete_ms"] / row["compiled_ms"]
+            rows.append(row)
+    columns = ["compiled_ms", "complete_ms", "node_walk_ms"]
+    print_table(rows, ["category", "trees", "depth", *columns, "speedup"])
+    summary = {"slic_ms": slic_ms, **{c: float(np.median([r[c] for r in rows])) for c in columns}}
     print(
-        f"bare slic {slic_ms:.1f} ms; median per category: complete layout "
-        f"{summary['complete_ms']:.2f} ms, node walk {summary['node_walk_ms']:.2f} ms"
+        f"bare slic {slic_ms:.1f} ms; median per category: compiled "
+        f"{summary['compiled_ms']:.2f} ms, numpy complete layout {summary['complete_ms']:.2f} ms, "
+        f"node walk {summary['node_walk_ms']:.2f} ms"
     )
     save(
         args.out,

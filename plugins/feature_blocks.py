@@ -1,5 +1,5 @@
-"""Built-in per-region feature blocks: colour, texture, local patterns, geometry, surface shape,
-perspective.
+"""Built-in per-region feature blocks: colour, texture, textons (of colour and of geometry), local
+patterns, geometry, surface shape, perspective.
 
 Each block is a class with ``names`` (its feature names), ``config`` (what determines its
 output) and ``compute(ctx) -> (R, len(names))`` over a
@@ -12,9 +12,16 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from rlseg_core.errors import ParameterError
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.regions.features import RegionContext
 from rlseg_core.regions.superpixels import PLANE
+from rlseg_core.regions.textons import (
+    DEFAULT_CODEBOOKS,
+    TextonCodebook,
+    filter_responses,
+    source_image,
+)
 
 
 def _binned(values: np.ndarray, lo: float, hi: float, n_bins: int) -> np.ndarray:
@@ -121,6 +128,45 @@ class TextureBlock:
                     ctx.histogram(np.searchsorted(edges, response), self.n_bins, self.stride)
                 )
         return np.hstack(out)
+
+
+class TextonBlock:
+    """Histogram of the region's textons: each pixel's filter-bank response assigned to the
+    nearest centre of a learned codebook (:mod:`rlseg_core.regions.textons`); taken on every
+    ``stride``-th pixel. ``codebook`` is an ``.npz`` file made by ``rlseg textons`` (default: the
+    packaged codebook of the block's source, learned from the NYUv2 train frames)."""
+
+    source = "colour"
+
+    def __init__(self, codebook: str | None = None, stride: int = 2):
+        self.codebook = TextonCodebook.load(codebook or DEFAULT_CODEBOOKS[self.source])
+        if self.codebook.source != self.source:
+            raise ParameterError(
+                f"{codebook}: a codebook of {self.codebook.source} textons, but this block "
+                f"needs {self.source} textons"
+            )
+        self.stride = int(stride)
+
+    @property
+    def config(self) -> dict:
+        return {"codebook": self.codebook.digest, "k": self.codebook.k, "stride": self.stride}
+
+    @property
+    def names(self) -> list[str]:
+        prefix = "texton" if self.source == "colour" else f"{self.source}_texton"
+        return [f"{prefix}{i}" for i in range(self.codebook.k)]
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        image = source_image(self.source, ctx.frame.rgb, ctx.geometry)
+        codes = self.codebook.assign(filter_responses(image, self.stride))
+        return ctx.histogram(codes, self.codebook.k, self.stride)
+
+
+class GeometryTextonBlock(TextonBlock):
+    """:class:`TextonBlock` of the geometry image: disparity, height above the floor and
+    ``|n . up|``."""
+
+    source = "geometry"
 
 
 def _uniform_pattern_table(n_neighbours: int) -> np.ndarray:
@@ -514,6 +560,8 @@ class PerspectiveBlock:
 def rlseg_register_feature_blocks(register):
     register("colour", ColourBlock)
     register("texture", TextureBlock)
+    register("texton", TextonBlock)
+    register("geometry_texton", GeometryTextonBlock)
     register("local_pattern", LocalPatternBlock)
     register("geometry", GeometryBlock)
     register("surface_shape", SurfaceShapeBlock)

@@ -32,6 +32,7 @@ _DEFAULTS = {
     "superpixelizer_params": {},
     "segmenter_params": {},
     "feature_blocks": ["colour", "texture", "geometry", "perspective"],
+    "feature_block_params": {},
     "policy": "lspi",
     "policy_params": {},
     "seed": 0,
@@ -304,11 +305,12 @@ class _Parser:
                     "defaults",
                     key,
                 )
-            if key == "policy_params":
+            if key in ("policy_params", "feature_block_params"):
+                what = key.split("_params")[0].replace("_", " ")
                 for name, params in value.items():
                     if not isinstance(params, dict):
                         raise self.fail(
-                            f"must map a policy name to its parameters, got {params!r}",
+                            f"must map a {what} name to its parameters, got {params!r}",
                             "defaults",
                             key,
                             name,

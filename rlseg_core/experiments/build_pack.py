@@ -51,11 +51,12 @@ def build_pack(
 ) -> dict:
     """Train every category and a policy per scene on ``dataset``'s train split into ``out``.
 
-    The policies learn from cross-fitted observations, whose ``folds`` models go to
-    ``fold_models_dir`` (default ``OUT/.fold-models``, not part of the pack). Up-to-date
-    category folders already there are kept. A scene none of whose train frames every fold
-    could observe gets no policy (its runs take the ``fixed`` order). Returns the pack
-    manifest, which is written last (``pack.json``), so a pack without one is incomplete.
+        The policies learn from cross-fitted observations, whose ``folds`` models go to
+        ``fold_models_dir`` (default ``OUT/.fold-models``, not part of the pack). Up-to-date
+        category folders already there are kept. A scene none of whose train frames every fold
+        could observe gets no policy (its runs take the ``fixed`` order), and a policy file of an
+    earlier build for a scene without one now is removed. Returns the pack
+        manifest, which is written last (``pack.json``), so a pack without one is incomplete.
     """
     out = Path(out)
     cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))
@@ -83,6 +84,9 @@ def build_pack(
         save_policy(out / POLICY_FOLDER / f"{scene}.json", learned, scene=scene)
         policies[scene] = f"{POLICY_FOLDER}/{scene}.json"
         log.info("policy for %s: %s", scene, scenario.actions)
+    for stale in sorted((out / POLICY_FOLDER).glob("*.json")):
+        if f"{POLICY_FOLDER}/{stale.name}" not in policies.values():
+            stale.unlink()  # a scene left out of this build must not keep an older policy
     present = presence_matrix(frames, len(registry.class_names)).sum(axis=0)
     metrics = {r["category"]: r for r in rows}
     manifest = {

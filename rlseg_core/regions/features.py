@@ -276,7 +276,15 @@ def make_extractor(
             f"superpixelizer '{sp_name}': bad parameters {params}: {exc}"
         ) from None
     names = blocks or defaults["feature_blocks"]
-    made = [(name, registry.host.get("feature_blocks", name)()) for name in names]
+    made = []
+    for name in names:
+        block_params = defaults["feature_block_params"].get(name, {})
+        try:
+            made.append((name, registry.host.get("feature_blocks", name)(**block_params)))
+        except TypeError as exc:
+            raise ParameterError(
+                f"feature block '{name}': bad parameters {block_params}: {exc}"
+            ) from None
     return FeatureExtractor(
         sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed
     )

@@ -5,8 +5,10 @@ imbalanced-learn's RUSBoost, the presence classifier) or
 :class:`~sklearn.ensemble.HistGradientBoostingClassifier` is converted once, after training,
 into a :class:`TreeEnsemble`: per tree and node the split feature, threshold, children, the
 side taken by missing values, and the leaf contribution. Its decision value is the bias plus
-the sum of the reached leaves' values, equal to the estimator's ``decision_function``; all
-trees are walked together, level by level.
+the sum of the reached leaves' values, equal to the estimator's ``decision_function``. Where
+the package's compiled walk (``_treewalk.c``) was built, it walks the trees; otherwise numpy walks
+all trees together, level by level. Both add the leaf values in tree order and give the same
+numbers.
 
 Stored as ``.npz`` and read with ``allow_pickle=False``, a tree ensemble holds numbers only:
 loading validates shapes, dtypes, finiteness and that every index is in range and every child
@@ -15,8 +17,10 @@ lies after its parent (so every walk ends at a leaf), and nothing in it can choo
 
 from __future__ import annotations
 
+import ctypes
+import importlib.util
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cache, cached_property
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +44,33 @@ ARRAYS = {
 #: Deepest ensemble walked on its complete layout (``2**depth`` leaf positions a tree); deeper
 #: ones, whose complete trees would be too large, are walked node by node.
 COMPLETE_DEPTH_LIMIT = 12
+
+
+@cache
+def native_walk():
+    """The compiled walk of the complete layout (a ctypes function), or None where the extension
+    was not built (the numpy walk is used then)."""
+    spec = importlib.util.find_spec("rlseg_core.segmenter._treewalk")
+    if spec is None or not spec.origin:
+        return None
+    try:
+        walk = ctypes.CDLL(spec.origin).rlseg_walk_complete
+    except (OSError, AttributeError):
+        return None
+    pointer, size = ctypes.c_void_p, ctypes.c_int64
+    walk.argtypes = [pointer, size, size, pointer, pointer, pointer, pointer, size, size]
+    walk.argtypes += [ctypes.c_double, pointer]
+    walk.restype = None
+    return walk
+
+
+def _in_tree_order(bias: float, leaf_values: np.ndarray) -> np.ndarray:
+    """``bias`` plus each row's ``(N, T)`` leaf values added tree after tree, the compiled walk's
+    order, so that every walk gives the same bits."""
+    out = np.full(leaf_values.shape[0], bias, np.float64)
+    for column in leaf_values.T:
+        out += column
+    return out
 
 
 class _Flat:
@@ -212,8 +243,9 @@ class TreeEnsemble:
         """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's.
 
         Ensembles of at most :data:`COMPLETE_DEPTH_LIMIT` levels are walked on their complete
-        layout (:attr:`_complete`), deeper ones node by node (:meth:`_walk_nodes`); both give
-        the same numbers.
+        layout (:attr:`_complete`), by the compiled walk where it was built (:func:`native_walk`)
+        or by numpy (:meth:`_walk_complete`); deeper ones node by node (:meth:`_walk_nodes`).
+        All give the same numbers (leaf values are added in tree order).
         """
         X = np.asarray(X)
         if X.ndim != 2 or X.shape[1] != self.n_features:
@@ -223,6 +255,29 @@ class TreeEnsemble:
             )
         if self.depth > COMPLETE_DEPTH_LIMIT:
             return self._walk_nodes(X)
+        walk = native_walk()
+        if walk is None:
+            return self._walk_complete(X)
+        feature, threshold, missing_left, leaf_value = self._native_layout
+        rows = np.ascontiguousarray(X, np.float64)
+        out = np.empty(rows.shape[0], np.float64)
+        walk(
+            rows.ctypes.data,
+            rows.shape[0],
+            rows.shape[1],
+            feature.ctypes.data,
+            threshold.ctypes.data,
+            missing_left.ctypes.data,
+            leaf_value.ctypes.data,
+            feature.shape[0],
+            self.depth,
+            float(self.bias),
+            out.ctypes.data,
+        )
+        return out
+
+    def _walk_complete(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`decision_function` by numpy on the complete layout, all trees level by level."""
         feature, threshold, missing_left, leaf_value = self._complete
         t, inner = feature.shape
         nodes = (feature.ravel(), threshold.ravel(), missing_left.ravel())
@@ -232,7 +287,7 @@ class TreeEnsemble:
             at = flat.tree_offset + node
             node = 2 * node + 2 - flat.goes_left(at, *nodes)
         leaf = (np.arange(t) * (inner + 1))[None, :] + node - inner
-        return self.bias + leaf_value.ravel()[leaf].sum(axis=1)
+        return _in_tree_order(self.bias, leaf_value.ravel()[leaf])
 
     def _walk_nodes(self, X: np.ndarray) -> np.ndarray:
         """:meth:`decision_function` by following each tree's child indices, level by level."""
@@ -244,7 +299,7 @@ class TreeEnsemble:
                 node, self.feature.ravel(), self.threshold.ravel(), self.missing_left.ravel()
             )
             node = self._children[node, go_left.view(np.uint8)]
-        return self.bias + self.value.ravel()[node].sum(axis=1)
+        return _in_tree_order(self.bias, self.value.ravel()[node])
 
     @cached_property
     def _complete(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -268,6 +323,18 @@ class TreeEnsemble:
             self.threshold[trees, inner],
             self.missing_left[trees, inner],
             self.value[trees, node],
+        )
+
+    @cached_property
+    def _native_layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`_complete` as the compiled walk reads it: contiguous int64 features, float64
+        thresholds and values, uint8 missing sides."""
+        feature, threshold, missing_left, leaf_value = self._complete
+        return (
+            np.ascontiguousarray(feature, np.int64),
+            np.ascontiguousarray(threshold, np.float64),
+            np.ascontiguousarray(missing_left, np.uint8),
+            np.ascontiguousarray(leaf_value, np.float64),
         )
 
     @cached_property

@@ -156,3 +156,28 @@ def test_policy_params_reach_the_policy_and_are_checked(tmp_path):
     path = write(tmp_path, MINIMAL + "defaults:\n  policy_params: {lspi: 0.9}\n")
     with pytest.raises(RegistryError, match=r"defaults\.policy_params\.lspi.*must map a policy"):
         load_config(path)
+
+
+def test_feature_block_params_reach_the_block_and_are_checked(tmp_path):
+    from rlseg_core.errors import ModelError, ParameterError
+    from rlseg_core.regions.features import make_extractor
+
+    blocks = "defaults:\n  feature_blocks: [colour, texton]\n  feature_block_params: "
+    registry = Registry(write(tmp_path, MINIMAL + blocks + "{colour: {hue_bins: 4}}\n"))
+    extractor = make_extractor(registry)
+    assert dict(extractor.blocks)["colour"].bins == (4, 6, 6)
+    assert (
+        extractor.config_hash
+        != make_extractor(Registry(write(tmp_path, MINIMAL + blocks + "{}\n"))).config_hash
+    )
+    bad = Registry(write(tmp_path, MINIMAL + blocks + "{colour: {hue: 4}}\n"))
+    with pytest.raises(ParameterError, match="feature block 'colour': bad parameters"):
+        make_extractor(bad)
+    missing = Registry(write(tmp_path, MINIMAL + blocks + "{texton: {codebook: nope.npz}}\n"))
+    with pytest.raises(ModelError, match="nope.npz"):
+        make_extractor(missing)
+    path = write(tmp_path, MINIMAL + blocks + "{colour: 4}\n")
+    with pytest.raises(
+        RegistryError, match=r"feature_block_params\.colour.*must map a feature block"
+    ):
+        load_config(path)

@@ -76,6 +76,8 @@ def test_rebuilding_keeps_up_to_date_categories_byte_identical(pack, small_regis
     out, manifest = pack
     before = {p: p.read_bytes() for p in out.rglob("unary.npz")}
     assert any(".fold-models" in p.parts for p in before)
+    stale = out / "policies" / "kitchen.json"  # as an earlier build with a kitchen would leave
+    stale.write_text((out / "policies" / "bedroom.json").read_text())
     # the command line, with another feature cache and the fold models named
     argv = [
         "models",
@@ -89,5 +91,6 @@ def test_rebuilding_keeps_up_to_date_categories_byte_identical(pack, small_regis
     argv += ["--fold-models", str(out / ".fold-models"), "--registry", str(small_registry)]
     assert main(argv) == 0
     assert {p: p.read_bytes() for p in out.rglob("unary.npz")} == before
+    assert not stale.exists() and (out / "policies" / "bedroom.json").is_file()
     again = read_pack(out).manifest
     assert again["data_fingerprint"] == manifest["data_fingerprint"]

@@ -17,7 +17,7 @@ from rlseg_core.io.model_store import (
 )
 from rlseg_core.segmenter.examples import cooccurrence, region_examples
 from rlseg_core.segmenter.training import load_segmenter
-from rlseg_core.segmenter.trees import TreeEnsemble
+from rlseg_core.segmenter.trees import TreeEnsemble, native_walk
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +53,14 @@ def test_tree_ensemble_equals_the_estimator_it_was_made_from(tmp_path, examples,
     loaded = TreeEnsemble.load(tmp_path / "e.npz")
     assert np.allclose(loaded.decision_function(data), estimator.decision_function(data), atol=1e-9)
     assert np.allclose(loaded.predict_proba(data), estimator.predict_proba(data)[:, 1], atol=1e-9)
-    # the complete-tree walk gives exactly the node walk's numbers, missing values included
-    assert np.array_equal(loaded.decision_function(data), loaded._walk_nodes(data))
+    # the compiled walk, numpy's complete-tree walk and the node walk give the same bits,
+    # missing values included
+    assert native_walk() is not None  # the package was installed with its compiled walk
+    fast = loaded.decision_function(data)
+    assert np.array_equal(fast, loaded._walk_complete(data))
+    assert np.array_equal(fast, loaded._walk_nodes(data))
+    rows = np.asfortranarray(data[5:18])  # any memory layout; a row count that is no multiple of 8
+    assert np.array_equal(loaded.decision_function(rows), fast[5:18])
 
 
 def test_deep_ensembles_are_walked_node_by_node_with_the_same_numbers(examples, monkeypatch):
@@ -72,6 +78,21 @@ def test_deep_ensembles_are_walked_node_by_node_with_the_same_numbers(examples, 
     assert np.array_equal(deep.decision_function(X), complete)
     assert "_complete" not in vars(deep)  # its complete layout was never built
     assert np.allclose(complete, estimator.decision_function(X), atol=1e-9)
+
+
+def test_without_the_compiled_walk_numpy_walks_with_the_same_numbers(examples, monkeypatch):
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from rlseg_core.segmenter import trees
+
+    X, y = examples
+    ensemble = TreeEnsemble.from_estimator(
+        HistGradientBoostingClassifier(max_iter=30, max_depth=5, random_state=0).fit(X, y)
+    )
+    compiled = ensemble.decision_function(X)
+    assert "_native_layout" in vars(ensemble)  # the compiled walk ran
+    monkeypatch.setattr(trees, "native_walk", lambda: None)  # as where no compiler was found
+    assert np.array_equal(ensemble.decision_function(X), compiled)
 
 
 def test_mean_of_ensembles_gives_the_mean_decision_value(examples):
