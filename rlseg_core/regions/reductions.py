@@ -69,14 +69,27 @@ def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -
 
 
 def connected_groups(n: int, edges: np.ndarray) -> np.ndarray:
-    """Group id of each of ``n`` nodes: the connected components of the undirected ``edges``."""
-    from scipy.sparse import coo_matrix  # imported when first needed: it costs 0.2 s
-    from scipy.sparse.csgraph import connected_components
+    """Group id of each of ``n`` nodes: the connected components of the undirected ``edges``,
+    numbered ``0..K-1`` in the order of their lowest node (as SciPy's ``connected_components``).
 
-    edges = np.asarray(edges).reshape(-1, 2)
-    ones = np.ones(len(edges))
-    graph = coo_matrix((ones, (edges[:, 0], edges[:, 1])), shape=(n, n))
-    return connected_components(graph, directed=False)[1]
+    Every node starts as its own label; each round gives both ends of every edge the lower of
+    their labels and then lets every label take its own label's label (pointer jumping), until
+    nothing changes: each label is then its component's lowest node. Per-frame graphs have a few
+    hundred nodes, where this takes a few rounds and none of SciPy's sparse-matrix set-up.
+    """
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    labels = np.arange(n)
+    i, j = edges[:, 0], edges[:, 1]
+    while len(edges):
+        lower = np.minimum(labels[i], labels[j])
+        joined = labels.copy()
+        np.minimum.at(joined, i, lower)
+        np.minimum.at(joined, j, lower)
+        joined = joined[joined]
+        if np.array_equal(joined, labels):
+            break
+        labels = joined
+    return np.unique(labels, return_inverse=True)[1]
 
 
 def components(features, mask: np.ndarray) -> np.ndarray:
