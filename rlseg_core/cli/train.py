@@ -31,7 +31,7 @@ def cmd_train(args) -> int:
     dataset = open_data(args, registry).subset("train")
     cache = open_cache(args, registry)
     with backend(args):
-        frames = cache.load_all(dataset, jobs=args.jobs)
+        frames = cache.load_all(dataset, jobs=args.jobs, region_maps=False)
         if args.all:
             names, untrainable = trainable_categories(
                 registry, frames, names, cache.extractor.feature_names

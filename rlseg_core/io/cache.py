@@ -71,15 +71,22 @@ class FeatureCache:
         write_with(self.path(features.content_key), lambda tmp: np.savez_compressed(tmp, **arrays))
 
     def load(
-        self, key: str, frame_id: str | None = None, scene: str | None = None
+        self,
+        key: str,
+        frame_id: str | None = None,
+        scene: str | None = None,
+        region_map: bool = True,
     ) -> FrameFeatures:
         """Read the entry of content key ``key`` (named ``frame_id`` with ``scene`` in the result,
-        as the caller's dataset knows them); a corrupt or foreign file is an error naming it."""
+        as the caller's dataset knows them); a corrupt or foreign file is an error naming it.
+        Without ``region_map`` the pixel region map is not read (an empty array stands for it:
+        training needs only the per-region arrays, and the maps are a third of a frame's size)."""
         path = self.path(key)
+        wanted = [k for k in _ARRAYS if region_map or k != "regions"]
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = [str(m) for m in data["meta"]]
-                values = {k: data[k] for k in _ARRAYS if k in data.files}
+                values = {k: data[k] for k in wanted if k in data.files}
         except FileNotFoundError:
             raise CacheError(f"{path}: not in the feature cache") from None
         except (ValueError, KeyError, OSError, zipfile.BadZipFile) as exc:
@@ -96,6 +103,8 @@ class FeatureCache:
                 f"{path}: computed with feature config {meta[1]}, expected "
                 f"{self.extractor.config_hash}"
             )
+        if not region_map:
+            values["regions"] = np.zeros((0, 0), np.int32)
         features = FrameFeatures(
             frame_id=meta[0],
             config_hash=meta[1],
@@ -124,12 +133,13 @@ class FeatureCache:
         return self.keys(dataset, jobs=jobs, progress=progress)[1]
 
     def load_all(
-        self, dataset: Dataset, jobs: int = 1, progress: bool = True
+        self, dataset: Dataset, jobs: int = 1, progress: bool = True, region_maps: bool = True
     ) -> list[FrameFeatures]:
-        """Features of every frame of ``dataset`` (computing missing ones first)."""
+        """Features of every frame of ``dataset`` (computing missing ones first), with or without
+        their pixel region maps (see :meth:`load`)."""
         keys, _ = self.keys(dataset, jobs=jobs, progress=progress)
         return [
-            self.load(key, r.frame_id, r.scene)
+            self.load(key, r.frame_id, r.scene, region_maps)
             for key, r in zip(keys, dataset.records, strict=True)
         ]
 

@@ -366,6 +366,7 @@ class BoostedCRFSegmenter:
             max_positives=p["max_positives"],
             negative_frames=p["negative_frames"],
             design=self.design,
+            dtype=np.float64 if p["classifier"] == "hgb" else np.float32,
         )
         y = self._fit_unary(fit_frames, cooc, rng, example_args)
         self.metrics_ = {

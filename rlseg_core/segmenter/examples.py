@@ -50,6 +50,7 @@ def region_examples(
     negative_frames: str = "with_class",
     design: Callable[[FrameFeatures], np.ndarray] | None = None,
     with_pixels: bool = False,
+    dtype=np.float32,
 ) -> tuple[np.ndarray, ...]:
     """Region examples of one category: its regions, and negatives mined by co-occurrence.
 
@@ -65,11 +66,13 @@ def region_examples(
     surfaces such as walls give tens of thousands of regions). Negatives come from the frames
     that contain the class (``negative_frames="with_class"``, the paper's choice) or from every
     frame (``"all"``: also scenes the class never appears in). ``design(frame)`` gives a
-    frame's ``(R, D)`` region rows (default: its cached features ``X``).
+    frame's ``(R, D)`` region rows (default: its cached features ``X``), stored as ``dtype``:
+    the one the classifier computes in, so that it need not hold a converted copy beside them
+    (float64 for histogram gradient boosting, float32 for scikit-learn's trees).
 
     Returns
     -------
-    X : (N, D) float32, y : (N,) int (1 = positive)
+    X : (N, D) of ``dtype``, y : (N,) int (1 = positive)
     pixels : (N,) float64, with ``with_pixels``
         Each example region's pixel count.
     """
@@ -112,12 +115,12 @@ def region_examples(
     else:
         chosen = rng.choice(len(N), size=n_neg, replace=False)
     pairs = np.concatenate([P, N[chosen]])
-    X = _rows(frames, pairs, design)
+    X = _rows(frames, pairs, design, dtype)
     y = np.concatenate([np.ones(len(P), int), np.zeros(n_neg, int)])
     if not with_pixels:
         return X, y
-    pixels = _rows(frames, pairs, lambda f: f.pixel_count[:, None])[:, 0]
-    return X, y, pixels.astype(np.float64)
+    pixels = _rows(frames, pairs, lambda f: f.pixel_count[:, None], np.float64)[:, 0]
+    return X, y, pixels
 
 
 def _pairs(frame: int, mask: np.ndarray) -> np.ndarray:
@@ -126,8 +129,8 @@ def _pairs(frame: int, mask: np.ndarray) -> np.ndarray:
     return np.stack([np.full(len(regions), frame), regions], axis=1)
 
 
-def _rows(frames, pairs: np.ndarray, design) -> np.ndarray:
-    """``(n, D)`` float32 design rows of ``(frame, region)`` pairs, in their order."""
+def _rows(frames, pairs: np.ndarray, design, dtype) -> np.ndarray:
+    """``(n, D)`` design rows of ``(frame, region)`` pairs as ``dtype``, in their order."""
     order = np.argsort(pairs[:, 0], kind="stable")
     starts = np.flatnonzero(np.diff(pairs[order, 0], prepend=-1))
     out = None
@@ -135,6 +138,6 @@ def _rows(frames, pairs: np.ndarray, design) -> np.ndarray:
         at = order[a:b]
         rows = design(frames[int(pairs[at[0], 0])])[pairs[at, 1]]
         if out is None:
-            out = np.empty((len(pairs), rows.shape[1]), np.float32)
+            out = np.empty((len(pairs), rows.shape[1]), dtype)
         out[at] = rows
     return out

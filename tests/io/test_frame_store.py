@@ -78,3 +78,12 @@ def test_store_refuses_unlabelled_frames(tmp_path, test_features):
     with pytest.raises(CacheError, match="labelled frames"):
         with FrameStore.temporary([replace(test_features[0], label_hist=None)], tmp_path):
             pass
+
+
+def test_training_frames_load_without_their_region_maps(cache, sample, train_features):
+    train = sample.subset("train")
+    light = cache.load_all(train, progress=False, region_maps=False)
+    for full, frame in zip(train_features, light, strict=True):
+        assert frame.regions.shape == (0, 0) and full.regions.shape == (240, 320)
+        for name in REGION_ARRAYS + EDGE_ARRAYS + ("up",):
+            assert np.array_equal(getattr(frame, name), getattr(full, name)), name
