@@ -122,6 +122,16 @@ VARIANTS = {
         **CHOSEN,
         **BOTH_TEXTONS,
     },
+    "hgb, all data, bias up to +4, every feature block, 40% of frames held out": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "holdout": 0.4,
+    },
+    "hgb, all data, bias up to +4, every feature block, unary refit": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        **REFIT,
+    },
 }
 
 
