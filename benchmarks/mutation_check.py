@@ -177,9 +177,9 @@ MUTANTS = [
         ["segmenter/test_segmenters.py"],
     ),
     (
-        "rlseg_core/segmenter/boosted_crf.py",
-        "return any((f.region_fraction(cid) > fraction).any() for f in frames)",
-        "return any((f.region_fraction(cid) >= fraction).any() for f in frames)",
+        "rlseg_core/segmenter/examples.py",
+        "return labelled & (features.region_fraction(class_id) > positive_fraction)",
+        "return labelled & (features.region_fraction(class_id) >= positive_fraction)",
         ["segmenter/test_segmenters.py::test_categories_without_a_positive_region_are_untrainable"],
     ),
     (
@@ -226,6 +226,26 @@ MUTANTS = [
             "segmenter/test_segmenters.py::test_a_category_is_untrainable_when_its_only_positive_"
             "frame_is_held_out"
         ],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "        np.minimum.at(joined, j, lower)\n",
+        "",
+        ["regions/test_reductions.py"],
+    ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "        out += column\n",
+        "        out = out + column * (1 + 1e-15)\n",
+        [
+            "io/test_model_files.py::test_without_the_compiled_walk_numpy_walks_with_the_same_numbers"
+        ],
+    ),
+    (
+        "plugins/feature_blocks.py",
+        "if self.codebook.source != self.source:",
+        "if self.codebook.source == self.codebook.source + 'x':",
+        ["regions/test_textons.py"],
     ),
 ]
 
