@@ -19,6 +19,7 @@ from rlseg_core.regions.superpixels import PLANE
 from rlseg_core.regions.textons import (
     DEFAULT_CODEBOOKS,
     TextonCodebook,
+    block_name,
     filter_responses,
     source_image,
 )
@@ -153,11 +154,13 @@ class TextonBlock:
 
     @property
     def names(self) -> list[str]:
-        prefix = "texton" if self.source == "colour" else f"{self.source}_texton"
-        return [f"{prefix}{i}" for i in range(self.codebook.k)]
+        return [f"{block_name(self.source)}{i}" for i in range(self.codebook.k)]
 
     def compute(self, ctx: RegionContext) -> np.ndarray:
-        image = source_image(self.source, ctx.frame.rgb, ctx.geometry)
+        # the frame's Lab image is shared with the other colour blocks
+        image = (
+            ctx.lab if self.source == "colour" else source_image(self.source, None, ctx.geometry)
+        )
         codes = self.codebook.assign(filter_responses(image, self.stride))
         return ctx.histogram(codes, self.codebook.k, self.stride)
 
@@ -560,8 +563,8 @@ class PerspectiveBlock:
 def rlseg_register_feature_blocks(register):
     register("colour", ColourBlock)
     register("texture", TextureBlock)
-    register("texton", TextonBlock)
-    register("geometry_texton", GeometryTextonBlock)
+    for block in (TextonBlock, GeometryTextonBlock):
+        register(block_name(block.source), block)
     register("local_pattern", LocalPatternBlock)
     register("geometry", GeometryBlock)
     register("surface_shape", SurfaceShapeBlock)

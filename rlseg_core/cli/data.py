@@ -123,7 +123,7 @@ def cmd_textons(args) -> int:
     from tqdm.auto import tqdm
 
     from rlseg_core.geometry.gravity import compute_geometry
-    from rlseg_core.regions.textons import learn_codebook, source_image
+    from rlseg_core.regions.textons import block_name, learn_codebook, source_image
 
     registry = open_registry(args)
     dataset = open_data(args, registry).subset(args.split)
@@ -142,7 +142,7 @@ def cmd_textons(args) -> int:
         seed=registry.config.defaults["seed"],
     )
     codebook.save(args.output)
-    block = "texton" if args.source == "colour" else f"{args.source}_texton"
+    block = block_name(args.source)
     print(
         f"{args.output}: {codebook.k} {args.source} textons from {len(dataset)} {args.split} "
         f"frames (digest {codebook.digest}); use it with defaults.feature_block_params: "

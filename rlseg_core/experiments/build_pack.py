@@ -51,12 +51,12 @@ def build_pack(
 ) -> dict:
     """Train every category and a policy per scene on ``dataset``'s train split into ``out``.
 
-        The policies learn from cross-fitted observations, whose ``folds`` models go to
-        ``fold_models_dir`` (default ``OUT/.fold-models``, not part of the pack). Up-to-date
-        category folders already there are kept. A scene none of whose train frames every fold
-        could observe gets no policy (its runs take the ``fixed`` order), and a policy file of an
-    earlier build for a scene without one now is removed. Returns the pack
-        manifest, which is written last (``pack.json``), so a pack without one is incomplete.
+    The policies learn from cross-fitted observations, whose ``folds`` models go to
+    ``fold_models_dir`` (default ``OUT/.fold-models``, not part of the pack). Up-to-date
+    category folders already there are kept. A scene none of whose train frames every fold
+    could observe gets no policy (its runs take the ``fixed`` order), and a policy file an
+    earlier build left for such a scene is removed. Returns the pack manifest, which is
+    written last (``pack.json``), so a pack without one is incomplete.
     """
     out = Path(out)
     cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))

@@ -46,6 +46,11 @@ DEFAULT_CODEBOOKS = {
 }
 
 
+def block_name(source: str) -> str:
+    """Name of the feature block that histograms ``source`` textons (also its columns' prefix)."""
+    return "texton" if source == "colour" else f"{source}_texton"
+
+
 def source_image(source: str, rgb: np.ndarray, geometry: Geometry) -> np.ndarray:
     """The (H, W, 3) float32 image the bank filters for ``source``: Lab for ``colour``;
     disparity (1/m), height (m) and ``|n . up|`` for ``geometry`` (0 where unknown)."""
@@ -112,8 +117,7 @@ class TextonCodebook:
         h = hashlib.sha256()
         for a in (self.centres, self.mean, self.scale):
             h.update(np.ascontiguousarray(a, np.float32).tobytes())
-        if self.source != "colour":  # colour codebooks keep the digest they had before sources
-            h.update(self.source.encode())
+        h.update(self.source.encode())
         return h.hexdigest()[:16]
 
     def assign(self, responses: np.ndarray) -> np.ndarray:
