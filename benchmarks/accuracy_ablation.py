@@ -58,6 +58,7 @@ ALL_DATA = {"max_positives": None, "min_negatives": 40000}
 AUTO = {"auto_context_folds": 2}
 NORMAL = {"normal_grid": [0.0, 0.5, 1.0, 2.0, 4.0]}
 REFIT = {"refit": True}
+CROSS_FIT = {"calibration_folds": 2}
 WIDE_BIAS = {"bias_grid": [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
 CHOSEN = {**BASE, **MORE_DATA, **HGB, **ALL_DATA, **WIDE_BIAS}
 ALL_BLOCKS = {"feature_blocks": None}
@@ -130,6 +131,17 @@ VARIANTS = {
     "hgb, all data, bias up to +4, every feature block, unary refit": {
         **CHOSEN,
         **ALL_BLOCKS,
+        **REFIT,
+    },
+    "hgb, all data, bias up to +4, every feature block, 2-fold cross-fitted calibration": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        **CROSS_FIT,
+    },
+    "hgb, all data, bias up to +4, every feature block, 2-fold cross-fitted calibration, refit": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        **CROSS_FIT,
         **REFIT,
     },
 }

@@ -12,6 +12,7 @@ cache must lie on a path every worker can read; a worker that cannot read it say
 from __future__ import annotations
 
 import json
+import mmap
 import shutil
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -113,3 +114,24 @@ class FrameStore(Sequence):
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(state["folder"])
+
+
+def release_pages(frames: Sequence[FrameFeatures]) -> int:
+    """Let the operating system drop the resident pages of the memory-mapped arrays behind
+    ``frames`` (a :class:`FrameStore`'s): they stay in the page cache and are read back on the
+    next access. A job calls this once it has copied the rows it needs, so that its resident set
+    holds its own arrays, not the whole store. Frames held in memory are left alone. Returns the
+    number of mappings released (0 where the platform cannot)."""
+    if not hasattr(mmap, "MADV_DONTNEED"):
+        return 0
+    maps = {}
+    for f in frames:
+        for name in REGION_ARRAYS + EDGE_ARRAYS:
+            base = getattr(f, name)
+            while isinstance(base, np.ndarray):
+                base = base.base
+            if isinstance(base, mmap.mmap):
+                maps[id(base)] = base
+    for m in maps.values():
+        m.madvise(mmap.MADV_DONTNEED)
+    return len(maps)

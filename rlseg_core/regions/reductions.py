@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Columns up to which :func:`group_mean` sums column by column.
+_FEW_COLUMNS = 16
+
 
 def group_mean(
     groups: np.ndarray, values: np.ndarray, n_groups: int, weights: np.ndarray | None = None
@@ -39,11 +42,15 @@ def group_mean(
     else:
         total = np.bincount(groups, weights, n_groups)
         terms = weights[:, None] * flat
-    # one bincount over (group, column) codes: each sum runs over the items in their order, as a
-    # bincount per column would, without a pass over the items per column
+    # every sum runs over the items in their order, so both ways give the same numbers: a
+    # bincount per column (faster for a few columns, as in per-pixel images), or one over
+    # (group, column) codes (faster for many, as in per-region feature rows)
     width = flat.shape[1]
-    codes = (groups * width)[:, None] + np.arange(width)
-    sums = np.bincount(codes.ravel(), terms.ravel(), n_groups * width).reshape(n_groups, width)
+    if width <= _FEW_COLUMNS:
+        sums = np.stack([np.bincount(groups, terms[:, c], n_groups) for c in range(width)], axis=1)
+    else:
+        codes = (groups * width)[:, None] + np.arange(width)
+        sums = np.bincount(codes.ravel(), terms.ravel(), n_groups * width).reshape(n_groups, width)
     mean = sums / np.maximum(total, 1)[:, None]
     return (mean[:, 0] if values.ndim == 1 else mean), total
 

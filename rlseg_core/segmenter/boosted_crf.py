@@ -17,6 +17,7 @@ import numpy as np
 
 from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
+from rlseg_core.io.frame_store import release_pages
 from rlseg_core.io.model_store import load_ensembles, read_manifest, save_model_folder
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.regions.context import (
@@ -91,10 +92,16 @@ class BoostedCRFSegmenter:
         Cap on positive regions per category (a uniform sample is kept); None keeps all.
     holdout : float
         Fraction of training frames held out to calibrate the sigmoid, learn the CRF weights
-        and train the presence classifier.
+        and train the presence classifier (without ``calibration_folds``).
+    calibration_folds : int
+        0: calibrate on the ``holdout`` frames. k >= 2: cross-fitted calibration: a unary is
+        boosted on each k-1 of k seeded folds of the training frames and scores the fold left
+        out, so the sigmoid, CRF weights and presence classifier learn from every training
+        frame's out-of-fold values. The unary kept is then the mean of the k fold unaries (or,
+        with ``refit``, one boosted on every frame).
     refit : bool
-        After that calibration, fit the unary again on every training frame (the held-out ones
-        too), keeping the calibration: rare categories get a third more examples.
+        After calibration, fit the unary again on every training frame, keeping the
+        calibration: with the hold-out, rare categories get a third more examples.
     crf_grid : sequence of float
         Candidate colour and spatial weights.
     normal_grid : sequence of float
@@ -136,6 +143,7 @@ class BoostedCRFSegmenter:
         min_negatives: int = 0,
         max_positives: int | None = 4000,
         holdout: float = 0.25,
+        calibration_folds: int = 0,
         refit: bool = False,
         crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
         normal_grid: Sequence[float] = (0.0,),
@@ -174,6 +182,7 @@ class BoostedCRFSegmenter:
             min_negatives=int(min_negatives),
             max_positives=None if max_positives is None else int(max_positives),
             holdout=float(holdout),
+            calibration_folds=int(calibration_folds),
             refit=bool(refit),
             crf_grid=[float(g) for g in crf_grid],
             normal_grid=[float(g) for g in normal_grid],
@@ -188,10 +197,17 @@ class BoostedCRFSegmenter:
             or not 0 < self.params["holdout"] < 1
             or self.params["auto_context_folds"] == 1
             or self.params["auto_context_folds"] < 0
+            or self.params["calibration_folds"] == 1
+            or self.params["calibration_folds"] < 0
         ):
             raise ParameterError(
-                f"{where}: n_estimators must be >= 1, max_depth >= 0, holdout in (0, 1) and "
-                "auto_context_folds 0 or at least 2"
+                f"{where}: n_estimators must be >= 1, max_depth >= 0, holdout in (0, 1), and "
+                "auto_context_folds and calibration_folds 0 or at least 2"
+            )
+        if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
+            raise ParameterError(
+                f"{where}: auto-context with calibration_folds needs refit (fold unaries with "
+                "different first stages cannot be averaged)"
             )
         self.first_stage_: TreeEnsemble | None = None
         self.normal_columns_ = [
@@ -261,9 +277,12 @@ class BoostedCRFSegmenter:
 
     def unary(self, features: FrameFeatures) -> np.ndarray:
         """Object probability of each region: a sigmoid of the boosted decision value."""
-        d = self._decision(self.design(features))
+        return self._probability(self._decision(self.design(features)))
+
+    def _probability(self, decision: np.ndarray) -> np.ndarray:
+        """The calibrated sigmoid of boosted decision values."""
         with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
-            return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * d + self.sigmoid_[1])))
+            return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * decision + self.sigmoid_[1])))
 
     def segment(
         self, features: FrameFeatures, use_crf: bool = True, gate: bool = True
@@ -274,7 +293,12 @@ class BoostedCRFSegmenter:
         components whose presence ``P(B | CC)`` is below the learned ``presence_threshold_``
         (with ``gate``).
         """
-        prob = self.unary(features)
+        return self._segment(features, self.unary(features), use_crf, gate)
+
+    def _segment(
+        self, features: FrameFeatures, prob: np.ndarray, use_crf: bool = True, gate: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`segment` given the unary probabilities ``prob``."""
         if not use_crf:
             return prob > 0.5, prob
         weights = self.crf_weights_
@@ -325,23 +349,32 @@ class BoostedCRFSegmenter:
     def can_fit(self, frames: Sequence[FrameFeatures]) -> bool:
         """Whether every classifier :meth:`fit` boosts on ``frames`` gets a positive example
         (a region more than ``positive_fraction`` of the category's class): the fitting frames
-        left by the hold-out, each auto-context first-stage part of them and, with ``refit``, of
-        all frames."""
+        of each calibration part, each auto-context first-stage part of them and, with
+        ``refit``, of all frames."""
         p, cid = self.params, self.category.class_id
-        _, fit_frames = self._holdout_split(frames, np.random.default_rng([p["seed"], cid]))
-        parts = [fit_frames] + [rest for _, rest in self._first_stage_parts(fit_frames)]
-        if p["refit"]:
-            parts += [rest for _, rest in self._first_stage_parts(list(frames))]
+        plan = self._calibration_parts(frames, np.random.default_rng([p["seed"], cid]))
+        fitting = [rest for _, rest in plan] + ([list(frames)] if p["refit"] else [])
+        parts = fitting + [rest for f in fitting for _, rest in self._first_stage_parts(f)]
         return all(
             any(positive_regions(f, cid, p["positive_fraction"]).any() for f in part)
             for part in parts
         )
 
-    def _holdout_split(self, frames, rng) -> tuple[list, list]:
-        """``(held out, fitting)`` frames: a seeded ``holdout`` fraction held out."""
+    def _calibration_parts(self, frames, rng) -> list[tuple[list, list]]:
+        """``[(calibration frames, fitting frames)]``: the seeded ``holdout`` fraction and the
+        rest or, with ``calibration_folds``, each seeded fold and the other folds."""
         order = rng.permutation(len(frames))
-        n_hold = int(round(self.params["holdout"] * len(frames)))
-        return [frames[i] for i in order[:n_hold]], [frames[i] for i in order[n_hold:]]
+        folds = self.params["calibration_folds"]
+        if not folds:
+            n_hold = int(round(self.params["holdout"] * len(frames)))
+            return [([frames[i] for i in order[:n_hold]], [frames[i] for i in order[n_hold:]])]
+        return [
+            (
+                [frames[i] for i in order[k::folds]],
+                [frames[i] for j, i in enumerate(order) if j % folds != k],
+            )
+            for k in range(folds)
+        ]
 
     def _first_stage_parts(self, fit_frames) -> list[tuple[list, list]]:
         """``[(held, rest)]`` of the auto-context folds (none without auto-context)."""
@@ -352,12 +385,16 @@ class BoostedCRFSegmenter:
         ]
 
     def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> BoostedCRFSegmenter:
-        """Train unary, sigmoid, CRF weights and presence classifier on training-frame features."""
+        """Train unary, sigmoid, CRF weights and presence classifier on training-frame features.
+
+        Each calibration part's unary is boosted on its fitting frames and gives the decision
+        values of its calibration frames; the sigmoid, CRF weights, presence classifier and
+        gate then learn from those values.
+        """
         if not frames:
             raise RlsegError(f"category '{self.category.name}': no training frames")
         p, cid = self.params, self.category.class_id
         rng = np.random.default_rng([p["seed"], cid])
-        hold, fit_frames = self._holdout_split(frames, rng)
         example_args = dict(
             positive_fraction=p["positive_fraction"],
             negative_ratio=p["negative_ratio"],
@@ -368,27 +405,47 @@ class BoostedCRFSegmenter:
             design=self.design,
             dtype=np.float64 if p["classifier"] == "hgb" else np.float32,
         )
-        y = self._fit_unary(fit_frames, cooc, rng, example_args)
+        calibration, decisions, unaries, targets = [], [], [], []
+        for held, rest in self._calibration_parts(frames, rng):
+            targets.append(self._fit_unary(rest, cooc, rng, example_args))
+            unaries.append(self.unary_)
+            calibration += held
+            decisions += [self._decision(self.design(f)) for f in held]
+        y = np.concatenate(targets)
         self.metrics_ = {
             "positives": int(y.sum()),
             "negatives": int((1 - y).sum()),
-            "fit_frames": len(fit_frames),
-            "holdout_frames": len(hold),
+            "fit_frames": len(frames) - len(calibration) if len(unaries) == 1 else len(frames),
+            "holdout_frames": len(calibration),
         }
-        self._fit_sigmoid(
-            [f for f in hold if f.label_hist[:, cid].sum() > 0], cooc, rng, example_args
-        )
-        self.crf_weights_, crf_metrics = self._fit_crf(hold)
-        self.presence_threshold_ = 0.0
-        self.presence_ = self._fit_presence(hold)
-        self.metrics_.update(crf_metrics)
-        self.presence_threshold_ = self._fit_gate(hold)
+        self._calibrate(calibration, decisions, cooc, rng, example_args)
         if p["refit"]:
             y = self._fit_unary(list(frames), cooc, rng, example_args)
             self.metrics_.update(
                 positives=int(y.sum()), negatives=int((1 - y).sum()), fit_frames=len(frames)
             )
+        elif len(unaries) > 1:
+            self.unary_ = TreeEnsemble.mean(unaries)
         return self
+
+    def _calibrate(self, frames, decisions, cooc, rng, example_args) -> None:
+        """Learn sigmoid, CRF weights, presence classifier and gate from the calibration
+        ``frames`` and their unary ``decisions`` (one array of region values per frame)."""
+        cid = self.category.class_id
+        by_frame = {id(f): d for f, d in zip(frames, decisions, strict=True)}
+        self._fit_sigmoid(
+            [f for f in frames if f.label_hist[:, cid].sum() > 0],
+            lambda f: by_frame[id(f)][:, None],
+            cooc,
+            rng,
+            example_args,
+        )
+        probs = [self._probability(d) for d in decisions]
+        self.crf_weights_, crf_metrics = self._fit_crf(frames, probs)
+        self.presence_threshold_ = 0.0
+        self.presence_ = self._fit_presence(frames, probs)
+        self.metrics_.update(crf_metrics)
+        self.presence_threshold_ = self._fit_gate(frames, probs)
 
     def _fit_unary(self, fit_frames, cooc, rng, example_args) -> np.ndarray:
         """Fit the unary (both stages with auto-context); returns the final stage's targets."""
@@ -414,6 +471,7 @@ class BoostedCRFSegmenter:
         """A boosted classifier (as a :class:`TreeEnsemble`) on ``frames``' region examples, and
         the examples' targets."""
         X, y, weight = self._examples(frames, cooc, rng, {**example_args, "design": design})
+        release_pages(frames)  # the rows are copied; boosting needs only them
         if len(np.unique(y)) < 2:
             raise RlsegError(
                 f"category '{self.category.name}': training examples have a single class"
@@ -433,13 +491,13 @@ class BoostedCRFSegmenter:
         )
         return X, y, pixels / pixels.mean()
 
-    def _fit_gate(self, hold: Sequence[FrameFeatures]) -> float:
+    def _fit_gate(self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]) -> float:
         """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on
-        ties)."""
+        ties), given the held-out frames' unary ``probs``."""
         cid, grid = self.category.class_id, self.params["gate_grid"]
         if not hold or len(grid) <= 1:
             return float(grid[0]) if grid else 0.0
-        cut = [self.segment(f, gate=False) for f in hold]
+        cut = [self._segment(f, prob, gate=False) for f, prob in zip(hold, probs, strict=True)]
         comps = [components(f, m) for f, (m, _) in zip(hold, cut, strict=True)]
         presence = [
             self._component_presence(f, c, p) if c.max() >= 0 else np.zeros(0)
@@ -456,29 +514,34 @@ class BoostedCRFSegmenter:
         self.metrics_["holdout_jaccard_gated"] = scores[best]
         return float(grid[best])
 
-    def _fit_sigmoid(self, hold_frames, cooc, rng, example_args) -> None:
-        """Platt scaling of the decision value on held-out examples (a fixed slope if too few)."""
+    def _fit_sigmoid(self, hold_frames, decision_column, cooc, rng, example_args) -> None:
+        """Platt scaling of the decision value on held-out examples (a fixed slope if too few);
+        ``decision_column(frame)`` gives a frame's ``(R, 1)`` decision values."""
         self.sigmoid_ = (2.0, 0.0)
         try:
-            X, y, weight = self._examples(hold_frames, cooc, rng, example_args)
+            X, y, weight = self._examples(
+                hold_frames,
+                cooc,
+                rng,
+                {**example_args, "design": decision_column, "dtype": np.float64},
+            )
         except RlsegError:
             return
         if len(np.unique(y)) == 2 and len(y) >= 10:
             from sklearn.linear_model import LogisticRegression
 
-            lr = LogisticRegression(C=10.0).fit(
-                self._decision(X).reshape(-1, 1), y, sample_weight=weight
-            )
+            lr = LogisticRegression(C=10.0).fit(X, y, sample_weight=weight)
             self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
 
-    def _fit_crf(self, hold: Sequence[FrameFeatures]) -> tuple[crf.CRFWeights, dict]:
+    def _fit_crf(
+        self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]
+    ) -> tuple[crf.CRFWeights, dict]:
         """Coordinate search of bias, colour and spatial weights, normal weight, bias for the best
-        held-out pooled Jaccard."""
+        held-out pooled Jaccard, given the held-out frames' unary ``probs``."""
         cid = self.category.class_id
         base = crf.CRFWeights()
         if not hold:
             return base, {}
-        probs = [self.unary(f) for f in hold]
         graphs = [self._graph(f, base, any(self.params["normal_grid"])) for f in hold]
 
         def score(w: crf.CRFWeights) -> float:
@@ -500,16 +563,16 @@ class BoostedCRFSegmenter:
         best_j, _, best = best_of([replace(best, bias=b) for b in self.params["bias_grid"]])
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
-    def _fit_presence(self, hold: Sequence[FrameFeatures]):
-        """RUSBoost on the connected components of the held-out CRF masks (None if one class
-        only)."""
+    def _fit_presence(self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]):
+        """RUSBoost on the connected components of the held-out CRF masks, given the held-out
+        frames' unary ``probs`` (None if one class only)."""
         from imblearn.ensemble import RUSBoostClassifier
         from sklearn.tree import DecisionTreeClassifier
 
         cid = self.category.class_id
         feats, targets = [], []
-        for f in hold:
-            mask, prob = self.segment(f)
+        for f, unary in zip(hold, probs, strict=True):
+            mask, prob = self._segment(f, unary)
             comp = components(f, mask)
             if comp.max() >= 0:
                 feats.append(component_features(f, comp, prob))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rlseg_core.errors import CacheError
-from rlseg_core.io.frame_store import EDGE_ARRAYS, REGION_ARRAYS, FrameStore
+from rlseg_core.io.frame_store import EDGE_ARRAYS, REGION_ARRAYS, FrameStore, release_pages
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence
 
@@ -30,6 +30,23 @@ def test_store_gives_back_the_frames_and_pickles_as_a_path(tmp_path, train_featu
         folder = store.folder
         assert folder.parent == tmp_path
     assert not folder.exists()  # removed after the block
+
+
+def test_released_pages_leave_the_resident_set_and_read_back_the_same(tmp_path, train_features):
+    psutil = pytest.importorskip("psutil")
+
+    def resident_mb(path):
+        maps = psutil.Process().memory_maps(grouped=True)
+        return sum(m.rss for m in maps if m.path == str(path)) / 2**20
+
+    assert release_pages(train_features) == 0  # frames held in memory: nothing to release
+    with FrameStore.temporary(train_features, tmp_path) as store:
+        frames = list(store)
+        total = sum(float(f.X.sum()) for f in frames)  # every page of X read
+        assert resident_mb(store.folder / "X.npy") > 1
+        assert release_pages(frames) == len(REGION_ARRAYS + EDGE_ARRAYS)
+        assert resident_mb(store.folder / "X.npy") == 0
+        assert sum(float(f.X.sum()) for f in frames) == total
 
 
 def test_training_from_the_store_equals_training_from_the_frames(

@@ -333,6 +333,40 @@ def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_f
     assert models[1].crf_weights_ == models[0].crf_weights_
 
 
+def test_cross_fitted_calibration_learns_from_every_frame_out_of_fold(
+    tmp_path, registry, cache, train_features, test_features
+):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    floor = registry.category("floor")
+    model = BoostedCRFSegmenter(floor, names, n_estimators=10, calibration_folds=2)
+    parts = model._calibration_parts(train_features, np.random.default_rng(0))
+    held = [id(f) for calibration, _ in parts for f in calibration]
+    assert sorted(held) == sorted(id(f) for f in train_features)  # each frame once
+    for calibration, fitting in parts:
+        assert not {id(f) for f in calibration} & {id(f) for f in fitting}
+    model.fit(train_features, cooc)
+    assert model.metrics_["holdout_frames"] == len(train_features)
+    # the unary kept is the mean of the two fold unaries
+    assert model.unary_.feature.shape[0] == 2 * 10
+    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", floor, names, cache.extractor.config_hash)
+    assert np.array_equal(loaded.segment(test_features[0])[0], model.segment(test_features[0])[0])
+    refitted = BoostedCRFSegmenter(
+        floor, names, n_estimators=10, calibration_folds=2, refit=True
+    ).fit(train_features, cooc)
+    assert refitted.unary_.feature.shape[0] == 10
+    assert refitted.metrics_["fit_frames"] == len(train_features)
+    assert refitted.sigmoid_ == model.sigmoid_  # the same out-of-fold calibration
+
+
+@pytest.mark.parametrize(
+    "params", [{"calibration_folds": 1}, {"calibration_folds": 2, "auto_context_folds": 2}]
+)
+def test_bad_calibration_folds_are_refused(registry, cache, params):
+    with pytest.raises(ParameterError, match="calibration_folds"):
+        BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, **params)
+
+
 def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, train_features):
     from sklearn.metrics import log_loss
 
