@@ -29,6 +29,17 @@ def _binned(values: np.ndarray, lo: float, hi: float, n_bins: int) -> np.ndarray
     return np.clip(((values - lo) / (hi - lo) * n_bins).astype(np.int64), 0, n_bins - 1)
 
 
+def _bin_index(edges: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Bin of each finite value between sorted ``edges``: how many edges lie below it, as
+    ``np.searchsorted(edges, values)`` gives, but by one comparison per edge (a few edges, many
+    values), in float64 as the search compares."""
+    wide = values.astype(np.float64)
+    out = np.zeros(values.shape, np.intp)
+    for e in edges:
+        out += wide > e
+    return out
+
+
 class ColourBlock:
     """HSV histograms (hue, saturation, value separately) and Lab mean and spread."""
 
@@ -125,9 +136,7 @@ class TextureBlock:
             edges = self._edges(scale)
             for t in thetas:
                 response = np.cos(t) * gx + np.sin(t) * gy
-                out.append(
-                    ctx.histogram(np.searchsorted(edges, response), self.n_bins, self.stride)
-                )
+                out.append(ctx.histogram(_bin_index(edges, response), self.n_bins, self.stride))
         return np.hstack(out)
 
 
@@ -441,12 +450,12 @@ class SurfaceShapeBlock:
                 ),
                 self._valid_histogram(
                     ctx,
-                    np.searchsorted(self.height_edges, height),
+                    _bin_index(self.height_edges, height),
                     len(self.height_edges) + 1,
                     valid,
                 ),
                 self._valid_histogram(
-                    ctx, np.searchsorted(self.bend_edges, bend), len(self.bend_edges) + 1, valid
+                    ctx, _bin_index(self.bend_edges, bend), len(self.bend_edges) + 1, valid
                 ),
             ]
         )

@@ -8,6 +8,7 @@ import pytest
 from rlseg_plugins.feature_blocks import (
     LocalPatternBlock,
     SurfaceShapeBlock,
+    _bin_index,
     _uniform_pattern_table,
 )
 
@@ -19,6 +20,22 @@ def context(registry, sample):
     frame = sample.frame("0154")
     geometry, superpixels = make_extractor(registry).superpixels(frame)
     return RegionContext(frame, geometry, superpixels)
+
+
+def test_bin_index_equals_searchsorted_on_and_around_the_edges():
+    edges = np.concatenate([-np.geomspace(0.25, 8.0, 5)[::-1], np.geomspace(0.25, 8.0, 5)[1:]])
+    rng = np.random.default_rng(0)
+    values = np.concatenate(
+        [
+            rng.normal(scale=4.0, size=5000),
+            edges,  # exactly on an edge: the bin below it
+            np.nextafter(edges, np.inf),
+            np.nextafter(edges.astype(np.float32), np.float32(-np.inf)),
+        ]
+    ).astype(np.float32)
+    assert np.array_equal(_bin_index(edges, values), np.searchsorted(edges, values))
+    image = values[:4900].reshape(70, 70)
+    assert np.array_equal(_bin_index(edges, image), np.searchsorted(edges, image))
 
 
 def test_uniform_table_has_ten_codes_and_counts_bits_of_uniform_patterns():
