@@ -40,6 +40,16 @@ def _bin_index(edges: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
+def _unit_steps(counts: np.ndarray) -> np.ndarray:
+    """``np.concatenate([np.linspace(0, 1, k) for k in counts])`` for counts of at least 2, in one
+    pass: ``i / (k - 1)`` computed as linspace does (``i`` times the step, the last exactly 1)."""
+    starts = np.cumsum(counts) - counts
+    owner = np.repeat(np.arange(len(counts)), counts)
+    out = (np.arange(counts.sum()) - starts[owner]).astype(np.float64) * (1.0 / (counts - 1))[owner]
+    out[starts + counts - 1] = 1.0
+    return out
+
+
 class ColourBlock:
     """HSV histograms (hue, saturation, value separately) and Lab mean and spread."""
 
@@ -541,7 +551,7 @@ class PerspectiveBlock:
         # sample each segment every pixel, offset by +-1.5 px on both sides of the line
         n_samples = np.ceil(length).astype(int) + 1
         owner = np.repeat(np.arange(len(seg)), n_samples)
-        frac = np.concatenate([np.linspace(0, 1, k) for k in n_samples])
+        frac = _unit_steps(n_samples)
         base = seg[owner, :2] + frac[:, None] * d[owner]
         normal = np.stack([-t[owner, 1], t[owner, 0]], axis=1)
         samples = np.concatenate([base + 1.5 * normal, base - 1.5 * normal])

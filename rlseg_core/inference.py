@@ -173,7 +173,7 @@ class Segmenter:
             else (lambda a: cv2.resize(a, (w, h), interpolation=cv2.INTER_NEAREST))
         )
         probabilities = {
-            n: back(p[features.regions].astype(np.float32)) for n, p in obs.probs.items()
+            n: back(p.astype(np.float32)[features.regions]) for n, p in obs.probs.items()
         }
         return Segmentation(
             back(label),

@@ -39,7 +39,7 @@ class Superpixels:
 
         ``kinds_by_label[k]`` gives the kind of input label ``k`` (default :data:`SLIC`).
         """
-        uniq, inverse = np.unique(labels, return_inverse=True)
+        uniq, inverse = _dense_ids(labels.ravel())
         dense = inverse.reshape(labels.shape).astype(np.int32)
         kinds = (
             np.zeros(uniq.size, np.uint8)
@@ -48,6 +48,16 @@ class Superpixels:
         )
         edges, boundary = region_adjacency(dense, uniq.size)
         return cls(dense, kinds, edges, boundary)
+
+
+def _dense_ids(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(labels, return_inverse=True)`` of a flat integer array: the sorted distinct
+    labels and each item's index among them, by counting where the labels are small
+    non-negative ids (as superpixel maps are) rather than by sorting."""
+    if labels.size == 0 or labels.min() < 0 or labels.max() >= 4 * labels.size:
+        return np.unique(labels, return_inverse=True)
+    present = np.bincount(labels) > 0
+    return np.flatnonzero(present), (np.cumsum(present) - 1)[labels]
 
 
 def region_adjacency(labels: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray]:

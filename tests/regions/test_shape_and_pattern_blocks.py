@@ -10,6 +10,7 @@ from rlseg_plugins.feature_blocks import (
     SurfaceShapeBlock,
     _bin_index,
     _uniform_pattern_table,
+    _unit_steps,
 )
 
 from rlseg_core.regions.features import RegionContext, make_extractor
@@ -36,6 +37,13 @@ def test_bin_index_equals_searchsorted_on_and_around_the_edges():
     assert np.array_equal(_bin_index(edges, values), np.searchsorted(edges, values))
     image = values[:4900].reshape(70, 70)
     assert np.array_equal(_bin_index(edges, image), np.searchsorted(edges, image))
+
+
+def test_unit_steps_equal_linspace_per_count():
+    counts = np.random.default_rng(0).integers(2, 300, 50)
+    counts[:2] = 2  # the shortest: both ends only
+    expected = np.concatenate([np.linspace(0, 1, k) for k in counts])
+    assert np.array_equal(_unit_steps(counts), expected)
 
 
 def test_uniform_table_has_ten_codes_and_counts_bits_of_uniform_patterns():

@@ -9,7 +9,7 @@ from rlseg_core.geometry.planes import find_planes
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.regions.features import make_extractor
-from rlseg_core.regions.superpixels import PLANE, region_adjacency
+from rlseg_core.regions.superpixels import PLANE, _dense_ids, region_adjacency
 
 
 def achievable_accuracy(regions, label):
@@ -44,6 +44,14 @@ def test_variegated_superpixels_on_real_frames(registry, sample):
         )
         accs.append(achievable_accuracy(sp.labels, frame.label))
     assert np.mean(accs) > 0.88
+
+
+@pytest.mark.parametrize("low, high", [(0, 500), (0, 5), (-3, 40), (0, 10**9)])
+def test_dense_ids_equal_np_unique(low, high):
+    labels = np.random.default_rng(high).integers(low, high, 3000)
+    uniq, inverse = _dense_ids(labels)
+    expected_uniq, expected_inverse = np.unique(labels, return_inverse=True)
+    assert np.array_equal(uniq, expected_uniq) and np.array_equal(inverse, expected_inverse)
 
 
 def test_region_adjacency_counts_shared_boundary():
