@@ -144,6 +144,17 @@ VARIANTS = {
         **CROSS_FIT,
         **REFIT,
     },
+    "hgb, all data, bias up to +4, every feature block, classes balanced": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "class_weight": "balanced",
+    },
+    "hgb, all data, bias up to +4, every feature block, leaves of 100, L2 1": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "min_samples_leaf": 100,
+        "l2_regularization": 1.0,
+    },
 }
 
 

@@ -118,4 +118,4 @@ class Canvas:
 
     def pixels(self) -> np.ndarray:
         """The label map at pixel level (H, W)."""
-        return self.label[self.features.regions].astype(np.uint8)
+        return self.label.astype(np.uint8)[self.features.regions]  # class ids fit a byte

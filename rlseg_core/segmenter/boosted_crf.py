@@ -41,6 +41,9 @@ from rlseg_core.version import __version__
 #: Ways to weight the unary's training examples (see ``example_weight``).
 EXAMPLE_WEIGHTS = ("none", "pixels")
 
+#: Ways to weight the boosted unary's examples by class (see ``class_weight``).
+CLASS_WEIGHTS = ("none", "balanced")
+
 #: Feature columns holding a region's mean surface normal (for the CRF's normal term).
 NORMAL_FEATURES = ("geometry.normal_up", "geometry.normal_fwd", "geometry.normal_lat")
 
@@ -60,6 +63,9 @@ class BoostedCRFSegmenter:
         AdaBoost learning rate (histogram gradient boosting uses 0.1).
     max_leaf_nodes : int
         Leaves per histogram-gradient-boosting tree.
+    min_samples_leaf, l2_regularization
+        Histogram gradient boosting only: examples a leaf holds at least, and the L2 penalty
+        on leaf values (scikit-learn's parameters).
     early_stopping : bool
         Histogram gradient boosting only: stop adding trees once the loss on a tenth of the
         examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
@@ -86,6 +92,10 @@ class BoostedCRFSegmenter:
     example_weight : {"none", "pixels"}
         Weight of each training example in the unary and its sigmoid: equal, or the region's
         pixel count (relative to the mean), so the loss counts pixels as the Jaccard does.
+    class_weight : {"none", "balanced"}
+        Weight of the boosted unary's examples by class: equal, or inversely to the class's
+        count (scikit-learn's ``"balanced"``: positives and negatives weigh the same in all),
+        times the ``example_weight``. The sigmoid is fitted without it.
     min_negatives : int
         Negative examples drawn at least (all candidates if fewer).
     max_positives : int or None
@@ -130,6 +140,8 @@ class BoostedCRFSegmenter:
         max_depth: int = 2,
         learning_rate: float = 0.5,
         max_leaf_nodes: int = 31,
+        min_samples_leaf: int = 20,
+        l2_regularization: float = 0.0,
         early_stopping: bool = False,
         feature_blocks: Sequence[str] | None = None,
         context: Sequence[str] = (),
@@ -140,6 +152,7 @@ class BoostedCRFSegmenter:
         positive_fraction: float = 0.8,
         negative_ratio: float = 1.0,
         example_weight: str = "none",
+        class_weight: str = "none",
         min_negatives: int = 0,
         max_positives: int | None = 4000,
         holdout: float = 0.25,
@@ -162,6 +175,11 @@ class BoostedCRFSegmenter:
                 f"{where}: unknown example_weight '{example_weight}'; expected "
                 + " or ".join(EXAMPLE_WEIGHTS)
             )
+        if class_weight not in CLASS_WEIGHTS:
+            raise ParameterError(
+                f"{where}: unknown class_weight '{class_weight}'; expected "
+                + " or ".join(CLASS_WEIGHTS)
+            )
         self.category, self.feature_names = category, list(feature_names)
         self.params = dict(
             classifier=classifier,
@@ -169,6 +187,8 @@ class BoostedCRFSegmenter:
             max_depth=int(max_depth),
             learning_rate=float(learning_rate),
             max_leaf_nodes=int(max_leaf_nodes),
+            min_samples_leaf=int(min_samples_leaf),
+            l2_regularization=float(l2_regularization),
             early_stopping=bool(early_stopping),
             feature_blocks=list(feature_blocks) if feature_blocks else None,
             context=check_context(context, where),
@@ -179,6 +199,7 @@ class BoostedCRFSegmenter:
             positive_fraction=float(positive_fraction),
             negative_ratio=float(negative_ratio),
             example_weight=example_weight,
+            class_weight=class_weight,
             min_negatives=int(min_negatives),
             max_positives=None if max_positives is None else int(max_positives),
             holdout=float(holdout),
@@ -199,10 +220,13 @@ class BoostedCRFSegmenter:
             or self.params["auto_context_folds"] < 0
             or self.params["calibration_folds"] == 1
             or self.params["calibration_folds"] < 0
+            or self.params["min_samples_leaf"] < 1
+            or self.params["l2_regularization"] < 0
         ):
             raise ParameterError(
-                f"{where}: n_estimators must be >= 1, max_depth >= 0, holdout in (0, 1), and "
-                "auto_context_folds and calibration_folds 0 or at least 2"
+                f"{where}: n_estimators must be >= 1, max_depth >= 0, min_samples_leaf >= 1, "
+                "l2_regularization >= 0, holdout in (0, 1), and auto_context_folds and "
+                "calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
             raise ParameterError(
@@ -236,6 +260,8 @@ class BoostedCRFSegmenter:
                 max_iter=p["n_estimators"],
                 max_depth=p["max_depth"] or None,
                 max_leaf_nodes=p["max_leaf_nodes"],
+                min_samples_leaf=p["min_samples_leaf"],
+                l2_regularization=p["l2_regularization"],
                 learning_rate=0.1,
                 early_stopping=p["early_stopping"],
                 validation_fraction=0.1,
@@ -476,6 +502,9 @@ class BoostedCRFSegmenter:
             raise RlsegError(
                 f"category '{self.category.name}': training examples have a single class"
             )
+        if self.params["class_weight"] == "balanced":
+            balance = len(y) / (2.0 * np.bincount(y, minlength=2))
+            weight = balance[y] * (1.0 if weight is None else weight)
         fitted = self._new_classifier().fit(X, y, sample_weight=weight)
         return TreeEnsemble.from_estimator(fitted), y
 

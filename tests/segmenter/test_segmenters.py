@@ -367,6 +367,35 @@ def test_bad_calibration_folds_are_refused(registry, cache, params):
         BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, **params)
 
 
+def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cache, train_features):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    X, y = region_examples(
+        train_features, 5, cooc, np.random.default_rng(0), negative_ratio=3.0, dtype=np.float64
+    )
+    assert y.mean() < 0.3  # positives are the rare class
+    recall = {}
+    for weight in ("none", "balanced"):
+        model = BoostedCRFSegmenter(
+            registry.category("chair"),
+            names,
+            classifier="hgb",
+            n_estimators=20,
+            negative_ratio=3.0,
+            class_weight=weight,
+        ).fit(train_features, cooc)
+        recall[weight] = (model.unary_.decision_function(X)[y == 1] > 0).mean()
+    assert recall["balanced"] > recall["none"]
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{"class_weight": "inverse"}, {"min_samples_leaf": 0}, {"l2_regularization": -1.0}],
+)
+def test_bad_unary_settings_are_refused(registry, cache, params):
+    with pytest.raises(ParameterError, match=next(iter(params))):
+        BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, **params)
+
+
 def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, train_features):
     from sklearn.metrics import log_loss
 
