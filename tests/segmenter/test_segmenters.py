@@ -359,12 +359,9 @@ def test_cross_fitted_calibration_learns_from_every_frame_out_of_fold(
     assert refitted.sigmoid_ == model.sigmoid_  # the same out-of-fold calibration
 
 
-@pytest.mark.parametrize(
-    "params", [{"calibration_folds": 1}, {"calibration_folds": 2, "auto_context_folds": 2}]
-)
-def test_bad_calibration_folds_are_refused(registry, cache, params):
-    with pytest.raises(ParameterError, match="calibration_folds"):
-        BoostedCRFSegmenter(registry.category("floor"), cache.extractor.feature_names, **params)
+def chair_hgb(registry, names, **params):
+    """An unfitted chair segmenter with a gradient-boosting unary."""
+    return BoostedCRFSegmenter(registry.category("chair"), names, classifier="hgb", **params)
 
 
 def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cache, train_features):
@@ -375,23 +372,23 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cach
     assert y.mean() < 0.3  # positives are the rare class
     recall = {}
     for weight in ("none", "balanced"):
-        model = BoostedCRFSegmenter(
-            registry.category("chair"),
-            names,
-            classifier="hgb",
-            n_estimators=20,
-            negative_ratio=3.0,
-            class_weight=weight,
-        ).fit(train_features, cooc)
+        model = chair_hgb(registry, names, n_estimators=20, negative_ratio=3.0, class_weight=weight)
+        model.fit(train_features, cooc)
         recall[weight] = (model.unary_.decision_function(X)[y == 1] > 0).mean()
     assert recall["balanced"] > recall["none"]
 
 
 @pytest.mark.parametrize(
     "params",
-    [{"class_weight": "inverse"}, {"min_samples_leaf": 0}, {"l2_regularization": -1.0}],
+    [
+        {"class_weight": "inverse"},
+        {"min_samples_leaf": 0},
+        {"l2_regularization": -1.0},
+        {"calibration_folds": 1},
+        {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
+    ],
 )
-def test_bad_unary_settings_are_refused(registry, cache, params):
+def test_bad_segmenter_settings_are_refused(registry, cache, params):
     with pytest.raises(ParameterError, match=next(iter(params))):
         BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, **params)
 
@@ -405,13 +402,7 @@ def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, trai
     )
     losses = {}
     for weight in ("none", "pixels"):
-        model = BoostedCRFSegmenter(
-            registry.category("chair"),
-            names,
-            classifier="hgb",
-            n_estimators=30,
-            example_weight=weight,
-        )
+        model = chair_hgb(registry, names, n_estimators=30, example_weight=weight)
         unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
         p = 1 / (1 + np.exp(-unary.decision_function(X)))
         losses[weight] = log_loss(y, p, sample_weight=pixels)
