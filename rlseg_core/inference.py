@@ -107,9 +107,10 @@ class Segmenter:
             (see :mod:`rlseg_core.combine.plan`).
         registry : Registry or path, optional
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
-        overlap : {"probability", "size_ratio"}
+        overlap : {"probability", "margin", "size_ratio"}
             Who gets a region two laid masks cover: the category with the larger unary
-            probability there (default), or the paper's segment-size-ratio rule.
+            probability there (default), the larger probability shifted by each category's
+            learned decision threshold, or the paper's segment-size-ratio rule.
         """
         if not isinstance(registry, Registry):
             registry = Registry(registry)

@@ -146,7 +146,8 @@ def add_overlap_option(parser) -> None:
         choices=OVERLAP_RULES,
         default=DEFAULT_OVERLAP,
         help="who gets a region two laid masks cover: the category of the larger unary "
-        "probability, or by the paper's segment-size ratio (default: %(default)s)",
+        "probability, of the larger probability shifted by each category's learned threshold "
+        "(margin), or by the paper's segment-size ratio (default: %(default)s)",
     )
 
 

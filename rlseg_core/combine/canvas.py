@@ -6,9 +6,12 @@ first, then objects in a policy's order. A new segment ``B`` (a connected compon
 new mask) takes the free regions it covers. Where it overlaps laid regions, one of
 :data:`OVERLAP_RULES` decides: ``"probability"`` (:data:`DEFAULT_OVERLAP`) gives each
 overlapped region to the category whose unary probability there is the larger, so the final
-map does not depend on the order; ``"size_ratio"`` (the paper's) gives the overlap ``C`` with an
-existing segment ``A`` to the label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small
-object lying on a large one (a pillow on a bed) wins its overlap.
+map does not depend on the order; ``"margin"`` does the same with each category's probability
+shifted by its own learned decision threshold (the CRF's bias), so a rare object whose mask
+needs a low probability is compared at the confidence its own mask was cut at;
+``"size_ratio"`` (the paper's) gives the overlap ``C`` with an existing segment ``A`` to the
+label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small object lying on a large one
+(a pillow on a bed) wins its overlap.
 """
 
 from __future__ import annotations
@@ -19,7 +22,10 @@ from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import components
 
 #: How a new mask's overlap with laid regions is resolved.
-OVERLAP_RULES = ("probability", "size_ratio")
+OVERLAP_RULES = ("probability", "margin", "size_ratio")
+
+#: Rules that compare per-region scores (and need them when a mask is laid).
+SCORED_RULES = ("probability", "margin")
 
 #: The rule of every run unless it says otherwise. Chosen by 2-fold validation over the 795
 #: train frames (``benchmarks/combination_validation.py``, every trainable category laid):
@@ -44,7 +50,7 @@ class Canvas:
     ----------
     features : FrameFeatures
         Supplies the region graph and pixel counts.
-    overlap : {"probability", "size_ratio"}
+    overlap : {"probability", "margin", "size_ratio"}
         The rule for overlaps (see :data:`OVERLAP_RULES`).
     """
 
@@ -58,10 +64,12 @@ class Canvas:
 
     def add(self, class_id: int, mask: np.ndarray, prob: np.ndarray | None = None) -> None:
         """Lay the connected components of region ``mask`` as segments of ``class_id``;
-        ``prob`` holds the category's ``(R,)`` unary probabilities (the ``"probability"`` rule
-        needs them)."""
-        if self.overlap == "probability" and prob is None:
-            raise ParameterError("the probability overlap rule needs the category's probabilities")
+        ``prob`` holds the category's ``(R,)`` scores the rule compares (the unary
+        probabilities, shifted for ``"margin"``; the scored rules need them)."""
+        if self.overlap in SCORED_RULES and prob is None:
+            raise ParameterError(
+                f"the {self.overlap} overlap rule needs the category's probabilities"
+            )
         comp = components(self.features, mask)
         n_new = comp.max() + 1
         if n_new <= 0:
@@ -71,7 +79,7 @@ class Canvas:
         inside = comp >= 0
         free = inside & (self.segment < 0)
         clash = inside & (self.segment >= 0)
-        if clash.any() and self.overlap == "probability":
+        if clash.any() and self.overlap in SCORED_RULES:
             free |= clash & (prob > self.prob)
         elif clash.any():
             old, new = self.segment[clash], new_ids[clash]

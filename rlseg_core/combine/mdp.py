@@ -18,6 +18,7 @@ from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
 from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.regions.features import FrameFeatures
+from rlseg_core.segmenter.crf import shift_probability
 
 
 @dataclass
@@ -30,17 +31,28 @@ class Observation:
     prior: dict[str, float]
     present: dict[str, float]
     class_ids: dict[str, int]
+    shifted: dict[str, np.ndarray] | None = None
+    """Per category, ``probs`` shifted by the model's learned decision threshold (its
+    ``decision_shift``, in logits), as the ``"margin"`` overlap rule compares them; None: the
+    same as ``probs``."""
+
+    def scores(self, name: str, overlap: str) -> np.ndarray:
+        """The ``(R,)`` scores of category ``name`` that the ``overlap`` rule compares."""
+        if overlap == "margin" and self.shifted is not None:
+            return self.shifted[name]
+        return self.probs[name]
 
 
 def observe(features: FrameFeatures, models: dict) -> Observation:
     """Run every model (unary, CRF, presence) on one frame's features."""
-    masks, probs, prior, present, ids = {}, {}, {}, {}, {}
+    masks, probs, prior, present, ids, shifted = {}, {}, {}, {}, {}, {}
     for name, model in models.items():
         mask, prob = model.segment(features)
         p = model.presence(features, mask, prob)
         masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
         ids[name] = model.category.class_id
-    return Observation(features, masks, probs, prior, present, ids)
+        shifted[name] = shift_probability(prob, getattr(model, "decision_shift", 0.0))
+    return Observation(features, masks, probs, prior, present, ids, shifted)
 
 
 def binary_entropy(p: np.ndarray) -> np.ndarray:
@@ -92,7 +104,9 @@ class Episode:
         self.obs, self.scenario = obs, scenario
         self.canvas = Canvas(obs.features, scenario.overlap)
         for name in scenario.background:
-            self.canvas.add(obs.class_ids[name], obs.masks[name], obs.probs[name])
+            self.canvas.add(
+                obs.class_ids[name], obs.masks[name], obs.scores(name, scenario.overlap)
+            )
         self.class_ids = [obs.class_ids[n] for n in scenario.background]
         self.taken: list[int] = []
         self.value = self._score() if obs.features.label_hist is not None else 0.0
@@ -116,7 +130,11 @@ class Episode:
         if action in self.taken:
             raise RlsegError(f"action {self.scenario.actions[action]!r} was already taken")
         name = self.scenario.actions[action]
-        self.canvas.add(self.obs.class_ids[name], self.obs.masks[name], self.obs.probs[name])
+        self.canvas.add(
+            self.obs.class_ids[name],
+            self.obs.masks[name],
+            self.obs.scores(name, self.scenario.overlap),
+        )
         self.class_ids.append(self.obs.class_ids[name])
         self.taken.append(action)
         if not scored:
@@ -128,7 +146,10 @@ class Episode:
         """Label the regions no laid mask covers with the most probable laid category, for a
         complete map (as a 40-class evaluation wants); re-scores the episode if labelled."""
         names = self.scenario.background + [self.scenario.actions[a] for a in self.taken]
-        self.canvas.fill([self.obs.class_ids[n] for n in names], [self.obs.probs[n] for n in names])
+        self.canvas.fill(
+            [self.obs.class_ids[n] for n in names],
+            [self.obs.scores(n, self.scenario.overlap) for n in names],
+        )
         if self.obs.features.label_hist is not None:
             self.value = self._score()
 

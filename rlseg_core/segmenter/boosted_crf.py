@@ -310,6 +310,11 @@ class BoostedCRFSegmenter:
         with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
             return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * decision + self.sigmoid_[1])))
 
+    @property
+    def decision_shift(self) -> float:
+        """The learned shift of the unary's decision threshold (logits; the CRF's bias)."""
+        return float(self.crf_weights_.bias)
+
     def segment(
         self, features: FrameFeatures, use_crf: bool = True, gate: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -76,11 +76,18 @@ class RegionGraph:
         )
 
 
+def shift_probability(prob: np.ndarray, bias: float) -> np.ndarray:
+    """``sigmoid(logit(prob) + bias)``, kept within ``[eps, 1 - eps]``: the unary probability
+    as the CRF sees it once its decision threshold is shifted by ``bias`` logits."""
+    p = np.clip(prob, _EPS, 1 - _EPS)
+    if bias:
+        p = np.clip(1.0 / (1.0 + (1 - p) / p * np.exp(-bias)), _EPS, 1 - _EPS)
+    return p
+
+
 def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarray:
     """Exact MAP labelling (bool, True = object) of the binary CRF by a single min cut."""
-    p = np.clip(prob, _EPS, 1 - _EPS)
-    if weights.bias:
-        p = np.clip(1.0 / (1.0 + (1 - p) / p * np.exp(-weights.bias)), _EPS, 1 - _EPS)
+    p = shift_probability(prob, weights.bias)
     n = p.size
     g = maxflow.Graph[float](n, max(len(graph.edges), 1))
     nodes = g.add_nodes(n)
