@@ -30,7 +30,7 @@ SCORED_RULES = ("probability", "margin")
 #: The rule of every run unless it says otherwise. Chosen by 2-fold validation over the 795
 #: train frames (``benchmarks/combination_validation.py``, every trainable category laid):
 #: pixel accuracy 49.8 vs 44.8, mIoU 18.4 vs 16.1 and the paper's reward 0.371 vs 0.310 with
-#: the paper's rule.
+#: the paper's rule; 49.3, 18.4 and 0.363 with ``"margin"``.
 DEFAULT_OVERLAP = "probability"
 
 
