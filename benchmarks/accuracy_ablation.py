@@ -307,7 +307,9 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         "about 2 points are noise "
         "(sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices "
         "into the script's list; `5,4` was run while two AdaBoost-capacity variants were still "
-        "listed (they are 3,2 now); a run stopped early lists the variants it finished. Made "
+        "listed (they are 3,2 now); a run stopped early lists the variants it finished. The "
+        "pixel-weighted and class-balanced runs shared the machine with other work, so their "
+        "training times overstate the cost (compare the train s of the runs beside them). Made "
         "by:",
         "",
         "```",
