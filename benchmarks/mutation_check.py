@@ -220,8 +220,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/segmenter/boosted_crf.py",
-        "parts = [fit_frames] + [rest for _, rest in self._first_stage_parts(fit_frames)]",
-        "parts = [list(frames)]",
+        'fitting = [rest for _, rest in plan] + ([list(frames)] if p["refit"] else [])',
+        "fitting = [list(frames)]",
         [
             "segmenter/test_segmenters.py::test_a_category_is_untrainable_when_its_only_positive_"
             "frame_is_held_out"
@@ -246,6 +246,60 @@ MUTANTS = [
         "if self.codebook.source != self.source:",
         "if self.codebook.source == self.codebook.source + 'x':",
         ["regions/test_textons.py"],
+    ),
+    (
+        "rlseg_core/io/frame_store.py",
+        "m.madvise(mmap.MADV_DONTNEED)",
+        "m.madvise(mmap.MADV_NORMAL)",
+        ["io/test_frame_store.py"],
+    ),
+    (
+        "plugins/feature_blocks.py",
+        "out += wide > e",
+        "out += wide >= e",
+        ["regions/test_shape_and_pattern_blocks.py"],
+    ),
+    (
+        "rlseg_core/regions/superpixels.py",
+        "(np.cumsum(present) - 1)[labels]",
+        "np.cumsum(present)[labels] - (labels > 0)",
+        ["regions/test_superpixels_features.py"],
+    ),
+    (
+        "plugins/feature_blocks.py",
+        "out[starts + counts - 1] = 1.0",
+        "out[starts] = 0.0",
+        ["regions/test_shape_and_pattern_blocks.py"],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "np.bincount(groups, terms[:, c], n_groups)",
+        "np.bincount(groups, flat[:, c], n_groups)",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/combine/mdp.py",
+        'if overlap == "margin" and self.shifted is not None:',
+        'if overlap == "probability" and self.shifted is not None:',
+        ["combine/test_combine_policies.py"],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "[frames[i] for j, i in enumerate(order) if j % folds != k],",
+        "[frames[i] for j, i in enumerate(order)],",
+        [
+            "segmenter/test_segmenters.py::"
+            "test_cross_fitted_calibration_learns_from_every_frame_out_of_fold"
+        ],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "balance = len(y) / (2.0 * np.bincount(y, minlength=2))",
+        "balance = np.ones(2)",
+        [
+            "segmenter/test_segmenters.py::"
+            "test_balanced_class_weights_raise_the_rare_positives_decision"
+        ],
     ),
 ]
 
