@@ -279,8 +279,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/combine/mdp.py",
-        'if overlap == "margin" and self.shifted is not None:',
-        'if overlap == "probability" and self.shifted is not None:',
+        'if overlap == "margin" and self.shifts is not None:',
+        'if overlap == "probability" and self.shifts is not None:',
         ["combine/test_combine_policies.py"],
     ),
     (

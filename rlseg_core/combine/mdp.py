@@ -31,28 +31,28 @@ class Observation:
     prior: dict[str, float]
     present: dict[str, float]
     class_ids: dict[str, int]
-    shifted: dict[str, np.ndarray] | None = None
-    """Per category, ``probs`` shifted by the model's learned decision threshold (its
-    ``decision_shift``, in logits), as the ``"margin"`` overlap rule compares them; None: the
-    same as ``probs``."""
+    shifts: dict[str, float] | None = None
+    """Per category, the model's learned shift of its decision threshold (its
+    ``decision_shift``, in logits), by which the ``"margin"`` overlap rule shifts ``probs``;
+    None: no shift."""
 
     def scores(self, name: str, overlap: str) -> np.ndarray:
         """The ``(R,)`` scores of category ``name`` that the ``overlap`` rule compares."""
-        if overlap == "margin" and self.shifted is not None:
-            return self.shifted[name]
+        if overlap == "margin" and self.shifts is not None:
+            return shift_probability(self.probs[name], self.shifts[name])
         return self.probs[name]
 
 
 def observe(features: FrameFeatures, models: dict) -> Observation:
     """Run every model (unary, CRF, presence) on one frame's features."""
-    masks, probs, prior, present, ids, shifted = {}, {}, {}, {}, {}, {}
+    masks, probs, prior, present, ids, shifts = {}, {}, {}, {}, {}, {}
     for name, model in models.items():
         mask, prob = model.segment(features)
         p = model.presence(features, mask, prob)
         masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
         ids[name] = model.category.class_id
-        shifted[name] = shift_probability(prob, getattr(model, "decision_shift", 0.0))
-    return Observation(features, masks, probs, prior, present, ids, shifted)
+        shifts[name] = float(getattr(model, "decision_shift", 0.0))
+    return Observation(features, masks, probs, prior, present, ids, shifts)
 
 
 def binary_entropy(p: np.ndarray) -> np.ndarray:

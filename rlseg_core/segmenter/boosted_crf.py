@@ -38,6 +38,9 @@ from rlseg_core.segmenter.presence import (
 from rlseg_core.segmenter.trees import TreeEnsemble
 from rlseg_core.version import __version__
 
+#: Unary classifiers (see ``classifier``).
+CLASSIFIERS = ("adaboost", "hgb")
+
 #: Ways to weight the unary's training examples (see ``example_weight``).
 EXAMPLE_WEIGHTS = ("none", "pixels")
 
@@ -166,20 +169,9 @@ class BoostedCRFSegmenter:
         seed: int = 0,
     ):
         where = f"category '{category.name}'"
-        if classifier not in ("adaboost", "hgb"):
-            raise ParameterError(
-                f"{where}: unknown classifier '{classifier}'; expected adaboost or hgb"
-            )
-        if example_weight not in EXAMPLE_WEIGHTS:
-            raise ParameterError(
-                f"{where}: unknown example_weight '{example_weight}'; expected "
-                + " or ".join(EXAMPLE_WEIGHTS)
-            )
-        if class_weight not in CLASS_WEIGHTS:
-            raise ParameterError(
-                f"{where}: unknown class_weight '{class_weight}'; expected "
-                + " or ".join(CLASS_WEIGHTS)
-            )
+        _check_choice(where, "classifier", classifier, CLASSIFIERS)
+        _check_choice(where, "example_weight", example_weight, EXAMPLE_WEIGHTS)
+        _check_choice(where, "class_weight", class_weight, CLASS_WEIGHTS)
         self.category, self.feature_names = category, list(feature_names)
         self.params = dict(
             classifier=classifier,
@@ -748,6 +740,12 @@ def _gated(
     """``mask`` without the components (ids ``comp``, -1 outside) whose presence is below
     ``threshold``."""
     return mask & (presence >= threshold)[np.maximum(comp, 0)]
+
+
+def _check_choice(where: str, name: str, value, allowed: Sequence[str]) -> None:
+    """A :class:`ParameterError` unless ``value`` is one of ``allowed``."""
+    if value not in allowed:
+        raise ParameterError(f"{where}: unknown {name} '{value}'; expected " + " or ".join(allowed))
 
 
 def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:

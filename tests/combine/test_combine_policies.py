@@ -65,7 +65,6 @@ def test_probability_rule_gives_each_overlapped_region_to_the_more_probable_cate
 
 def test_margin_rule_compares_probabilities_shifted_by_each_categorys_threshold():
     from rlseg_core.combine.mdp import Episode
-    from rlseg_core.segmenter.crf import shift_probability
 
     f = chain_features([1, 1, 4, 4, 18, 18])  # wall, bed, pillow
     masks = {"wall": mask(6, range(6)), "bed": mask(6, range(2, 6)), "pillow": mask(6, [4, 5])}
@@ -74,10 +73,9 @@ def test_margin_rule_compares_probabilities_shifted_by_each_categorys_threshold(
         "bed": np.array([0, 0, 0.9, 0.9, 0.6, 0.6]),
         "pillow": np.array([0, 0, 0, 0, 0.3, 0.3]),  # a rare class: its mask is cut at a low p
     }
-    shifts = {"wall": 0.0, "bed": 0.0, "pillow": 2.0}
-    shifted = {n: shift_probability(p, shifts[n]) for n, p in probs.items()}
+    shifts = {"wall": 0.0, "bed": 0.0, "pillow": 2.0}  # sigmoid(logit(0.3) + 2) = 0.76
     ids = {"wall": 1, "bed": 4, "pillow": 18}
-    obs = Observation(f, masks, probs, {}, {}, ids, shifted)
+    obs = Observation(f, masks, probs, {}, {}, ids, shifts)
     labels = {}
     for rule in ("probability", "margin"):
         episode = Episode(obs, Scenario(["wall"], ["bed", "pillow"], overlap=rule))
@@ -86,8 +84,7 @@ def test_margin_rule_compares_probabilities_shifted_by_each_categorys_threshold(
         labels[rule] = episode.canvas.label.tolist()
     assert labels["probability"] == [1, 1, 4, 4, 4, 4]  # 0.6 beats the pillow's 0.3
     assert labels["margin"] == [1, 1, 4, 4, 18, 18]  # 0.3 shifted by +2 logits is 0.76
-    # without shifted scores (an observation made elsewhere) the margin rule is the probability
-    # rule
+    # without shifts (an observation made elsewhere) the margin rule is the probability rule
     plain = Observation(f, masks, probs, {}, {}, ids)
     assert plain.scores("pillow", "margin") is probs["pillow"]
 
