@@ -155,6 +155,11 @@ VARIANTS = {
         "min_samples_leaf": 100,
         "l2_regularization": 1.0,
     },
+    "hgb, all data, bias up to +4, every feature block, half as many hard negatives again": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "hard_negatives": 0.5,
+    },
 }
 
 

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from rlseg_core.errors import ParameterError
+from rlseg_core.geometry.vectors import dot
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.regions.features import RegionContext
 from rlseg_core.regions.superpixels import PLANE
@@ -333,31 +334,32 @@ class GeometryBlock:
         vertical = (cos_up < np.sin(np.radians(30))).astype(np.float32)
         z = np.nan_to_num(frame.depth, nan=0.0)
         pixel_area = z**2 / (frame.intrinsics.fx * frame.intrinsics.fy)
-        ray = g.points / np.maximum(np.linalg.norm(g.points, axis=-1, keepdims=True), 1e-9)
-        incidence = np.maximum(np.abs(np.sum(ray * g.normals, axis=-1)), 0.2)
+        ray = g.points / np.maximum(np.sqrt(dot(g.points, g.points)), 1e-9)[..., None]
+        incidence = np.maximum(np.abs(dot(ray, g.normals)), 0.2)
         area = np.nan_to_num(pixel_area / incidence, nan=0.0)
         cnt = ctx.count
         area_sum = ctx.mean(area) * cnt
         depth_mean = mean_p[:, 1]
         height_mean = mean_p[:, 0]
         labels2d = sp.labels
-        index = np.arange(sp.n_regions)
         from scipy import ndimage  # imported when first needed, not when plugins load
 
         hts = np.where(g.valid, g.height, np.nan)
-        hmin = ndimage.minimum(np.nan_to_num(hts, nan=np.inf), labels2d, index)
-        hmax = ndimage.maximum(np.nan_to_num(hts, nan=-np.inf), labels2d, index)
+        hmin = ctx.extreme(np.nan_to_num(hts, nan=np.inf))
+        hmax = ctx.extreme(np.nan_to_num(hts, nan=-np.inf), largest=True)
         hmin = np.where(np.isfinite(hmin), hmin, height_mean)
         hmax = np.where(np.isfinite(hmax), hmax, height_mean)
-        ys, xs = np.mgrid[0:h, 0:w]
         objs = ndimage.find_objects(labels2d + 1, max_label=sp.n_regions)
         box = np.array(
             [[s[1].start, s[1].stop, s[0].start, s[0].stop] if s else [0, 0, 0, 0] for s in objs],
             np.float64,
         )
-        border = np.stack([xs == 0, xs == w - 1, ys == 0, ys == h - 1], axis=-1).astype(np.float32)
+        # pixels on the left, right, top and bottom image border, as a mean times the count
+        edges = (labels2d[:, 0], labels2d[:, -1], labels2d[0], labels2d[-1])
+        on_border = np.stack([np.bincount(e, minlength=sp.n_regions) for e in edges], axis=1)
         perimeter = np.sqrt(cnt)
-        clip = ctx.mean(border) * cnt[:, None] / np.maximum(perimeter, 1)[:, None]
+        border_share = on_border / np.maximum(cnt, 1)[:, None]
+        clip = border_share * cnt[:, None] / np.maximum(perimeter, 1)[:, None]
         rel_depth = depth_mean - ctx.neighbour_mean(depth_mean)
         return np.column_stack(
             [
@@ -380,8 +382,8 @@ class GeometryBlock:
                 rel_depth,
                 np.abs(rel_depth),
                 height_mean - ctx.neighbour_mean(height_mean),
-                ctx.mean(xs.astype(np.float32)) / w,
-                ctx.mean(ys.astype(np.float32)) / h,
+                ctx.mean(np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))) / w,
+                ctx.mean(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))) / h,
                 box[:, 0] / w,
                 box[:, 1] / w,
                 box[:, 2] / h,

@@ -147,13 +147,9 @@ class VariegatedSuperpixels(SlicSuperpixels):
         for k, (_, mask) in enumerate(planes, start=1):
             plane_of_pixel[mask] = k
         n_keys = len(planes) + 1
-        sp = Superpixels.from_labels(pieces.astype(np.int64) * n_keys + plane_of_pixel)
-        region_plane = (
-            _region_values(
-                sp.labels, (pieces.astype(np.int64) * n_keys + plane_of_pixel), sp.n_regions
-            )
-            % n_keys
-        )
+        keys = pieces.astype(np.int64) * n_keys + plane_of_pixel
+        sp = Superpixels.from_labels(keys)
+        region_plane = _region_values(sp.labels, keys, sp.n_regions) % n_keys
         lab = to_lab(frame.rgb).reshape(-1, 3)
         mean_lab, counts = group_mean(sp.labels.ravel(), lab, sp.n_regions)
         i, j = sp.edges[:, 0], sp.edges[:, 1]
@@ -164,7 +160,7 @@ class VariegatedSuperpixels(SlicSuperpixels):
         group = connected_groups(sp.n_regions, sp.edges[merge])
         kinds = np.zeros(group.max() + 1, np.uint8)
         kinds[group[region_plane > 0]] = PLANE
-        return Superpixels.from_labels(group[sp.labels], kinds)
+        return sp.merged(group, kinds)
 
 
 def _region_values(labels: np.ndarray, values: np.ndarray, n_regions: int) -> np.ndarray:

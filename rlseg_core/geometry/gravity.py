@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from rlseg_core.geometry.vectors import cross, dot
 from rlseg_core.io.frame import Intrinsics, RGBDFrame
 
 log = logging.getLogger(__name__)
@@ -55,7 +56,8 @@ def estimate_normals(points: np.ndarray, radius: int = 3) -> np.ndarray:
     a few pixels are needed to average out depth quantisation.
     """
     valid = np.isfinite(points[..., 2])
-    filled = np.where(valid[..., None], points, 0).astype(np.float32)
+    zeroed = np.where(valid[..., None], points, 0)
+    filled = zeroed.astype(np.float32, copy=False)
     k = 2 * radius + 1
     weight = cv2.boxFilter(
         valid.astype(np.float32), -1, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE
@@ -65,12 +67,12 @@ def estimate_normals(points: np.ndarray, radius: int = 3) -> np.ndarray:
     pad = np.pad(smooth, ((radius, radius), (radius, radius), (0, 0)), mode="edge")
     du = pad[radius:-radius, 2 * radius :] - pad[radius:-radius, : -2 * radius]
     dv = pad[2 * radius :, radius:-radius] - pad[: -2 * radius, radius:-radius]
-    n = np.cross(du, dv)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = cross(du, dv)
+    norm = np.sqrt(dot(n, n))[..., None]
     with np.errstate(invalid="ignore", divide="ignore"):
         n = n / norm
-    facing = np.sum(n * np.where(valid[..., None], points, 0), axis=-1) > 0
-    n[facing] *= -1
+    facing = dot(n, zeroed) > 0
+    np.negative(n, out=n, where=facing[..., None])
     bad = ~valid | (norm[..., 0] < 1e-9) | (weight < 0.5)
     n[bad] = np.nan
     return n.astype(np.float32)

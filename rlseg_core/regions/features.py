@@ -13,7 +13,7 @@ from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.geometry.gravity import Geometry, compute_geometry
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.regions.colour import to_hsv, to_lab
-from rlseg_core.regions.reductions import group_mean, neighbour_mean
+from rlseg_core.regions.reductions import neighbour_mean, summing_matrix
 from rlseg_core.regions.superpixels import Superpixels
 
 #: Bump when the meaning of stored features changes without a config change.
@@ -31,6 +31,7 @@ class RegionContext:
         self.labels = superpixels.labels.ravel()
         self.n = superpixels.n_regions
         self._grids: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._summing: dict[tuple[int, bool], tuple] = {}
 
     @cached_property
     def count(self) -> np.ndarray:
@@ -83,12 +84,32 @@ class RegionContext:
         ``stride`` samples every ``stride``-th row and column (``values`` may be given sampled
         already); regions the sample misses give 0.
         """
-        labels, valid = self._grid(stride)
-        flat = self._sample(values, stride).reshape(labels.size, -1).astype(np.float64)
-        if valid_only:
-            flat, labels = flat[valid], labels[valid]
-        out, _ = group_mean(labels, flat, self.n)
+        summing, count = self._summing_matrix(stride, valid_only)
+        flat = self._sample(values, stride).reshape(summing.shape[1], -1)
+        out = (summing @ flat.astype(np.float64)) / np.maximum(count, 1)[:, None]
         return out[:, 0] if values.ndim == 2 else out
+
+    def extreme(self, values: np.ndarray, largest: bool = False) -> np.ndarray:
+        """Per-region minimum (maximum, with ``largest``) of an (H, W) image over all its
+        pixels; ``(R,)``, +inf (-inf) for a region without pixels."""
+        summing, count = self._summing_matrix(1, False)
+        ordered = values.ravel()[summing.indices]
+        reduce = np.maximum if largest else np.minimum
+        if not len(ordered):
+            return np.full(self.n, -np.inf if largest else np.inf)
+        out = reduce.reduceat(ordered, np.minimum(summing.indptr[:-1], len(ordered) - 1))
+        return np.where(count > 0, out, -np.inf if largest else np.inf)
+
+    def _summing_matrix(self, stride: int, valid_only: bool):
+        """The :func:`~rlseg_core.regions.reductions.summing_matrix` of the ``stride`` grid's
+        pixels by region (only pixels with geometry, with ``valid_only``) and its row counts."""
+        key = (stride, valid_only)
+        if key not in self._summing:
+            labels, valid = self._grid(stride)
+            groups = np.where(valid, labels, -1) if valid_only else labels
+            summing = summing_matrix(groups, self.n)
+            self._summing[key] = (summing, np.diff(summing.indptr).astype(np.float64))
+        return self._summing[key]
 
     def histogram(self, bins: np.ndarray, n_bins: int, stride: int = 1) -> np.ndarray:
         """Per-region normalised histogram of an integer (H, W) bin map; ``(R, n_bins)``."""

@@ -55,6 +55,26 @@ def group_mean(
     return (mean[:, 0] if values.ndim == 1 else mean), total
 
 
+def summing_matrix(groups: np.ndarray, n_groups: int):
+    """``(n_groups, N)`` sparse matrix of ones whose product with ``(N, C)`` values is each
+    group's sum; items of a negative group are left out.
+
+    Each row holds its items in their order, so a product adds them one by one in that order:
+    the same numbers as :func:`group_mean`'s sums, at a fraction of the cost when one grouping
+    (a frame's pixels by region) serves many means.
+    """
+    from scipy.sparse import csr_array
+
+    groups = np.asarray(groups).ravel()
+    items = np.flatnonzero(groups >= 0)
+    kept = groups[items]
+    if n_groups < 1 << 16:  # radix sort of small keys; the order within a group is kept
+        kept = kept.astype(np.uint16)
+    items = items[np.argsort(kept, kind="stable")]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(kept, minlength=n_groups))])
+    return csr_array((np.ones(len(items)), items, indptr), shape=(n_groups, len(groups)))
+
+
 def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Weighted mean of ``values`` (``(R,)`` or ``(R, C)``) over each region's neighbours.
 

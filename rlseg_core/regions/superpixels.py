@@ -49,6 +49,24 @@ class Superpixels:
         edges, boundary = region_adjacency(dense, uniq.size)
         return cls(dense, kinds, edges, boundary)
 
+    def merged(self, group: np.ndarray, kinds: np.ndarray) -> Superpixels:
+        """The coarser partition whose region ``k`` joins the regions ``i`` with
+        ``group[i] == k`` (``group`` uses every id ``0..K-1``), of kinds ``kinds``.
+
+        Its adjacency follows from this partition's without a pass over the pixels: a boundary
+        between two groups is the sum of their regions' boundaries, so the result equals
+        :meth:`from_labels` of ``group[labels]``.
+        """
+        n = int(group.max()) + 1
+        a, b = group[self.edges[:, 0]].astype(np.int64), group[self.edges[:, 1]].astype(np.int64)
+        differ = a != b
+        lo, hi = np.minimum(a[differ], b[differ]), np.maximum(a[differ], b[differ])
+        codes, at = np.unique(lo * n + hi, return_inverse=True)
+        boundary = np.bincount(at, self.boundary[differ], len(codes)).astype(np.int32)
+        edges = np.stack([codes // n, codes % n], axis=1).astype(np.int32)
+        labels = group[self.labels].astype(np.int32)
+        return Superpixels(labels, np.asarray(kinds, np.uint8), edges, boundary)
+
 
 def _dense_ids(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(labels, return_inverse=True)`` of a flat integer array: the sorted distinct

@@ -29,7 +29,7 @@ from rlseg_core.regions.context import (
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components
 from rlseg_core.segmenter import crf
-from rlseg_core.segmenter.examples import positive_regions, region_examples
+from rlseg_core.segmenter.examples import ExamplePairs, example_pairs, positive_regions
 from rlseg_core.segmenter.presence import (
     component_features,
     component_targets,
@@ -87,7 +87,7 @@ class BoostedCRFSegmenter:
         run time the first stage is the mean of the k fold models, so the second stage reads
         values of the kind it learned on.
     mining : {"cooccurrence", "random"}
-        Negative mining (see :func:`rlseg_core.segmenter.examples.region_examples`).
+        Negative mining (see :func:`rlseg_core.segmenter.examples.example_pairs`).
     negative_frames : {"with_class", "all"}
         Frames negatives are drawn from.
     positive_fraction, negative_ratio : float
@@ -101,6 +101,11 @@ class BoostedCRFSegmenter:
         times the ``example_weight``. The sigmoid is fitted without it.
     min_negatives : int
         Negative examples drawn at least (all candidates if fewer).
+    hard_negatives : float
+        0: one boosted unary on the drawn examples. r > 0: bootstrapping: the unary is boosted
+        again with ``r`` times as many further negatives added, the candidate negatives of the
+        fitting frames (not drawn) that the first unary scores highest, i.e. its most confident
+        false positives.
     max_positives : int or None
         Cap on positive regions per category (a uniform sample is kept); None keeps all.
     holdout : float
@@ -157,6 +162,7 @@ class BoostedCRFSegmenter:
         example_weight: str = "none",
         class_weight: str = "none",
         min_negatives: int = 0,
+        hard_negatives: float = 0.0,
         max_positives: int | None = 4000,
         holdout: float = 0.25,
         calibration_folds: int = 0,
@@ -193,6 +199,7 @@ class BoostedCRFSegmenter:
             example_weight=example_weight,
             class_weight=class_weight,
             min_negatives=int(min_negatives),
+            hard_negatives=float(hard_negatives),
             max_positives=None if max_positives is None else int(max_positives),
             holdout=float(holdout),
             calibration_folds=int(calibration_folds),
@@ -214,11 +221,13 @@ class BoostedCRFSegmenter:
             or self.params["calibration_folds"] < 0
             or self.params["min_samples_leaf"] < 1
             or self.params["l2_regularization"] < 0
+            or not np.isfinite(self.params["hard_negatives"])
+            or self.params["hard_negatives"] < 0
         ):
             raise ParameterError(
                 f"{where}: n_estimators must be >= 1, max_depth >= 0, min_samples_leaf >= 1, "
-                "l2_regularization >= 0, holdout in (0, 1), and auto_context_folds and "
-                "calibration_folds 0 or at least 2"
+                "l2_regularization >= 0, hard_negatives >= 0, holdout in (0, 1), and "
+                "auto_context_folds and calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
             raise ParameterError(
@@ -492,30 +501,53 @@ class BoostedCRFSegmenter:
 
     def _boost(self, frames, cooc, rng, example_args, design) -> tuple[TreeEnsemble, np.ndarray]:
         """A boosted classifier (as a :class:`TreeEnsemble`) on ``frames``' region examples, and
-        the examples' targets."""
-        X, y, weight = self._examples(frames, cooc, rng, {**example_args, "design": design})
+        the examples' targets; with ``hard_negatives``, boosted again with the first one's
+        highest-scoring unchosen negatives added."""
+        args = {**example_args, "design": design}
+        pairs = self._example_pairs(frames, cooc, rng, args)
+        X, y, weight = self._example_rows(frames, pairs, args)
         release_pages(frames)  # the rows are copied; boosting needs only them
         if len(np.unique(y)) < 2:
             raise RlsegError(
                 f"category '{self.category.name}': training examples have a single class"
             )
+        unary = self._fit_classifier(X, y, weight)
+        n_hard = int(round(self.params["hard_negatives"] * len(pairs.negatives)))
+        if n_hard:
+            del X
+            pairs = pairs.with_hardest(frames, lambda f: unary.decision_function(design(f)), n_hard)
+            X, y, weight = self._example_rows(frames, pairs, args)
+            release_pages(frames)
+            unary = self._fit_classifier(X, y, weight)
+        return unary, y
+
+    def _fit_classifier(self, X, y, weight) -> TreeEnsemble:
+        """The unary classifier boosted on examples ``X, y`` with example weights (None:
+        equal) and the ``class_weight`` rule."""
         if self.params["class_weight"] == "balanced":
             balance = len(y) / (2.0 * np.bincount(y, minlength=2))
             weight = balance[y] * (1.0 if weight is None else weight)
-        fitted = self._new_classifier().fit(X, y, sample_weight=weight)
-        return TreeEnsemble.from_estimator(fitted), y
+        return TreeEnsemble.from_estimator(self._new_classifier().fit(X, y, sample_weight=weight))
+
+    def _example_pairs(self, frames, cooc, rng, example_args) -> ExamplePairs:
+        """The category's example regions in ``frames`` (``example_args``' selection)."""
+        selection = {k: v for k, v in example_args.items() if k not in ("design", "dtype")}
+        return example_pairs(frames, self.category.class_id, cooc, rng, **selection)
+
+    def _example_rows(self, frames, pairs: ExamplePairs, example_args):
+        """``(X, y, weight)``: the rows of ``pairs`` (``example_args``' design and dtype) and
+        their weights (None: equal)."""
+        design, dtype = example_args.get("design"), example_args.get("dtype", np.float32)
+        if self.params["example_weight"] == "none":
+            return (*pairs.examples(frames, design, dtype), None)
+        X, y, pixels = pairs.examples(frames, design, dtype, with_pixels=True)
+        return X, y, pixels / pixels.mean()
 
     def _examples(self, frames, cooc, rng, example_args):
         """``(X, y, weight)``: region examples and their weights (None: equal)."""
-        if self.params["example_weight"] == "none":
-            return (
-                *region_examples(frames, self.category.class_id, cooc, rng, **example_args),
-                None,
-            )
-        X, y, pixels = region_examples(
-            frames, self.category.class_id, cooc, rng, **example_args, with_pixels=True
+        return self._example_rows(
+            frames, self._example_pairs(frames, cooc, rng, example_args), example_args
         )
-        return X, y, pixels / pixels.mean()
 
     def _fit_gate(self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]) -> float:
         """The presence threshold of ``gate_grid`` with the best held-out pooled Jaccard (lowest on

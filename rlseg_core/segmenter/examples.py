@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -42,17 +43,86 @@ def region_examples(
     cooc: np.ndarray,
     rng: np.random.Generator,
     *,
+    design: Callable[[FrameFeatures], np.ndarray] | None = None,
+    with_pixels: bool = False,
+    dtype=np.float32,
+    **selection,
+) -> tuple[np.ndarray, ...]:
+    """Region examples of one category: its regions, and negatives mined by co-occurrence.
+
+    The rows of :func:`example_pairs`' positives and chosen negatives; ``selection`` holds its
+    keyword arguments. ``design(frame)`` gives a frame's ``(R, D)`` region rows (default: its cached
+    features ``X``), stored as ``dtype``: the one the classifier computes in, so that it need
+    not hold a converted copy beside them (float64 for histogram gradient boosting, float32 for
+    scikit-learn's trees).
+
+    Returns
+    -------
+    X : (N, D) of ``dtype``, y : (N,) int (1 = positive)
+    pixels : (N,) float64, with ``with_pixels``
+        Each example region's pixel count.
+    """
+    pairs = example_pairs(frames, class_id, cooc, rng, **selection)
+    return pairs.examples(frames, design, dtype, with_pixels)
+
+
+@dataclass(frozen=True)
+class ExamplePairs:
+    """Training examples of one category as ``(n, 2)`` int64 ``(frame, region)`` pairs.
+
+    Attributes
+    ----------
+    positives, negatives : the chosen positive and negative examples
+    candidates : every candidate negative (the chosen ones among them)
+    """
+
+    positives: np.ndarray
+    negatives: np.ndarray
+    candidates: np.ndarray
+
+    def examples(self, frames, design=None, dtype=np.float32, with_pixels: bool = False):
+        """``(X, y)`` (and the regions' pixel counts, with ``with_pixels``) of these pairs:
+        positives first."""
+        design = design or (lambda f: f.X)
+        pairs = np.concatenate([self.positives, self.negatives])
+        X = _rows(frames, pairs, design, dtype)
+        y = np.concatenate([np.ones(len(self.positives), int), np.zeros(len(self.negatives), int)])
+        if not with_pixels:
+            return X, y
+        pixels = _rows(frames, pairs, lambda f: f.pixel_count[:, None], np.float64)[:, 0]
+        return X, y, pixels
+
+    def with_hardest(self, frames, decision: Callable[[FrameFeatures], np.ndarray], n: int):
+        """These pairs plus the ``n`` unchosen candidate negatives with the highest
+        ``decision(frame)`` values (a first classifier's false positives), ties by pair order."""
+        key = self.candidates[:, 0] * (1 << 32) + self.candidates[:, 1]
+        chosen = np.isin(key, self.negatives[:, 0] * (1 << 32) + self.negatives[:, 1])
+        rest = self.candidates[~chosen]
+        n = min(int(n), len(rest))
+        if n == 0:
+            return self
+        score = np.empty(len(rest))
+        starts = np.flatnonzero(np.diff(rest[:, 0], prepend=-1))
+        for a, b in zip(starts, [*starts[1:], len(rest)], strict=True):
+            score[a:b] = decision(frames[int(rest[a, 0])])[rest[a:b, 1]]
+        hardest = np.sort(np.argsort(-score, kind="stable")[:n])
+        return replace(self, negatives=np.concatenate([self.negatives, rest[hardest]]))
+
+
+def example_pairs(
+    frames: Sequence[FrameFeatures],
+    class_id: int,
+    cooc: np.ndarray,
+    rng: np.random.Generator,
+    *,
     positive_fraction: float = 0.8,
     negative_ratio: float = 1.0,
     min_negatives: int = 0,
     mining: str = "cooccurrence",
     max_positives: int | None = None,
     negative_frames: str = "with_class",
-    design: Callable[[FrameFeatures], np.ndarray] | None = None,
-    with_pixels: bool = False,
-    dtype=np.float32,
-) -> tuple[np.ndarray, ...]:
-    """Region examples of one category: its regions, and negatives mined by co-occurrence.
+) -> ExamplePairs:
+    """The positive and negative example regions of one category, as ``(frame, region)`` pairs.
 
     A region is positive when more than ``positive_fraction`` of its labelled pixels are the
     class, and a candidate negative when less than ``1 - positive_fraction`` are. With
@@ -65,16 +135,8 @@ def region_examples(
     With ``max_positives``, a uniform sample of at most that many positives is kept (large
     surfaces such as walls give tens of thousands of regions). Negatives come from the frames
     that contain the class (``negative_frames="with_class"``, the paper's choice) or from every
-    frame (``"all"``: also scenes the class never appears in). ``design(frame)`` gives a
-    frame's ``(R, D)`` region rows (default: its cached features ``X``), stored as ``dtype``:
-    the one the classifier computes in, so that it need not hold a converted copy beside them
-    (float64 for histogram gradient boosting, float32 for scikit-learn's trees).
-
-    Returns
-    -------
-    X : (N, D) of ``dtype``, y : (N,) int (1 = positive)
-    pixels : (N,) float64, with ``with_pixels``
-        Each example region's pixel count.
+    frame (``"all"``: also scenes the class never appears in). Only pairs are made here; the
+    frames' rows are copied only for the pairs a classifier is given.
     """
     if mining not in ("cooccurrence", "random"):
         raise ParameterError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
@@ -82,9 +144,6 @@ def region_examples(
         raise ParameterError(
             f"unknown negative_frames '{negative_frames}'; expected with_class or all"
         )
-    design = design or (lambda f: f.X)
-    # Candidates are (frame, region) pairs; only the chosen rows are ever built, so the rest of the
-    # frames' rows are never copied.
     pos, neg, neg_class = [], [], []
     for k, f in enumerate(frames):
         has_class = f.label_hist[:, class_id].sum() > 0
@@ -114,13 +173,7 @@ def region_examples(
         chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
     else:
         chosen = rng.choice(len(N), size=n_neg, replace=False)
-    pairs = np.concatenate([P, N[chosen]])
-    X = _rows(frames, pairs, design, dtype)
-    y = np.concatenate([np.ones(len(P), int), np.zeros(n_neg, int)])
-    if not with_pixels:
-        return X, y
-    pixels = _rows(frames, pairs, lambda f: f.pixel_count[:, None], np.float64)[:, 0]
-    return X, y, pixels
+    return ExamplePairs(P, N[chosen], N)
 
 
 def _pairs(frame: int, mask: np.ndarray) -> np.ndarray:

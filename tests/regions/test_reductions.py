@@ -38,3 +38,61 @@ def test_components_of_real_masks_match_scipy(train_features):
             if mask.any():
                 expected = np.unique(groups[mask], return_inverse=True)[1]
                 np.testing.assert_array_equal(comp[mask], expected)
+
+
+def _context(registry, sample, frame_id):
+    from rlseg_core.regions.features import RegionContext, make_extractor
+
+    frame = sample.frame(frame_id)
+    geometry, superpixels = make_extractor(registry).superpixels(frame)
+    return RegionContext(frame, geometry, superpixels)
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_region_means_equal_group_means_of_the_pixels(registry, sample, stride):
+    from rlseg_core.regions.reductions import group_mean
+
+    ctx = _context(registry, sample, "0154")
+    image = ctx.geometry.points.astype(np.float32)  # NaN where depth is missing
+    labels = ctx.superpixels.labels[::stride, ::stride].ravel()
+    valid = ctx.geometry.valid[::stride, ::stride].ravel()
+    flat = image[::stride, ::stride].reshape(-1, 3).astype(np.float64)
+    for valid_only, keep in ((True, valid), (False, np.ones_like(valid))):
+        expected, _ = group_mean(labels[keep], flat[keep], ctx.n)
+        got = ctx.mean(image, valid_only=valid_only, stride=stride)
+        np.testing.assert_array_equal(got, expected)
+    height = np.nan_to_num(ctx.geometry.height, nan=0.0)
+    np.testing.assert_array_equal(
+        ctx.mean(height, stride=stride),
+        group_mean(labels, height[::stride, ::stride].ravel(), ctx.n)[0],
+    )
+
+
+def test_region_extremes_equal_scipy_ndimage(registry, sample):
+    from scipy import ndimage
+
+    ctx = _context(registry, sample, "0060")
+    height = np.nan_to_num(ctx.geometry.height, nan=np.inf)
+    index = np.arange(ctx.n)
+    np.testing.assert_array_equal(
+        ctx.extreme(height), ndimage.minimum(height, ctx.superpixels.labels, index)
+    )
+    np.testing.assert_array_equal(
+        ctx.extreme(-height, largest=True), ndimage.maximum(-height, ctx.superpixels.labels, index)
+    )
+
+
+def test_merged_superpixels_equal_a_fresh_partition_of_the_merged_labels(registry, sample):
+    from rlseg_core.regions.superpixels import Superpixels
+
+    sp = _context(registry, sample, "1201").superpixels
+    rng = np.random.default_rng(0)
+    # join a random third of the edges: groups numbered by their lowest region, as merging does
+    group = connected_groups(sp.n_regions, sp.edges[rng.random(len(sp.edges)) < 0.3])
+    kinds = (np.arange(group.max() + 1) % 2).astype(np.uint8)
+    got = sp.merged(group, kinds)
+    expected = Superpixels.from_labels(group[sp.labels], kinds)
+    for name in ("labels", "kinds", "edges", "boundary"):
+        a, b = getattr(got, name), getattr(expected, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+    assert got.n_regions < sp.n_regions

@@ -142,3 +142,15 @@ def test_frame_smaller_than_the_slic_grid(registry, sample):
         FrameError, match=r"tiny\.png: frame of 20x20 pixels is too small for 400 SLIC segments"
     ):
         make_extractor(registry).extract(tiny)
+
+
+def test_normal_arithmetic_equals_numpys_cross_and_sum(sample):
+    from rlseg_core.geometry.gravity import backproject
+    from rlseg_core.geometry.vectors import cross, dot
+
+    frame = sample.frame("0154")
+    points = backproject(frame.depth, frame.intrinsics)
+    shifted = np.roll(points, 3, axis=1)
+    np.testing.assert_array_equal(cross(points, shifted), np.cross(points, shifted))
+    np.testing.assert_array_equal(dot(points, shifted), np.sum(points * shifted, axis=-1))
+    np.testing.assert_array_equal(np.sqrt(dot(points, points)), np.linalg.norm(points, axis=-1))

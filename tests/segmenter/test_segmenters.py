@@ -10,7 +10,7 @@ from rlseg_core.io.model_store import load_ensembles, read_manifest
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
-from rlseg_core.segmenter.examples import cooccurrence, region_examples
+from rlseg_core.segmenter.examples import cooccurrence, example_pairs, region_examples
 from rlseg_core.segmenter.training import (
     evaluate_binary,
     load_segmenter,
@@ -384,6 +384,7 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cach
         {"class_weight": "inverse"},
         {"min_samples_leaf": 0},
         {"l2_regularization": -1.0},
+        {"hard_negatives": -0.5},
         {"calibration_folds": 1},
         {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
     ],
@@ -409,6 +410,41 @@ def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, trai
     assert losses["pixels"] < losses["none"]
     with pytest.raises(ParameterError, match="example_weight 'area'"):
         BoostedCRFSegmenter(registry.category("chair"), names, example_weight="area")
+
+
+def test_hardest_negatives_are_the_top_scoring_undrawn_candidates(train_features):
+    cooc = cooccurrence(train_features, 40)
+    pairs = example_pairs(train_features, 5, cooc, np.random.default_rng(0), negative_ratio=1.0)
+    height = train_features[0].X.shape[1] // 2  # any column serves as a score
+
+    def score(f):
+        return f.X[:, height].astype(np.float64)
+
+    grown = pairs.with_hardest(train_features, score, 50)
+    added = grown.negatives[len(pairs.negatives) :]
+    assert np.array_equal(grown.negatives[: len(pairs.negatives)], pairs.negatives)
+    assert np.array_equal(grown.positives, pairs.positives) and len(added) == 50
+    key = {tuple(p) for p in pairs.negatives}
+    rest = [tuple(p) for p in pairs.candidates if tuple(p) not in key]
+    assert not key & {tuple(p) for p in added}  # only undrawn candidates are added
+    scores = sorted((score(train_features[f])[r] for f, r in rest), reverse=True)
+    got = sorted((score(train_features[f])[r] for f, r in added), reverse=True)
+    assert np.array_equal(got, scores[:50])
+
+
+def test_hard_negatives_lower_the_unarys_false_positives(registry, cache, train_features):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    X, y = region_examples(train_features, 5, cooc, np.random.default_rng(1), negative_ratio=20.0)
+    false_positives, sizes = {}, {}
+    for ratio in (0.0, 1.0):
+        model = chair_hgb(registry, names, n_estimators=30, hard_negatives=ratio)
+        unary, target = model._boost(
+            train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X
+        )
+        false_positives[ratio] = (unary.decision_function(X)[y == 0] > 0).sum()
+        sizes[ratio] = (int(target.sum()), int((1 - target).sum()))
+    assert sizes[1.0][0] == sizes[0.0][0] and sizes[1.0][1] == 2 * sizes[0.0][1]
+    assert false_positives[1.0] < false_positives[0.0]
 
 
 def test_early_stopping_keeps_fewer_trees(registry, cache, train_features):
