@@ -33,9 +33,9 @@ def _binned(values: np.ndarray, lo: float, hi: float, n_bins: int) -> np.ndarray
 def _bin_index(edges: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Bin of each finite value between sorted ``edges``: how many edges lie below it, as
     ``np.searchsorted(edges, values)`` gives, but by one comparison per edge (a few edges, many
-    values), in float64 as the search compares."""
-    wide = values.astype(np.float64)
-    out = np.zeros(values.shape, np.intp)
+    values), in float64 as the search compares; counted in a narrow integer type."""
+    wide = values.astype(np.float64, copy=False)
+    out = np.zeros(values.shape, np.int16 if len(edges) < 1 << 14 else np.intp)
     for e in edges:
         out += wide > e
     return out
@@ -238,11 +238,12 @@ class LocalPatternBlock:
         """``(H, W)`` uniform pattern code (0..9) of every pixel at ``radius`` (edge-padded)."""
         h, w = lightness.shape
         padded = np.pad(lightness, radius, mode="edge")
-        pattern = np.zeros((h, w), np.int64)
+        brighter = lightness + self.tolerance
+        pattern = np.zeros((h, w), np.uint8)  # one bit per neighbour
         for bit, (dy, dx) in enumerate(self._OFFSETS):
             y0, x0 = radius + dy * radius, radius + dx * radius
             neighbour = padded[y0 : y0 + h, x0 : x0 + w]
-            pattern |= (neighbour >= lightness + self.tolerance).astype(np.int64) << bit
+            pattern |= (neighbour >= brighter).view(np.uint8) << bit
         return self._table[pattern]
 
     def compute(self, ctx: RegionContext) -> np.ndarray:

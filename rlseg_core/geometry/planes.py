@@ -41,11 +41,11 @@ class PlaneParams:
     """Rounds that find no large part before the search stops."""
 
 
-def _inliers(points, normals, plane, params: PlaneParams):
+def _inliers(points, normals, tolerance, plane, params: PlaneParams):
+    """Pixels within ``tolerance`` (per pixel) of ``plane`` whose normal is aligned with it."""
     dist = np.abs(points @ plane[:3] + plane[3])
-    tol = params.threshold + params.threshold_z2 * points[..., 2] ** 2
     aligned = np.abs(normals @ plane[:3]) > np.cos(np.radians(params.max_normal_angle))
-    return (dist < tol) & aligned
+    return (dist < tolerance) & aligned
 
 
 def _refine(points: np.ndarray) -> np.ndarray:
@@ -76,6 +76,7 @@ def find_planes(
     free = geometry.valid.copy()
     points = np.where(geometry.valid[..., None], geometry.points, 0).astype(np.float32)
     normals = np.where(geometry.valid[..., None], geometry.normals, 0).astype(np.float32)
+    tolerance = params.threshold + params.threshold_z2 * points[..., 2] ** 2
     min_pixels = params.min_area * h * w
     step = params.sample_step
     grid_points, grid_normals = points[::step, ::step], normals[::step, ::step]
@@ -90,7 +91,7 @@ def find_planes(
         if plane is None:
             failures += 1
             continue
-        mask = _inliers(points, normals, plane, params) & free
+        mask = _inliers(points, normals, tolerance, plane, params) & free
         mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         parts = _large_parts(mask, min_pixels)
         if not parts:

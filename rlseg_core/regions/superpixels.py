@@ -80,10 +80,16 @@ def _dense_ids(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def region_adjacency(labels: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray]:
     """Adjacent region pairs of a dense label map and their shared boundary lengths."""
-    a = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()]).astype(np.int64)
-    b = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()]).astype(np.int64)
+    a = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()])
+    b = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()])
     differ = a != b
-    lo, hi = np.minimum(a[differ], b[differ]), np.maximum(a[differ], b[differ])
-    codes, counts = np.unique(lo * n_regions + hi, return_counts=True)
+    a, b = a[differ].astype(np.int64), b[differ].astype(np.int64)
+    pairs = np.minimum(a, b) * n_regions + np.maximum(a, b)
+    if n_regions**2 <= 8 * max(len(pairs), 1 << 16):  # few regions: count every pair's code
+        tally = np.bincount(pairs, minlength=n_regions**2)
+        codes = np.flatnonzero(tally)
+        counts = tally[codes]
+    else:
+        codes, counts = np.unique(pairs, return_counts=True)
     edges = np.stack([codes // n_regions, codes % n_regions], axis=1).astype(np.int32)
     return edges, counts.astype(np.int32)

@@ -154,3 +154,22 @@ def test_normal_arithmetic_equals_numpys_cross_and_sum(sample):
     np.testing.assert_array_equal(cross(points, shifted), np.cross(points, shifted))
     np.testing.assert_array_equal(dot(points, shifted), np.sum(points * shifted, axis=-1))
     np.testing.assert_array_equal(np.sqrt(dot(points, points)), np.linalg.norm(points, axis=-1))
+
+
+@pytest.mark.parametrize("n_regions", [3, 400, 5000])  # pair codes counted, or sorted
+def test_region_adjacency_equals_unique_pairs_of_neighbouring_pixels(n_regions):
+    labels = np.random.default_rng(n_regions).integers(0, n_regions, (60, 80))
+    labels = np.unique(labels, return_inverse=True)[1].reshape(labels.shape)  # dense
+    n = int(labels.max()) + 1
+    pairs = [
+        (min(p, q), max(p, q))
+        for p, q in zip(
+            np.r_[labels[:, :-1].ravel(), labels[:-1].ravel()],
+            np.r_[labels[:, 1:].ravel(), labels[1:].ravel()],
+            strict=True,
+        )
+        if p != q
+    ]
+    expected, counts = np.unique(np.array(pairs), axis=0, return_counts=True)
+    edges, boundary = region_adjacency(labels, n)
+    assert np.array_equal(edges, expected) and np.array_equal(boundary, counts)
