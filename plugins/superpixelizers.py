@@ -12,8 +12,8 @@ from rlseg_core.geometry.gravity import Geometry
 from rlseg_core.geometry.planes import PlaneParams, find_planes
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.plugin.spec import hookimpl
-from rlseg_core.regions.colour import to_lab
-from rlseg_core.regions.reductions import connected_groups, group_mean
+from rlseg_core.regions.features import RegionContext
+from rlseg_core.regions.reductions import connected_groups
 from rlseg_core.regions.superpixels import PLANE, Superpixels
 
 
@@ -150,8 +150,8 @@ class VariegatedSuperpixels(SlicSuperpixels):
         keys = pieces.astype(np.int64) * n_keys + plane_of_pixel
         sp = Superpixels.from_labels(keys)
         region_plane = _region_values(sp.labels, keys, sp.n_regions) % n_keys
-        lab = to_lab(frame.rgb).reshape(-1, 3)
-        mean_lab, counts = group_mean(sp.labels.ravel(), lab, sp.n_regions)
+        pieces_context = RegionContext(frame, geometry, sp)
+        mean_lab, counts = pieces_context.mean(pieces_context.lab), pieces_context.count
         i, j = sp.edges[:, 0], sp.edges[:, 1]
         merge = (region_plane[i] == region_plane[j]) & (region_plane[i] > 0)
         merge &= np.linalg.norm(mean_lab[i] - mean_lab[j], axis=1) < self.merge_colour
