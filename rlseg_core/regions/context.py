@@ -50,7 +50,7 @@ def design_matrix(
     kinds : sequence of {"neighbours", "frame"}
     """
     X = features.X
-    parts = [X[:, own]]
+    parts = [X if own.all() else X[:, own]]  # every column: no copy
     if kinds:
         C = X[:, context].astype(np.float64)
         if "neighbours" in kinds:
