@@ -128,10 +128,10 @@ def main() -> None:
         "python benchmarks/inference.py " + " ".join(sys.argv[1:]),
     )
     if args.markdown:
-        _write_markdown(args.markdown, rows, slic_median, per_category, loads)
+        _write_markdown(args.markdown, rows, slic_median, per_category, loads, len(frames))
 
 
-def _write_markdown(path: Path, rows, slic_median, per_category, loads) -> None:
+def _write_markdown(path: Path, rows, slic_median, per_category, loads, n_frames) -> None:
     from rlseg_core.experiments.figures import pyplot
     from rlseg_core.io.atomic import write_text, write_with
 
@@ -154,9 +154,9 @@ def _write_markdown(path: Path, rows, slic_median, per_category, loads) -> None:
     lines = [
         "# Inference cost per frame",
         "",
-        "Medians over 30 bedroom test frames of NYUv2, one process held to one core, the installed",
-        "pack, the fixed policy. Made by `python benchmarks/inference.py --markdown "
-        "docs/inference_cost.md`.",
+        f"Medians over {n_frames} bedroom test frames of NYUv2, one process held to one core, the "
+        "installed pack, the fixed policy. Made by `python benchmarks/inference.py --frames "
+        f"{n_frames} --markdown docs/inference_cost.md`.",
         "",
         f"Bare `slic(rgb, n_segments=400)`: {slic_median:.1f} ms. Each added category costs "
         f"{per_category:.2f} ms (slope over 3 to 39 categories). Loading the models in a fresh "
