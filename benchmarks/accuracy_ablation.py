@@ -160,6 +160,12 @@ VARIANTS = {
         **ALL_BLOCKS,
         "hard_negatives": 0.5,
     },
+    "hgb, all data, bias up to +4, every feature block, trees of 63 leaves, depth 8": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "max_leaf_nodes": 63,
+        "max_depth": 8,
+    },
 }
 
 

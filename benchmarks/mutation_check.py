@@ -301,6 +301,69 @@ MUTANTS = [
             "test_balanced_class_weights_raise_the_rare_positives_decision"
         ],
     ),
+    (
+        "rlseg_core/regions/features.py",
+        "groups = np.where(valid, labels, -1) if valid_only else labels",
+        "groups = labels",
+        ["regions/test_reductions.py"],
+    ),
+    (
+        "rlseg_core/regions/features.py",
+        "reduce = np.maximum if largest else np.minimum",
+        "reduce = np.minimum if largest else np.maximum",
+        ["regions/test_reductions.py"],
+    ),
+    (
+        "rlseg_core/regions/superpixels.py",
+        "boundary = np.bincount(at, self.boundary[differ], len(codes)).astype(np.int32)",
+        "boundary = np.bincount(at, None, len(codes)).astype(np.int32)",
+        ["regions/test_reductions.py"],
+    ),
+    (
+        "rlseg_core/regions/superpixels.py",
+        "counts = tally[codes]",
+        "counts = np.ones_like(codes)",
+        ["regions/test_superpixels_features.py"],
+    ),
+    (
+        "plugins/feature_blocks.py",
+        "out += wide > e",
+        "out += wide >= e",
+        ["regions/test_shape_and_pattern_blocks.py"],
+    ),
+    (
+        "plugins/feature_blocks.py",
+        "brighter = lightness + self.tolerance",
+        "brighter = lightness - self.tolerance",
+        ["regions/test_shape_and_pattern_blocks.py"],
+    ),
+    (
+        "rlseg_core/geometry/gravity.py",
+        "np.negative(n, out=n, where=facing[..., None])",
+        "np.negative(n, out=n, where=~facing[..., None])",
+        ["regions/test_superpixels_features.py"],
+    ),
+    (
+        "rlseg_core/geometry/vectors.py",
+        "np.subtract(a2 * b0, a0 * b2, out=out[..., 1])",
+        "np.subtract(a0 * b2, a2 * b0, out=out[..., 1])",
+        ["regions/test_superpixels_features.py"],
+    ),
+    (
+        "rlseg_core/segmenter/examples.py",
+        'hardest = np.sort(np.argsort(-score, kind="stable")[:n])',
+        'hardest = np.sort(np.argsort(score, kind="stable")[:n])',
+        [
+            "segmenter/test_segmenters.py::"
+            "test_hardest_negatives_are_the_top_scoring_undrawn_candidates"
+        ],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "pairs = pairs.with_hardest(frames, lambda f: unary.decision_function(design(f)), n_hard)",
+        "pairs = pairs.with_hardest(frames, lambda f: -unary.decision_function(design(f)), n_hard)",
+        ["segmenter/test_segmenters.py::test_hard_negatives_lower_the_unarys_false_positives"],
+    ),
 ]
 
 

@@ -40,10 +40,18 @@ def test_components_of_real_masks_match_scipy(train_features):
                 np.testing.assert_array_equal(comp[mask], expected)
 
 
-def _context(registry, sample, frame_id):
+def _context(registry, sample, frame_id, hole: bool = False):
+    """A real frame's region context; with ``hole``, its depth is missing in a block (the
+    bundled depth is in-painted, so every pixel would have geometry)."""
+    from dataclasses import replace
+
     from rlseg_core.regions.features import RegionContext, make_extractor
 
     frame = sample.frame(frame_id)
+    if hole:
+        depth = frame.depth.copy()
+        depth[40:120, 60:200] = np.nan
+        frame = replace(frame, depth=depth)
     geometry, superpixels = make_extractor(registry).superpixels(frame)
     return RegionContext(frame, geometry, superpixels)
 
@@ -52,7 +60,8 @@ def _context(registry, sample, frame_id):
 def test_region_means_equal_group_means_of_the_pixels(registry, sample, stride):
     from rlseg_core.regions.reductions import group_mean
 
-    ctx = _context(registry, sample, "0154")
+    ctx = _context(registry, sample, "0154", hole=True)
+    assert 0 < ctx.geometry.valid.mean() < 0.9
     image = ctx.geometry.points.astype(np.float32)  # NaN where depth is missing
     labels = ctx.superpixels.labels[::stride, ::stride].ravel()
     valid = ctx.geometry.valid[::stride, ::stride].ravel()

@@ -144,6 +144,12 @@ def test_frame_smaller_than_the_slic_grid(registry, sample):
         make_extractor(registry).extract(tiny)
 
 
+def test_normals_face_the_camera(sample):
+    g = compute_geometry(sample.frame("0154"))
+    towards = np.sum(g.normals * g.points, axis=-1)[g.valid]
+    assert g.valid.mean() > 0.9 and (towards <= 0).all()
+
+
 def test_normal_arithmetic_equals_numpys_cross_and_sum(sample):
     from rlseg_core.geometry.gravity import backproject
     from rlseg_core.geometry.vectors import cross, dot
