@@ -33,10 +33,10 @@ class RegionContext:
         self._grids: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._summing: dict[tuple[int, bool], tuple] = {}
 
-    @cached_property
+    @property
     def count(self) -> np.ndarray:
         """Pixels per region."""
-        return np.bincount(self.labels, minlength=self.n).astype(np.float64)
+        return self._summing_matrix(1, False)[1]
 
     @cached_property
     def lab(self) -> np.ndarray:
@@ -51,10 +51,10 @@ class RegionContext:
         """Flat mask of pixels with geometry."""
         return self.geometry.valid.ravel()
 
-    @cached_property
+    @property
     def valid_count(self) -> np.ndarray:
         """Pixels with geometry per region."""
-        return np.bincount(self.labels[self.valid], minlength=self.n).astype(np.float64)
+        return self._summing_matrix(1, True)[1]
 
     def _grid(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
         """Region labels and validity on every ``stride``-th pixel (both flat)."""

@@ -58,14 +58,11 @@ class Superpixels:
         :meth:`from_labels` of ``group[labels]``.
         """
         n = int(group.max()) + 1
-        a, b = group[self.edges[:, 0]].astype(np.int64), group[self.edges[:, 1]].astype(np.int64)
-        differ = a != b
-        lo, hi = np.minimum(a[differ], b[differ]), np.maximum(a[differ], b[differ])
-        codes, at = np.unique(lo * n + hi, return_inverse=True)
+        differ, pairs = _pair_codes(group[self.edges[:, 0]], group[self.edges[:, 1]], n)
+        codes, at = np.unique(pairs, return_inverse=True)
         boundary = np.bincount(at, self.boundary[differ], len(codes)).astype(np.int32)
-        edges = np.stack([codes // n, codes % n], axis=1).astype(np.int32)
         labels = group[self.labels].astype(np.int32)
-        return Superpixels(labels, np.asarray(kinds, np.uint8), edges, boundary)
+        return Superpixels(labels, np.asarray(kinds, np.uint8), _code_edges(codes, n), boundary)
 
 
 def _dense_ids(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,14 +79,24 @@ def region_adjacency(labels: np.ndarray, n_regions: int) -> tuple[np.ndarray, np
     """Adjacent region pairs of a dense label map and their shared boundary lengths."""
     a = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()])
     b = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()])
-    differ = a != b
-    a, b = a[differ].astype(np.int64), b[differ].astype(np.int64)
-    pairs = np.minimum(a, b) * n_regions + np.maximum(a, b)
+    _, pairs = _pair_codes(a, b, n_regions)
     if n_regions**2 <= 8 * max(len(pairs), 1 << 16):  # few regions: count every pair's code
         tally = np.bincount(pairs, minlength=n_regions**2)
         codes = np.flatnonzero(tally)
         counts = tally[codes]
     else:
         codes, counts = np.unique(pairs, return_counts=True)
-    edges = np.stack([codes // n_regions, codes % n_regions], axis=1).astype(np.int32)
-    return edges, counts.astype(np.int32)
+    return _code_edges(codes, n_regions), counts.astype(np.int32)
+
+
+def _pair_codes(a: np.ndarray, b: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(differ, codes)``: where the ends ``a`` and ``b`` differ, and there the code
+    ``lo * n + hi`` of each unordered pair."""
+    differ = a != b
+    a, b = a[differ].astype(np.int64), b[differ].astype(np.int64)
+    return differ, np.minimum(a, b) * n + np.maximum(a, b)
+
+
+def _code_edges(codes: np.ndarray, n: int) -> np.ndarray:
+    """``(E, 2)`` int32 ``(lo, hi)`` region pairs of pair codes."""
+    return np.stack([codes // n, codes % n], axis=1).astype(np.int32)
