@@ -166,6 +166,11 @@ VARIANTS = {
         "max_leaf_nodes": 63,
         "max_depth": 8,
     },
+    "hgb, all data, bias up to +4, every feature block, neighbours' mean as context": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["neighbours"],
+    },
 }
 
 

@@ -364,6 +364,33 @@ MUTANTS = [
         "pairs = pairs.with_hardest(frames, lambda f: -unary.decision_function(design(f)), n_hard)",
         ["segmenter/test_segmenters.py::test_hard_negatives_lower_the_unarys_false_positives"],
     ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "weight = np.concatenate([labelled * share, labelled * (1 - share)])",
+        "weight = np.concatenate([labelled * (1 - share), labelled * share])",
+        [
+            "segmenter/test_segmenters.py::"
+            "test_posterior_estimates_the_share_of_class_pixels_over_every_region"
+        ],
+    ),
+    (
+        "rlseg_core/combine/mdp.py",
+        'if overlap == "posterior" and self.posteriors and name in self.posteriors:',
+        'if overlap == "margin" and self.posteriors and name in self.posteriors:',
+        ["combine/test_combine_policies.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        "if frame() is not features or X() is not features.X or key != context.tobytes():",
+        "if frame() is not features or key != context.tobytes():",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        "if frame() is not features or X() is not features.X or key != context.tobytes():",
+        "if X() is not features.X and key != context.tobytes():",
+        ["regions/test_context.py"],
+    ),
 ]
 
 

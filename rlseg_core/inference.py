@@ -107,7 +107,7 @@ class Segmenter:
             (see :mod:`rlseg_core.combine.plan`).
         registry : Registry or path, optional
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
-        overlap : {"probability", "margin", "size_ratio"}
+        overlap : {"probability", "margin", "posterior", "size_ratio"}
             Who gets a region two laid masks cover: the category with the larger unary
             probability there (default), the larger probability shifted by each category's
             learned decision threshold, or the paper's segment-size-ratio rule.

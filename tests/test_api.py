@@ -39,9 +39,11 @@ def test_segment_numpy_frame_in_metres_and_millimetres(scene_models, frame):
     }
     assert len(result.steps) == 3 and np.array_equal(result.steps[-1], result.label)
     assert set(result.probabilities) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
-    # every laid background class is in the map (models trained on 18 sample frames: no more)
+    # the map holds laid classes only, the wall among them (models trained on 24 sample
+    # frames: on this frame the sofa's mask takes most of the rest)
     laid = set(np.unique(result.label).tolist()) - {0}
-    assert result.class_names[0] == "wall" and 1 in laid and len(laid) >= 3
+    ids = {seg.registry.category(n).class_id for n in result.order}
+    assert result.class_names[0] == "wall" and 1 in laid and laid <= ids and len(laid) >= 2
     millimetres = np.nan_to_num(frame.depth * 1000).round().astype(np.uint16)
     again = seg.segment(frame.rgb, millimetres, depth_scale=1000)
     assert (again.label == result.label).mean() > 0.95  # the same frame up to millimetre rounding
@@ -64,7 +66,8 @@ def test_fill_labels_every_pixel_with_a_laid_category(scene_models, frame):
 def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, sample):
     labels = "wall,floor,ceiling,sofa,table,chair"
     size_ratio = Segmenter.load(scene_models, labels=labels, overlap="size_ratio")
-    seg = Segmenter.load(scene_models, labels=labels)
+    seg = Segmenter.load(scene_models, labels=labels, overlap="probability")
+    assert Segmenter.load(scene_models, labels=labels).scenario.overlap == "posterior"
     assert seg.scenario.overlap == "probability" and size_ratio.scenario.overlap == "size_ratio"
     names = {seg.registry.category(n).class_id: n for n in seg.scenario.names}
     disagreements = 0

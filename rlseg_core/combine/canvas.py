@@ -9,6 +9,10 @@ overlapped region to the category whose unary probability there is the larger, s
 map does not depend on the order; ``"margin"`` does the same with each category's probability
 shifted by its own learned decision threshold (the CRF's bias), so a rare object whose mask
 needs a low probability is compared at the confidence its own mask was cut at;
+``"posterior"`` compares each category's estimate of the share of the region's pixels that
+are the category (recalibrated on every region of held-out frames, so a rare category, whose
+unary is trained on a sample rich in its examples, does not claim regions by an inflated
+probability);
 ``"size_ratio"`` (the paper's) gives the overlap ``C`` with an existing segment ``A`` to the
 label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small object lying on a large one
 (a pillow on a bed) wins its overlap.
@@ -22,16 +26,17 @@ from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import components
 
 #: How a new mask's overlap with laid regions is resolved.
-OVERLAP_RULES = ("probability", "margin", "size_ratio")
+OVERLAP_RULES = ("probability", "margin", "posterior", "size_ratio")
 
 #: Rules that compare per-region scores (and need them when a mask is laid).
-SCORED_RULES = ("probability", "margin")
+SCORED_RULES = ("probability", "margin", "posterior")
 
 #: The rule of every run unless it says otherwise. Chosen by 2-fold validation over the 795
 #: train frames (``benchmarks/combination_validation.py``, every trainable category laid):
-#: pixel accuracy 49.8 vs 44.8, mIoU 18.4 vs 16.1 and the paper's reward 0.371 vs 0.310 with
-#: the paper's rule; 49.3, 18.4 and 0.363 with ``"margin"``.
-DEFAULT_OVERLAP = "probability"
+#: pixel accuracy 51.4 vs 50.8, fwIoU 41.3 vs 41.1 and the paper's reward 0.385 vs 0.377 with
+#: ``"probability"`` (mIoU 19.8 vs 19.9, mean accuracy 27.1 vs 27.9); 44.3, 36.3 and 0.300
+#: with the paper's rule.
+DEFAULT_OVERLAP = "posterior"
 
 
 def check_overlap_rule(rule: str) -> str:
@@ -50,7 +55,7 @@ class Canvas:
     ----------
     features : FrameFeatures
         Supplies the region graph and pixel counts.
-    overlap : {"probability", "margin", "size_ratio"}
+    overlap : {"probability", "margin", "posterior", "size_ratio"}
         The rule for overlaps (see :data:`OVERLAP_RULES`).
     """
 

@@ -35,24 +35,32 @@ class Observation:
     """Per category, the model's learned shift of its decision threshold (its
     ``decision_shift``, in logits), by which the ``"margin"`` overlap rule shifts ``probs``;
     None: no shift."""
+    posteriors: dict[str, np.ndarray] | None = None
+    """Per category, the ``(R,)`` share of each region's pixels the model expects to be the
+    category (its ``posterior`` of ``probs``), which the ``"posterior"`` overlap rule compares;
+    None, or a category missing: its ``probs``."""
 
     def scores(self, name: str, overlap: str) -> np.ndarray:
         """The ``(R,)`` scores of category ``name`` that the ``overlap`` rule compares."""
         if overlap == "margin" and self.shifts is not None:
             return shift_probability(self.probs[name], self.shifts[name])
+        if overlap == "posterior" and self.posteriors and name in self.posteriors:
+            return self.posteriors[name]
         return self.probs[name]
 
 
 def observe(features: FrameFeatures, models: dict) -> Observation:
     """Run every model (unary, CRF, presence) on one frame's features."""
-    masks, probs, prior, present, ids, shifts = {}, {}, {}, {}, {}, {}
+    masks, probs, prior, present, ids, shifts, posteriors = {}, {}, {}, {}, {}, {}, {}
     for name, model in models.items():
         mask, prob = model.segment(features)
         p = model.presence(features, mask, prob)
         masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
         ids[name] = model.category.class_id
         shifts[name] = float(getattr(model, "decision_shift", 0.0))
-    return Observation(features, masks, probs, prior, present, ids, shifts)
+        if hasattr(model, "posterior"):
+            posteriors[name] = model.posterior(prob)
+    return Observation(features, masks, probs, prior, present, ids, shifts, posteriors)
 
 
 def binary_entropy(p: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from rlseg_core.io.atomic import make_temp_dir, read_json, write_json
 from rlseg_core.segmenter.trees import TreeEnsemble
 
 MANIFEST = "manifest.json"
-FORMAT = "rlseg-category/2"
+FORMAT = "rlseg-category/3"
 
 #: A stored part's file name: a plain name ending in ``.npz`` (no folders, no leading dot).
 _PART_FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*\.npz")

@@ -14,6 +14,7 @@ values only, so categories stay independent).
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -52,10 +53,10 @@ def design_matrix(
     X = features.X
     parts = [X if own.all() else X[:, own]]  # every column: no copy
     if kinds:
-        C = X[:, context].astype(np.float64)
         if "neighbours" in kinds:
-            parts.append(neighbour_mean(features.edges, features.boundary, C))
+            parts.append(_neighbour_context(features, context))
         if "frame" in kinds:
+            C = X[:, context].astype(np.float64)
             w = features.pixel_count.astype(np.float64)
             parts.append(np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape))
     return (
@@ -63,6 +64,30 @@ def design_matrix(
         if len(parts) > 1
         else parts[0].astype(np.float32, copy=False)
     )
+
+
+#: ``(frame, its features X, column mask, value)`` of the last :func:`_neighbour_context`, the
+#: frame and X by weak reference: the categories segmenting one frame share its neighbours'
+#: means.
+_last_neighbour_context: tuple = (lambda: None, lambda: None, b"", None)
+
+
+def _neighbour_context(features, context: np.ndarray) -> np.ndarray:
+    """The neighbours' means of the ``context`` columns of ``features``, computed once for
+    consecutive requests of the same frame, features and columns (read-only)."""
+    global _last_neighbour_context
+    frame, X, key, value = _last_neighbour_context
+    if frame() is not features or X() is not features.X or key != context.tobytes():
+        C = features.X[:, context].astype(np.float64)
+        value = neighbour_mean(features.edges, features.boundary, C)
+        value.flags.writeable = False
+        _last_neighbour_context = (
+            weakref.ref(features),
+            weakref.ref(features.X),
+            context.tobytes(),
+            value,
+        )
+    return value
 
 
 #: Columns :func:`auto_context` appends.

@@ -79,20 +79,18 @@ def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -
     """Weighted mean of ``values`` (``(R,)`` or ``(R, C)``) over each region's neighbours.
 
     ``edges`` is ``(E, 2)`` (each adjacent pair once) with ``weights`` ``(E,)``; a region
-    without neighbours keeps its own value.
+    without neighbours keeps its own value. A :func:`group_mean` of both ends' values, each
+    grouped by the other end.
     """
     values = np.asarray(values, np.float64)
     if len(edges) == 0:
         return values.copy()
     flat = values.reshape(len(values), -1)
     i, j, w = edges[:, 0], edges[:, 1], np.asarray(weights, np.float64)
-    n = len(values)
-    num = np.zeros_like(flat)
-    np.add.at(num, i, w[:, None] * flat[j])
-    np.add.at(num, j, w[:, None] * flat[i])
-    den = np.bincount(i, w, n) + np.bincount(j, w, n)
-    out = np.where(den[:, None] > 0, num / np.maximum(den, 1e-12)[:, None], flat)
-    return out.reshape(values.shape)
+    mean, total = group_mean(
+        np.concatenate([i, j]), flat[np.concatenate([j, i])], len(values), np.concatenate([w, w])
+    )
+    return np.where(total[:, None] > 0, mean, flat).reshape(values.shape)
 
 
 def connected_groups(n: int, edges: np.ndarray) -> np.ndarray:

@@ -6,8 +6,10 @@
  * x[feature] <= threshold, or when x[feature] is NaN and the missing side is left.
  *
  * The function is called through ctypes with arrays the caller has checked: contiguous, of the
- * dtypes below, feature indices in [0, n_cols). Rows are walked BLOCK at a time, so the
- * independent walks overlap in the processor instead of waiting on each other's loads.
+ * dtypes below, feature indices in [0, n_cols). The rows come feature-major (`X[c * n_rows + r]`
+ * is feature c of row r), so the rows' values of the few features one tree splits on lie
+ * together in memory. Rows are walked BLOCK at a time, so the independent walks overlap in the
+ * processor instead of waiting on each other's loads.
  * The module is also importable (it defines no Python functions), so tools that import every
  * extension module of a package find a valid one.
  */
@@ -18,10 +20,10 @@
 
 #define BLOCK 8
 
-static inline int64_t step(const double *x, const int64_t *f, const double *th,
+static inline int64_t step(const double *x, int64_t n_rows, const int64_t *f, const double *th,
                            const uint8_t *ml, int64_t node)
 {
-    const double v = x[f[node]];
+    const double v = x[f[node] * n_rows];
     return 2 * node + 2 - ((v <= th[node]) | (isnan(v) & ml[node]));
 }
 
@@ -43,14 +45,14 @@ void rlseg_walk_complete(const double *X, int64_t n_rows, int64_t n_cols,
             int64_t node[BLOCK] = {0};
             for (int64_t d = 0; d < depth; d++)
                 for (int j = 0; j < BLOCK; j++)
-                    node[j] = step(X + (r0 + j) * n_cols, f, th, ml, node[j]);
+                    node[j] = step(X + r0 + j, n_rows, f, th, ml, node[j]);
             for (int j = 0; j < BLOCK; j++)
                 out[r0 + j] += lv[node[j]];
         }
         for (int64_t r = r0; r < n_rows; r++) {
             int64_t node = 0;
             for (int64_t d = 0; d < depth; d++)
-                node = step(X + r * n_cols, f, th, ml, node);
+                node = step(X + r, n_rows, f, th, ml, node);
             out[r] += lv[node];
         }
     }

@@ -308,8 +308,15 @@ class BoostedCRFSegmenter:
 
     def _probability(self, decision: np.ndarray) -> np.ndarray:
         """The calibrated sigmoid of boosted decision values."""
-        with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
-            return 1.0 / (1.0 + np.exp(-(self.sigmoid_[0] * decision + self.sigmoid_[1])))
+        return _sigmoid(self.sigmoid_[0] * decision + self.sigmoid_[1])
+
+    def posterior(self, prob: np.ndarray) -> np.ndarray:
+        """The share of a region's pixels that are the category, as estimated from its unary
+        ``prob``: ``sigmoid(a logit(prob) + b)`` with ``(a, b)`` fitted on every region of the
+        calibration frames (:meth:`_fit_posterior`). Unlike ``prob``, which is calibrated on the
+        sampled training examples, it is comparable across categories."""
+        a, b = self.posterior_
+        return _sigmoid(a * crf.logit(prob) + b)
 
     @property
     def decision_shift(self) -> float:
@@ -474,6 +481,7 @@ class BoostedCRFSegmenter:
         )
         probs = [self._probability(d) for d in decisions]
         self.crf_weights_, crf_metrics = self._fit_crf(frames, probs)
+        self.posterior_ = self._fit_posterior(frames, probs)
         self.presence_threshold_ = 0.0
         self.presence_ = self._fit_presence(frames, probs)
         self.metrics_.update(crf_metrics)
@@ -621,6 +629,27 @@ class BoostedCRFSegmenter:
         best_j, _, best = best_of([replace(best, bias=b) for b in self.params["bias_grid"]])
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
+    def _fit_posterior(
+        self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]
+    ) -> tuple[float, float]:
+        """``(a, b)`` of :meth:`posterior`: a logistic regression of each held-out region's
+        share of class pixels on the logit of its unary ``probs``, every region of every
+        held-out frame weighted by its labelled pixels (identity if they hold one class only)."""
+        from sklearn.linear_model import LogisticRegression
+
+        cid = self.category.class_id
+        z = np.concatenate([crf.logit(p) for p in probs]) if probs else np.zeros(0)
+        labelled = np.concatenate([f.label_hist[:, 1:].sum(axis=1) for f in hold] or [[]])
+        share = np.concatenate([f.region_fraction(cid) for f in hold] or [[]])
+        weight = np.concatenate([labelled * share, labelled * (1 - share)]).astype(np.float64)
+        if weight[: len(z)].sum() <= 0 or weight[len(z) :].sum() <= 0:
+            return (1.0, 0.0)
+        X = np.concatenate([z, z])[:, None]
+        y = np.repeat([1, 0], len(z))
+        keep = weight > 0
+        lr = LogisticRegression(C=10.0).fit(X[keep], y[keep], sample_weight=weight[keep])
+        return (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
+
     def _fit_presence(self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]):
         """RUSBoost on the connected components of the held-out CRF masks, given the held-out
         frames' unary ``probs`` (None if one class only)."""
@@ -674,6 +703,7 @@ class BoostedCRFSegmenter:
             "feature_hash": feature_hash,
             "training_fingerprint": fingerprint,
             "sigmoid": list(self.sigmoid_),
+            "posterior": list(self.posterior_),
             "crf_weights": asdict(self.crf_weights_),
             "presence_threshold": self.presence_threshold_,
             "metrics": self.metrics_,
@@ -723,6 +753,7 @@ class BoostedCRFSegmenter:
                 f"{where}: key 'params' does not fit segmenter '{cls.name}' ({exc})"
             ) from None
         model.sigmoid_ = _finite_numbers(manifest.get("sigmoid"), 2, where, "sigmoid")
+        model.posterior_ = _finite_numbers(manifest.get("posterior"), 2, where, "posterior")
         model.crf_weights_ = _crf_weights(manifest.get("crf_weights"), where)
         threshold = manifest.get("presence_threshold")
         if not _is_finite_number(threshold) or not 0 <= threshold <= 1:
@@ -756,6 +787,11 @@ class BoostedCRFSegmenter:
         model.metrics_ = metrics if isinstance(metrics, dict) else {}
         model.manifest_ = manifest
         return model
+
+
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
+        return 1.0 / (1.0 + np.exp(-z))
 
 
 def _with_auto_context(

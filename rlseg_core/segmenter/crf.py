@@ -76,6 +76,12 @@ class RegionGraph:
         )
 
 
+def logit(prob: np.ndarray) -> np.ndarray:
+    """``log(p / (1 - p))`` of probabilities kept within ``[eps, 1 - eps]``."""
+    p = np.clip(np.asarray(prob, np.float64), _EPS, 1 - _EPS)
+    return np.log(p / (1 - p))
+
+
 def shift_probability(prob: np.ndarray, bias: float) -> np.ndarray:
     """``sigmoid(logit(prob) + bias)``, kept within ``[eps, 1 - eps]``: the unary probability
     as the CRF sees it once its decision threshold is shifted by ``bias`` logits."""

@@ -259,12 +259,12 @@ class TreeEnsemble:
         if walk is None:
             return self._walk_complete(X)
         feature, threshold, missing_left, leaf_value = self._native_layout
-        rows = np.ascontiguousarray(X, np.float64)
-        out = np.empty(rows.shape[0], np.float64)
+        columns = np.ascontiguousarray(X.T, np.float64)  # feature-major, as the walk reads
+        out = np.empty(X.shape[0], np.float64)
         walk(
-            rows.ctypes.data,
-            rows.shape[0],
-            rows.shape[1],
+            columns.ctypes.data,
+            X.shape[0],
+            X.shape[1],
             feature.ctypes.data,
             threshold.ctypes.data,
             missing_left.ctypes.data,

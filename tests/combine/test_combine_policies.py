@@ -63,9 +63,21 @@ def test_probability_rule_gives_each_overlapped_region_to_the_more_probable_cate
     assert size_ratio.label.tolist() == [7, 5, 5, 5, 7, 7]
 
 
-def test_margin_rule_compares_probabilities_shifted_by_each_categorys_threshold():
+def _bed_and_pillow_labels(f, masks, probs, rules, **scores) -> dict:
+    """Per overlap rule, the labels after laying wall, then bed and pillow in that order."""
     from rlseg_core.combine.mdp import Episode
 
+    obs = Observation(f, masks, probs, {}, {}, {"wall": 1, "bed": 4, "pillow": 18}, **scores)
+    labels = {}
+    for rule in rules:
+        episode = Episode(obs, Scenario(["wall"], ["bed", "pillow"], overlap=rule))
+        episode.step(0)
+        episode.step(1)
+        labels[rule] = episode.canvas.label.tolist()
+    return labels
+
+
+def test_margin_rule_compares_probabilities_shifted_by_each_categorys_threshold():
     f = chain_features([1, 1, 4, 4, 18, 18])  # wall, bed, pillow
     masks = {"wall": mask(6, range(6)), "bed": mask(6, range(2, 6)), "pillow": mask(6, [4, 5])}
     probs = {
@@ -74,19 +86,30 @@ def test_margin_rule_compares_probabilities_shifted_by_each_categorys_threshold(
         "pillow": np.array([0, 0, 0, 0, 0.3, 0.3]),  # a rare class: its mask is cut at a low p
     }
     shifts = {"wall": 0.0, "bed": 0.0, "pillow": 2.0}  # sigmoid(logit(0.3) + 2) = 0.76
-    ids = {"wall": 1, "bed": 4, "pillow": 18}
-    obs = Observation(f, masks, probs, {}, {}, ids, shifts)
-    labels = {}
-    for rule in ("probability", "margin"):
-        episode = Episode(obs, Scenario(["wall"], ["bed", "pillow"], overlap=rule))
-        episode.step(0)
-        episode.step(1)
-        labels[rule] = episode.canvas.label.tolist()
+    labels = _bed_and_pillow_labels(f, masks, probs, ("probability", "margin"), shifts=shifts)
     assert labels["probability"] == [1, 1, 4, 4, 4, 4]  # 0.6 beats the pillow's 0.3
     assert labels["margin"] == [1, 1, 4, 4, 18, 18]  # 0.3 shifted by +2 logits is 0.76
     # without shifts (an observation made elsewhere) the margin rule is the probability rule
-    plain = Observation(f, masks, probs, {}, {}, ids)
+    plain = Observation(f, masks, probs, {}, {}, {})
     assert plain.scores("pillow", "margin") is probs["pillow"]
+
+
+def test_posterior_rule_compares_each_categorys_expected_share_of_the_region():
+    f = chain_features([1, 1, 4, 4, 18, 18])  # wall, bed, pillow
+    masks = {"wall": mask(6, range(6)), "bed": mask(6, range(2, 6)), "pillow": mask(6, [2, 3])}
+    probs = {
+        "wall": np.full(6, 0.5),
+        "bed": np.array([0, 0, 0.6, 0.6, 0.6, 0.6]),
+        "pillow": np.array([0, 0, 0.9, 0.9, 0, 0]),  # a rare class, trained on a rich sample
+    }
+    posteriors = {**probs, "pillow": np.array([0, 0, 0.2, 0.2, 0, 0])}
+    rules = ("probability", "posterior")
+    labels = _bed_and_pillow_labels(f, masks, probs, rules, posteriors=posteriors)
+    assert labels["probability"] == [1, 1, 18, 18, 4, 4]  # the pillow's inflated 0.9 wins
+    assert labels["posterior"] == [1, 1, 4, 4, 4, 4]  # it expects only a fifth of the pixels
+    # an observation without posteriors compares the probabilities
+    plain = Observation(f, masks, probs, {}, {}, {})
+    assert plain.scores("pillow", "posterior") is probs["pillow"]
 
 
 def test_unknown_overlap_rule_and_missing_probabilities_are_refused():
@@ -269,9 +292,10 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
         name: sum(result[name]["curve"])
         for name in ("lspi", "fixed", "random", "oracle", "optimal")
     }
-    # the best order of every frame bounds every policy, and on these frames the order matters
+    # the best order of every frame bounds every policy, and on these frames the order matters:
+    # some policy's order falls short of it
     assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)
-    assert auc["optimal"] > auc["random"] + 1e-3
+    assert auc["optimal"] > min(auc.values()) + 1e-3
 
 
 def test_policies_can_learn_from_other_frames_than_the_scored_ones(

@@ -255,13 +255,22 @@ def test_saving_never_replaces_a_folder_that_is_not_a_model(tmp_path, scene_mode
     "content, message",
     [
         ("[1, 2]", "must be a JSON object"),
-        ('{"format": "rlseg-category/2", "sigmoid": [NaN, 1]}', "non-finite number NaN"),
+        ('{"format": "rlseg-category/3", "sigmoid": [NaN, 1]}', "non-finite number NaN"),
         ("{", "not a valid model manifest"),
     ],
 )
 def test_malformed_manifests_are_clean_errors(chair_copy, registry, cache, content, message):
     (chair_copy / "manifest.json").write_text(content)
     with pytest.raises(ModelError, match=message):
+        load_segmenter(registry, chair_copy.parent, "chair", cache.extractor)
+
+
+@pytest.mark.parametrize("posterior", [[1.0], [1.0, "0"], None])
+def test_a_posterior_that_is_not_two_numbers_is_refused(chair_copy, registry, cache, posterior):
+    manifest = json.loads((chair_copy / "manifest.json").read_text())
+    manifest["posterior"] = posterior
+    (chair_copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ModelError, match="key 'posterior' must be a list of 2 finite numbers"):
         load_segmenter(registry, chair_copy.parent, "chair", cache.extractor)
 
 

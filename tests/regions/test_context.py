@@ -65,6 +65,21 @@ def test_design_matrix_appends_neighbour_and_frame_context():
     assert np.array_equal(design_matrix(f, own, ctx, []), f.X)
 
 
+def test_neighbour_context_is_shared_by_consecutive_requests_of_one_frame_only():
+    f = chain_features([1, 1, 2], sizes=[10, 10, 20])
+    g = chain_features([1, 1, 2], sizes=[10, 10, 20])
+    f.X = np.array([[1.0, 5.0], [3.0, 6.0], [5.0, 7.0]], np.float32)
+    g.X = f.X * 10
+    own, ctx = np.array([True, True]), np.array([True, False])
+    first = design_matrix(f, own, ctx, ["neighbours"])
+    assert np.array_equal(design_matrix(f, own, ctx, ["neighbours"]), first)
+    assert np.allclose(design_matrix(g, own, ctx, ["neighbours"])[:, 2], 10 * first[:, 2])
+    assert np.allclose(design_matrix(f, own, ~ctx, ["neighbours"])[:, 2], [6.0, 6.0, 6.0])
+    assert np.array_equal(design_matrix(f, own, ctx, ["neighbours"]), first)
+    f.X = f.X + 1  # new features of the same frame: not the stored means
+    assert np.allclose(design_matrix(f, own, ctx, ["neighbours"])[:, 2], first[:, 2] + 1)
+
+
 def test_context_options_are_checked(registry, cache):
     with pytest.raises(RlsegError, match=r"category 'chair': unknown context \['above'\]"):
         BoostedCRFSegmenter(

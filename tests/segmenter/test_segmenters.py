@@ -316,6 +316,7 @@ def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
     )
     f = test_features[0]
     assert np.allclose(loaded.unary(f), model.unary(f))
+    assert loaded.posterior_ == model.posterior_
 
 
 def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_features):
@@ -532,3 +533,31 @@ def test_a_category_is_untrainable_when_its_only_positive_frame_is_held_out(
     assert len(held) == round(model.params["holdout"] * len(lists[0])) > 0
     with pytest.raises(RlsegError, match="no positive training regions"):
         model.fit(held[0], cooccurrence(held[0], 40))
+
+
+def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
+    registry, cache, train_features, test_features
+):
+    """A unary trained and calibrated on as many negatives as positives overstates how much of
+    the frame is chair; the posterior, refitted on every held-out region, does not."""
+    chair = BoostedCRFSegmenter(
+        registry.category("chair"),
+        cache.extractor.feature_names,
+        classifier="hgb",
+        n_estimators=30,
+        max_positives=None,
+        negative_ratio=1.0,
+        negative_frames="all",
+    ).fit(train_features, cooccurrence(train_features, 40))
+    cid = registry.category("chair").class_id
+    labelled = np.concatenate([f.label_hist[:, 1:].sum(axis=1) for f in test_features])
+    share = np.concatenate([f.region_fraction(cid) for f in test_features])
+    prob = np.concatenate([chair.unary(f) for f in test_features])
+    posterior = chair.posterior(prob)
+    truth = np.average(share, weights=labelled)
+    assert abs(np.average(posterior, weights=labelled) - truth) < 0.5 * abs(
+        np.average(prob, weights=labelled) - truth
+    )
+    # a monotone map of the unary: the order of the regions is kept
+    order = np.argsort(prob, kind="stable")
+    assert np.all(np.diff(posterior[order]) >= 0)
