@@ -790,6 +790,7 @@ class BoostedCRFSegmenter:
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
+    """``1 / (1 + exp(-z))``."""
     with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
         return 1.0 / (1.0 + np.exp(-z))
 
