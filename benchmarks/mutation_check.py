@@ -366,8 +366,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/segmenter/boosted_crf.py",
-        "weight = np.concatenate([labelled * share, labelled * (1 - share)])",
-        "weight = np.concatenate([labelled * (1 - share), labelled * share])",
+        "weight = np.concatenate([positive, negative]).astype(np.float64)",
+        "weight = np.concatenate([negative, positive]).astype(np.float64)",
         [
             "segmenter/test_segmenters.py::"
             "test_posterior_estimates_the_share_of_class_pixels_over_every_region"

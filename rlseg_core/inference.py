@@ -109,8 +109,9 @@ class Segmenter:
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
         overlap : {"probability", "margin", "posterior", "size_ratio"}
             Who gets a region two laid masks cover: the category with the larger unary
-            probability there (default), the larger probability shifted by each category's
-            learned decision threshold, or the paper's segment-size-ratio rule.
+            probability there, the larger probability shifted by each category's learned
+            decision threshold, the larger expected share of the region's pixels (the model's
+            ``posterior``; default), or the paper's segment-size-ratio rule.
         """
         if not isinstance(registry, Registry):
             registry = Registry(registry)

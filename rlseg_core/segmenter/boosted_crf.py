@@ -637,15 +637,18 @@ class BoostedCRFSegmenter:
         held-out frame weighted by its labelled pixels (identity if they hold one class only)."""
         from sklearn.linear_model import LogisticRegression
 
+        if not hold:
+            return (1.0, 0.0)
         cid = self.category.class_id
-        z = np.concatenate([crf.logit(p) for p in probs]) if probs else np.zeros(0)
-        labelled = np.concatenate([f.label_hist[:, 1:].sum(axis=1) for f in hold] or [[]])
-        share = np.concatenate([f.region_fraction(cid) for f in hold] or [[]])
-        weight = np.concatenate([labelled * share, labelled * (1 - share)]).astype(np.float64)
-        if weight[: len(z)].sum() <= 0 or weight[len(z) :].sum() <= 0:
+        z = np.concatenate([crf.logit(p) for p in probs])
+        labelled = np.concatenate([f.label_hist[:, 1:].sum(axis=1) for f in hold])
+        share = np.concatenate([f.region_fraction(cid) for f in hold])
+        positive, negative = labelled * share, labelled * (1 - share)
+        if positive.sum() <= 0 or negative.sum() <= 0:
             return (1.0, 0.0)
         X = np.concatenate([z, z])[:, None]
         y = np.repeat([1, 0], len(z))
+        weight = np.concatenate([positive, negative]).astype(np.float64)
         keep = weight > 0
         lr = LogisticRegression(C=10.0).fit(X[keep], y[keep], sample_weight=weight[keep])
         return (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
