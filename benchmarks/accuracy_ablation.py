@@ -171,6 +171,16 @@ VARIANTS = {
         **ALL_BLOCKS,
         "context": ["neighbours"],
     },
+    "hgb, all data, bias up to +4, every feature block, neighbours' means, all, above, below": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["neighbours", "vertical"],
+    },
+    "hgb, all data, bias up to +4, every feature block, neighbours' means above and below": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical"],
+    },
 }
 
 

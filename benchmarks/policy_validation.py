@@ -12,7 +12,11 @@ reproduction's report. Each LSPI variant is a set of ``LSPIPolicy`` parameters a
 of frames it is fitted on. With ``--in-sample-models DIR`` (models trained on all 795 train
 frames, such as the installed pack), one more variant learns from the fitting half's
 observations under those models, which have seen the frames (as the pack's scene policies
-learn), and is scored on the held-out half's honest observations like the others.
+learn), and is scored on the held-out half's honest observations like the others. The
+scene-like variants learn only from the fitting half's frames whose labelled object pixels lie
+at least a share in the scene's objects (:func:`scene_like`, a stand-in for the scene's own
+frames); ``--score-share`` scores every variant on such frames of the held-out half, as a
+scene's test frames are scored.
 Run: ``python benchmarks/policy_validation.py --cache CACHE --models-root DIR [--jobs 2]``.
 """
 
@@ -44,7 +48,35 @@ VARIANTS = {
     "lspi, bias feature": ({"bias": True}, None),
     "lspi, bias feature selected": ({"select_bias": True}, None),
     "lspi, total reward": ({"reward": "total"}, None),
+    "lspi, scene-like frames (share 0.5)": ({"scene_share": 0.5}, None),
+    "lspi, scene-like frames (share 0.3)": ({"scene_share": 0.3}, None),
+    "lspi, scene-like frames (share 0.7)": ({"scene_share": 0.7}, None),
 }
+
+#: The fewest scene-like frames :func:`scene_like` keeps.
+AT_LEAST = 32
+
+
+def scene_share(obs, scenario) -> float:
+    """The share of a labelled frame's object pixels (every labelled pixel but the scenario's
+    background classes') that belong to the scenario's objects: how much the frame looks like
+    a frame of the scene, by its ground truth."""
+    pixels = obs.features.label_hist.sum(axis=0)
+    objects = pixels[1:].sum() - pixels[[obs.class_ids[n] for n in scenario.background]].sum()
+    laid = pixels[[obs.class_ids[n] for n in scenario.actions]].sum()
+    return float(laid / objects) if objects > 0 else 0.0
+
+
+def scene_like(observations, scenario, share: float, at_least: int) -> list:
+    """The frames whose :func:`scene_share` is at least ``share`` (0: every frame), in their
+    order; the ``at_least`` frames of the largest shares when fewer reach it. Train frames carry
+    no scene type: these stand in for a scene's frames."""
+    shares = np.array([scene_share(o, scenario) for o in observations])
+    keep = shares >= share
+    if keep.sum() < at_least:
+        keep[np.argsort(-shares, kind="stable")[:at_least]] = True
+    return [o for o, k in zip(observations, keep, strict=True) if k]
+
 
 #: The variant learning from observations under models that saw the frames.
 IN_SAMPLE = "lspi, in-sample observations"
@@ -53,9 +85,9 @@ IN_SAMPLE = "lspi, in-sample observations"
 class _Scene:
     """Picklable job: the areas of the fixed order and of every variant in one scene."""
 
-    def __init__(self, registry, observations, names, variants, in_sample=None):
+    def __init__(self, registry, observations, names, variants, in_sample=None, score_share=0.0):
         self.registry, self.observations, self.names = registry, observations, names
-        self.variants, self.in_sample = variants, in_sample
+        self.variants, self.in_sample, self.score_share = variants, in_sample, score_share
 
     def __call__(self, scene: str) -> dict:
         objects = self.registry.choose(scene=scene)
@@ -70,16 +102,21 @@ class _Scene:
             learn_from = self.in_sample if name == IN_SAMPLE else frames
             params = dict(params)
             played = replace(scenario, reward=params.pop("reward", scenario.reward))
-            area = 0.0
+            share = params.pop("scene_share", 0.0)
+            area, scored = 0.0, 0
             for k in range(2):
                 fit = halves[1 - k]
                 if n_fit is not None:
                     fit = np.random.default_rng(seed).choice(fit, min(n_fit, len(fit)), False)
                 policy = make_policy(
                     self.registry, "fixed" if name == "fixed" else "lspi", played, params
-                ).fit([learn_from[i] for i in fit])
-                area += float(evaluate(policy, [frames[i] for i in halves[k]])[0][:, 1:].sum())
-            row[name] = area / len(frames)
+                ).fit(scene_like([learn_from[i] for i in fit], scenario, share, AT_LEAST))
+                held = scene_like(
+                    [frames[i] for i in halves[k]], scenario, self.score_share, AT_LEAST
+                )
+                area += float(evaluate(policy, held)[0][:, 1:].sum())
+                scored += len(held)
+            row[name], row["scored"] = area / scored, scored
         return row
 
 
@@ -96,6 +133,13 @@ def main():
     )
     p.add_argument(
         "--in-sample-models", type=Path, help="models trained on every train frame (the pack)"
+    )
+    p.add_argument(
+        "--score-share",
+        type=float,
+        default=0.0,
+        help="score on the held-out frames whose object pixels lie at least this much in the "
+        "scene's objects (0: every frame)",
     )
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
@@ -117,7 +161,7 @@ def main():
         in_sample = [seen[o.features.frame_id] for o in observations]
         variants[IN_SAMPLE] = ({}, None)
     rows = parallel_map(
-        _Scene(registry, observations, names, dict(chosen), in_sample),
+        _Scene(registry, observations, names, dict(chosen), in_sample, args.score_share),
         scenes,
         jobs=args.jobs,
         desc="scenes",
@@ -129,7 +173,7 @@ def main():
         }
         for name in variants
     }
-    print_table(rows, ["scene", "frames", "fixed", *variants])
+    print_table(rows, ["scene", "frames", "scored", "fixed", *variants])
     print_table(
         [{"variant": n, **s} for n, s in summary.items()],
         ["variant", "scenes_at_least_fixed", "mean_area"],
@@ -138,6 +182,7 @@ def main():
         args.out,
         {
             "split": {"folds": args.folds, "halves_per_scene": 2, "seed": 0},
+            "score_share": args.score_share,
             "variants": {n: {"params": p, "fit_frames": f} for n, (p, f) in variants.items()},
             "rows": rows,
             "summary": summary,

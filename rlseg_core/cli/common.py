@@ -145,9 +145,10 @@ def add_overlap_option(parser) -> None:
         "--overlap",
         choices=OVERLAP_RULES,
         default=DEFAULT_OVERLAP,
-        help="who gets a region two laid masks cover: the category of the larger unary "
-        "probability, of the larger probability shifted by each category's learned threshold "
-        "(margin), or by the paper's segment-size ratio (default: %(default)s)",
+        help="who gets a region two laid masks cover: the category expecting the larger share "
+        "of its pixels (posterior), of the larger unary probability (probability), of the "
+        "larger probability shifted by each category's learned threshold (margin), or by the "
+        "paper's segment-size ratio (size_ratio) (default: %(default)s)",
     )
 
 

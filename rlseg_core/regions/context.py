@@ -3,7 +3,9 @@
 A region's own features say little about a pillow or a bed on their own; the regions around
 it and the frame as a whole say more. :func:`design_matrix` appends, to a region's own
 feature columns, the boundary-length-weighted mean of its neighbours' context columns
-(``"neighbours"``) and the pixel-weighted mean over the whole frame (``"frame"``). It reads
+(``"neighbours"``), the same means over the neighbours above it and over those below it in 3D
+(``"vertical"``: a pillow lies above a bed, a counter below cabinets) and the pixel-weighted
+mean over the whole frame (``"frame"``). It reads
 only a frame's cached :class:`~rlseg_core.regions.features.FrameFeatures`, so it costs no feature
 recomputation and keeps every category independent.
 
@@ -20,10 +22,17 @@ from collections.abc import Sequence
 import numpy as np
 
 from rlseg_core.errors import ParameterError
-from rlseg_core.regions.reductions import neighbour_mean
+from rlseg_core.regions.reductions import neighbour_mean, vertical_neighbour_means
 
-#: The kinds of context a segmenter may ask for.
-CONTEXT_KINDS = ("neighbours", "frame")
+#: The kinds of context a segmenter may ask for, with the copies of the context columns each
+#: appends.
+CONTEXT_COPIES = {"neighbours": 1, "vertical": 2, "frame": 1}
+CONTEXT_KINDS = tuple(CONTEXT_COPIES)
+
+
+def context_width(kinds: Sequence[str], n_columns: int) -> int:
+    """Columns the context ``kinds`` of ``n_columns`` context columns append."""
+    return sum(CONTEXT_COPIES[k] for k in kinds) * n_columns
 
 
 def check_context(kinds: Sequence[str], where: str) -> list[str]:
@@ -40,54 +49,69 @@ def check_context(kinds: Sequence[str], where: str) -> list[str]:
 def design_matrix(
     features, own: np.ndarray, context: np.ndarray, kinds: Sequence[str]
 ) -> np.ndarray:
-    """``(R, D)`` float32: the ``own`` feature columns, then each context kind of the ``context``
-    columns.
+    """``(R, D)`` float32, read-only: the ``own`` feature columns, then each context kind of the
+    ``context`` columns.
+
+    Computed once for repeated requests of the same frame, features, columns and kinds, so the
+    categories segmenting one frame share their rows (see :func:`_frame_memo`).
 
     Parameters
     ----------
     features : FrameFeatures
     own, context : (D,) bool
         Masks of the feature columns used as they are and as context.
-    kinds : sequence of {"neighbours", "frame"}
+    kinds : sequence of {"neighbours", "vertical", "frame"}
     """
-    X = features.X
-    parts = [X if own.all() else X[:, own]]  # every column: no copy
-    if kinds:
-        if "neighbours" in kinds:
-            parts.append(_neighbour_context(features, context))
-        if "frame" in kinds:
-            C = X[:, context].astype(np.float64)
-            w = features.pixel_count.astype(np.float64)
-            parts.append(np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape))
-    return (
-        np.concatenate(parts, axis=1).astype(np.float32, copy=False)
-        if len(parts) > 1
-        else parts[0].astype(np.float32, copy=False)
-    )
+    memo = _frame_memo(features)
+    key = ("design", own.tobytes(), context.tobytes(), tuple(kinds))
+    if key not in memo:
+        X = features.X
+        parts = [X if own.all() else X[:, own]]  # every column: no copy
+        parts += [_context(features, context, k, memo) for k in CONTEXT_KINDS if k in kinds]
+        rows = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
+        # a view of the features themselves, so that locking it leaves them writeable
+        rows = rows.view() if rows is X else rows.astype(np.float32, copy=False)
+        rows.flags.writeable = False
+        memo[key] = rows
+    return memo[key]
 
 
-#: ``(frame, its features X, column mask, value)`` of the last :func:`_neighbour_context`, the
-#: frame and X by weak reference: the categories segmenting one frame share its neighbours'
-#: means.
-_last_neighbour_context: tuple = (lambda: None, lambda: None, b"", None)
+#: ``(frame, its features X, {key: value})`` of the frame last seen by :func:`_frame_memo`, the
+#: frame and X by weak reference.
+_last_frame: tuple = (lambda: None, lambda: None, {})
 
 
-def _neighbour_context(features, context: np.ndarray) -> np.ndarray:
-    """The neighbours' means of the ``context`` columns of ``features``, computed once for
-    consecutive requests of the same frame, features and columns (read-only)."""
-    global _last_neighbour_context
-    frame, X, key, value = _last_neighbour_context
-    if frame() is not features or X() is not features.X or key != context.tobytes():
+def _frame_memo(features) -> dict:
+    """The store of values computed from the frame ``features``; emptied when another frame,
+    or new features of the frame (a new ``X``), comes."""
+    global _last_frame
+    frame, X, values = _last_frame
+    if frame() is not features or X() is not features.X:
+        values = {}
+        _last_frame = (weakref.ref(features), weakref.ref(features.X), values)
+    return values
+
+
+def _context(features, context: np.ndarray, kind: str, memo: dict) -> np.ndarray:
+    """The ``kind`` context of the ``context`` columns of ``features``: their neighbours' means
+    (``"neighbours"``: ``(R, C)``; ``"vertical"``: above, then below, ``(R, 2C)``) or their
+    frame mean (``"frame"``, ``(R, C)``), kept in ``memo`` (read-only)."""
+    key = (kind, context.tobytes())
+    if key not in memo:
         C = features.X[:, context].astype(np.float64)
-        value = neighbour_mean(features.edges, features.boundary, C)
+        if kind == "vertical":
+            height = features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
+            value = np.concatenate(
+                vertical_neighbour_means(features.edges, features.boundary, C, height), axis=1
+            )
+        elif kind == "neighbours":
+            value = neighbour_mean(features.edges, features.boundary, C)
+        else:
+            w = features.pixel_count.astype(np.float64)
+            value = np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape).copy()
         value.flags.writeable = False
-        _last_neighbour_context = (
-            weakref.ref(features),
-            weakref.ref(features.X),
-            context.tobytes(),
-            value,
-        )
-    return value
+        memo[key] = value
+    return memo[key]
 
 
 #: Columns :func:`auto_context` appends.

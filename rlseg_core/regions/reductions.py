@@ -83,13 +83,45 @@ def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -
     grouped by the other end.
     """
     values = np.asarray(values, np.float64)
-    if len(edges) == 0:
+    region, neighbour, w = _both_ways(edges, weights)
+    return _mean_over(region, neighbour, w, values)
+
+
+def vertical_neighbour_means(
+    edges: np.ndarray, weights: np.ndarray, values: np.ndarray, height: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`neighbour_mean` over the neighbours lying above each region and over those
+    below it: ``(above, below)``, each shaped as ``values``.
+
+    A neighbour is above a region when its ``height`` (``(R,)``, e.g. the mean 3D height along
+    the up direction) is larger; a region with no neighbour on a side keeps its own value
+    there. Heights that are NaN put a neighbour on neither side.
+    """
+    values = np.asarray(values, np.float64)
+    height = np.asarray(height, np.float64)
+    region, neighbour, w = _both_ways(edges, weights)
+    up = height[neighbour] > height[region]
+    down = height[neighbour] < height[region]
+    return (
+        _mean_over(region[up], neighbour[up], w[up], values),
+        _mean_over(region[down], neighbour[down], w[down], values),
+    )
+
+
+def _both_ways(edges: np.ndarray, weights: np.ndarray):
+    """Every adjacent pair in both directions: ``(region, neighbour, weight)``, each ``(2E,)``."""
+    i, j = edges[:, 0], edges[:, 1]
+    w = np.asarray(weights, np.float64)
+    return np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([w, w])
+
+
+def _mean_over(region, neighbour, w, values: np.ndarray) -> np.ndarray:
+    """The ``w``-weighted mean of ``values[neighbour]`` grouped by ``region``; a region in no
+    pair keeps its own value."""
+    if len(region) == 0:
         return values.copy()
     flat = values.reshape(len(values), -1)
-    i, j, w = edges[:, 0], edges[:, 1], np.asarray(weights, np.float64)
-    mean, total = group_mean(
-        np.concatenate([i, j]), flat[np.concatenate([j, i])], len(values), np.concatenate([w, w])
-    )
+    mean, total = group_mean(region, flat[neighbour], len(values), w)
     return np.where(total[:, None] > 0, mean, flat).reshape(values.shape)
 
 

@@ -24,6 +24,7 @@ from rlseg_core.regions.context import (
     AUTO_CONTEXT_COLUMNS,
     auto_context,
     check_context,
+    context_width,
     design_matrix,
 )
 from rlseg_core.regions.features import FrameFeatures
@@ -74,9 +75,10 @@ class BoostedCRFSegmenter:
         examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
     feature_blocks : list of str, optional
         Use only these feature blocks' columns (default: all).
-    context : list of {"neighbours", "frame"}
-        Context appended to a region's features (:mod:`rlseg_core.regions.context`): the mean of its
-        neighbours' and of the whole frame's ``context_blocks`` columns.
+    context : list of {"neighbours", "vertical", "frame"}
+        Context appended to a region's features (:mod:`rlseg_core.regions.context`): the mean of
+        the ``context_blocks`` columns over its neighbours, over its neighbours above and below
+        it, and over the whole frame.
     context_blocks : list of str
         Feature blocks whose columns serve as context.
     auto_context_folds : int
@@ -291,7 +293,10 @@ class BoostedCRFSegmenter:
     @property
     def n_first_inputs(self) -> int:
         """Width of the first stage's input rows."""
-        return int(self.columns_.sum() + len(self.params["context"]) * self.context_columns_.sum())
+        return int(
+            self.columns_.sum()
+            + context_width(self.params["context"], int(self.context_columns_.sum()))
+        )
 
     @property
     def n_inputs(self) -> int:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib.util
+import weakref
 from dataclasses import dataclass
 from functools import cache, cached_property
 from pathlib import Path
@@ -62,6 +63,25 @@ def native_walk():
     walk.argtypes += [ctypes.c_double, pointer]
     walk.restype = None
     return walk
+
+
+#: ``(rows, their feature-major copy)`` of the last :func:`_feature_major` of read-only rows,
+#: the rows by weak reference.
+_last_feature_major: tuple = (lambda: None, None)
+
+
+def _feature_major(X: np.ndarray) -> np.ndarray:
+    """``X`` as feature-major float64 columns, as the compiled walk reads them; the copy of
+    read-only rows that own their data (the design rows the categories of a frame share,
+    which nothing can change) is made once."""
+    global _last_feature_major
+    rows, columns = _last_feature_major
+    if rows() is X:
+        return columns
+    columns = np.ascontiguousarray(X.T, np.float64)
+    if not X.flags.writeable and X.flags.owndata:
+        _last_feature_major = (weakref.ref(X), columns)
+    return columns
 
 
 def _in_tree_order(bias: float, leaf_values: np.ndarray) -> np.ndarray:
@@ -259,7 +279,7 @@ class TreeEnsemble:
         if walk is None:
             return self._walk_complete(X)
         feature, threshold, missing_left, leaf_value = self._native_layout
-        columns = np.ascontiguousarray(X.T, np.float64)  # feature-major, as the walk reads
+        columns = _feature_major(X)
         out = np.empty(X.shape[0], np.float64)
         walk(
             columns.ctypes.data,

@@ -95,6 +95,29 @@ def test_without_the_compiled_walk_numpy_walks_with_the_same_numbers(examples, m
     assert np.array_equal(ensemble.decision_function(X), compiled)
 
 
+def test_feature_major_rows_are_copied_once_only_for_rows_nothing_can_change(examples):
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from rlseg_core.segmenter.trees import _feature_major
+
+    X, y = examples
+    ensemble = TreeEnsemble.from_estimator(
+        HistGradientBoostingClassifier(max_iter=20, random_state=0).fit(X, y)
+    )
+    locked = np.array(X, np.float32)
+    locked.flags.writeable = False
+    first = _feature_major(locked)
+    assert _feature_major(locked) is first  # shared by the categories of a frame
+    assert np.array_equal(ensemble.decision_function(locked), ensemble.decision_function(X))
+    writable = np.array(X)
+    columns = _feature_major(writable)
+    writable[:, 0] += 1.0  # rows that can change are copied on every call
+    assert not np.array_equal(_feature_major(writable), columns)
+    view = writable[:]
+    view.flags.writeable = False  # a locked view of writable rows is not trusted either
+    assert _feature_major(view) is not _feature_major(view)
+
+
 def test_mean_of_ensembles_gives_the_mean_decision_value(examples):
     from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
     from sklearn.tree import DecisionTreeClassifier

@@ -8,6 +8,7 @@ from helpers import chain_features
 
 from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.regions.context import auto_context, design_matrix, neighbour_mean
+from rlseg_core.regions.reductions import vertical_neighbour_means
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence
 
@@ -21,6 +22,34 @@ def test_neighbour_mean_weights_by_boundary_length():
     assert np.allclose(out[2], values[1])
     lonely = neighbour_mean(np.zeros((0, 2), int), np.zeros(0), values)
     assert np.array_equal(lonely, values)
+
+
+def test_vertical_neighbour_means_split_the_neighbours_by_height():
+    # region 0 at height 0; 1 and 2 above it, 3 below, 4 of unknown height
+    edges = np.array([[0, 1], [0, 2], [0, 3], [0, 4]])
+    weights = np.array([1.0, 3.0, 2.0, 5.0])
+    height = np.array([0.0, 1.0, 2.0, -1.0, np.nan])
+    values = np.array([[0.0, 1.0], [10.0, 11.0], [20.0, 21.0], [30.0, 31.0], [40.0, 41.0]])
+    above, below = vertical_neighbour_means(edges, weights, values, height)
+    assert np.allclose(above[0], (1 * values[1] + 3 * values[2]) / 4)
+    assert np.allclose(below[0], values[3])
+    assert np.allclose(above[1], values[1]) and np.allclose(below[1], values[0])  # none above
+    assert np.allclose(above[3], values[0]) and np.allclose(below[3], values[3])  # none below
+    assert np.array_equal(above[4], values[4]) and np.array_equal(below[4], values[4])
+    one_column = vertical_neighbour_means(edges, weights, values[:, 0], height)
+    assert one_column[0].shape == (5,) and np.allclose(one_column[0], above[:, 0])
+
+
+def test_design_matrix_appends_context_above_and_below():
+    f = chain_features([1, 1, 2], sizes=[10, 10, 20])
+    f.X = np.array([[1.0, 5.0], [3.0, 6.0], [5.0, 7.0]], np.float32)
+    f.xyz_mean = np.array([[0, 2, 0], [0, 1, 0], [0, 0, 0]], np.float32)  # up is -y: 0 lowest
+    own, ctx = np.array([True, True]), np.array([True, False])
+    rows = design_matrix(f, own, ctx, ["neighbours", "vertical"])
+    assert rows.shape == (3, 5)
+    assert np.allclose(rows[:, 2], [3.0, 3.0, 3.0])  # all neighbours
+    assert np.allclose(rows[:, 3], [3.0, 5.0, 5.0])  # above: 0 <- 1, 1 <- 2, 2 has none
+    assert np.allclose(rows[:, 4], [1.0, 1.0, 3.0])  # below: 0 has none, 1 <- 0, 2 <- 1
 
 
 def test_group_mean_equals_a_weighted_bincount_per_column(test_features):
@@ -65,18 +94,20 @@ def test_design_matrix_appends_neighbour_and_frame_context():
     assert np.array_equal(design_matrix(f, own, ctx, []), f.X)
 
 
-def test_neighbour_context_is_shared_by_consecutive_requests_of_one_frame_only():
+def test_design_rows_are_shared_by_consecutive_requests_of_one_frame_only():
     f = chain_features([1, 1, 2], sizes=[10, 10, 20])
     g = chain_features([1, 1, 2], sizes=[10, 10, 20])
     f.X = np.array([[1.0, 5.0], [3.0, 6.0], [5.0, 7.0]], np.float32)
     g.X = f.X * 10
     own, ctx = np.array([True, True]), np.array([True, False])
     first = design_matrix(f, own, ctx, ["neighbours"])
-    assert np.array_equal(design_matrix(f, own, ctx, ["neighbours"]), first)
+    assert design_matrix(f, own, ctx, ["neighbours"]) is first and not first.flags.writeable
     assert np.allclose(design_matrix(g, own, ctx, ["neighbours"])[:, 2], 10 * first[:, 2])
     assert np.allclose(design_matrix(f, own, ~ctx, ["neighbours"])[:, 2], [6.0, 6.0, 6.0])
     assert np.array_equal(design_matrix(f, own, ctx, ["neighbours"]), first)
-    f.X = f.X + 1  # new features of the same frame: not the stored means
+    bare = design_matrix(f, own, ctx, [])
+    assert np.array_equal(bare, f.X) and not bare.flags.writeable and f.X.flags.writeable
+    f.X = f.X + 1  # new features of the same frame: not the stored rows
     assert np.allclose(design_matrix(f, own, ctx, ["neighbours"])[:, 2], first[:, 2] + 1)
 
 
@@ -98,7 +129,7 @@ def test_context_segmenter_trains_saves_and_loads(
     model = BoostedCRFSegmenter(
         registry.category("floor"),
         names,
-        context=["neighbours", "frame"],
+        context=["neighbours", "vertical", "frame"],
         negative_frames="all",
         max_positives=None,
         negative_ratio=2.0,
@@ -106,7 +137,7 @@ def test_context_segmenter_trains_saves_and_loads(
     )
     model.fit(train_features, cooccurrence(train_features, 40))
     assert (
-        model.unary_.n_features == model.n_inputs == len(names) + 2 * model.context_columns_.sum()
+        model.unary_.n_features == model.n_inputs == len(names) + 4 * model.context_columns_.sum()
     )
     model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
     loaded = BoostedCRFSegmenter.load(
