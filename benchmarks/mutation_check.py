@@ -148,8 +148,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/reductions.py",
-        "np.add.at(num, j, w[:, None] * flat[i])",
-        "np.add.at(num, j, w[:, None] * flat[j])",
+        "return np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([w, w])",
+        "return np.concatenate([i, j]), np.concatenate([i, j]), np.concatenate([w, w])",
         ["regions/test_context.py"],
     ),
     (
@@ -381,15 +381,45 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/context.py",
-        "if frame() is not features or X() is not features.X or key != context.tobytes():",
-        "if frame() is not features or key != context.tobytes():",
+        "if frame() is not features or X() is not features.X:",
+        "if frame() is not features:",
         ["regions/test_context.py"],
     ),
     (
         "rlseg_core/regions/context.py",
-        "if frame() is not features or X() is not features.X or key != context.tobytes():",
-        "if X() is not features.X and key != context.tobytes():",
+        'key = ("design", own.tobytes(), context.tobytes(), tuple(kinds))',
+        'key = ("design", own.tobytes(), context.tobytes())',
         ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "up = height[neighbour] > height[region]",
+        "up = height[neighbour] < height[region]",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        "rows = rows.view() if rows is X else rows.astype(np.float32, copy=False)",
+        "rows = rows if rows is X else rows.astype(np.float32, copy=False)",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        "for k in CONTEXT_KINDS if k in kinds]",
+        "for k in kinds]",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        'CONTEXT_COPIES = {"neighbours": 1, "vertical": 2, "frame": 1}',
+        'CONTEXT_COPIES = {"neighbours": 1, "vertical": 1, "frame": 1}',
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/segmenter/trees.py",
+        "if not X.flags.writeable and X.flags.owndata:",
+        "if True:",
+        ["io/test_model_files.py"],
     ),
 ]
 

@@ -50,6 +50,8 @@ def test_design_matrix_appends_context_above_and_below():
     assert np.allclose(rows[:, 2], [3.0, 3.0, 3.0])  # all neighbours
     assert np.allclose(rows[:, 3], [3.0, 5.0, 5.0])  # above: 0 <- 1, 1 <- 2, 2 has none
     assert np.allclose(rows[:, 4], [1.0, 1.0, 3.0])  # below: 0 has none, 1 <- 0, 2 <- 1
+    # the kinds' columns come in one order, however they are listed
+    assert np.array_equal(design_matrix(f, own, ctx, ["vertical", "neighbours"]), rows)
 
 
 def test_group_mean_equals_a_weighted_bincount_per_column(test_features):
