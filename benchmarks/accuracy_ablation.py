@@ -334,8 +334,9 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         "(sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices "
         "into the script's list; `5,4` was run while two AdaBoost-capacity variants were still "
         "listed (they are 3,2 now); a run stopped early lists the variants it finished. The "
-        "pixel-weighted and class-balanced runs shared the machine with other work, so their "
-        "training times overstate the cost (compare the train s of the runs beside them); the "
+        "pixel-weighted, class-balanced and above-and-below runs shared the machine with other "
+        "work, so their training times overstate the cost (compare the train s of the runs "
+        "beside them; the pack's build times the chosen one on an idle machine); the "
         "chosen configuration's run was repeated on an idle machine (the same scores, 781 s "
         "instead of the 1376 s first measured), the time to compare the last runs with. Made "
         "by:",
