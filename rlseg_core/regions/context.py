@@ -67,7 +67,7 @@ def design_matrix(
     if key not in memo:
         X = features.X
         parts = [X if own.all() else X[:, own]]  # every column: no copy
-        parts += [_context(features, context, k, memo) for k in CONTEXT_KINDS if k in kinds]
+        parts += [_context(features, context, k) for k in CONTEXT_KINDS if k in kinds]
         rows = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
         # a view of the features themselves, so that locking it leaves them writeable
         rows = rows.view() if rows is X else rows.astype(np.float32, copy=False)
@@ -92,26 +92,20 @@ def _frame_memo(features) -> dict:
     return values
 
 
-def _context(features, context: np.ndarray, kind: str, memo: dict) -> np.ndarray:
+def _context(features, context: np.ndarray, kind: str) -> np.ndarray:
     """The ``kind`` context of the ``context`` columns of ``features``: their neighbours' means
     (``"neighbours"``: ``(R, C)``; ``"vertical"``: above, then below, ``(R, 2C)``) or their
-    frame mean (``"frame"``, ``(R, C)``), kept in ``memo`` (read-only)."""
-    key = (kind, context.tobytes())
-    if key not in memo:
-        C = features.X[:, context].astype(np.float64)
-        if kind == "vertical":
-            height = features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
-            value = np.concatenate(
-                vertical_neighbour_means(features.edges, features.boundary, C, height), axis=1
-            )
-        elif kind == "neighbours":
-            value = neighbour_mean(features.edges, features.boundary, C)
-        else:
-            w = features.pixel_count.astype(np.float64)
-            value = np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape).copy()
-        value.flags.writeable = False
-        memo[key] = value
-    return memo[key]
+    frame mean (``"frame"``, ``(R, C)``)."""
+    C = features.X[:, context].astype(np.float64)
+    if kind == "vertical":
+        height = features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
+        return np.concatenate(
+            vertical_neighbour_means(features.edges, features.boundary, C, height), axis=1
+        )
+    if kind == "neighbours":
+        return neighbour_mean(features.edges, features.boundary, C)
+    w = features.pixel_count.astype(np.float64)
+    return np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape)
 
 
 #: Columns :func:`auto_context` appends.
