@@ -181,6 +181,16 @@ VARIANTS = {
         **ALL_BLOCKS,
         "context": ["vertical"],
     },
+    "hgb, all data, bias up to +4, every feature block, above and below, place in the room": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "room"],
+    },
+    "hgb, all data, bias up to +4, every feature block, above and below, one and two steps away": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+    },
 }
 
 

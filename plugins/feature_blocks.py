@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from rlseg_core.errors import ParameterError
+from rlseg_core.geometry.gravity import gravity_basis
 from rlseg_core.geometry.vectors import dot
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.regions.features import RegionContext
@@ -309,11 +310,7 @@ class GeometryBlock:
     def compute(self, ctx: RegionContext) -> np.ndarray:
         g, sp, frame = ctx.geometry, ctx.superpixels, ctx.frame
         h, w = frame.shape
-        up = g.up.astype(np.float32)
-        fwd = np.array([0, 0, 1], np.float32) - up * up[2]
-        fwd /= np.linalg.norm(fwd)
-        lat = np.cross(up, fwd)
-        basis = np.stack([up, fwd, lat])  # rows: up, forward, lateral
+        basis = gravity_basis(g.up)
         pts = g.points @ basis.T
         pts[..., 0] = g.height
         nrm = g.normals @ basis.T

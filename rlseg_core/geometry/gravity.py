@@ -18,6 +18,15 @@ log = logging.getLogger(__name__)
 CAMERA_UP = np.array([0.0, -1.0, 0.0])
 
 
+def gravity_basis(up: np.ndarray) -> np.ndarray:
+    """``(3, 3)`` float32 rows up, forward, lateral: ``up``, the camera's viewing axis made
+    horizontal, and their cross product (the axes of the geometry features)."""
+    up = np.asarray(up).astype(np.float32)
+    fwd = np.array([0, 0, 1], np.float32) - up * up[2]
+    fwd /= np.linalg.norm(fwd)
+    return np.stack([up, fwd, np.cross(up, fwd)])
+
+
 @dataclass
 class Geometry:
     """Per-pixel 3D quantities of a frame, in the camera frame (x right, y down, z forward).

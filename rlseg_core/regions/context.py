@@ -4,8 +4,12 @@ A region's own features say little about a pillow or a bed on their own; the reg
 it and the frame as a whole say more. :func:`design_matrix` appends, to a region's own
 feature columns, the boundary-length-weighted mean of its neighbours' context columns
 (``"neighbours"``), the same means over the neighbours above it and over those below it in 3D
-(``"vertical"``: a pillow lies above a bed, a counter below cabinets) and the pixel-weighted
-mean over the whole frame (``"frame"``). It reads
+(``"vertical"``: a pillow lies above a bed, a counter below cabinets), the same two means
+over the regions two steps away in the region graph, each weighted by its pixel count
+(``"vertical_ring"``), the pixel-weighted
+mean over the whole frame (``"frame"``) and the region's place in the room: its gaps to the
+highest, lowest and farthest surfaces and its distance to the nearest wall
+(``"room"``, :func:`~rlseg_core.regions.layout.room_layout`). It reads
 only a frame's cached :class:`~rlseg_core.regions.features.FrameFeatures`, so it costs no feature
 recomputation and keeps every category independent.
 
@@ -22,17 +26,24 @@ from collections.abc import Sequence
 import numpy as np
 
 from rlseg_core.errors import ParameterError
-from rlseg_core.regions.reductions import neighbour_mean, vertical_neighbour_means
+from rlseg_core.regions.layout import LAYOUT_COLUMNS, room_layout
+from rlseg_core.regions.reductions import (
+    neighbour_mean,
+    second_ring_vertical_means,
+    vertical_neighbour_means,
+)
 
 #: The kinds of context a segmenter may ask for, with the copies of the context columns each
 #: appends.
-CONTEXT_COPIES = {"neighbours": 1, "vertical": 2, "frame": 1}
+CONTEXT_COPIES = {"neighbours": 1, "vertical": 2, "vertical_ring": 2, "frame": 1, "room": 0}
 CONTEXT_KINDS = tuple(CONTEXT_COPIES)
+#: Columns a kind appends whatever the context columns are.
+CONTEXT_FIXED = {"room": len(LAYOUT_COLUMNS)}
 
 
 def context_width(kinds: Sequence[str], n_columns: int) -> int:
     """Columns the context ``kinds`` of ``n_columns`` context columns append."""
-    return sum(CONTEXT_COPIES[k] for k in kinds) * n_columns
+    return sum(CONTEXT_COPIES[k] * n_columns + CONTEXT_FIXED.get(k, 0) for k in kinds)
 
 
 def check_context(kinds: Sequence[str], where: str) -> list[str]:
@@ -47,7 +58,11 @@ def check_context(kinds: Sequence[str], where: str) -> list[str]:
 
 
 def design_matrix(
-    features, own: np.ndarray, context: np.ndarray, kinds: Sequence[str]
+    features,
+    own: np.ndarray,
+    context: np.ndarray,
+    kinds: Sequence[str],
+    normals: Sequence[int] = (),
 ) -> np.ndarray:
     """``(R, D)`` float32, read-only: the ``own`` feature columns, then each context kind of the
     ``context`` columns.
@@ -60,14 +75,28 @@ def design_matrix(
     features : FrameFeatures
     own, context : (D,) bool
         Masks of the feature columns used as they are and as context.
-    kinds : sequence of {"neighbours", "vertical", "frame"}
+    kinds : sequence of {"neighbours", "vertical", "vertical_ring", "frame", "room"}
+    normals : sequence of 3 int
+        The columns of the regions' mean normals in the gravity frame (up, forward, lateral);
+        needed by ``"room"``.
     """
+    if "room" in kinds and len(normals) != 3:
+        raise ParameterError(
+            "the room context needs the 3 normal columns of the geometry features "
+            f"(up, forward, lateral); got {len(normals)}"
+        )
     memo = _frame_memo(features)
-    key = ("design", own.tobytes(), context.tobytes(), tuple(kinds))
+    key = ("design", own.tobytes(), context.tobytes(), tuple(kinds), tuple(normals))
     if key not in memo:
         X = features.X
         parts = [X if own.all() else X[:, own]]  # every column: no copy
-        parts += [_context(features, context, k) for k in CONTEXT_KINDS if k in kinds]
+        parts += [
+            room_layout(features, X[:, list(normals)])
+            if k == "room"
+            else _context(features, context, k)
+            for k in CONTEXT_KINDS
+            if k in kinds
+        ]
         rows = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
         # a view of the features themselves, so that locking it leaves them writeable
         rows = rows.view() if rows is X else rows.astype(np.float32, copy=False)
@@ -94,13 +123,17 @@ def _frame_memo(features) -> dict:
 
 def _context(features, context: np.ndarray, kind: str) -> np.ndarray:
     """The ``kind`` context of the ``context`` columns of ``features``: their neighbours' means
-    (``"neighbours"``: ``(R, C)``; ``"vertical"``: above, then below, ``(R, 2C)``) or their
-    frame mean (``"frame"``, ``(R, C)``)."""
+    (``"neighbours"``: ``(R, C)``; ``"vertical"``, and ``"vertical_ring"`` over the regions two
+    steps away: above, then below, ``(R, 2C)``) or their frame mean (``"frame"``, ``(R, C)``)."""
     C = features.X[:, context].astype(np.float64)
+    height = features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
     if kind == "vertical":
-        height = features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
         return np.concatenate(
             vertical_neighbour_means(features.edges, features.boundary, C, height), axis=1
+        )
+    if kind == "vertical_ring":
+        return np.concatenate(
+            second_ring_vertical_means(features.edges, features.pixel_count, C, height), axis=1
         )
     if kind == "neighbours":
         return neighbour_mean(features.edges, features.boundary, C)

@@ -97,15 +97,45 @@ def vertical_neighbour_means(
     the up direction) is larger; a region with no neighbour on a side keeps its own value
     there. Heights that are NaN put a neighbour on neither side.
     """
+    return _above_and_below(*_both_ways(edges, weights), values, height)
+
+
+def second_ring(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of the ``n`` regions two steps apart in the region graph (a neighbour of a
+    neighbour, neither the region itself nor its neighbour): ``(region, other)``, each pair in
+    both directions, ordered by region then other."""
+    from scipy import sparse  # imported when first needed
+
+    i, j, _ = _both_ways(edges, np.ones(len(edges)))
+    adjacency = sparse.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    two_steps = (adjacency @ adjacency).tocoo()
+    row, col = two_steps.row.astype(np.int64), two_steps.col.astype(np.int64)
+    far = (row != col) & ~np.isin(row * n + col, i.astype(np.int64) * n + j)
+    order = np.lexsort((col[far], row[far]))
+    return row[far][order], col[far][order]
+
+
+def _above_and_below(region, other, w, values, height) -> tuple[np.ndarray, np.ndarray]:
+    """The ``w``-weighted means of ``values[other]`` over the pairs whose other region lies
+    higher, and over those whose other region lies lower, grouped by ``region``."""
     values = np.asarray(values, np.float64)
     height = np.asarray(height, np.float64)
-    region, neighbour, w = _both_ways(edges, weights)
-    up = height[neighbour] > height[region]
-    down = height[neighbour] < height[region]
+    up = height[other] > height[region]
+    down = height[other] < height[region]
     return (
-        _mean_over(region[up], neighbour[up], w[up], values),
-        _mean_over(region[down], neighbour[down], w[down], values),
+        _mean_over(region[up], other[up], w[up], values),
+        _mean_over(region[down], other[down], w[down], values),
     )
+
+
+def second_ring_vertical_means(
+    edges: np.ndarray, pixel_count: np.ndarray, values: np.ndarray, height: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`vertical_neighbour_means`, over each region's :func:`second_ring` instead of
+    its neighbours, each weighted by its pixel count."""
+    region, other = second_ring(edges, len(values))
+    w = np.asarray(pixel_count, np.float64)[other]
+    return _above_and_below(region, other, w, values, height)
 
 
 def _both_ways(edges: np.ndarray, weights: np.ndarray):

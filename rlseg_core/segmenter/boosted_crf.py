@@ -240,6 +240,11 @@ class BoostedCRFSegmenter:
         self.normal_columns_ = [
             self.feature_names.index(n) for n in NORMAL_FEATURES if n in self.feature_names
         ]
+        if "room" in self.params["context"] and len(self.normal_columns_) != 3:
+            raise ParameterError(
+                f"{where}: the room context needs the geometry feature block's normals "
+                f"({', '.join(NORMAL_FEATURES)})"
+            )
         self.columns_ = self._block_mask(self.params["feature_blocks"], where)
         self.context_columns_ = self._block_mask(self.params["context_blocks"], where)
 
@@ -280,7 +285,13 @@ class BoostedCRFSegmenter:
 
     def _first_design(self, features: FrameFeatures) -> np.ndarray:
         """The first stage's ``(R, D)`` input rows: the selected columns and their context."""
-        return design_matrix(features, self.columns_, self.context_columns_, self.params["context"])
+        return design_matrix(
+            features,
+            self.columns_,
+            self.context_columns_,
+            self.params["context"],
+            self.normal_columns_,
+        )
 
     def design(self, features: FrameFeatures) -> np.ndarray:
         """The unary's ``(R, D)`` input rows of a frame: the selected columns, their context and,

@@ -131,7 +131,7 @@ def test_context_segmenter_trains_saves_and_loads(
     model = BoostedCRFSegmenter(
         registry.category("floor"),
         names,
-        context=["neighbours", "vertical", "frame"],
+        context=["neighbours", "vertical", "frame", "room"],
         negative_frames="all",
         max_positives=None,
         negative_ratio=2.0,
@@ -139,7 +139,9 @@ def test_context_segmenter_trains_saves_and_loads(
     )
     model.fit(train_features, cooccurrence(train_features, 40))
     assert (
-        model.unary_.n_features == model.n_inputs == len(names) + 4 * model.context_columns_.sum()
+        model.unary_.n_features
+        == model.n_inputs
+        == len(names) + 4 * model.context_columns_.sum() + 5
     )
     model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
     loaded = BoostedCRFSegmenter.load(
@@ -205,3 +207,35 @@ def test_auto_context_and_normal_term_segmenter_trains_saves_and_loads(
     manifest.write_text(json.dumps(data))
     with pytest.raises(ModelError, match=r"expected \['first_stage', 'unary'\]"):
         BoostedCRFSegmenter.load(tmp_path / "floor", category, names, cache.extractor.config_hash)
+
+
+def test_second_ring_pairs_regions_two_steps_apart():
+    from rlseg_core.regions.reductions import second_ring
+
+    # a chain 0-1-2-3 with 4 hanging on 1, and a triangle 5-6-7 (all one step apart)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [1, 4], [5, 6], [6, 7], [5, 7]])
+    region, other = second_ring(edges, 8)
+    pairs = set(zip(region.tolist(), other.tolist(), strict=True))
+    assert pairs == {(0, 2), (0, 4), (2, 0), (2, 4), (4, 0), (4, 2), (1, 3), (3, 1)}
+    assert list(region) == sorted(region)
+    assert second_ring(np.zeros((0, 2), int), 3)[0].size == 0
+
+
+def test_vertical_ring_context_weighs_the_second_ring_by_pixels():
+    from rlseg_core.regions.reductions import second_ring_vertical_means
+
+    # chain 0-1-2-3 of rising heights: 2 is two steps above 0, 3 two steps above 1
+    edges = np.array([[0, 1], [1, 2], [2, 3]])
+    values = np.array([[1.0], [2.0], [4.0], [8.0]])
+    height = np.array([0.0, 1.0, 2.0, 3.0])
+    above, below = second_ring_vertical_means(edges, np.array([1, 1, 1, 1]), values, height)
+    assert np.allclose(above[:, 0], [4.0, 8.0, 4.0, 8.0])  # 2 and 3 have none above: own
+    assert np.allclose(below[:, 0], [1.0, 2.0, 1.0, 2.0])  # 0 and 1 have none below: own
+    star = np.array([[0, 1], [1, 2], [1, 3]])  # 2 and 3 are both two steps above 0
+    star_above, _ = second_ring_vertical_means(star, np.array([1, 1, 1, 3]), values, height)
+    assert np.isclose(star_above[0, 0], (1 * 4.0 + 3 * 8.0) / 4)
+    f = chain_features([1, 1, 2, 2], sizes=[10, 10, 20, 20])
+    f.X = values.astype(np.float32)
+    f.xyz_mean = np.column_stack([np.zeros(4), -height, np.zeros(4)]).astype(np.float32)
+    rows = design_matrix(f, np.array([True]), np.array([True]), ["vertical_ring"])
+    assert rows.shape == (4, 3) and np.allclose(rows[:, 1:], np.column_stack([above, below]))
