@@ -126,19 +126,25 @@ def _context(features, context: np.ndarray, kind: str) -> np.ndarray:
     (``"neighbours"``: ``(R, C)``; ``"vertical"``, and ``"vertical_ring"`` over the regions two
     steps away: above, then below, ``(R, 2C)``) or their frame mean (``"frame"``, ``(R, C)``)."""
     C = features.X[:, context].astype(np.float64)
-    height = features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
     if kind == "vertical":
-        return np.concatenate(
-            vertical_neighbour_means(features.edges, features.boundary, C, height), axis=1
+        above_below = vertical_neighbour_means(
+            features.edges, features.boundary, C, _heights(features)
         )
+        return np.concatenate(above_below, axis=1)
     if kind == "vertical_ring":
-        return np.concatenate(
-            second_ring_vertical_means(features.edges, features.pixel_count, C, height), axis=1
+        above_below = second_ring_vertical_means(
+            features.edges, features.pixel_count, C, _heights(features)
         )
+        return np.concatenate(above_below, axis=1)
     if kind == "neighbours":
         return neighbour_mean(features.edges, features.boundary, C)
     w = features.pixel_count.astype(np.float64)
     return np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape)
+
+
+def _heights(features) -> np.ndarray:
+    """``(R,)`` each region's mean 3D position along the up direction."""
+    return features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
 
 
 #: Columns :func:`auto_context` appends.
