@@ -441,20 +441,20 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/layout.py",
-        "gap = np.abs(((pos[:, None, 1:] - pos[None, wall, 1:]) * flat[None, wall]).sum(axis=2))",
-        "gap = ((pos[:, None, 1:] - pos[None, wall, 1:]) * flat[None, wall]).sum(axis=2)",
+        "gap = np.abs(((pos[known, None, 1:] - pos[None, wall, 1:]) * facing).sum(axis=2))",
+        "gap = ((pos[known, None, 1:] - pos[None, wall, 1:]) * facing).sum(axis=2)",
         ["regions/test_layout.py"],
     ),
     (
         "rlseg_core/regions/layout.py",
-        "out[:, 4] = np.abs((normals[:, 1:] * flat[wall][nearest]).sum(axis=1))",
-        "out[:, 4] = np.abs((normals[:, 1:] * flat[wall][0]).sum(axis=1))",
+        "out[known, 4] = np.abs((normals[known, 1:] * facing[nearest]).sum(axis=1))",
+        "out[known, 4] = np.abs((normals[known, 1:] * facing[0]).sum(axis=1))",
         ["regions/test_layout.py"],
     ),
     (
         "rlseg_core/regions/layout.py",
-        "        out[~known, 3:] = NO_WALL\n",
-        "",
+        "out[known, 3] = gap[np.arange(len(gap)), nearest]",
+        "out[:, 3] = gap[np.arange(len(gap)), nearest].mean()",
         ["regions/test_layout.py"],
     ),
     (

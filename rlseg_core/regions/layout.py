@@ -49,15 +49,14 @@ def room_layout(features, normals: np.ndarray) -> np.ndarray:
     pos = features.xyz_mean.astype(np.float64) @ gravity_basis(features.up).T
     known = np.isfinite(pos).all(axis=1)
     out = np.zeros((features.n_regions, len(LAYOUT_COLUMNS)))
+    out[:, 3:] = NO_WALL
     if not known.any():
-        out[:, 3:] = NO_WALL
         return out
-    height, forward = pos[:, 0], pos[:, 1]
-    out[:, 0] = np.nanmax(height[known]) - height
-    out[:, 1] = height - np.nanmin(height[known])
-    out[:, 2] = np.nanmax(forward[known]) - forward
+    height, forward = pos[known, 0], pos[known, 1]
+    out[known, 0] = height.max() - height
+    out[known, 1] = height - height.min()
+    out[known, 2] = forward.max() - forward
     normals = np.asarray(normals, np.float64)
-    flat = normals[:, 1:] / np.maximum(np.linalg.norm(normals[:, 1:], axis=1, keepdims=True), 1e-9)
     share = features.pixel_count / max(int(features.pixel_count.sum()), 1)
     wall = (
         (features.kinds == PLANE)
@@ -65,13 +64,12 @@ def room_layout(features, normals: np.ndarray) -> np.ndarray:
         & (np.abs(normals[:, 0]) < np.sin(np.radians(WALL_TILT_DEGREES)))
         & (share >= WALL_MIN_SHARE)
     )
-    if not wall.any():
-        out[:, 3:] = NO_WALL
-    else:
-        # (R, W): horizontal distance of each region's mean to each wall's plane
-        gap = np.abs(((pos[:, None, 1:] - pos[None, wall, 1:]) * flat[None, wall]).sum(axis=2))
-        nearest = np.argmin(np.nan_to_num(gap, nan=np.inf), axis=1)
-        out[:, 3] = gap[np.arange(len(gap)), nearest]
-        out[:, 4] = np.abs((normals[:, 1:] * flat[wall][nearest]).sum(axis=1))
-        out[~known, 3:] = NO_WALL
+    if wall.any():
+        facing = normals[wall, 1:]  # each wall's horizontal unit normal
+        facing /= np.maximum(np.linalg.norm(facing, axis=1, keepdims=True), 1e-9)
+        # (known regions, walls): horizontal distance of each region's mean to each wall's plane
+        gap = np.abs(((pos[known, None, 1:] - pos[None, wall, 1:]) * facing).sum(axis=2))
+        nearest = np.argmin(gap, axis=1)
+        out[known, 3] = gap[np.arange(len(gap)), nearest]
+        out[known, 4] = np.abs((normals[known, 1:] * facing[nearest]).sum(axis=1))
     return np.nan_to_num(out, nan=0.0)
