@@ -50,7 +50,9 @@ def test_segment_numpy_frame_in_metres_and_millimetres(scene_models, frame):
 
 
 def test_fill_labels_every_pixel_with_a_laid_category(scene_models, frame):
-    seg = Segmenter.load(scene_models, labels="wall,floor,sofa,chair")
+    # models trained on 24 sample frames: on this frame the wall and the table claim some
+    # regions and the floor and the chair none, so most pixels are left for the fill
+    seg = Segmenter.load(scene_models, labels="wall,floor,table,chair")
     plain, filled = (
         seg.segment(frame.rgb, frame.depth),
         seg.segment(frame.rgb, frame.depth, fill=True),
