@@ -64,16 +64,21 @@ def summing_matrix(groups: np.ndarray, n_groups: int):
     the same numbers as :func:`group_mean`'s sums, at a fraction of the cost when one grouping
     (a frame's pixels by region) serves many means.
     """
-    from scipy.sparse import csr_array
-
     groups = np.asarray(groups).ravel()
     items = np.flatnonzero(groups >= 0)
-    kept = groups[items]
-    if n_groups < 1 << 16:  # radix sort of small keys; the order within a group is kept
-        kept = kept.astype(np.uint16)
-    items = items[np.argsort(kept, kind="stable")]
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(kept, minlength=n_groups))])
-    return csr_array((np.ones(len(items)), items, indptr), shape=(n_groups, len(groups)))
+    return _grouped_rows(groups[items], n_groups, items, np.ones(len(items)), len(groups))
+
+
+def _grouped_rows(groups, n_groups: int, columns, data, n_columns: int):
+    """``(n_groups, n_columns)`` sparse matrix with ``data[k]`` at ``(groups[k], columns[k])``,
+    each row holding its entries in their given order (none summed with another), so that a
+    product with it adds them one by one in that order."""
+    from scipy.sparse import csr_array
+
+    keys = groups.astype(np.uint16) if n_groups < 1 << 16 else groups  # radix sort, stable
+    order = np.argsort(keys, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(groups, minlength=n_groups))])
+    return csr_array((data[order], columns[order], indptr), shape=(n_groups, n_columns))
 
 
 def neighbour_mean(edges: np.ndarray, weights: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -148,11 +153,19 @@ def _both_ways(edges: np.ndarray, weights: np.ndarray):
 
 def _mean_over(region, neighbour, w, values: np.ndarray) -> np.ndarray:
     """The ``w``-weighted mean of ``values[neighbour]`` grouped by ``region``; a region in no
-    pair keeps its own value."""
+    pair keeps its own value.
+
+    The sums are one product with the pairs' weight matrix, which adds each region's terms in
+    the pairs' order: the numbers of :func:`group_mean` over the gathered rows, without
+    gathering them.
+    """
     if len(region) == 0:
         return values.copy()
-    flat = values.reshape(len(values), -1)
-    mean, total = group_mean(region, flat[neighbour], len(values), w)
+    n = len(values)
+    flat = values.reshape(n, -1)
+    total = np.bincount(region, w, n)
+    sums = _grouped_rows(region, n, neighbour, w, n) @ flat
+    mean = sums / np.maximum(total, 1)[:, None]
     return np.where(total[:, None] > 0, mean, flat).reshape(values.shape)
 
 

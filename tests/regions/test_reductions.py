@@ -5,7 +5,12 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from rlseg_core.regions.reductions import components, connected_groups
+from rlseg_core.regions.reductions import (
+    components,
+    connected_groups,
+    group_mean,
+    neighbour_mean,
+)
 
 
 def _scipy_groups(n, edges):
@@ -38,6 +43,27 @@ def test_components_of_real_masks_match_scipy(train_features):
             if mask.any():
                 expected = np.unique(groups[mask], return_inverse=True)[1]
                 np.testing.assert_array_equal(comp[mask], expected)
+
+
+def test_neighbour_means_equal_group_means_of_the_gathered_rows(train_features):
+    """The weight-matrix product gives :func:`group_mean`'s numbers bit for bit, for one
+    column and many, and for pairs that come twice with other weights."""
+    rng = np.random.default_rng(0)
+    for features in train_features[:5]:
+        e = features.edges
+        twice = np.concatenate([e, e[: len(e) // 2]])
+        for edges in (e, twice):
+            w = rng.random(len(edges)) * 50
+            region = np.concatenate([edges[:, 0], edges[:, 1]])
+            other = np.concatenate([edges[:, 1], edges[:, 0]])
+            for values in (features.X, features.X[:, 3]):
+                values = np.asarray(values, np.float64)
+                flat = values.reshape(len(values), -1)
+                mean, total = group_mean(region, flat[other], len(values), np.concatenate([w, w]))
+                expected = np.where(total[:, None] > 0, mean, flat).reshape(values.shape)
+                got = neighbour_mean(edges, w, values)
+                assert got.shape == values.shape
+                np.testing.assert_array_equal(got, expected)
 
 
 def _context(registry, sample, frame_id, hole: bool = False):
