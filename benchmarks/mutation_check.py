@@ -162,7 +162,7 @@ MUTANTS = [
         "rlseg_core/regions/reductions.py",
         "codes = (groups * width)[:, None] + np.arange(width)",
         "codes = (groups * width)[:, None] + np.arange(width)[::-1]",
-        ["regions/test_context.py"],
+        ["regions/test_reductions.py"],
     ),
     (
         "rlseg_core/combine/canvas.py",
@@ -275,7 +275,7 @@ MUTANTS = [
         "rlseg_core/regions/reductions.py",
         "np.bincount(groups, terms[:, c], n_groups)",
         "np.bincount(groups, flat[:, c], n_groups)",
-        ["regions/test_context.py"],
+        ["regions/test_reductions.py"],
     ),
     (
         "rlseg_core/combine/mdp.py",
@@ -462,6 +462,24 @@ MUTANTS = [
         "if not X.flags.writeable and X.flags.owndata:",
         "if True:",
         ["io/test_model_files.py"],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "return csr_array((data[order], columns[order], indptr), shape=(n_groups, n_columns))",
+        "return csr_array((data, columns[order], indptr), shape=(n_groups, n_columns))",
+        ["regions/test_reductions.py"],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "sums = _grouped_rows(region, n, neighbour, w, n) @ flat",
+        "sums = _grouped_rows(neighbour, n, region, w, n) @ flat",
+        ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "    total = np.bincount(region, w, n)\n",
+        "    total = np.bincount(region, None, n).astype(np.float64)\n",
+        ["regions/test_reductions.py"],
     ),
 ]
 
