@@ -126,20 +126,22 @@ def _context(features, context: np.ndarray, kind: str) -> np.ndarray:
     (``"neighbours"``: ``(R, C)``; ``"vertical"``, and ``"vertical_ring"`` over the regions two
     steps away: above, then below, ``(R, 2C)``) or their frame mean (``"frame"``, ``(R, C)``)."""
     C = features.X[:, context].astype(np.float64)
-    if kind == "vertical":
-        above_below = vertical_neighbour_means(
-            features.edges, features.boundary, C, _heights(features)
-        )
-        return np.concatenate(above_below, axis=1)
-    if kind == "vertical_ring":
-        above_below = second_ring_vertical_means(
-            features.edges, features.pixel_count, C, _heights(features)
-        )
+    if kind in _ABOVE_AND_BELOW:
+        means, weights = _ABOVE_AND_BELOW[kind]
+        above_below = means(features.edges, getattr(features, weights), C, _heights(features))
         return np.concatenate(above_below, axis=1)
     if kind == "neighbours":
         return neighbour_mean(features.edges, features.boundary, C)
     w = features.pixel_count.astype(np.float64)
     return np.broadcast_to(w @ C / max(w.sum(), 1.0), C.shape)
+
+
+#: The kinds that split regions above and below: their means and the features' weights for them
+#: (the neighbours by shared boundary, the regions two steps away by pixel count).
+_ABOVE_AND_BELOW = {
+    "vertical": (vertical_neighbour_means, "boundary"),
+    "vertical_ring": (second_ring_vertical_means, "pixel_count"),
+}
 
 
 def _heights(features) -> np.ndarray:
