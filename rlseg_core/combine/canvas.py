@@ -4,15 +4,14 @@ Masks are sets of regions of one superpixel map, so the combination works on reg
 (weighted by their pixel counts) and is exact at pixel level. Background categories are laid
 first, then objects in a policy's order. A new segment ``B`` (a connected component of the
 new mask) takes the free regions it covers. Where it overlaps laid regions, one of
-:data:`OVERLAP_RULES` decides: ``"probability"`` (:data:`DEFAULT_OVERLAP`) gives each
-overlapped region to the category whose unary probability there is the larger, so the final
-map does not depend on the order; ``"margin"`` does the same with each category's probability
-shifted by its own learned decision threshold (the CRF's bias), so a rare object whose mask
-needs a low probability is compared at the confidence its own mask was cut at;
-``"posterior"`` compares each category's estimate of the share of the region's pixels that
-are the category (recalibrated on every region of held-out frames, so a rare category, whose
-unary is trained on a sample rich in its examples, does not claim regions by an inflated
-probability);
+:data:`OVERLAP_RULES` decides: ``"probability"`` gives each overlapped region to the category
+whose unary probability there is the larger, so the final map does not depend on the order;
+``"margin"`` does the same with each category's probability shifted by its own learned
+decision threshold (the CRF's bias), so a rare object whose mask needs a low probability is
+compared at the confidence its own mask was cut at; ``"posterior"`` (:data:`DEFAULT_OVERLAP`)
+compares each category's estimate of the share of the region's pixels that are the category
+(recalibrated on every region of held-out frames, so a rare category, whose unary is trained
+on a sample rich in its examples, does not claim regions by an inflated probability);
 ``"size_ratio"`` (the paper's) gives the overlap ``C`` with an existing segment ``A`` to the
 label whose ratio ``|C|/|A|`` or ``|C|/|B|`` is larger, so a small object lying on a large one
 (a pillow on a bed) wins its overlap.
@@ -32,10 +31,10 @@ OVERLAP_RULES = ("probability", "margin", "posterior", "size_ratio")
 SCORED_RULES = ("probability", "margin", "posterior")
 
 #: The rule of every run unless it says otherwise. Chosen by 2-fold validation over the 795
-#: train frames (``benchmarks/combination_validation.py``, every trainable category laid):
-#: pixel accuracy 51.4 vs 50.8, fwIoU 41.3 vs 41.1 and the paper's reward 0.385 vs 0.377 with
-#: ``"probability"`` (mIoU 19.8 vs 19.9, mean accuracy 27.1 vs 27.9); 44.3, 36.3 and 0.300
-#: with the paper's rule.
+#: train frames (``benchmarks/combination_validation.py``, every trainable category laid,
+#: ``combination_validation_ring.json``): pixel accuracy 52.4 vs 52.2, fwIoU 42.8 vs 42.8 and
+#: the paper's reward 0.401 vs 0.396 with ``"probability"`` (mIoU 20.9 vs 21.3, mean accuracy
+#: 27.9 vs 28.9); 47.0, 38.9 and 0.334 with the paper's rule.
 DEFAULT_OVERLAP = "posterior"
 
 
