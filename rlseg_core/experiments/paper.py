@@ -20,17 +20,6 @@ CONTROL_OBJECTS = [
     "bag",
 ]
 CONTROL_PAIRS = {"I": ("pillow", "chair"), "II": ("table", "chair")}
-PAPER_COLUMNS = [
-    "bedroom",
-    "bathroom",
-    "bookstore",
-    "dining_room",
-    "home_office",
-    "kitchen",
-    "living_room",
-    "office",
-    "classroom",
-]
 
 
 def paper_table() -> dict[str, dict[str, float | None]]:

@@ -181,11 +181,6 @@ class RGBDFrame:
         """``(H, W)`` of the frame."""
         return self.rgb.shape[:2]
 
-    @property
-    def valid_depth(self) -> np.ndarray:
-        """Boolean mask of pixels with measured depth."""
-        return np.isfinite(self.depth) & (self.depth > 0)
-
 
 def _hw(shape) -> str:
     return f"{shape[1]}x{shape[0]}" if len(shape) >= 2 else str(shape)
