@@ -1,7 +1,8 @@
 """Does focusing on a task's labels help? Per scene, the IoU of the scene's classes when only
 they are segmented (the background and the scene's objects, the pack's learned policy of the
 scene) against the same classes in the 40-class map (every trained category, the fixed order
-by training frequency), on the scene's NYUv2 test frames, with the installed pack.
+by training frequency, the regions no mask covers filled as by default), on the scene's NYUv2
+test frames, with the installed pack.
 
 Run: ``python benchmarks/subset_vs_all.py --cache CACHE [--scenes bedroom,kitchen] [--jobs 2]``
 (writes ``benchmarks/results/subset_vs_all.json``).
@@ -45,7 +46,9 @@ def main() -> None:
         confusions["all 39"] = confusions["scene only"].copy()
         for obs in observations:
             for name, plan in (("scene only", focused), ("all 39", everything)):
-                episode, _ = play_policy(obs, plan.policy, plan.played, plan.allowed)
+                episode, _ = play_policy(
+                    obs, plan.policy, plan.played, plan.allowed, fill=plan.complete
+                )
                 confusions[name] += region_confusion(
                     obs.features.label_hist, episode.canvas.label, n
                 )

@@ -17,7 +17,7 @@ import numpy as np
 
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.mdp import observe
-from rlseg_core.combine.plan import plan_run
+from rlseg_core.combine.plan import chosen_fill, plan_run
 from rlseg_core.combine.play import segment_observation
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.config.registry import Registry
@@ -72,9 +72,11 @@ class Segmenter:
         policy,
         allowed,
         scenario: Scenario,
+        complete: bool = False,
     ):
         self.registry, self.extractor, self.models = registry, extractor, models
         self.policy, self.allowed, self.scenario = policy, allowed, scenario
+        self.complete = complete
 
     @classmethod
     def load(
@@ -124,7 +126,9 @@ class Segmenter:
     @classmethod
     def from_plan(cls, registry: Registry, extractor: FeatureExtractor, plan) -> Segmenter:
         """A segmenter of a resolved :class:`~rlseg_core.combine.plan.RunPlan`."""
-        return cls(registry, extractor, plan.models, plan.policy, plan.allowed, plan.played)
+        return cls(
+            registry, extractor, plan.models, plan.policy, plan.allowed, plan.played, plan.complete
+        )
 
     def segment(
         self,
@@ -133,7 +137,7 @@ class Segmenter:
         intrinsics: Intrinsics | dict | None = None,
         depth_scale: float = 1000.0,
         steps: int | None = None,
-        fill: bool = False,
+        fill: bool | None = None,
     ) -> Segmentation:
         """Segment one frame.
 
@@ -149,9 +153,10 @@ class Segmenter:
             Of the input frame; default NYUv2's colour camera scaled to the input width.
         steps : int, optional
             Lay only the first ``steps`` objects.
-        fill : bool
+        fill : bool, optional
             Give the pixels no laid mask covers the most probable laid category (a complete
-            map, e.g. for all 40 classes), instead of 0.
+            map), instead of 0. Default: when the segmenter lays every trained category (loaded
+            without ``labels`` and ``scene``, or with ``labels="all"``), not for a subset.
         """
         rgb, depth = np.asarray(rgb), _metres(np.asarray(depth), depth_scale)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
@@ -167,7 +172,7 @@ class Segmenter:
         features = self.extractor.extract(RGBDFrame(rgb, depth, k))
         obs = observe(features, self.models)
         label, order, maps = segment_observation(
-            obs, self.policy, self.scenario, self.allowed, steps, fill
+            obs, self.policy, self.scenario, self.allowed, steps, chosen_fill(fill, self.complete)
         )
         back = (
             (lambda a: a)

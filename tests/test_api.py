@@ -65,6 +65,21 @@ def test_fill_labels_every_pixel_with_a_laid_category(scene_models, frame):
     assert np.array_equal(filled.steps[-1], plain.label)  # the steps are the maps before the fill
 
 
+def test_every_trained_category_gives_a_complete_map_by_default(scene_models, frame):
+    # loaded without labels (or with "all"), the map is filled unless asked not to be; with
+    # the background alone laid (steps=0), the regions of the frame's objects are left over
+    for seg in (Segmenter.load(scene_models), Segmenter.load(scene_models, labels="all")):
+        assert seg.complete and len(seg.scenario.names) == 7
+        complete, holes = (
+            seg.segment(frame.rgb, frame.depth, steps=0),
+            seg.segment(frame.rgb, frame.depth, steps=0, fill=False),
+        )
+        assert not (complete.label == 0).any() and (holes.label == 0).any()
+        kept = holes.label > 0
+        assert np.array_equal(complete.label[kept], holes.label[kept])
+    assert not Segmenter.load(scene_models, labels="wall,floor,sofa").complete
+
+
 def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, sample):
     labels = "wall,floor,ceiling,sofa,table,chair"
     size_ratio = Segmenter.load(scene_models, labels=labels, overlap="size_ratio")

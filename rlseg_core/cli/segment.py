@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -89,6 +90,7 @@ def _segment_file(args, segmenter) -> None:
 
 def cmd_segment(args) -> int:
     from rlseg_core.combine.mdp import observe
+    from rlseg_core.combine.plan import chosen_fill
     from rlseg_core.combine.play import play_policy
     from rlseg_core.inference import Segmenter
     from rlseg_core.io.label_images import write_label_png
@@ -106,13 +108,13 @@ def cmd_segment(args) -> int:
     split = args.split if any(r.split for r in dataset.records) else "all"  # unsplit folders
     dataset = dataset.subset(split, scenes=args.scene_filter)
     features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
-    n = len(registry.class_names)
+    n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
         out = Path(args.output) / f"{dataset.ids[k]}.png"
         obs = observe(f, {name: plan.models[name] for name in plan.played.names})
         episode, order = play_policy(
-            obs, plan.policy, plan.played, plan.allowed, args.steps, fill=args.fill
+            obs, plan.policy, plan.played, plan.allowed, args.steps, fill=fill
         )
         write_label_png(out, episode.canvas.pixels(), dataset[k].rgb, registry.class_names)
         tqdm.write(f"{out}: {' > '.join(plan.played.background + order)}")
@@ -131,7 +133,9 @@ def cmd_segment(args) -> int:
 
 def cmd_evaluate(args) -> int:
 
+    from rlseg_core.combine.plan import chosen_fill
     from rlseg_core.combine.play import play_policy
+    from rlseg_core.config.registry import asks_for_every
     from rlseg_core.experiments.scenes import observe_frames
     from rlseg_core.metrics import region_confusion, scores
 
@@ -142,15 +146,14 @@ def cmd_evaluate(args) -> int:
     dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
     frames = cache.load_all(dataset, jobs=args.jobs)
     observations = observe_frames(frames, plan.models, jobs=args.jobs)
-    n = len(registry.class_names)
+    n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for obs in observations:
         if obs.features.label_hist is None:
             raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
-        episode, _ = play_policy(obs, policy, plan.played, plan.allowed, fill=args.fill)
+        episode, _ = play_policy(obs, policy, plan.played, plan.allowed, fill=fill)
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
-    every = isinstance(args.labels, str) and args.labels.strip() == "all"
-    if every:
+    if asks_for_every(args.labels):
         ids = list(range(1, n + 1))
     else:
         ids = [registry.category(name).class_id for name in scenario.names]
@@ -160,7 +163,7 @@ def cmd_evaluate(args) -> int:
         "split": args.split,
         "frames": len(observations),
         "policy": policy.name,
-        "fill": bool(args.fill),
+        "fill": fill,
         "overlap": plan.played.overlap,
         "categories": scenario.names,
         **measured,
@@ -204,8 +207,10 @@ def _add_choice_options(p) -> None:
     add_overlap_option(p)
     p.add_argument(
         "--fill",
-        action="store_true",
-        help="give pixels no laid mask covers the most probable laid category (default: 0)",
+        action=argparse.BooleanOptionalAction,
+        help="give pixels no laid mask covers the most probable laid category, for a complete "
+        "map (default: on when every trained category is laid, i.e. without --labels and "
+        "--scene or with --labels all; off for a subset or a scene, whose map leaves them 0)",
     )
 
 

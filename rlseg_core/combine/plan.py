@@ -16,6 +16,7 @@ from pathlib import Path
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import Policy, choose_policy
 from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.config.registry import asks_for_every
 from rlseg_core.errors import ParameterError
 from rlseg_core.io.pack import models_folder, read_pack, scene_policy_file
 from rlseg_core.segmenter.training import load_models, trained_categories
@@ -36,6 +37,11 @@ class RunPlan:
         Indices of the played actions a learned policy may take (None: all).
     played : Scenario
         The scenario the policy plays (a policy file's own action set).
+    complete : bool
+        Whether the run lays every trained category (no label subset or scene, or the labels
+        ``"all"``): its map is then complete by default, the regions no mask covers filled
+        (:meth:`~rlseg_core.combine.mdp.Episode.fill_leftovers`), while a subset's or a
+        scene's leaves them unlabelled ("none of these").
     """
 
     models_dir: Path
@@ -44,6 +50,7 @@ class RunPlan:
     policy: Policy
     allowed: list[int] | None
     played: Scenario
+    complete: bool
 
 
 def plan_run(
@@ -76,4 +83,11 @@ def plan_run(
         policy_file = scene_policy_file(folder, scene)
         policy = "fixed" if policy_file is None else None
     chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
-    return RunPlan(folder, scenario, loaded, chosen, allowed, played)
+    complete = scene is None and (labels is None or asks_for_every(labels))
+    return RunPlan(folder, scenario, loaded, chosen, allowed, played, complete)
+
+
+def chosen_fill(fill: bool | None, complete: bool) -> bool:
+    """Whether to fill the regions no mask covers: ``fill``, or by default (None) when the run
+    lays every trained category (``complete``, see :class:`RunPlan`)."""
+    return complete if fill is None else bool(fill)

@@ -474,7 +474,7 @@ class Registry:
         ``scene`` (the background and the scene's objects), else every ``trained`` category.
         With ``trained`` (the categories that have a model), ``"all"`` keeps only those.
         """
-        if isinstance(labels, str) and labels.strip() == "all":
+        if asks_for_every(labels):
             return [n for n in self.categories if trained is None or n in set(trained)]
         if labels is not None:
             return self.select(labels)
@@ -498,6 +498,11 @@ class Registry:
     def restrict_labels(self, label: np.ndarray, categories: Iterable[str]) -> np.ndarray:
         """``label`` with every class outside ``categories`` set to 0 (unlabelled)."""
         return self.label_map(categories)[label]
+
+
+def asks_for_every(labels) -> bool:
+    """Whether a label subset option is ``"all"`` (every category)."""
+    return isinstance(labels, str) and labels.strip() == "all"
 
 
 def _checked_category(

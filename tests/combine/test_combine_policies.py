@@ -442,6 +442,14 @@ def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
     assert main(["evaluate", *argv[1:-2], "--json", "--fill"]) == 0
     filled = json.loads(capsys.readouterr().out)
     assert filled["fill"] is True and filled["pixel_accuracy"] > measured["pixel_accuracy"]
+    # every trained category laid: a complete map unless --no-fill
+    every = ["all" if a == "wall,floor,sofa,chair" else a for a in argv[1:-2]]
+    assert main(["evaluate", *every, "--json"]) == 0
+    complete = json.loads(capsys.readouterr().out)
+    assert main(["evaluate", *every, "--json", "--no-fill"]) == 0
+    holes = json.loads(capsys.readouterr().out)
+    assert complete["fill"] is True and holes["fill"] is False and len(holes["categories"]) == 7
+    assert complete["pixel_accuracy"] > holes["pixel_accuracy"]
 
 
 def test_lspi_orders_all_37_objects_of_the_40_class_map(registry):
