@@ -191,6 +191,12 @@ VARIANTS = {
         **ALL_BLOCKS,
         "context": ["vertical", "vertical_ring"],
     },
+    "hgb, all data, bias up to +4, every feature block, above and below, two rings, 200 trees": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+        "n_estimators": 200,
+    },
 }
 
 

@@ -481,6 +481,18 @@ MUTANTS = [
         "    total = np.bincount(region, None, n).astype(np.float64)\n",
         ["regions/test_reductions.py"],
     ),
+    (
+        "rlseg_core/combine/plan.py",
+        "complete = scene is None and (labels is None or asks_for_every(labels))",
+        "complete = scene is None and labels is None",
+        ["test_api.py", "combine/test_combine_policies.py"],
+    ),
+    (
+        "rlseg_core/combine/plan.py",
+        "return complete if fill is None else bool(fill)",
+        "return bool(fill)",
+        ["test_api.py", "combine/test_combine_policies.py"],
+    ),
 ]
 
 

@@ -61,7 +61,9 @@ class Segmentation:
 class Segmenter:
     """Trained category segmenters and a combination policy, ready for frame after frame.
 
-    Use :meth:`load` to build one.
+    Use :meth:`load` to build one. ``complete`` says whether it lays every trained category
+    (loaded without labels and scene, or with ``labels="all"``); its maps are then filled by
+    default (see :meth:`segment`).
     """
 
     def __init__(
