@@ -197,6 +197,13 @@ VARIANTS = {
         "context": ["vertical", "vertical_ring"],
         "n_estimators": 200,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, 200 trees at rate 0.15": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+        "n_estimators": 200,
+        "hgb_learning_rate": 0.15,
+    },
 }
 
 

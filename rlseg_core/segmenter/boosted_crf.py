@@ -64,7 +64,9 @@ class BoostedCRFSegmenter:
         Unary classifier: AdaBoost on shallow trees, or histogram gradient boosting.
     n_estimators, max_depth, learning_rate
         Boosting rounds, tree depth (0: unlimited, histogram gradient boosting only) and the
-        AdaBoost learning rate (histogram gradient boosting uses 0.1).
+        AdaBoost learning rate.
+    hgb_learning_rate : float
+        Histogram gradient boosting's learning rate (shrinkage of each tree).
     max_leaf_nodes : int
         Leaves per histogram-gradient-boosting tree.
     min_samples_leaf, l2_regularization
@@ -149,6 +151,7 @@ class BoostedCRFSegmenter:
         n_estimators: int = 100,
         max_depth: int = 2,
         learning_rate: float = 0.5,
+        hgb_learning_rate: float = 0.1,
         max_leaf_nodes: int = 31,
         min_samples_leaf: int = 20,
         l2_regularization: float = 0.0,
@@ -186,6 +189,7 @@ class BoostedCRFSegmenter:
             n_estimators=int(n_estimators),
             max_depth=int(max_depth),
             learning_rate=float(learning_rate),
+            hgb_learning_rate=float(hgb_learning_rate),
             max_leaf_nodes=int(max_leaf_nodes),
             min_samples_leaf=int(min_samples_leaf),
             l2_regularization=float(l2_regularization),
@@ -216,6 +220,8 @@ class BoostedCRFSegmenter:
         if (
             self.params["n_estimators"] < 1
             or self.params["max_depth"] < 0
+            or not 0 < self.params["learning_rate"] < np.inf
+            or not 0 < self.params["hgb_learning_rate"] < np.inf
             or not 0 < self.params["holdout"] < 1
             or self.params["auto_context_folds"] == 1
             or self.params["auto_context_folds"] < 0
@@ -227,8 +233,9 @@ class BoostedCRFSegmenter:
             or self.params["hard_negatives"] < 0
         ):
             raise ParameterError(
-                f"{where}: n_estimators must be >= 1, max_depth >= 0, min_samples_leaf >= 1, "
-                "l2_regularization >= 0, hard_negatives >= 0, holdout in (0, 1), and "
+                f"{where}: n_estimators must be >= 1, max_depth >= 0, learning_rate and "
+                "hgb_learning_rate > 0, min_samples_leaf >= 1, l2_regularization >= 0, "
+                "hard_negatives >= 0, holdout in (0, 1), and "
                 "auto_context_folds and calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
@@ -270,7 +277,7 @@ class BoostedCRFSegmenter:
                 max_leaf_nodes=p["max_leaf_nodes"],
                 min_samples_leaf=p["min_samples_leaf"],
                 l2_regularization=p["l2_regularization"],
-                learning_rate=0.1,
+                learning_rate=p["hgb_learning_rate"],
                 early_stopping=p["early_stopping"],
                 validation_fraction=0.1,
                 n_iter_no_change=10,
