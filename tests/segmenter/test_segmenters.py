@@ -385,6 +385,8 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cach
         {"class_weight": "inverse"},
         {"min_samples_leaf": 0},
         {"l2_regularization": -1.0},
+        {"hgb_learning_rate": 0.0},
+        {"learning_rate": -0.5},
         {"hard_negatives": -0.5},
         {"calibration_folds": 1},
         {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
@@ -411,6 +413,21 @@ def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, trai
     assert losses["pixels"] < losses["none"]
     with pytest.raises(ParameterError, match="example_weight 'area'"):
         BoostedCRFSegmenter(registry.category("chair"), names, example_weight="area")
+
+
+def test_a_larger_hgb_learning_rate_fits_the_examples_in_fewer_trees(
+    registry, cache, train_features
+):
+    from sklearn.metrics import log_loss
+
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    X, y = region_examples(train_features, 5, cooc, np.random.default_rng(0))
+    losses = {}
+    for rate in (0.05, 0.3):
+        model = chair_hgb(registry, names, n_estimators=10, hgb_learning_rate=rate)
+        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
+        losses[rate] = log_loss(y, 1 / (1 + np.exp(-unary.decision_function(X))))
+    assert losses[0.3] < losses[0.05]
 
 
 def test_hardest_negatives_are_the_top_scoring_undrawn_candidates(train_features):
