@@ -204,6 +204,12 @@ VARIANTS = {
         "n_estimators": 200,
         "hgb_learning_rate": 0.15,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, trees of 15 leaves": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+        "max_leaf_nodes": 15,
+    },
 }
 
 
