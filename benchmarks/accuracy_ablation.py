@@ -12,6 +12,7 @@ Run: ``python benchmarks/accuracy_ablation.py --cache CACHE [--variants a,b] [--
 
 from __future__ import annotations
 
+import shlex
 import sys
 import tempfile
 import time
@@ -254,7 +255,7 @@ def validate(registry, cache, splits, names, jobs) -> tuple[list[dict], float]:
 
 def main():
     p = parser(__doc__, "accuracy_ablation.json")
-    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--cache", type=Path, help="the feature cache (required unless --markdown)")
     p.add_argument(
         "--categories",
         default=",".join(SHOWN),
@@ -285,7 +286,10 @@ def main():
     )
     args = p.parse_args()
     if args.markdown:
-        return markdown(args.results, args.markdown, args.test, args.before)
+        command = "python " + shlex.join(sys.argv)
+        return markdown(args.results, args.markdown, args.test, args.before, command)
+    if args.cache is None:
+        p.error("--cache is required to measure")
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
     names = registry.select(
@@ -340,9 +344,12 @@ def main():
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 
 
-def markdown(results: list[Path], target: Path, test: Path | None, before: list[str]) -> None:
+def markdown(
+    results: list[Path], target: Path, test: Path | None, before: list[str], regenerate: str
+) -> None:
     """``target``: the validation rows of every results file, and the test numbers of the chosen
-    configuration beside earlier ones (``before``: ``LABEL=binary_jaccard.json`` entries)."""
+    configuration beside earlier ones (``before``: ``LABEL=binary_jaccard.json`` entries), made
+    by the command ``regenerate``."""
     from rlseg_core.io.atomic import read_json, write_text
 
     runs = [read_json(p, "ablation results", ValueError) for p in results]
@@ -367,11 +374,15 @@ def markdown(results: list[Path], target: Path, test: Path | None, before: list[
         "work, so their training times overstate the cost (compare the train s of the runs "
         "beside them; the pack's build times the chosen one on an idle machine); the "
         "chosen configuration's run was repeated on an idle machine (the same scores, 781 s "
-        "instead of the 1376 s first measured), the time to compare the last runs with. Made "
-        "by:",
+        "instead of the 1376 s first measured), the time to compare the last runs with. The "
+        "200-tree run was made on another machine, its second fold beside a test run, so its "
+        "training time compares with none of the others; the runs after it were made on that "
+        "machine, the output of those written elsewhere copied into `benchmarks/results/`. Made "
+        "by (the table itself by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],
+        regenerate,
         "```",
         "",
         "| variant | features | validation | categories | unary | CRF | "
