@@ -211,6 +211,11 @@ VARIANTS = {
         "context": ["vertical", "vertical_ring"],
         "max_leaf_nodes": 15,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings and the frame's means": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring", "frame"],
+    },
 }
 
 
