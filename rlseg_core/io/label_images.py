@@ -73,10 +73,8 @@ def overlay_with_legend(
         top, left = pad + (i % per_column) * row, w + pad + (i // per_column) * column_w
         out[top + 1 : top + row - 1, left : left + row - 2] = palette[c]
         baseline = top + row - max(int(round(3 * scale)), 2)
-        cv2.putText(
-            out, text, (left + row + pad, baseline), cv2.FONT_HERSHEY_SIMPLEX, font,
-            LEGEND_TEXT, 1, cv2.LINE_AA,
-        )  # fmt: skip
+        origin = (left + row + pad, baseline)
+        cv2.putText(out, text, origin, cv2.FONT_HERSHEY_SIMPLEX, font, LEGEND_TEXT, 1, cv2.LINE_AA)
     return out
 
 
