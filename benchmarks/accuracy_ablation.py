@@ -216,6 +216,12 @@ VARIANTS = {
         **ALL_BLOCKS,
         "context": ["vertical", "vertical_ring", "frame"],
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, >= 20000 negatives": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+        "min_negatives": 20000,
+    },
 }
 
 
