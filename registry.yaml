@@ -77,15 +77,16 @@ defaults:
   superpixelizer_params: {}
   # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen by
   # validation on the train frames (benchmarks/accuracy_ablation.py): histogram gradient
-  # boosting on every positive region and 3 negatives per positive, but at least 40000, from
-  # every train frame; unary threshold shifts up to +4 logits (2-fold validation over the 795
+  # boosting on every positive region and 3 negatives per positive, but at least 20000, from
+  # every train frame (2-fold, 29 categories: CRF 23.2 vs 22.8 with at least 40000, a quarter
+  # less training); unary threshold shifts up to +4 logits (2-fold validation over the 795
   # train frames: 18.7 vs 17.7 with the segmenter's own grid, which stops at +1); the
   # boundary-weighted means of the colour, geometry and perspective features of the neighbours
   # above a region in 3D and of those below it as context, over its neighbours and over the
   # regions two steps away (the same validation, 29 categories: CRF 22.8 with both rings, 22.1
   # with the neighbours alone, 21.3 with all neighbours' mean and 20.0 without context).
   segmenter_params: {classifier: hgb, n_estimators: 300, max_depth: 6, max_leaf_nodes: 31,
-                     max_positives: null, negative_ratio: 3.0, min_negatives: 40000,
+                     max_positives: null, negative_ratio: 3.0, min_negatives: 20000,
                      negative_frames: all, context: [vertical, vertical_ring],
                      bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
   feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]
