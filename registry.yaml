@@ -78,8 +78,7 @@ defaults:
   # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen by
   # validation on the train frames (benchmarks/accuracy_ablation.py): histogram gradient
   # boosting on every positive region and 3 negatives per positive, but at least 20000, from
-  # every train frame (2-fold, 29 categories: CRF 23.2 vs 22.8 with at least 40000, a quarter
-  # less training); unary threshold shifts up to +4 logits (2-fold validation over the 795
+  # every train frame (2-fold, 29 categories: CRF 23.2 vs 22.8 with at least 40000); unary threshold shifts up to +4 logits (2-fold validation over the 795
   # train frames: 18.7 vs 17.7 with the segmenter's own grid, which stops at +1); the
   # boundary-weighted means of the colour, geometry and perspective features of the neighbours
   # above a region in 3D and of those below it as context, over its neighbours and over the
