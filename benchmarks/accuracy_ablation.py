@@ -222,6 +222,13 @@ VARIANTS = {
         "context": ["vertical", "vertical_ring"],
         "min_negatives": 20000,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, >= 20000 negatives, 63 bins": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+        "min_negatives": 20000,
+        "max_bins": 63,
+    },
 }
 
 

@@ -72,6 +72,9 @@ class BoostedCRFSegmenter:
     min_samples_leaf, l2_regularization
         Histogram gradient boosting only: examples a leaf holds at least, and the L2 penalty
         on leaf values (scikit-learn's parameters).
+    max_bins : int
+        Histogram gradient boosting only: bins each feature is cut into before boosting
+        (2 to 255; scikit-learn's parameter). Fewer bins make each tree faster to grow.
     early_stopping : bool
         Histogram gradient boosting only: stop adding trees once the loss on a tenth of the
         examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
@@ -155,6 +158,7 @@ class BoostedCRFSegmenter:
         max_leaf_nodes: int = 31,
         min_samples_leaf: int = 20,
         l2_regularization: float = 0.0,
+        max_bins: int = 255,
         early_stopping: bool = False,
         feature_blocks: Sequence[str] | None = None,
         context: Sequence[str] = (),
@@ -193,6 +197,7 @@ class BoostedCRFSegmenter:
             max_leaf_nodes=int(max_leaf_nodes),
             min_samples_leaf=int(min_samples_leaf),
             l2_regularization=float(l2_regularization),
+            max_bins=int(max_bins),
             early_stopping=bool(early_stopping),
             feature_blocks=list(feature_blocks) if feature_blocks else None,
             context=check_context(context, where),
@@ -229,13 +234,14 @@ class BoostedCRFSegmenter:
             or self.params["calibration_folds"] < 0
             or self.params["min_samples_leaf"] < 1
             or self.params["l2_regularization"] < 0
+            or not 2 <= self.params["max_bins"] <= 255
             or not np.isfinite(self.params["hard_negatives"])
             or self.params["hard_negatives"] < 0
         ):
             raise ParameterError(
                 f"{where}: n_estimators must be >= 1, max_depth >= 0, learning_rate and "
                 "hgb_learning_rate > 0, min_samples_leaf >= 1, l2_regularization >= 0, "
-                "hard_negatives >= 0, holdout in (0, 1), and "
+                "max_bins in [2, 255], hard_negatives >= 0, holdout in (0, 1), and "
                 "auto_context_folds and calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
@@ -277,6 +283,7 @@ class BoostedCRFSegmenter:
                 max_leaf_nodes=p["max_leaf_nodes"],
                 min_samples_leaf=p["min_samples_leaf"],
                 l2_regularization=p["l2_regularization"],
+                max_bins=p["max_bins"],
                 learning_rate=p["hgb_learning_rate"],
                 early_stopping=p["early_stopping"],
                 validation_fraction=0.1,

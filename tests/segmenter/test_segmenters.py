@@ -386,6 +386,8 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cach
         {"min_samples_leaf": 0},
         {"l2_regularization": -1.0},
         {"hgb_learning_rate": 0.0},
+        {"max_bins": 1},
+        {"max_bins": 256},
         {"learning_rate": -0.5},
         {"hard_negatives": -0.5},
         {"calibration_folds": 1},
@@ -428,6 +430,21 @@ def test_a_larger_hgb_learning_rate_fits_the_examples_in_fewer_trees(
         unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
         losses[rate] = log_loss(y, 1 / (1 + np.exp(-unary.decision_function(X))))
     assert losses[0.3] < losses[0.05]
+
+
+def test_fewer_bins_cut_each_feature_at_fewer_thresholds(registry, cache, train_features):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+    distinct = {}
+    for bins in (4, 255):
+        model = chair_hgb(registry, names, n_estimators=20, max_bins=bins)
+        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
+        split = unary.left >= 0
+        per_feature = [
+            len(np.unique(unary.threshold[split & (unary.feature == j)]))
+            for j in np.unique(unary.feature[split])
+        ]
+        distinct[bins] = max(per_feature)
+    assert distinct[4] <= 3 < distinct[255]  # 4 bins leave 3 places to cut a feature
 
 
 def test_hardest_negatives_are_the_top_scoring_undrawn_candidates(train_features):
