@@ -229,6 +229,12 @@ VARIANTS = {
         "min_negatives": 20000,
         "max_bins": 63,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, >= 10000 negatives": {
+        **CHOSEN,
+        **ALL_BLOCKS,
+        "context": ["vertical", "vertical_ring"],
+        "min_negatives": 10000,
+    },
 }
 
 
