@@ -66,6 +66,8 @@ ALL_BLOCKS = {"feature_blocks": None}
 SIX_BLOCKS = ["colour", "texture", "local_pattern", "geometry", "surface_shape", "perspective"]
 TEXTONS = {"feature_blocks": [*SIX_BLOCKS, "texton"]}
 BOTH_TEXTONS = {"feature_blocks": [*SIX_BLOCKS, "texton", "geometry_texton"]}
+#: The default's context: the neighbours above and below, one and two steps away.
+TWO_RINGS = {**CHOSEN, **ALL_BLOCKS, "context": ["vertical", "vertical_ring"]}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -188,27 +190,19 @@ VARIANTS = {
         "context": ["vertical", "room"],
     },
     "hgb, all data, bias up to +4, every feature block, above and below, one and two steps away": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
     },
     "hgb, all data, bias up to +4, every feature block, above and below, two rings, 200 trees": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
         "n_estimators": 200,
     },
     "hgb, all data, bias up to +4, every feature block, two rings, 200 trees at rate 0.15": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
         "n_estimators": 200,
         "hgb_learning_rate": 0.15,
     },
     "hgb, all data, bias up to +4, every feature block, two rings, trees of 15 leaves": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
         "max_leaf_nodes": 15,
     },
     "hgb, all data, bias up to +4, every feature block, two rings and the frame's means": {
@@ -217,22 +211,16 @@ VARIANTS = {
         "context": ["vertical", "vertical_ring", "frame"],
     },
     "hgb, all data, bias up to +4, every feature block, two rings, >= 20000 negatives": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
         "min_negatives": 20000,
     },
     "hgb, all data, bias up to +4, every feature block, two rings, >= 20000 negatives, 63 bins": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
         "min_negatives": 20000,
         "max_bins": 63,
     },
     "hgb, all data, bias up to +4, every feature block, two rings, >= 10000 negatives": {
-        **CHOSEN,
-        **ALL_BLOCKS,
-        "context": ["vertical", "vertical_ring"],
+        **TWO_RINGS,
         "min_negatives": 10000,
     },
 }
