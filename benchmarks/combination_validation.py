@@ -6,9 +6,11 @@ reused when current), and the test frames are never read. Every category that ea
 part can train is laid (``--categories``: ``all`` or a comma-separated list), the
 background first and the objects by how many fitting frames contain them (the ``fixed`` order
 of a label subset). Each combination (overlap rule, with or without filling the regions no mask
-covers) is scored over the pooled validation frames: pixel accuracy, mean class accuracy, mIoU
-and fwIoU (percent, over the laid classes), and the paper's reward (the frequency-weighted
-Jaccard of the map) after the background, after the first object and after every object.
+covers; with the default rule, each of ``--presence-thresholds``: a component whose presence
+``P(B | CC)`` is below it is not laid) is scored over the pooled validation frames: pixel
+accuracy, mean class accuracy, mIoU and fwIoU (percent, over the laid classes), and the
+paper's reward (the frequency-weighted Jaccard of the map) after the background, after the
+first object and after every object.
 Run: ``python benchmarks/combination_validation.py --cache CACHE --models-root DIR [--jobs 2]``.
 """
 
@@ -21,7 +23,7 @@ import numpy as np
 from accuracy_ablation import validation_folds
 from common import parser, print_table, save
 
-from rlseg_core.combine.canvas import OVERLAP_RULES
+from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
 from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
@@ -33,8 +35,11 @@ from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
 from rlseg_core.segmenter.training import trainable_categories
 
-#: Every combination measured: (overlap rule, fill the leftover regions).
+#: Every overlap rule measured, with and without filling the leftover regions.
 COMBINATIONS = [(rule, fill) for rule in OVERLAP_RULES for fill in (False, True)]
+
+#: Presence thresholds measured with the default overlap rule (0 lays every component).
+PRESENCE_THRESHOLDS = "0.3,0.4,0.45,0.5,0.55,0.6"
 
 
 def laid_names(registry, feature_names, splits, names) -> list[str]:
@@ -51,9 +56,11 @@ def laid_names(registry, feature_names, splits, names) -> list[str]:
     return sorted(usable, key=lambda n: -counts[registry.category(n).class_id])
 
 
-def score_combination(registry, observations, names, overlap: str, fill: bool) -> dict:
+def score_combination(
+    registry, observations, names, overlap: str, fill: bool, presence_threshold: float = 0.0
+) -> dict:
     """Metrics of laying ``names`` in order on every observation (see the module docstring)."""
-    scenario = scenario_for(registry, names, overlap)
+    scenario = scenario_for(registry, names, overlap, presence_threshold)
     n = len(registry.class_names)
     conf = np.zeros((n + 1, n + 1), np.int64)
     background, first, final = [], [], []
@@ -72,6 +79,7 @@ def score_combination(registry, observations, names, overlap: str, fill: bool) -
     return {
         "overlap": overlap,
         "fill": fill,
+        "presence_threshold": presence_threshold,
         "pixel_accuracy": measured["pixel_accuracy"],
         "mean_accuracy": measured["mean_accuracy"],
         "mean_iou": measured["mean_iou"],
@@ -101,7 +109,13 @@ def main():
     p.add_argument("--categories", default="all", help="'all' or comma-separated categories")
     p.add_argument("--folds", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument(
+        "--presence-thresholds",
+        default=PRESENCE_THRESHOLDS,
+        help="comma-separated presence thresholds tried with the default overlap rule",
+    )
     args = p.parse_args()
+    thresholds = [float(t) for t in args.presence_thresholds.split(",") if t]
     registry, cache, _, splits = fold_setup(args)
     chosen = laid_names(
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
@@ -111,7 +125,13 @@ def main():
         registry, cache, splits, names, args.models_root, jobs=args.jobs
     )
     rows = [score_combination(registry, observations, names, o, f) for o, f in COMBINATIONS]
-    columns = ["overlap", "fill", "pixel_accuracy", "mean_accuracy", "mean_iou", "fw_iou"]
+    rows += [
+        score_combination(registry, observations, names, DEFAULT_OVERLAP, fill, t)
+        for t in thresholds
+        for fill in (False, True)
+    ]
+    columns = ["overlap", "fill", "presence_threshold", "pixel_accuracy", "mean_accuracy"]
+    columns += ["mean_iou", "fw_iou"]
     columns += ["reward_background", "reward_first", "reward_final"]
     print_table(rows, columns)
     save(

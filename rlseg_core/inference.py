@@ -19,7 +19,7 @@ from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.mdp import observe
 from rlseg_core.combine.plan import chosen_fill, plan_run
 from rlseg_core.combine.play import segment_observation
-from rlseg_core.combine.scenario import Scenario
+from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import FrameError
 from rlseg_core.io.frame import (
@@ -90,6 +90,7 @@ class Segmenter:
         policy_file: str | Path | None = None,
         registry: Registry | str | Path | None = None,
         overlap: str = DEFAULT_OVERLAP,
+        presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD,
     ) -> Segmenter:
         """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
         trained one, and a policy by name or from a policy file.
@@ -116,12 +117,23 @@ class Segmenter:
             probability there, the larger probability shifted by each category's learned
             decision threshold, the larger expected share of the region's pixels (the model's
             ``posterior``; default), or the paper's segment-size-ratio rule.
+        presence_threshold : float
+            In ``[0, 1)``: a mask's connected components whose presence ``P(B | CC)`` (the
+            category's presence classifier) is below it are not laid.
         """
         if not isinstance(registry, Registry):
             registry = Registry(registry)
         extractor = make_extractor(registry)
         plan = plan_run(
-            registry, extractor, models, labels, scene, policy, policy_file, overlap=overlap
+            registry,
+            extractor,
+            models,
+            labels,
+            scene,
+            policy,
+            policy_file,
+            overlap=overlap,
+            presence_threshold=presence_threshold,
         )
         return cls.from_plan(registry, extractor, plan)
 

@@ -105,6 +105,24 @@ def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, samp
     assert disagreements > 0
 
 
+def test_presence_threshold_leaves_unlaid_only_pixels_the_plain_map_gave_a_class(
+    scene_models, sample
+):
+    labels = "wall,floor,ceiling,sofa,table,chair"
+    plain = Segmenter.load(scene_models, labels=labels)
+    strict = Segmenter.load(scene_models, labels=labels, presence_threshold=0.55)
+    assert plain.scenario.presence_threshold == 0 and strict.scenario.presence_threshold == 0.55
+    dropped = 0
+    for frame in sample.subset("test"):
+        a, b = (s.segment(frame.rgb, frame.depth, fill=False) for s in (plain, strict))
+        # nothing is laid that the plain map does not lay: a threshold only leaves components out
+        assert not ((a.label == 0) & (b.label > 0)).any()
+        dropped += int(((a.label > 0) & (b.label == 0)).sum())
+    assert dropped > 0
+    with pytest.raises(ParameterError, match="presence threshold must be a number in"):
+        Segmenter.load(scene_models, labels=labels, presence_threshold=1.0)
+
+
 def test_frames_of_another_size_come_back_at_their_size(scene_models, frame):
     seg = Segmenter.load(scene_models, labels="wall,floor")
     big_rgb = cv2.resize(frame.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)

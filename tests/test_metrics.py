@@ -66,6 +66,7 @@ def test_evaluate_command_reports_the_standard_metrics(
     )
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["frames"] == 16 and out["overlap"] == overlap
+    assert out["presence_threshold"] == 0
     assert 0 < out["mean_iou"] <= out["fw_iou"] + 50 and 0 < out["pixel_accuracy"] <= 100
     assert set(out["per_class_iou"]) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
     assert out["per_class_iou"]["floor"] > 30

@@ -137,9 +137,11 @@ def add_models_option(parser, required: bool = True) -> None:
     )
 
 
-def add_overlap_option(parser) -> None:
-    """``--overlap``: the combination's rule for a region two laid masks cover."""
+def add_combination_options(parser) -> None:
+    """``--overlap``, the combination's rule for a region two laid masks cover, and
+    ``--presence-threshold``, below which a mask's component is not laid."""
     from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
+    from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD
 
     parser.add_argument(
         "--overlap",
@@ -149,6 +151,13 @@ def add_overlap_option(parser) -> None:
         "of its pixels (posterior), of the larger unary probability (probability), of the "
         "larger probability shifted by each category's learned threshold (margin), or by the "
         "paper's segment-size ratio (size_ratio) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--presence-threshold",
+        type=number(float, lambda v: 0 <= v < 1, "a number in [0, 1)"),
+        default=DEFAULT_PRESENCE_THRESHOLD,
+        help="do not lay a mask's connected components whose presence P(B|CC) is below this "
+        "(default: %(default)s, every component)",
     )
 
 

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from rlseg_core.cli.common import add_overlap_option, at_least_two, backend, open_registry
+from rlseg_core.cli.common import add_combination_options, at_least_two, backend, open_registry
 from rlseg_core.experiments.reproduce import POLICY_FRAMES
 from rlseg_core.io.dataset import sample_dataset_path
 
@@ -44,6 +44,7 @@ def cmd_reproduce(args) -> int:
         jobs=args.jobs,
         control_sets=not args.no_control,
         overlap=args.overlap,
+        presence_threshold=args.presence_threshold,
         policy_frames=args.policy_frames,
     )
     return _run(args, config, args.data or sample_dataset_path())
@@ -98,7 +99,7 @@ def add_commands(sub, parents) -> None:
         action="store_true",
         help="skip the living-room control sets and the optimal-order comparison",
     )
-    add_overlap_option(p)
+    add_combination_options(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(

@@ -11,8 +11,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from rlseg_core.cli.common import (
+    add_combination_options,
     add_models_option,
-    add_overlap_option,
     add_split_option,
     non_negative_int,
     open_cache,
@@ -39,6 +39,7 @@ def _plan(args, registry, extractor):
         args.policy,
         args.policy_file,
         overlap=args.overlap,
+        presence_threshold=args.presence_threshold,
     )
 
 
@@ -165,6 +166,7 @@ def cmd_evaluate(args) -> int:
         "policy": policy.name,
         "fill": fill,
         "overlap": plan.played.overlap,
+        "presence_threshold": plan.played.presence_threshold,
         "categories": scenario.names,
         **measured,
         "per_class_iou": per_class,
@@ -192,8 +194,8 @@ def _print_scores(result: dict, n_classes: int) -> None:
 
 
 def _add_choice_options(p) -> None:
-    """``--labels``, ``--scene``, ``--policy``, ``--policy-file``, ``--overlap`` and
-    ``--fill``."""
+    """``--labels``, ``--scene``, ``--policy``, ``--policy-file``, ``--overlap``,
+    ``--presence-threshold`` and ``--fill``."""
     p.add_argument(
         "--labels",
         help="categories to lay (comma-separated, or 'all': every trained one)",
@@ -204,7 +206,7 @@ def _add_choice_options(p) -> None:
         help="policy plugin by name (default: the models' learned policy of --scene, else fixed)",
     )
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
-    add_overlap_option(p)
+    add_combination_options(p)
     p.add_argument(
         "--fill",
         action=argparse.BooleanOptionalAction,

@@ -18,6 +18,7 @@ from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
 from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.regions.features import FrameFeatures
+from rlseg_core.regions.reductions import components
 from rlseg_core.segmenter.crf import shift_probability
 
 
@@ -39,6 +40,10 @@ class Observation:
     """Per category, the ``(R,)`` share of each region's pixels the model expects to be the
     category (its ``posterior`` of ``probs``), which the ``"posterior"`` overlap rule compares;
     None, or a category missing: its ``probs``."""
+    component_presence: dict[str, np.ndarray] | None = None
+    """Per category, the ``(R,)`` presence ``P(B | CC)`` of the mask's component each region
+    lies in (0 outside the mask), which a scenario's ``presence_threshold`` compares; None, or
+    a category missing: every component is laid."""
 
     def scores(self, name: str, overlap: str) -> np.ndarray:
         """The ``(R,)`` scores of category ``name`` that the ``overlap`` rule compares."""
@@ -48,19 +53,47 @@ class Observation:
             return self.posteriors[name]
         return self.probs[name]
 
+    def laid_mask(self, name: str, presence_threshold: float = 0.0) -> np.ndarray:
+        """The ``(R,)`` mask of category ``name`` without its components whose presence
+        ``P(B | CC)`` is below ``presence_threshold``."""
+        mask = self.masks[name]
+        if presence_threshold <= 0 or name not in (self.component_presence or {}):
+            return mask
+        return mask & (self.component_presence[name] >= presence_threshold)
+
 
 def observe(features: FrameFeatures, models: dict) -> Observation:
     """Run every model (unary, CRF, presence) on one frame's features."""
     masks, probs, prior, present, ids, shifts, posteriors = {}, {}, {}, {}, {}, {}, {}
+    component_presence = {}
     for name, model in models.items():
         mask, prob = model.segment(features)
         p = model.presence(features, mask, prob)
         masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
+        component_presence[name] = region_presence(features, mask, p["components"])
         ids[name] = model.category.class_id
         shifts[name] = float(getattr(model, "decision_shift", 0.0))
         if hasattr(model, "posterior"):
             posteriors[name] = model.posterior(prob)
-    return Observation(features, masks, probs, prior, present, ids, shifts, posteriors)
+    return Observation(
+        features, masks, probs, prior, present, ids, shifts, posteriors, component_presence
+    )
+
+
+def region_presence(features: FrameFeatures, mask: np.ndarray, per_component) -> np.ndarray:
+    """``(R,)`` presence of the component of ``mask`` each region lies in (0 outside it), from
+    the presence of each component (in :func:`components`' numbering)."""
+    comp = components(features, mask)
+    per = np.asarray(per_component, np.float64)
+    if per.size != comp.max() + 1:
+        raise RlsegError(
+            f"frame {features.frame_id}: {per.size} component presences for "
+            f"{comp.max() + 1} components"
+        )
+    out = np.zeros(comp.size, np.float64)
+    inside = comp >= 0
+    out[inside] = per[comp[inside]]
+    return out
 
 
 def binary_entropy(p: np.ndarray) -> np.ndarray:
@@ -112,12 +145,19 @@ class Episode:
         self.obs, self.scenario = obs, scenario
         self.canvas = Canvas(obs.features, scenario.overlap)
         for name in scenario.background:
-            self.canvas.add(
-                obs.class_ids[name], obs.masks[name], obs.scores(name, scenario.overlap)
-            )
+            self._lay(name)
         self.class_ids = [obs.class_ids[n] for n in scenario.background]
         self.taken: list[int] = []
         self.value = self._score() if obs.features.label_hist is not None else 0.0
+
+    def _lay(self, name: str) -> None:
+        """Lay category ``name``'s mask (its components at least the scenario's presence
+        threshold) under the scenario's overlap rule."""
+        self.canvas.add(
+            self.obs.class_ids[name],
+            self.obs.laid_mask(name, self.scenario.presence_threshold),
+            self.obs.scores(name, self.scenario.overlap),
+        )
 
     def _score(self) -> float:
         return frequency_weighted_jaccard(self.obs.features, self.canvas.label, self.class_ids)
@@ -138,11 +178,7 @@ class Episode:
         if action in self.taken:
             raise RlsegError(f"action {self.scenario.actions[action]!r} was already taken")
         name = self.scenario.actions[action]
-        self.canvas.add(
-            self.obs.class_ids[name],
-            self.obs.masks[name],
-            self.obs.scores(name, self.scenario.overlap),
-        )
+        self._lay(name)
         self.class_ids.append(self.obs.class_ids[name])
         self.taken.append(action)
         if not scored:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import Policy, choose_policy
-from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario, scenario_for
 from rlseg_core.config.registry import asks_for_every
 from rlseg_core.errors import ParameterError
 from rlseg_core.io.pack import models_folder, read_pack, scene_policy_file
@@ -62,9 +62,12 @@ def plan_run(
     policy: str | None = None,
     policy_file: str | Path | None = None,
     overlap: str = DEFAULT_OVERLAP,
+    presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD,
 ) -> RunPlan:
     """Resolve the categories, models and policy of a run (see the module docstring); masks'
-    overlaps are resolved by ``overlap`` (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`)."""
+    overlaps are resolved by ``overlap`` (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`),
+    and their components whose presence ``P(B | CC)`` is below ``presence_threshold`` are not
+    laid."""
     if labels is not None and scene is not None:
         raise ParameterError("give labels or a scene, not both")
     if policy is not None and policy_file is not None:
@@ -77,7 +80,7 @@ def plan_run(
         background = set(registry.background)
         objects = sorted((n for n in names if n not in background), key=lambda n: -frames.get(n, 0))
         names = [n for n in names if n in background] + objects
-    scenario = scenario_for(registry, names, overlap)
+    scenario = scenario_for(registry, names, overlap, presence_threshold)
     loaded = load_models(registry, folder, scenario.names, extractor)
     if policy is None and policy_file is None:
         policy_file = scene_policy_file(folder, scene)

@@ -9,6 +9,7 @@ loaded, and one made for another action set is refused.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,7 @@ def choose_policy(
         return (
             learned,
             allowed,
-            Scenario(scenario.background, known, learned.scenario.reward, scenario.overlap),
+            replace(scenario, actions=known, reward=learned.scenario.reward),
         )
     chosen = make_policy(registry, policy or registry.config.defaults["policy"], scenario)
     if chosen.needs_fitting:

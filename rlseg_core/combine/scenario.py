@@ -11,6 +11,12 @@ from rlseg_core.errors import ParameterError, RlsegError
 
 REWARDS = ("total", "improvement")
 
+#: The presence threshold of every run unless it says otherwise: 0, every component is laid.
+#: Chosen by 2-fold validation over the 795 train frames (``benchmarks/combination_validation.py``,
+#: ``combination_validation_presence.json``): every threshold from 0.3 to 0.6 lowered the mIoU
+#: of the filled 39-category map (21.4 at 0, 20.9 at 0.3) and the unfilled map's reward.
+DEFAULT_PRESENCE_THRESHOLD = 0.0
+
 
 @dataclass
 class Scenario:
@@ -21,16 +27,20 @@ class Scenario:
     The improvement gave LSPI policies with larger reward curves on NYUv2 (see README).
     ``overlap`` is the rule for a mask's overlap with laid regions
     (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`; the paper's segment-size ratio by default).
+    ``presence_threshold`` in ``[0, 1)``: a mask's connected components whose presence
+    ``P(B | CC)`` is below it are not laid (0: every component is).
     """
 
     background: list[str]
     actions: list[str]
     reward: str = "improvement"
     overlap: str = DEFAULT_OVERLAP
+    presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD
     names: list[str] = field(init=False)
 
     def __post_init__(self):
         check_overlap_rule(self.overlap)
+        check_presence_threshold(self.presence_threshold)
         if self.reward not in REWARDS:
             raise ParameterError(
                 f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}"
@@ -56,9 +66,26 @@ class Scenario:
             )
 
 
-def scenario_for(registry, names: Sequence[str], overlap: str = DEFAULT_OVERLAP) -> Scenario:
+def check_presence_threshold(value) -> float:
+    """``value`` as a float, refusing anything but a number in ``[0, 1)``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
+        raise ParameterError(f"presence threshold must be a number in [0, 1), got {value!r}")
+    return float(value)
+
+
+def scenario_for(
+    registry,
+    names: Sequence[str],
+    overlap: str = DEFAULT_OVERLAP,
+    presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD,
+) -> Scenario:
     """The scenario laying ``names``: the registry's background categories among them first (in
     the registry's order), the others as actions (in the given order), overlaps resolved by
-    ``overlap``."""
+    ``overlap``, components below ``presence_threshold`` not laid."""
     background = [b for b in registry.background if b in names]
-    return Scenario(background, [n for n in names if n not in background], overlap=overlap)
+    return Scenario(
+        background,
+        [n for n in names if n not in background],
+        overlap=overlap,
+        presence_threshold=presence_threshold,
+    )

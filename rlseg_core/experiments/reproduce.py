@@ -23,7 +23,7 @@ import numpy as np
 
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import evaluate, make_policy
-from rlseg_core.combine.scenario import Scenario, scenario_for
+from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario, scenario_for
 from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.experiments.cross_fit import (
     CROSS_FIT_FOLDS,
@@ -74,6 +74,7 @@ class ReproduceConfig:
     qualitative_frames: int = 4
     jobs: int = 1
     overlap: str = DEFAULT_OVERLAP
+    presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD
     policy_frames: str = "cross-fitted"
     cross_fit_folds: int = CROSS_FIT_FOLDS
 
@@ -306,6 +307,7 @@ class Reproduction:
             "actions": scenario.actions,
             "reward": scenario.reward,
             "overlap": scenario.overlap,
+            "presence_threshold": scenario.presence_threshold,
             "folds": self.config.folds,
             "policy_frames": self.config.policy_frames,
             "cross_fit_folds": self.config.cross_fit_folds,
@@ -320,6 +322,7 @@ class Reproduction:
             self.registry,
             [n for n in self.registry.background + list(objects) if n in self.trained],
             self.config.overlap,
+            self.config.presence_threshold,
         )
 
     def _train(self, names: list[str]) -> dict:

@@ -80,6 +80,14 @@ def test_depth_in_the_wrong_units_names_the_file_and_the_option(
             "--folds: expected an integer of at least 2",
         ),
         (
+            "evaluate d --presence-threshold 1 --json".split(),
+            "--presence-threshold: expected a number in [0, 1), got '1'",
+        ),
+        (
+            ["reproduce", "d", "--out", "o", "--presence-threshold", "-0.2"],
+            "--presence-threshold: expected a number in [0, 1), got '-0.2'",
+        ),
+        (
             ["reproduce", "d", "--out", "o", "--policy-frames", "test"],
             "--policy-frames: invalid choice: 'test' (choose from",
         ),

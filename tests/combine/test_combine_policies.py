@@ -8,7 +8,7 @@ import pytest
 from helpers import chain_features, install_plugin, mask
 
 from rlseg_core.combine.canvas import Canvas
-from rlseg_core.combine.mdp import Observation, block_features, play
+from rlseg_core.combine.mdp import Episode, Observation, block_features, play, region_presence
 from rlseg_core.combine.policy import (
     choose_policy,
     evaluate,
@@ -65,8 +65,6 @@ def test_probability_rule_gives_each_overlapped_region_to_the_more_probable_cate
 
 def _bed_and_pillow_labels(f, masks, probs, rules, **scores) -> dict:
     """Per overlap rule, the labels after laying wall, then bed and pillow in that order."""
-    from rlseg_core.combine.mdp import Episode
-
     obs = Observation(f, masks, probs, {}, {}, {"wall": 1, "bed": 4, "pillow": 18}, **scores)
     labels = {}
     for rule in rules:
@@ -110,6 +108,52 @@ def test_posterior_rule_compares_each_categorys_expected_share_of_the_region():
     # an observation without posteriors compares the probabilities
     plain = Observation(f, masks, probs, {}, {}, {})
     assert plain.scores("pillow", "posterior") is probs["pillow"]
+
+
+def test_presence_threshold_leaves_out_the_components_below_it():
+    f = chain_features([1, 1, 4, 4, 18, 18])  # wall, bed, pillow
+    masks = {"wall": mask(6, [0, 1]), "bed": mask(6, [2, 3, 4, 5]), "pillow": mask(6, [4, 5])}
+    probs = {n: np.where(m, 0.8, 0.1) for n, m in masks.items()}
+    probs["bed"] = np.array([0, 0, 0.8, 0.8, 0.9, 0.9])  # the bed would win the pillow's regions
+    # the pillow's one component is likely present, the bed's one is not
+    presence = {
+        "wall": np.array([0.9, 0.9, 0, 0, 0, 0]),
+        "bed": np.array([0, 0, 0.3, 0.3, 0.3, 0.3]),
+        "pillow": np.array([0, 0, 0, 0, 0.7, 0.7]),
+    }
+    obs = Observation(
+        f, masks, probs, {}, {}, {"wall": 1, "bed": 4, "pillow": 18}, component_presence=presence
+    )
+    assert obs.laid_mask("bed", 0.5).tolist() == [False] * 6
+    assert obs.laid_mask("bed", 0.3).tolist() == masks["bed"].tolist()  # "at least" keeps 0.3
+
+    def labels(threshold):
+        episode = Episode(obs, Scenario(["wall"], ["bed", "pillow"], presence_threshold=threshold))
+        episode.step(0)
+        episode.step(1)
+        return episode.canvas.label.tolist()
+
+    assert labels(0.0) == [1, 1, 4, 4, 4, 4]
+    assert labels(0.5) == [1, 1, 0, 0, 18, 18]  # the doubtful bed is not laid
+    # an observation without component presence lays every component
+    plain = Observation(f, masks, probs, {}, {}, {})
+    assert plain.laid_mask("bed", 0.9) is masks["bed"]
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.0, 2, "0.5", True, float("nan")])
+def test_presence_threshold_outside_zero_to_one_is_refused(bad):
+    with pytest.raises(ParameterError, match=r"presence threshold must be a number in \[0, 1\)"):
+        Scenario(["wall"], ["bed"], presence_threshold=bad)
+
+
+def test_region_presence_maps_each_component_to_its_regions():
+    f = chain_features([1] * 6)
+    m = mask(6, [0, 1, 4])  # two components on a chain: {0, 1} and {4}
+    out = region_presence(f, m, [0.25, 0.75])
+    assert out.tolist() == [0.25, 0.25, 0, 0, 0.75, 0]
+    assert region_presence(f, mask(6, []), []).tolist() == [0.0] * 6
+    with pytest.raises(RlsegError, match="1 component presences for 2 components"):
+        region_presence(f, m, [0.5])
 
 
 def test_unknown_overlap_rule_and_missing_probabilities_are_refused():
@@ -296,6 +340,26 @@ def test_cross_validation_on_real_frames(registry, cache, scene_models, test_fea
     # some policy's order falls short of it
     assert all(auc["optimal"] >= auc[name] - 1e-9 for name in auc)
     assert auc["optimal"] > min(auc.values()) + 1e-3
+
+
+def test_observed_component_presence_matches_the_presence_classifier_on_real_frames(
+    registry, cache, scene_models, test_features
+):
+    living = [f for f in test_features if f.scene == "living_room"]
+    names = registry.choose(labels="wall,sofa,pillow")
+    models = load_models(registry, scene_models, names, cache.extractor)
+    seen = 0
+    for obs in observe_frames(living, models, progress=False):
+        for name in names:
+            per_region, m = obs.component_presence[name], obs.masks[name]
+            assert per_region.shape == m.shape and not per_region[~m].any()
+            if m.any():  # P(B | O) is the largest component presence
+                assert per_region[m].max() == pytest.approx(obs.present[name])
+                assert (per_region[m] > 0).all()
+                seen += 1
+        # a zero threshold lays the mask as it is
+        assert obs.laid_mask("wall", 0.0) is obs.masks["wall"]
+    assert seen > len(living)
 
 
 def test_policies_can_learn_from_other_frames_than_the_scored_ones(
