@@ -141,7 +141,7 @@ def add_combination_options(parser) -> None:
     """``--overlap``, the combination's rule for a region two laid masks cover, and
     ``--presence-threshold``, below which a mask's component is not laid."""
     from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
-    from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD
+    from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, is_presence_threshold
 
     parser.add_argument(
         "--overlap",
@@ -154,7 +154,7 @@ def add_combination_options(parser) -> None:
     )
     parser.add_argument(
         "--presence-threshold",
-        type=number(float, lambda v: 0 <= v < 1, "a number in [0, 1)"),
+        type=number(float, is_presence_threshold, "a number in [0, 1)"),
         default=DEFAULT_PRESENCE_THRESHOLD,
         help="do not lay a mask's connected components whose presence P(B|CC) is below this "
         "(default: %(default)s, every component)",

@@ -40,7 +40,7 @@ class Scenario:
 
     def __post_init__(self):
         check_overlap_rule(self.overlap)
-        check_presence_threshold(self.presence_threshold)
+        self.presence_threshold = check_presence_threshold(self.presence_threshold)
         if self.reward not in REWARDS:
             raise ParameterError(
                 f"unknown reward '{self.reward}'; expected one of {', '.join(REWARDS)}"
@@ -66,9 +66,14 @@ class Scenario:
             )
 
 
+def is_presence_threshold(value) -> bool:
+    """Whether ``value`` is a number in ``[0, 1)`` (a presence threshold)."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and 0 <= value < 1
+
+
 def check_presence_threshold(value) -> float:
     """``value`` as a float, refusing anything but a number in ``[0, 1)``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
+    if not is_presence_threshold(value):
         raise ParameterError(f"presence threshold must be a number in [0, 1), got {value!r}")
     return float(value)
 
