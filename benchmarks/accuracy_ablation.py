@@ -223,6 +223,11 @@ VARIANTS = {
         **TWO_RINGS,
         "min_negatives": 10000,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, surface shape as context": {
+        **TWO_RINGS,
+        "min_negatives": 20000,
+        "context_blocks": ["colour", "geometry", "perspective", "surface_shape"],
+    },
 }
 
 
@@ -389,7 +394,9 @@ def markdown(
         "instead of the 1376 s first measured), the time to compare the last runs with. The "
         "200-tree run was made on another machine, its second fold beside a test run, so its "
         "training time compares with none of the others; the runs after it were made on that "
-        "machine, the output of those written elsewhere copied into `benchmarks/results/`. Made "
+        "machine, the output of those written elsewhere copied into `benchmarks/results/`. The "
+        "surface-shape context run shared a minute with a test run, on another day than the "
+        "runs before it, so its training time compares with none of the others either. Made "
         "by (the table itself by the last command):",
         "",
         "```",
