@@ -102,20 +102,19 @@ def fold_setup(args):
     return registry, cache, frames, validation_folds(frames, args.folds)
 
 
-def main():
-    p = parser(__doc__, "combination_validation.json")
+def add_fold_arguments(p) -> None:
+    """The options of a benchmark that lays cross-fitted observations of the train frames."""
     p.add_argument("--cache", type=Path, required=True)
     p.add_argument("--models-root", type=Path, required=True, help="fold models (reused)")
     p.add_argument("--categories", default="all", help="'all' or comma-separated categories")
     p.add_argument("--folds", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument(
-        "--presence-thresholds",
-        default=PRESENCE_THRESHOLDS,
-        help="comma-separated presence thresholds tried with the default overlap rule",
-    )
-    args = p.parse_args()
-    thresholds = [float(t) for t in args.presence_thresholds.split(",") if t]
+
+
+def fold_observations(args):
+    """``(registry, splits, names, observations)`` of :func:`add_fold_arguments`' options: the
+    laid categories (the background first) and every train frame's cross-fitted observation,
+    split by split."""
     registry, cache, _, splits = fold_setup(args)
     chosen = laid_names(
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
@@ -124,6 +123,20 @@ def main():
     observations = cross_fitted_observations(
         registry, cache, splits, names, args.models_root, jobs=args.jobs
     )
+    return registry, splits, names, observations
+
+
+def main():
+    p = parser(__doc__, "combination_validation.json")
+    add_fold_arguments(p)
+    p.add_argument(
+        "--presence-thresholds",
+        default=PRESENCE_THRESHOLDS,
+        help="comma-separated presence thresholds tried with the default overlap rule",
+    )
+    args = p.parse_args()
+    thresholds = [float(t) for t in args.presence_thresholds.split(",") if t]
+    registry, splits, names, observations = fold_observations(args)
     rows = [score_combination(registry, observations, names, o, f) for o, f in COMBINATIONS]
     rows += [
         score_combination(registry, observations, names, DEFAULT_OVERLAP, fill, t)
