@@ -228,6 +228,11 @@ VARIANTS = {
         "min_negatives": 20000,
         "context_blocks": ["colour", "geometry", "perspective", "surface_shape"],
     },
+    "hgb, all data, bias up to +4, every feature block, three rings": {
+        **TWO_RINGS,
+        "min_negatives": 20000,
+        "context": ["vertical", "vertical_ring", "vertical_ring3"],
+    },
 }
 
 

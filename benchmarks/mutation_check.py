@@ -411,14 +411,14 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/context.py",
-        '{"neighbours": 1, "vertical": 2, "vertical_ring": 2,',
-        '{"neighbours": 1, "vertical": 1, "vertical_ring": 2,',
+        '    "vertical": 2,\n',
+        '    "vertical": 1,\n',
         ["regions/test_context.py"],
     ),
     (
         "rlseg_core/regions/reductions.py",
-        "far = (row != col) & ~np.isin(row * n + col, i.astype(np.int64) * n + j)",
-        "far = row != col",
+        "exact = (reach.astype(np.int8) - within.astype(np.int8)).tocoo()",
+        "exact = reach.astype(np.int8).tocoo()",
         ["regions/test_context.py"],
     ),
     (

@@ -6,7 +6,7 @@ feature columns, the boundary-length-weighted mean of its neighbours' context co
 (``"neighbours"``), the same means over the neighbours above it and over those below it in 3D
 (``"vertical"``: a pillow lies above a bed, a counter below cabinets), the same two means
 over the regions two steps away in the region graph, each weighted by its pixel count
-(``"vertical_ring"``), the pixel-weighted
+(``"vertical_ring"``), and over those three steps away (``"vertical_ring3"``), the pixel-weighted
 mean over the whole frame (``"frame"``) and the region's place in the room: its gaps to the
 highest, lowest and farthest surfaces and its distance to the nearest wall
 (``"room"``, :func:`~rlseg_core.regions.layout.room_layout`). It reads
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 
@@ -29,13 +30,20 @@ from rlseg_core.errors import ParameterError
 from rlseg_core.regions.layout import LAYOUT_COLUMNS, room_layout
 from rlseg_core.regions.reductions import (
     neighbour_mean,
-    second_ring_vertical_means,
+    ring_vertical_means,
     vertical_neighbour_means,
 )
 
 #: The kinds of context a segmenter may ask for, with the copies of the context columns each
 #: appends.
-CONTEXT_COPIES = {"neighbours": 1, "vertical": 2, "vertical_ring": 2, "frame": 1, "room": 0}
+CONTEXT_COPIES = {
+    "neighbours": 1,
+    "vertical": 2,
+    "vertical_ring": 2,
+    "vertical_ring3": 2,
+    "frame": 1,
+    "room": 0,
+}
 CONTEXT_KINDS = tuple(CONTEXT_COPIES)
 #: Columns a kind appends whatever the context columns are.
 CONTEXT_FIXED = {"room": len(LAYOUT_COLUMNS)}
@@ -75,7 +83,8 @@ def design_matrix(
     features : FrameFeatures
     own, context : (D,) bool
         Masks of the feature columns used as they are and as context.
-    kinds : sequence of {"neighbours", "vertical", "vertical_ring", "frame", "room"}
+    kinds : sequence of str
+        Context kinds, each one of :data:`CONTEXT_KINDS`.
     normals : sequence of 3 int
         The columns of the regions' mean normals in the gravity frame (up, forward, lateral);
         needed by ``"room"``.
@@ -123,8 +132,9 @@ def _frame_memo(features) -> dict:
 
 def _context(features, context: np.ndarray, kind: str) -> np.ndarray:
     """The ``kind`` context of the ``context`` columns of ``features``: their neighbours' means
-    (``"neighbours"``: ``(R, C)``; ``"vertical"``, and ``"vertical_ring"`` over the regions two
-    steps away: above, then below, ``(R, 2C)``) or their frame mean (``"frame"``, ``(R, C)``)."""
+    (``"neighbours"``: ``(R, C)``; ``"vertical"``, and ``"vertical_ring"`` and
+    ``"vertical_ring3"`` over the regions two and three steps away: above, then below,
+    ``(R, 2C)``) or their frame mean (``"frame"``, ``(R, C)``)."""
     C = features.X[:, context].astype(np.float64)
     if kind in _ABOVE_AND_BELOW:
         means, weights = _ABOVE_AND_BELOW[kind]
@@ -137,10 +147,11 @@ def _context(features, context: np.ndarray, kind: str) -> np.ndarray:
 
 
 #: The kinds that split regions above and below: their means and the features' weights for them
-#: (the neighbours by shared boundary, the regions two steps away by pixel count).
+#: (the neighbours by shared boundary, the regions two or three steps away by pixel count).
 _ABOVE_AND_BELOW = {
     "vertical": (vertical_neighbour_means, "boundary"),
-    "vertical_ring": (second_ring_vertical_means, "pixel_count"),
+    "vertical_ring": (partial(ring_vertical_means, steps=2), "pixel_count"),
+    "vertical_ring3": (partial(ring_vertical_means, steps=3), "pixel_count"),
 }
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rlseg_core.errors import ParameterError
+
 #: Columns up to which :func:`group_mean` sums column by column.
 _FEW_COLUMNS = 16
 
@@ -106,19 +108,25 @@ def vertical_neighbour_means(
     return _above_and_below(*_both_ways(edges, weights), values, height)
 
 
-def second_ring(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every pair of the ``n`` regions two steps apart in the region graph (a neighbour of a
-    neighbour, neither the region itself nor its neighbour): ``(region, other)``, each pair in
-    both directions, ordered by region then other."""
+def ring(edges: np.ndarray, n: int, steps: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of the ``n`` regions exactly ``steps`` apart in the region graph (``steps`` >=
+    2: for 2, a neighbour of a neighbour, neither the region itself nor its neighbour):
+    ``(region, other)``, each pair in both directions, ordered by region then other."""
     from scipy import sparse  # imported when first needed
 
+    if steps < 2:
+        raise ParameterError(f"a ring lies at least 2 steps away; got steps={steps}")
     i, j, _ = _both_ways(edges, np.ones(len(edges)))
     adjacency = sparse.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    two_steps = (adjacency @ adjacency).tocoo()
-    row, col = two_steps.row.astype(np.int64), two_steps.col.astype(np.int64)
-    far = (row != col) & ~np.isin(row * n + col, i.astype(np.int64) * n + j)
-    order = np.lexsort((col[far], row[far]))
-    return row[far][order], col[far][order]
+    within = (adjacency + sparse.identity(n, format="csr")).astype(bool)  # <= 1 step
+    reach = within
+    for _ in range(steps - 1):
+        within, reach = reach, (reach @ adjacency).astype(bool) + reach
+    exact = (reach.astype(np.int8) - within.astype(np.int8)).tocoo()
+    keep = exact.data > 0
+    row, col = exact.row[keep].astype(np.int64), exact.col[keep].astype(np.int64)
+    order = np.lexsort((col, row))
+    return row[order], col[order]
 
 
 def _above_and_below(region, other, w, values, height) -> tuple[np.ndarray, np.ndarray]:
@@ -134,12 +142,16 @@ def _above_and_below(region, other, w, values, height) -> tuple[np.ndarray, np.n
     )
 
 
-def second_ring_vertical_means(
-    edges: np.ndarray, pixel_count: np.ndarray, values: np.ndarray, height: np.ndarray
+def ring_vertical_means(
+    edges: np.ndarray,
+    pixel_count: np.ndarray,
+    values: np.ndarray,
+    height: np.ndarray,
+    steps: int = 2,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """As :func:`vertical_neighbour_means`, over each region's :func:`second_ring` instead of
-    its neighbours, each weighted by its pixel count."""
-    region, other = second_ring(edges, len(values))
+    """As :func:`vertical_neighbour_means`, over each region's :func:`ring` ``steps`` away
+    instead of its neighbours, each weighted by its pixel count."""
+    region, other = ring(edges, len(values), steps)
     w = np.asarray(pixel_count, np.float64)[other]
     return _above_and_below(region, other, w, values, height)
 

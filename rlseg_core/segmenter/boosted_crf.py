@@ -80,10 +80,12 @@ class BoostedCRFSegmenter:
         examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
     feature_blocks : list of str, optional
         Use only these feature blocks' columns (default: all).
-    context : list of {"neighbours", "vertical", "frame"}
-        Context appended to a region's features (:mod:`rlseg_core.regions.context`): the mean of
-        the ``context_blocks`` columns over its neighbours, over its neighbours above and below
-        it, and over the whole frame.
+    context : list of str
+        Context appended to a region's features, any of
+        :data:`~rlseg_core.regions.context.CONTEXT_KINDS` (:mod:`rlseg_core.regions.context`):
+        the mean of the ``context_blocks`` columns over its neighbours, over its neighbours above
+        and below it, over the regions two or three steps away above and below it, over the
+        whole frame, and the region's place in the room.
     context_blocks : list of str
         Feature blocks whose columns serve as context.
     auto_context_folds : int

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from helpers import chain_features
 
-from rlseg_core.errors import ModelError, RlsegError
+from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.regions.context import auto_context, design_matrix, neighbour_mean
 from rlseg_core.regions.reductions import vertical_neighbour_means
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
@@ -209,33 +209,73 @@ def test_auto_context_and_normal_term_segmenter_trains_saves_and_loads(
         BoostedCRFSegmenter.load(tmp_path / "floor", category, names, cache.extractor.config_hash)
 
 
-def test_second_ring_pairs_regions_two_steps_apart():
-    from rlseg_core.regions.reductions import second_ring
+def test_ring_pairs_regions_two_steps_apart():
+    from rlseg_core.regions.reductions import ring
 
     # a chain 0-1-2-3 with 4 hanging on 1, and a triangle 5-6-7 (all one step apart)
     edges = np.array([[0, 1], [1, 2], [2, 3], [1, 4], [5, 6], [6, 7], [5, 7]])
-    region, other = second_ring(edges, 8)
+    region, other = ring(edges, 8)
     pairs = set(zip(region.tolist(), other.tolist(), strict=True))
     assert pairs == {(0, 2), (0, 4), (2, 0), (2, 4), (4, 0), (4, 2), (1, 3), (3, 1)}
     assert list(region) == sorted(region)
-    assert second_ring(np.zeros((0, 2), int), 3)[0].size == 0
+    assert ring(np.zeros((0, 2), int), 3)[0].size == 0
+
+
+def test_ring_three_steps_away_is_the_shortest_path_distance():
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    from rlseg_core.regions.reductions import ring
+
+    # the chain and triangle above: 0 and 3, 4 and 3 are three steps apart; a shortcut 0-2
+    # makes 0 and 3 two steps apart
+    edges = np.array([[0, 1], [1, 2], [2, 3], [1, 4], [5, 6], [6, 7], [5, 7]])
+    region, other = ring(edges, 8, steps=3)
+    assert set(zip(region.tolist(), other.tolist(), strict=True)) == {
+        (0, 3),
+        (3, 0),
+        (3, 4),
+        (4, 3),
+    }
+    shortcut = np.vstack([edges, [[0, 2]]])
+    assert set(zip(*(a.tolist() for a in ring(shortcut, 8, steps=3)), strict=True)) == {
+        (3, 4),
+        (4, 3),
+    }
+    # on a random graph the rings are exactly the pairs at each shortest-path distance
+    rng = np.random.default_rng(0)
+    n = 60
+    random_edges = np.unique(np.sort(rng.integers(0, n, (90, 2)), axis=1), axis=0)
+    random_edges = random_edges[random_edges[:, 0] != random_edges[:, 1]]
+    graph = csr_matrix((np.ones(len(random_edges)), tuple(random_edges.T)), shape=(n, n))
+    distance = shortest_path(graph, directed=False, unweighted=True)
+    for steps in (2, 3):
+        region, other = ring(random_edges, n, steps)
+        expected = np.argwhere(distance == steps)
+        assert np.array_equal(np.column_stack([region, other]), expected)
+    with pytest.raises(ParameterError, match="at least 2 steps"):
+        ring(edges, 8, steps=1)
 
 
 def test_vertical_ring_context_weighs_the_second_ring_by_pixels():
-    from rlseg_core.regions.reductions import second_ring_vertical_means
+    from rlseg_core.regions.reductions import ring_vertical_means
 
     # chain 0-1-2-3 of rising heights: 2 is two steps above 0, 3 two steps above 1
     edges = np.array([[0, 1], [1, 2], [2, 3]])
     values = np.array([[1.0], [2.0], [4.0], [8.0]])
     height = np.array([0.0, 1.0, 2.0, 3.0])
-    above, below = second_ring_vertical_means(edges, np.array([1, 1, 1, 1]), values, height)
+    above, below = ring_vertical_means(edges, np.array([1, 1, 1, 1]), values, height)
     assert np.allclose(above[:, 0], [4.0, 8.0, 4.0, 8.0])  # 2 and 3 have none above: own
     assert np.allclose(below[:, 0], [1.0, 2.0, 1.0, 2.0])  # 0 and 1 have none below: own
     star = np.array([[0, 1], [1, 2], [1, 3]])  # 2 and 3 are both two steps above 0
-    star_above, _ = second_ring_vertical_means(star, np.array([1, 1, 1, 3]), values, height)
+    star_above, _ = ring_vertical_means(star, np.array([1, 1, 1, 3]), values, height)
     assert np.isclose(star_above[0, 0], (1 * 4.0 + 3 * 8.0) / 4)
     f = chain_features([1, 1, 2, 2], sizes=[10, 10, 20, 20])
     f.X = values.astype(np.float32)
     f.xyz_mean = np.column_stack([np.zeros(4), -height, np.zeros(4)]).astype(np.float32)
     rows = design_matrix(f, np.array([True]), np.array([True]), ["vertical_ring"])
     assert rows.shape == (4, 3) and np.allclose(rows[:, 1:], np.column_stack([above, below]))
+    # three steps away: only 0 and 3, the ends of the chain, see each other
+    rows = design_matrix(f, np.array([True]), np.array([True]), ["vertical_ring", "vertical_ring3"])
+    assert rows.shape == (4, 5) and np.allclose(rows[:, 1:3], np.column_stack([above, below]))
+    assert np.allclose(rows[:, 3], [8.0, 2.0, 4.0, 8.0]) and np.allclose(rows[:, 4], [1, 2, 4, 1])
