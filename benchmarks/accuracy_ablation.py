@@ -401,8 +401,9 @@ def markdown(
         "training time compares with none of the others; the runs after it were made on that "
         "machine, the output of those written elsewhere copied into `benchmarks/results/`. The "
         "surface-shape context run shared a minute with a test run, on another day than the "
-        "runs before it, so its training time compares with none of the others either. Made "
-        "by (the table itself by the last command):",
+        "runs before it, so its training time compares with none of the others either; nor "
+        "does the three-ring run's, made on a third day with nothing else running. Made by "
+        "(the table itself by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],

@@ -1,6 +1,6 @@
 """Reductions over the regions of a frame: weighted means of per-item values by group, means
-over each region's neighbours in the region graph (all, above, below, and those two steps
-away), and connected groups of regions.
+over each region's neighbours in the region graph (all, above, below, and those two or more
+steps away), and connected groups of regions.
 
 Every per-region or per-component statistic in rlseg goes through these, so a mean over
 pixels, over regions weighted by their pixel counts, or over a component's regions is computed

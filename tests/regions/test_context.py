@@ -131,7 +131,7 @@ def test_context_segmenter_trains_saves_and_loads(
     model = BoostedCRFSegmenter(
         registry.category("floor"),
         names,
-        context=["neighbours", "vertical", "frame", "room"],
+        context=["neighbours", "vertical", "vertical_ring3", "frame", "room"],
         negative_frames="all",
         max_positives=None,
         negative_ratio=2.0,
@@ -141,7 +141,7 @@ def test_context_segmenter_trains_saves_and_loads(
     assert (
         model.unary_.n_features
         == model.n_inputs
-        == len(names) + 4 * model.context_columns_.sum() + 5
+        == len(names) + 6 * model.context_columns_.sum() + 5
     )
     model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
     loaded = BoostedCRFSegmenter.load(
