@@ -6,6 +6,9 @@ are never read. Each variant overrides segmenter parameters of the measured cate
 trained on the fitting frames (which hold out their own calibration frames inside ``fit``) and
 scored by the pooled Jaccard (percent) of its unary (``p > 0.5``) and CRF masks on the
 validation frames (with folds: pooled over all of them, so every train frame is validated once).
+The features are those of the registry (``$RLSEG_REGISTRY`` or the built-in one), so a registry
+with other ``feature_block_params`` measures the variants on other features (its cache made by
+``rlseg features`` under the same registry); the results record the parameters.
 Run: ``python benchmarks/accuracy_ablation.py --cache CACHE [--variants a,b] [--folds k]
 [--jobs 2]``.
 """
@@ -357,6 +360,7 @@ def main():
                 },
                 "categories": names,
                 "feature_blocks": [name for name, _ in cache.extractor.blocks],
+                "feature_block_params": registry.config.defaults["feature_block_params"],
                 "rows": rows,
                 "per_category": per_category,
             },
@@ -387,8 +391,10 @@ def markdown(
         "categories (8: the columns shown; 29: the background and every scene's objects, the "
         "categories of the paper's tables), and the training time of the run's categories with 2 "
         "jobs (summed over folds). *features*: the feature blocks of the cache the run read (4 "
-        "blocks: colour, texture, geometry, perspective). On one 80/20 split, differences under "
-        "about 2 points are noise "
+        "blocks: colour, texture, geometry, perspective) and the block parameters its registry "
+        "changed (`texture n_orientations=4`: the texture block's orientations 0, 45, 90 and "
+        "135 degrees, exactly the even ones of the default's 8). On one 80/20 split, "
+        "differences under about 2 points are noise "
         "(sofa alone moves by 18 points between neighbouring variants). `--variants` takes indices "
         "into the script's list; `5,4` was run while two AdaBoost-capacity variants were still "
         "listed (they are 3,2 now); a run stopped early lists the variants it finished. The "
@@ -402,8 +408,13 @@ def markdown(
         "machine, the output of those written elsewhere copied into `benchmarks/results/`. The "
         "surface-shape context run shared a minute with a test run, on another day than the "
         "runs before it, so its training time compares with none of the others either; nor "
-        "does the three-ring run's, made on a third day with nothing else running. Made by "
-        "(the table itself by the last command):",
+        "does the three-ring run's, made on a third day with nothing else running. The two "
+        "texture runs read features made under `RLSEG_REGISTRY=REGISTRY`, the built-in registry "
+        "with `feature_block_params: {texture: {n_orientations: 4}}` (its cache filled by `rlseg "
+        "features DATA --split train` under it); they ran on the machine of the surface-shape "
+        "context run, with nothing else running, so the 2505 s of that variant on 4 "
+        "orientations roughly compare with its 2984 s on 8. Made by (the table itself by the "
+        "last command):",
         "",
         "```",
         *[r["command"] for r in runs],
@@ -420,7 +431,10 @@ def markdown(
         scheme = "80/20" if folds == 1 else f"{folds}-fold"
         blocks = run.get("feature_blocks", FIRST_BLOCKS)
         extra = [b for b in blocks if b not in FIRST_BLOCKS]
-        features = " + ".join(["4 blocks"] + extra)
+        features = " + ".join(["4 blocks"] + extra) + "".join(
+            f", {block} " + ", ".join(f"{k}={v}" for k, v in params.items())
+            for block, params in run.get("feature_block_params", {}).items()
+        )
         for row in run["rows"]:
             per = {
                 r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]
