@@ -370,6 +370,18 @@ def main():
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 
 
+def features_label(run: dict) -> str:
+    """The table's *features* cell of a results file: its blocks beyond the first four, then
+    each block parameter its registry changed (e.g. ``4 blocks + surface_shape, texture
+    n_orientations=4``)."""
+    extra = [b for b in run.get("feature_blocks", FIRST_BLOCKS) if b not in FIRST_BLOCKS]
+    changed = [
+        f"{block} " + ", ".join(f"{key}={value}" for key, value in params.items())
+        for block, params in run.get("feature_block_params", {}).items()
+    ]
+    return ", ".join([" + ".join(["4 blocks", *extra]), *changed])
+
+
 def markdown(
     results: list[Path], target: Path, test: Path | None, before: list[str], regenerate: str
 ) -> None:
@@ -429,12 +441,7 @@ def markdown(
     for run in runs:
         folds = run["split"].get("folds", 1)
         scheme = "80/20" if folds == 1 else f"{folds}-fold"
-        blocks = run.get("feature_blocks", FIRST_BLOCKS)
-        extra = [b for b in blocks if b not in FIRST_BLOCKS]
-        features = " + ".join(["4 blocks"] + extra) + "".join(
-            f", {block} " + ", ".join(f"{k}={v}" for k, v in params.items())
-            for block, params in run.get("feature_block_params", {}).items()
-        )
+        features = features_label(run)
         for row in run["rows"]:
             per = {
                 r["category"]: 100 * r["jaccard_crf"] for r in run["per_category"][row["variant"]]
