@@ -493,6 +493,42 @@ MUTANTS = [
         "return bool(fill)",
         ["test_api.py", "combine/test_combine_policies.py"],
     ),
+    (
+        "rlseg_core/regions/context.py",
+        "    if stored is not None:\n        return stored\n",
+        "",
+        ["io/test_frame_store.py"],
+    ),
+    (
+        "rlseg_core/io/frame_store.py",
+        'out.write(np.ascontiguousarray(rows, "<f4").tobytes())',
+        'out.write(np.ascontiguousarray(rows[::-1], "<f4").tobytes())',
+        ["io/test_frame_store.py"],
+    ),
+    (
+        "rlseg_core/io/frame_store.py",
+        'design_rows={k: self._array(f"rows-{k}")[r0:r1] for k in self._design_keys},',
+        'design_rows={k: self._array(f"rows-{k}")[r0 : r0 + 1] for k in self._design_keys},',
+        ["io/test_frame_store.py"],
+    ),
+    (
+        "rlseg_core/io/frame_store.py",
+        'for base in arrays + list(getattr(f, "design_rows", {}).values()):',
+        "for base in arrays:",
+        ["io/test_frame_store.py"],
+    ),
+    (
+        "rlseg_core/segmenter/training.py",
+        "return {name: rows for name, rows in named if readers[name] > 1}",
+        "return {name: rows for name, rows in named}",
+        ["io/test_frame_store.py"],
+    ),
+    (
+        "rlseg_core/regions/context.py",
+        'digest.update(f"{mask.size}:".encode() + np.packbits(mask).tobytes())',
+        "digest.update(np.packbits(mask).tobytes())",
+        ["regions/test_context.py"],
+    ),
 ]
 
 

@@ -7,6 +7,10 @@ feature cache's folder, as one ``.npy`` file per array (the frames' rows stacked
 index; what a job receives is the folder's path, and each worker maps the files read-only, so
 the operating system shares their pages between the workers of a machine. On a cluster the
 cache must lie on a path every worker can read; a worker that cannot read it says so.
+
+Rows that several categories compute alike from each frame (the unary's input rows: the
+features and their context) can be stored too, computed once here instead of once per category
+job; the frames carry them as :attr:`StoredFrame.design_rows`.
 """
 
 from __future__ import annotations
@@ -15,11 +19,13 @@ import json
 import mmap
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from rlseg_core.errors import CacheError
 from rlseg_core.io.shared_path import check_reachable
@@ -29,6 +35,20 @@ from rlseg_core.regions.features import FrameFeatures
 REGION_ARRAYS = ("kinds", "X", "pixel_count", "lab_mean", "xyz_mean", "label_hist")
 EDGE_ARRAYS = ("edges", "boundary")
 _INDEX = "index.json"
+
+
+@dataclass
+class StoredFrame(FrameFeatures):
+    """The features of a frame of a :class:`FrameStore`, with the stored rows computed from them.
+
+    Attributes
+    ----------
+    design_rows : {str: (R, D) float32}
+        Read-only rows by the name their computation gives them (e.g.
+        :func:`~rlseg_core.regions.context.design_key`).
+    """
+
+    design_rows: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 class FrameStore(Sequence):
@@ -48,6 +68,7 @@ class FrameStore(Sequence):
             self._meta = index["frames"]
             self._region_offsets = np.asarray(index["region_offsets"], np.int64)
             self._edge_offsets = np.asarray(index["edge_offsets"], np.int64)
+            self._design_keys = [str(k) for k in index["design_rows"]]
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise CacheError(
                 f"{self.folder}: unreadable training-frame store index ({type(exc).__name__}: "
@@ -57,9 +78,19 @@ class FrameStore(Sequence):
 
     @classmethod
     @contextmanager
-    def temporary(cls, frames: Sequence[FrameFeatures], parent: str | Path) -> Iterator[FrameStore]:
+    def temporary(
+        cls,
+        frames: Sequence[FrameFeatures],
+        parent: str | Path,
+        design_rows: Mapping[str, Callable[[FrameFeatures], np.ndarray]] | None = None,
+        progress: bool = False,
+    ) -> Iterator[FrameStore]:
         """Store labelled ``frames`` in a new folder under ``parent`` for the duration of the
-        ``with`` block (removed afterwards)."""
+        ``with`` block (removed afterwards).
+
+        ``design_rows`` maps names to functions giving a frame's ``(R, D)`` rows: each is
+        computed once per frame (with a progress bar, with ``progress``) and stored as float32.
+        """
         if not frames or any(f.label_hist is None for f in frames):
             raise CacheError("a training-frame store needs labelled frames")
         folder = Path(tempfile.mkdtemp(prefix=".train-frames-", dir=parent))
@@ -67,10 +98,14 @@ class FrameStore(Sequence):
             for name in REGION_ARRAYS + EDGE_ARRAYS:
                 np.save(folder / f"{name}.npy", np.concatenate([getattr(f, name) for f in frames]))
             np.save(folder / "up.npy", np.stack([f.up for f in frames]))
+            offsets = np.cumsum([0] + [f.n_regions for f in frames])
+            for key, rows_of in (design_rows or {}).items():
+                _store_rows(folder, key, frames, offsets, rows_of, progress)
             index = {
                 "frames": [[f.frame_id, f.config_hash, f.scene, f.content_key] for f in frames],
-                "region_offsets": np.cumsum([0] + [f.n_regions for f in frames]).tolist(),
+                "region_offsets": offsets.tolist(),
                 "edge_offsets": np.cumsum([0] + [len(f.edges) for f in frames]).tolist(),
+                "design_rows": sorted(design_rows or {}),
             }
             (folder / _INDEX).write_text(json.dumps(index))
             yield cls(folder)
@@ -97,7 +132,8 @@ class FrameStore(Sequence):
         e0, e1 = self._edge_offsets[i], self._edge_offsets[i + 1]
         rows = {n: self._array(n)[r0:r1] for n in REGION_ARRAYS}
         links = {n: self._array(n)[e0:e1] for n in EDGE_ARRAYS}
-        return FrameFeatures(
+        return StoredFrame(
+            design_rows={k: self._array(f"rows-{k}")[r0:r1] for k in self._design_keys},
             frame_id=frame_id,
             config_hash=config_hash,
             scene=scene,
@@ -116,6 +152,36 @@ class FrameStore(Sequence):
         self.__init__(state["folder"])
 
 
+def _store_rows(folder: Path, key: str, frames, offsets: np.ndarray, rows_of, progress) -> None:
+    """Write the rows ``key``, ``rows_of(frame)`` of every frame, stacked, as one float32
+    ``.npy`` file in ``folder``, frame by frame (never held whole, nor mapped: the writing
+    process keeps none of it resident)."""
+    width = None
+    with open(folder / f"rows-{key}.npy", "wb") as out:
+        for f, r0, r1 in tqdm(
+            zip(frames, offsets[:-1], offsets[1:], strict=True),
+            total=len(frames),
+            desc="shared rows",
+            disable=not progress,
+        ):
+            rows = np.asarray(rows_of(f))
+            if width is None and rows.ndim == 2:
+                width = rows.shape[1]
+                header = {
+                    "descr": "<f4",
+                    "fortran_order": False,
+                    "shape": (int(offsets[-1]), width),
+                }
+                np.lib.format.write_array_header_1_0(out, header)
+            if rows.shape != (r1 - r0, width):
+                columns = "D" if width is None else width
+                raise CacheError(
+                    f"rows '{key}' of frame {f.frame_id}: shape {rows.shape}, expected "
+                    f"({r1 - r0}, {columns}): one row per region, as many columns in every frame"
+                )
+            out.write(np.ascontiguousarray(rows, "<f4").tobytes())
+
+
 def release_pages(frames: Sequence[FrameFeatures]) -> int:
     """Let the operating system drop the resident pages of the memory-mapped arrays behind
     ``frames`` (a :class:`FrameStore`'s): they stay in the page cache and are read back on the
@@ -126,8 +192,8 @@ def release_pages(frames: Sequence[FrameFeatures]) -> int:
         return 0
     maps = {}
     for f in frames:
-        for name in REGION_ARRAYS + EDGE_ARRAYS:
-            base = getattr(f, name)
+        arrays = [getattr(f, name) for name in REGION_ARRAYS + EDGE_ARRAYS]
+        for base in arrays + list(getattr(f, "design_rows", {}).values()):
             while isinstance(base, np.ndarray):
                 base = base.base
             if isinstance(base, mmap.mmap):

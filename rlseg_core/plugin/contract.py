@@ -32,6 +32,7 @@ from rlseg_core.config.registry import Category, Registry
 from rlseg_core.errors import ModelError, PluginError
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.io.frame_store import FrameStore
 from rlseg_core.regions.features import FrameFeatures, RegionContext, make_extractor
 from rlseg_core.regions.superpixels import Superpixels
 from rlseg_core.segmenter.examples import cooccurrence
@@ -174,7 +175,8 @@ def check_segmenter(
     model = cls(category, frames.extractor.feature_names, **(params or {}))
     _require(isinstance(model.params, dict), what, "params must be a dict")
     json.dumps(model.params, allow_nan=False)
-    model.fit(features[:3], cooccurrence(features[:3], len(registry.class_names)))
+    cooc = cooccurrence(features[:3], len(registry.class_names))
+    model.fit(features[:3], cooc)
     held = features[3]
     mask, prob = model.segment(held)
     _require(mask.shape == (held.n_regions,) and mask.dtype == bool, what, "mask: (R,) bool")
@@ -196,6 +198,27 @@ def check_segmenter(
             pass
         else:
             raise ContractError(f"{what}: load() must refuse a model of another feature config")
+    if hasattr(model, "input_rows"):
+        again = cls(category, frames.extractor.feature_names, **(params or {}))
+        _check_input_rows(again, features[:3], cooc, held, mask, what)
+
+
+def _check_input_rows(model, fit_frames, cooc, held, mask: np.ndarray, what: str) -> None:
+    """``model.input_rows`` names ``(R, D)`` rows of a frame, and ``model`` fitted on frames that
+    carry them (a training-frame store's) segments ``held`` as the model fitted without
+    (``mask``)."""
+    key, rows_of = model.input_rows
+    _require(isinstance(key, str) and bool(key), what, "input_rows: (name, rows), a str name")
+    rows = np.asarray(rows_of(held))
+    _require(rows.ndim == 2 and rows.shape[0] == held.n_regions, what, "input_rows: (R, D) rows")
+    with tempfile.TemporaryDirectory() as tmp:
+        with FrameStore.temporary(fit_frames, tmp, {key: rows_of}) as store:
+            model.fit(store, cooc)
+    _require(
+        np.array_equal(model.segment(held)[0], mask),
+        what,
+        "fitted on frames carrying its stored input rows, it must give the same mask",
+    )
 
 
 def _observations(frames: Frames, scenario: Scenario) -> list[Observation]:

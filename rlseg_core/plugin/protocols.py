@@ -90,6 +90,11 @@ class CategorySegmenter(Protocol):
     ``params`` are the registry's ``defaults.segmenter_params`` and the category's own.
     Optionally, ``can_fit(frames) -> bool`` says whether labelled frames hold enough to train
     on; categories it refuses are skipped (and listed) instead of failing the whole run.
+    Optionally, ``input_rows`` is ``(name, rows)``: the name of the per-region rows a model
+    computes from each training frame's features and the function ``rows(frame) -> (R, D)``
+    computing them; training computes rows that several categories name alike once per frame
+    and hands them to the models as the frames' ``design_rows[name]``
+    (:class:`~rlseg_core.io.frame_store.StoredFrame`).
     """
 
     name: ClassVar[str]

@@ -20,6 +20,7 @@ values only, so categories stay independent).
 
 from __future__ import annotations
 
+import hashlib
 import weakref
 from collections.abc import Sequence
 from functools import partial
@@ -76,7 +77,9 @@ def design_matrix(
     ``context`` columns.
 
     Computed once for repeated requests of the same frame, features, columns and kinds, so the
-    categories segmenting one frame share their rows (see :func:`_frame_memo`).
+    categories segmenting one frame share their rows (see :func:`_frame_memo`); a frame that
+    carries these rows already (a training-frame store's, under their :func:`design_key`)
+    gives them as they are.
 
     Parameters
     ----------
@@ -94,8 +97,11 @@ def design_matrix(
             "the room context needs the 3 normal columns of the geometry features "
             f"(up, forward, lateral); got {len(normals)}"
         )
+    key = design_key(own, context, kinds, normals)
+    stored = getattr(features, "design_rows", {}).get(key)
+    if stored is not None:
+        return stored
     memo = _frame_memo(features)
-    key = ("design", own.tobytes(), context.tobytes(), tuple(kinds), tuple(normals))
     if key not in memo:
         X = features.X
         parts = [X if own.all() else X[:, own]]  # every column: no copy
@@ -112,6 +118,19 @@ def design_matrix(
         rows.flags.writeable = False
         memo[key] = rows
     return memo[key]
+
+
+def design_key(
+    own: np.ndarray, context: np.ndarray, kinds: Sequence[str], normals: Sequence[int] = ()
+) -> str:
+    """The name of the rows :func:`design_matrix` makes of these arguments: equal names, equal
+    rows of every frame."""
+    digest = hashlib.sha256()
+    for mask in (own, context):
+        mask = np.asarray(mask, bool)
+        digest.update(f"{mask.size}:".encode() + np.packbits(mask).tobytes())
+    digest.update(repr((list(kinds), [int(n) for n in normals])).encode())
+    return digest.hexdigest()[:16]
 
 
 #: ``(frame, its features X, {key: value})`` of the frame last seen by :func:`_frame_memo`, the

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import platform
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 
@@ -25,6 +25,7 @@ from rlseg_core.regions.context import (
     auto_context,
     check_context,
     context_width,
+    design_key,
     design_matrix,
 )
 from rlseg_core.regions.features import FrameFeatures
@@ -308,6 +309,16 @@ class BoostedCRFSegmenter:
             self.params["context"],
             self.normal_columns_,
         )
+
+    @property
+    def input_rows(self) -> tuple[str, Callable[[FrameFeatures], np.ndarray]]:
+        """``(name, rows)``: the :func:`~rlseg_core.regions.context.design_key` of the first
+        stage's input rows and the function giving a frame's; categories with the same columns
+        and context read the same rows, which training computes once for all of them."""
+        key = design_key(
+            self.columns_, self.context_columns_, self.params["context"], self.normal_columns_
+        )
+        return key, self._first_design
 
     def design(self, features: FrameFeatures) -> np.ndarray:
         """The unary's ``(R, D)`` input rows of a frame: the selected columns, their context and,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -147,7 +148,8 @@ def train_categories(
     cooc = cooccurrence(train_frames, len(registry.class_names))
     Path(models_dir).mkdir(parents=True, exist_ok=True)
     # every job maps the same files instead of receiving a copy of the frames
-    with FrameStore.temporary(train_frames, cache.folder) as store:
+    shared = shared_input_rows(models)
+    with FrameStore.temporary(train_frames, cache.folder, shared, progress) as store:
         job = _TrainOne(models_dir, store, cooc, cache.extractor.config_hash)
         rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
     return rows + [
@@ -158,6 +160,15 @@ def train_categories(
         }
         for m in skipped
     ]
+
+
+def shared_input_rows(models: Sequence) -> dict:
+    """``{name: rows}`` of the input rows (a segmenter's optional ``input_rows``, see
+    :class:`~rlseg_core.plugin.protocols.CategorySegmenter`) that at least two of ``models``
+    read."""
+    named = [m.input_rows for m in models if hasattr(m, "input_rows")]
+    readers = Counter(name for name, _ in named)
+    return {name: rows for name, rows in named if readers[name] > 1}
 
 
 def trainable_categories(

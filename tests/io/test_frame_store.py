@@ -1,6 +1,7 @@
 """The shared training-frame store: the same frames as the cache gives, a path in every job."""
 
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ from rlseg_core.errors import CacheError
 from rlseg_core.io.frame_store import EDGE_ARRAYS, REGION_ARRAYS, FrameStore, release_pages
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence
+from rlseg_core.segmenter.training import make_segmenter, shared_input_rows
 
 
 def test_store_gives_back_the_frames_and_pickles_as_a_path(tmp_path, train_features):
@@ -66,6 +68,52 @@ def test_training_from_the_store_equals_training_from_the_frames(
     assert stored.crf_weights_ == direct.crf_weights_ and stored.sigmoid_ == direct.sigmoid_
     for f in test_features[:4]:
         assert np.array_equal(stored.segment(f)[0], direct.segment(f)[0])
+
+
+def test_stored_rows_are_computed_once_and_read_by_the_segmenters(
+    tmp_path, registry, cache, train_features
+):
+    names = cache.extractor.feature_names
+    chair, pillow = (
+        make_segmenter(registry, n, names) for n in ("chair", "pillow")
+    )  # the same columns and context: the same input rows
+    key, rows_of = chair.input_rows
+    assert pillow.input_rows[0] == key
+    assert list(shared_input_rows([chair, pillow])) == [key]
+    assert shared_input_rows([chair]) == {}  # read by one model: nothing to share
+    calls = []
+
+    def counted(frame):
+        calls.append(frame.frame_id)
+        return rows_of(frame)
+
+    with FrameStore.temporary(train_features, tmp_path, {key: counted}) as store:
+        assert calls == [f.frame_id for f in train_features]
+        frames = list(pickle.loads(pickle.dumps(store)))
+        for original, stored in zip(train_features, frames, strict=True):
+            rows = stored.design_rows[key]
+            assert rows.dtype == np.float32 and not rows.flags.writeable
+            assert np.array_equal(rows, rows_of(original))
+            assert pillow.design(stored) is rows  # read, not computed again
+        assert release_pages(frames) == len(REGION_ARRAYS + EDGE_ARRAYS) + 1
+
+
+def test_stored_rows_of_the_wrong_shape_are_refused(tmp_path, train_features):
+    first = train_features[0]
+
+    def one_row_short(frame):
+        return np.zeros((frame.n_regions - 1, 3))
+
+    def wider_later(frame):
+        return np.zeros((frame.n_regions, 3 if frame is first else 4))
+
+    for rows_of, where in ((one_row_short, first), (wider_later, train_features[1])):
+        with pytest.raises(
+            CacheError, match=re.escape(f"rows 'k' of frame {where.frame_id}: shape")
+        ):
+            with FrameStore.temporary(train_features[:2], tmp_path, {"k": rows_of}):
+                pass
+    assert not list(tmp_path.iterdir())  # nothing left behind
 
 
 def test_a_worker_that_cannot_read_the_store_says_so(tmp_path, train_features):

@@ -7,7 +7,7 @@ import pytest
 from helpers import chain_features
 
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
-from rlseg_core.regions.context import auto_context, design_matrix, neighbour_mean
+from rlseg_core.regions.context import auto_context, design_key, design_matrix, neighbour_mean
 from rlseg_core.regions.reductions import vertical_neighbour_means
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence
@@ -111,6 +111,21 @@ def test_design_rows_are_shared_by_consecutive_requests_of_one_frame_only():
     assert np.array_equal(bare, f.X) and not bare.flags.writeable and f.X.flags.writeable
     f.X = f.X + 1  # new features of the same frame: not the stored rows
     assert np.allclose(design_matrix(f, own, ctx, ["neighbours"])[:, 2], first[:, 2] + 1)
+
+
+def test_design_keys_name_the_rows_their_arguments_make():
+    own, ctx = np.array([True, True, False]), np.array([True, False, False])
+    key = design_key(own, ctx, ["vertical", "vertical_ring"])
+    assert design_key(own.copy(), ctx.copy(), ("vertical", "vertical_ring")) == key
+    others = [
+        design_key(~own, ctx, ["vertical", "vertical_ring"]),
+        design_key(own, ~ctx, ["vertical", "vertical_ring"]),
+        design_key(own, ctx, ["vertical_ring", "vertical"]),  # another column order
+        design_key(own, ctx, ["vertical"]),
+        design_key(own, ctx, ["vertical", "vertical_ring"], normals=[0, 1, 2]),
+        design_key(np.array([True, True]), ctx, ["vertical", "vertical_ring"]),
+    ]
+    assert len({key, *others}) == 1 + len(others)
 
 
 def test_context_options_are_checked(registry, cache):

@@ -70,11 +70,10 @@ def test_manifest_records_provenance(models, cache):
 
 def test_training_is_deterministic(tmp_path, registry, cache, train_features, test_features):
     """Same data and seed: the same manifest (but for the zip containers' hashes) and
-    predictions."""
-    for k in (1, 2):
-        train_categories(
-            registry, cache, train_features, ["chair"], tmp_path / str(k), progress=False
-        )
+    predictions, whether chair computes its input rows itself (trained alone) or reads the
+    ones training computed once for it and pillow."""
+    for k, names in ((1, ["chair"]), (2, ["chair", "pillow"])):
+        train_categories(registry, cache, train_features, names, tmp_path / str(k), progress=False)
     manifests = [
         json.loads((tmp_path / k / "chair" / "manifest.json").read_text()) for k in ("1", "2")
     ]
