@@ -495,7 +495,7 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/context.py",
-        "    if stored is not None:\n        return stored\n",
+        "        if rows is not None:\n            return rows\n",
         "",
         ["io/test_frame_store.py"],
     ),

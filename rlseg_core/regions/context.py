@@ -97,11 +97,13 @@ def design_matrix(
             "the room context needs the 3 normal columns of the geometry features "
             f"(up, forward, lateral); got {len(normals)}"
         )
-    key = design_key(own, context, kinds, normals)
-    stored = getattr(features, "design_rows", {}).get(key)
-    if stored is not None:
-        return stored
+    stored = getattr(features, "design_rows", None)  # hashed only for frames carrying rows
+    if stored:
+        rows = stored.get(design_key(own, context, kinds, normals))
+        if rows is not None:
+            return rows
     memo = _frame_memo(features)
+    key = ("design", own.tobytes(), context.tobytes(), tuple(kinds), tuple(normals))
     if key not in memo:
         X = features.X
         parts = [X if own.all() else X[:, own]]  # every column: no copy
