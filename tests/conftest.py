@@ -3,15 +3,15 @@
 from pathlib import Path
 
 import pytest
-import yaml
+from helpers import SCENE_MODEL_CATEGORIES, registry_file
 
-from rlseg_core.config.registry import Registry, default_registry_path
+from rlseg_core.config.registry import Registry
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.regions.features import make_extractor
 
-#: Fixtures that train category models on the sample (seconds to a minute each, once a session
-#: or module); every test that uses one is marked ``slow``.
+#: Fixtures that train category models on the sample (seconds each, once a session or module);
+#: every test that uses one is marked ``slow``.
 TRAINING_FIXTURES = {"scene_models", "models"}
 
 
@@ -29,6 +29,17 @@ def sample_path() -> Path:
 @pytest.fixture(scope="session")
 def registry() -> Registry:
     return Registry()
+
+
+@pytest.fixture(scope="session")
+def light_registry_path(tmp_path_factory) -> Path:
+    """The built-in registry, every category and scene, with :data:`helpers.TEST_ROUNDS` rounds."""
+    return registry_file(tmp_path_factory.mktemp("light_registry"))
+
+
+@pytest.fixture(scope="session")
+def light_registry(light_registry_path) -> Registry:
+    return Registry(light_registry_path)
 
 
 @pytest.fixture(scope="session")
@@ -53,7 +64,9 @@ def test_features(cache, sample):
 
 @pytest.fixture(scope="session")
 def scene_models(tmp_path_factory, registry, cache, train_features):
-    """Models of the background and a few living-room objects trained on the sample."""
+    """Models of the background and a few living-room objects trained on the sample with the
+    built-in settings, as a user's would be: the API and CLI tests that use them check what the
+    maps gain from filling and from the overlap rule."""
     from rlseg_core.segmenter.training import train_categories
 
     folder = tmp_path_factory.mktemp("scene_models")
@@ -61,7 +74,7 @@ def scene_models(tmp_path_factory, registry, cache, train_features):
         registry,
         cache,
         train_features,
-        ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"],
+        SCENE_MODEL_CATEGORIES,
         folder,
         progress=False,
     )
@@ -69,13 +82,11 @@ def scene_models(tmp_path_factory, registry, cache, train_features):
 
 
 @pytest.fixture(scope="session")
-def small_registry(tmp_path_factory):
-    """The built-in registry cut to six categories and one scene, with fewer boosting rounds."""
-    data = yaml.safe_load(default_registry_path().read_text())
-    keep = ["wall", "floor", "ceiling", "bed", "pillow", "chair"]
-    data["categories"] = {k: v for k, v in data["categories"].items() if k in keep}
-    data["scenes"] = {"bedroom": ["bed", "pillow", "chair"]}
-    data["defaults"]["segmenter_params"]["n_estimators"] = 40
-    path = tmp_path_factory.mktemp("registry") / "registry.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+def small_registry(tmp_path_factory) -> Path:
+    """The built-in registry cut to six categories and one scene, with :data:`helpers.TEST_ROUNDS`
+    rounds."""
+    return registry_file(
+        tmp_path_factory.mktemp("registry"),
+        keep=["wall", "floor", "ceiling", "bed", "pillow", "chair"],
+        scenes={"bedroom": ["bed", "pillow", "chair"]},
+    )

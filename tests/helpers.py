@@ -1,12 +1,40 @@
-"""Helpers shared by the test modules: copies of the bundled sample, plugin installs."""
+"""Helpers shared by the test modules: copies of the bundled sample, test registries, plugin
+installs."""
 
 import os
 from pathlib import Path
 
 import h5py
 import numpy as np
+import yaml
 
+from rlseg_core.config.registry import default_registry_path
 from rlseg_core.regions.features import FrameFeatures
+
+#: Boosting rounds of the test registries: tests check what training does, not how well the
+#: built-in 300 rounds fit, and on the sample's 24 frames most of a fit's time is spent per tree.
+TEST_ROUNDS = 40
+
+#: The categories of the ``scene_models`` fixture (trained with the built-in settings): the
+#: background and four living-room objects.
+SCENE_MODEL_CATEGORIES = ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"]
+
+
+def registry_file(folder: Path, keep=None, scenes=None, drop=(), rounds=TEST_ROUNDS) -> Path:
+    """The built-in registry with ``rounds`` boosting rounds (None: the built-in ones), cut to
+    the categories ``keep`` and the ``scenes`` if given and without the categories ``drop``,
+    written to ``folder/registry.yaml``."""
+    data = yaml.safe_load(default_registry_path().read_text())
+    if rounds is not None:
+        data["defaults"]["segmenter_params"]["n_estimators"] = rounds
+    data["categories"] = {
+        k: v for k, v in data["categories"].items() if (keep is None or k in keep) and k not in drop
+    }
+    if scenes is not None:
+        data["scenes"] = scenes
+    path = folder / "registry.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 def copy_sample(sample_path, tmp_path, frames=("0003", "0060"), rename=None):

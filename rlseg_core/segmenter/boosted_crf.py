@@ -108,7 +108,10 @@ class BoostedCRFSegmenter:
     class_weight : {"none", "balanced"}
         Weight of the boosted unary's examples by class: equal, or inversely to the class's
         count (scikit-learn's ``"balanced"``: positives and negatives weigh the same in all),
-        times the ``example_weight``. The sigmoid is fitted without it.
+        times the ``example_weight``. The sigmoid is fitted without it. Either weighting makes
+        histogram gradient boosting much slower to fit: scikit-learn then bins each feature at
+        weighted quantiles, one percentile at a time (chair, 20 rounds, on the bundled
+        sample's 24 train frames: 77 s balanced, 1.2 s unweighted, on 2 cores).
     min_negatives : int
         Negative examples drawn at least (all candidates if fewer).
     hard_negatives : float

@@ -47,11 +47,13 @@ def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
     assert code == 2 and "unknown category 'unicorn'" in err
 
 
-def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache):
+def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache, light_registry_path):
     code, out, _ = run(
         capsys,
         "train",
         sample_path,
+        "--registry",
+        light_registry_path,
         "--models",
         tmp_path / "m",
         "--cache",

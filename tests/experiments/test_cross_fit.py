@@ -34,8 +34,9 @@ def test_kfold_frames_partition_the_frames_in_order_and_follow_the_seed(train_fe
 
 
 def test_each_frame_is_observed_by_models_trained_without_it(
-    tmp_path, registry, cache, train_features
+    tmp_path, light_registry, cache, train_features
 ):
+    registry = light_registry
     bed = registry.category("bed").class_id
     with_bed = [f for f in train_features if f.label_hist[:, bed].sum() > 0]
     without_bed = [f for f in train_features if f.label_hist[:, bed].sum() == 0]

@@ -1,8 +1,11 @@
 import json
+import shutil
 from dataclasses import replace
 
 import pytest
+from helpers import SCENE_MODEL_CATEGORIES, registry_file
 
+from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.paper import paper_table
 from rlseg_core.experiments.reproduce import ReproduceConfig, Reproduction
 
@@ -14,9 +17,19 @@ def test_paper_table_matches_the_papers_cells():
     assert len(table) == 29
 
 
+@pytest.mark.slow
 def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
-    tmp_path, registry, sample, cache, scene_models, monkeypatch
+    tmp_path, sample, cache, scene_models, monkeypatch
 ):
+    # the living room of the scene models' categories, whose up-to-date models are reused
+    objects = [n for n in SCENE_MODEL_CATEGORIES if n not in ("wall", "floor", "ceiling")]
+    registry = Registry(
+        registry_file(
+            tmp_path, keep=SCENE_MODEL_CATEGORIES, scenes={"living_room": objects}, rounds=None
+        )
+    )
+    shutil.copytree(scene_models, tmp_path / "models")
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "models").rglob("*")}
     config = ReproduceConfig(
         scenes=["living_room"],
         folds=2,
@@ -36,6 +49,7 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     with pytest.raises(KeyboardInterrupt):
         run.run()
     assert run.ran == ["features", "models"]
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "models").rglob("*")} == stamps
     models_record = (out / "steps" / "models.json").read_bytes()
     monkeypatch.undo()
 
@@ -78,10 +92,6 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     again.run()
     assert again.ran == []
 
-    def lspi_weights() -> list:
-        saved = json.loads((out / "results.json").read_text())
-        return saved["scenes"]["living_room"]["policies"]["lspi"]["weights"]
-
     def rerun(**changes) -> Reproduction:
         run = Reproduction(
             registry,
@@ -109,10 +119,10 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     assert not (out / "fold-models").exists()
 
 
+@pytest.mark.slow
 def test_cross_fitted_policies_learn_from_frames_the_models_of_other_folds_observe(
     tmp_path, small_registry, sample, cache
 ):
-    from rlseg_core.config.registry import Registry
     from rlseg_core.experiments.cross_fit import kfold_frames
     from rlseg_core.segmenter.training import trainable_categories, training_fingerprint
 

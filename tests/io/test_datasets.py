@@ -164,7 +164,9 @@ def test_camera_folder_is_read_at_the_working_width(sample_path, tmp_path, regis
 
 
 @pytest.mark.slow
-def test_camera_folder_problems_and_segmentation(sample_path, tmp_path, capsys):
+def test_camera_folder_problems_and_segmentation(
+    sample_path, tmp_path, capsys, light_registry_path
+):
     from rlseg_core.cli import main
 
     root = _camera_folder(sample_path, tmp_path)
@@ -179,6 +181,8 @@ def test_camera_folder_problems_and_segmentation(sample_path, tmp_path, capsys):
             [
                 "train",
                 str(sample_path),
+                "--registry",
+                str(light_registry_path),
                 "--categories",
                 "wall,floor",
                 "--models",

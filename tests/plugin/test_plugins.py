@@ -5,13 +5,12 @@ import textwrap
 import types
 
 import pytest
-import yaml
-from helpers import install_plugin
+from helpers import install_plugin, registry_file
 
 from rlseg_core.combine.play import segment_features
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for
-from rlseg_core.config.registry import Registry, default_registry_path
+from rlseg_core.config.registry import Registry
 from rlseg_core.errors import PluginError
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.plugin.manager import PluginHost
@@ -48,20 +47,11 @@ def test_builtins_are_loaded_through_entry_points():
     assert sorted(host.tables["superpixelizers"]) == ["slic", "variegated"]
 
 
-def registry_without(tmp_path, name: str):
-    """A copy of the built-in registry without category ``name`` (for a plugin to provide it)."""
-    data = yaml.safe_load(default_registry_path().read_text())
-    del data["categories"][name]
-    path = tmp_path / "registry.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
 def test_installed_third_party_plugin_adds_a_category(tmp_path):
     """A plugin installed as a distribution (dist-info + entry point) shows up in `rlseg
     plugins`."""
     env = install_plugin(tmp_path, "rlseg_whiteboard", THIRD_PARTY, "rlseg-whiteboard", "1.2")
-    env["RLSEG_REGISTRY"] = str(registry_without(tmp_path, "whiteboard"))
+    env["RLSEG_REGISTRY"] = str(registry_file(tmp_path, drop=["whiteboard"]))
     out = subprocess.run(
         [sys.executable, "-m", "rlseg_core.cli", "plugins", "--json"],
         env=env,
@@ -88,7 +78,7 @@ def test_installed_third_party_plugin_adds_a_category(tmp_path):
 @pytest.mark.slow
 def test_third_party_category_is_trained_and_segmented(tmp_path, train_features, cache):
     registry = Registry(
-        registry_without(tmp_path, "whiteboard"),
+        registry_file(tmp_path, drop=["whiteboard"]),
         extra_plugins=[module("rlseg_whiteboard", THIRD_PARTY)],
     )
     cat = registry.category("whiteboard")

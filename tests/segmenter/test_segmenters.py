@@ -28,25 +28,28 @@ def same_tree(a, b):
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory, registry, cache, train_features):
+def models(tmp_path_factory, light_registry, cache, train_features):
     folder = tmp_path_factory.mktemp("models")
-    train_categories(registry, cache, train_features, ["floor", "chair"], folder, progress=False)
+    train_categories(
+        light_registry, cache, train_features, ["floor", "chair"], folder, progress=False
+    )
     return folder
 
 
 def test_adding_a_category_leaves_the_others_untouched(
-    tmp_path_factory, models, registry, cache, train_features, test_features
+    tmp_path_factory, models, light_registry, cache, train_features, test_features
 ):
     snapshot = tmp_path_factory.mktemp("snapshot")
     import shutil
 
     for name in ("floor", "chair"):
         shutil.copytree(models / name, snapshot / name)
-    train_categories(registry, cache, train_features, ["bed"], models, progress=False)
+    train_categories(light_registry, cache, train_features, ["bed"], models, progress=False)
     for name in ("floor", "chair"):
         assert same_tree(models / name, snapshot / name)
     loaded = {
-        n: load_segmenter(registry, models, n, cache.extractor) for n in ("floor", "chair", "bed")
+        n: load_segmenter(light_registry, models, n, cache.extractor)
+        for n in ("floor", "chair", "bed")
     }
     rows = {r["category"]: r for r in evaluate_binary(loaded, test_features)}
     assert set(rows) == {"floor", "chair", "bed"}
@@ -68,26 +71,30 @@ def test_manifest_records_provenance(models, cache):
     )
 
 
-def test_training_is_deterministic(tmp_path, registry, cache, train_features, test_features):
+def test_training_is_deterministic(tmp_path, light_registry, cache, train_features, test_features):
     """Same data and seed: the same manifest (but for the zip containers' hashes) and
     predictions, whether chair computes its input rows itself (trained alone) or reads the
     ones training computed once for it and pillow."""
     for k, names in ((1, ["chair"]), (2, ["chair", "pillow"])):
-        train_categories(registry, cache, train_features, names, tmp_path / str(k), progress=False)
+        train_categories(
+            light_registry, cache, train_features, names, tmp_path / str(k), progress=False
+        )
     manifests = [
         json.loads((tmp_path / k / "chair" / "manifest.json").read_text()) for k in ("1", "2")
     ]
     for m in manifests:
         m.pop("files")
     assert manifests[0] == manifests[1]
-    a, b = (load_segmenter(registry, tmp_path / k, "chair", cache.extractor) for k in ("1", "2"))
+    a, b = (
+        load_segmenter(light_registry, tmp_path / k, "chair", cache.extractor) for k in ("1", "2")
+    )
     for f in test_features:
         assert np.array_equal(a.unary(f), b.unary(f)) and np.array_equal(
             a.segment(f)[0], b.segment(f)[0]
         )
 
 
-def test_tampered_model_file_is_refused(tmp_path, models, registry, cache):
+def test_tampered_model_file_is_refused(tmp_path, models, light_registry, cache):
     import shutil
 
     shutil.copytree(models / "chair", tmp_path / "chair")
@@ -96,31 +103,33 @@ def test_tampered_model_file_is_refused(tmp_path, models, registry, cache):
     with pytest.raises(
         ModelError, match=r"unary\.npz: content does not match the manifest's SHA-256"
     ):
-        load_segmenter(registry, tmp_path, "chair", cache.extractor)
+        load_segmenter(light_registry, tmp_path, "chair", cache.extractor)
 
 
-def test_model_from_another_feature_config_is_refused(models, registry):
-    other = make_extractor(registry, superpixelizer="slic")
+def test_model_from_another_feature_config_is_refused(models, light_registry):
+    other = make_extractor(light_registry, superpixelizer="slic")
     with pytest.raises(ModelError, match="trained on feature config .* but the current config is"):
-        load_segmenter(registry, models, "chair", other)
+        load_segmenter(light_registry, models, "chair", other)
 
 
-def test_missing_model_folder(tmp_path, registry, cache):
+def test_missing_model_folder(tmp_path, light_registry, cache):
     with pytest.raises(ModelError, match="category 'sofa' has no trained model"):
-        load_segmenter(registry, tmp_path, "sofa", cache.extractor)
+        load_segmenter(light_registry, tmp_path, "sofa", cache.extractor)
 
 
-def test_category_without_positive_regions(tmp_path, registry, cache, train_features):
+def test_category_without_positive_regions(tmp_path, light_registry, cache, train_features):
     with pytest.raises(RlsegError, match="no positive training regions"):
-        train_categories(registry, cache, train_features, ["bathtub"], tmp_path, progress=False)
+        train_categories(
+            light_registry, cache, train_features, ["bathtub"], tmp_path, progress=False
+        )
 
 
-def test_empty_frame_list(tmp_path, registry, cache):
+def test_empty_frame_list(tmp_path, light_registry, cache):
     with pytest.raises(RlsegError, match="no training frames"):
-        train_categories(registry, cache, [], ["chair"], tmp_path, progress=False)
+        train_categories(light_registry, cache, [], ["chair"], tmp_path, progress=False)
 
 
-def test_cooccurrence_mining_prefers_classes_seen_together(train_features, registry):
+def test_cooccurrence_mining_prefers_classes_seen_together(train_features, light_registry):
     cooc = cooccurrence(train_features, 40)
     assert cooc[4, 18] > 0 and cooc[4, 4] == sum(
         f.label_hist[:, 4].sum() > 0 for f in train_features
@@ -227,12 +236,12 @@ def test_normal_affinity_is_high_across_flat_boundaries_and_low_across_creases()
 
 
 def test_presence_is_higher_on_components_that_are_the_object(
-    models, registry, cache, train_features
+    models, light_registry, cache, train_features
 ):
     from rlseg_core.regions.reductions import components
     from rlseg_core.segmenter.presence import component_targets
 
-    chair = load_segmenter(registry, models, "chair", cache.extractor)
+    chair = load_segmenter(light_registry, models, "chair", cache.extractor)
     scores = {0: [], 1: []}
     for f in train_features:
         mask, prob = chair.segment(f)
@@ -247,7 +256,7 @@ def test_presence_is_higher_on_components_that_are_the_object(
     assert np.mean(scores[1]) > np.mean(scores[0]) + 0.1
 
 
-def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
+def test_training_on_a_dask_cluster(tmp_path, light_registry, cache, train_features):
     distributed = pytest.importorskip("dask.distributed")
     from joblib import parallel_config
 
@@ -259,7 +268,7 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
     ):
         with parallel_config(backend="dask"):
             rows = train_categories(
-                registry,
+                light_registry,
                 cache,
                 train_features,
                 ["floor", "chair"],
@@ -269,7 +278,7 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
             )
     assert [r["category"] for r in rows] == ["floor", "chair"]
     train_categories(
-        registry,
+        light_registry,
         cache,
         train_features,
         ["floor", "chair"],
@@ -298,18 +307,21 @@ def test_training_on_a_dask_cluster(tmp_path, registry, cache, train_features):
 
 
 def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
-    tmp_path, registry, cache, train_features, test_features
+    tmp_path, light_registry, cache, train_features, test_features
 ):
     from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 
     model = BoostedCRFSegmenter(
-        registry.category("floor"), cache.extractor.feature_names, classifier="hgb", n_estimators=30
+        light_registry.category("floor"),
+        cache.extractor.feature_names,
+        classifier="hgb",
+        n_estimators=30,
     )
     model.fit(train_features, cooccurrence(train_features, 40))
     model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
     loaded = BoostedCRFSegmenter.load(
         tmp_path / "floor",
-        registry.category("floor"),
+        light_registry.category("floor"),
         cache.extractor.feature_names,
         cache.extractor.config_hash,
     )
@@ -318,11 +330,15 @@ def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
     assert loaded.posterior_ == model.posterior_
 
 
-def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_features):
+def test_refit_trains_the_unary_on_every_training_frame(light_registry, cache, train_features):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
     models = [
         BoostedCRFSegmenter(
-            registry.category("floor"), names, n_estimators=10, max_positives=None, refit=refit
+            light_registry.category("floor"),
+            names,
+            n_estimators=10,
+            max_positives=None,
+            refit=refit,
         ).fit(train_features, cooc)
         for refit in (False, True)
     ]
@@ -334,10 +350,10 @@ def test_refit_trains_the_unary_on_every_training_frame(registry, cache, train_f
 
 
 def test_cross_fitted_calibration_learns_from_every_frame_out_of_fold(
-    tmp_path, registry, cache, train_features, test_features
+    tmp_path, light_registry, cache, train_features, test_features
 ):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    floor = registry.category("floor")
+    floor = light_registry.category("floor")
     model = BoostedCRFSegmenter(floor, names, n_estimators=10, calibration_folds=2)
     parts = model._calibration_parts(train_features, np.random.default_rng(0))
     held = [id(f) for calibration, _ in parts for f in calibration]
@@ -364,7 +380,14 @@ def chair_hgb(registry, names, **params):
     return BoostedCRFSegmenter(registry.category("chair"), names, classifier="hgb", **params)
 
 
-def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cache, train_features):
+#: Feature blocks of the weighted fits: scikit-learn bins each feature of weighted examples at
+#: weighted quantiles, about 0.2 s a feature here, so these fits read 66 of the 357 columns.
+WEIGHTED_FIT_BLOCKS = ["colour", "geometry"]
+
+
+def test_balanced_class_weights_raise_the_rare_positives_decision(
+    light_registry, cache, train_features
+):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
     X, y = region_examples(
         train_features, 5, cooc, np.random.default_rng(0), negative_ratio=3.0, dtype=np.float64
@@ -372,9 +395,17 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cach
     assert y.mean() < 0.3  # positives are the rare class
     recall = {}
     for weight in ("none", "balanced"):
-        model = chair_hgb(registry, names, n_estimators=20, negative_ratio=3.0, class_weight=weight)
+        model = chair_hgb(
+            light_registry,
+            names,
+            n_estimators=20,
+            negative_ratio=3.0,
+            class_weight=weight,
+            feature_blocks=WEIGHTED_FIT_BLOCKS,
+        )
         model.fit(train_features, cooc)
-        recall[weight] = (model.unary_.decision_function(X)[y == 1] > 0).mean()
+        decision = model.unary_.decision_function(X[:, model.columns_])
+        recall[weight] = (decision[y == 1] > 0).mean()
     assert recall["balanced"] > recall["none"]
 
 
@@ -393,12 +424,14 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(registry, cach
         {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
     ],
 )
-def test_bad_segmenter_settings_are_refused(registry, cache, params):
+def test_bad_segmenter_settings_are_refused(light_registry, cache, params):
     with pytest.raises(ParameterError, match=next(iter(params))):
-        BoostedCRFSegmenter(registry.category("chair"), cache.extractor.feature_names, **params)
+        BoostedCRFSegmenter(
+            light_registry.category("chair"), cache.extractor.feature_names, **params
+        )
 
 
-def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, train_features):
+def test_pixel_weighted_examples_fit_the_pixel_loss_better(light_registry, cache, train_features):
     from sklearn.metrics import log_loss
 
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
@@ -407,17 +440,26 @@ def test_pixel_weighted_examples_fit_the_pixel_loss_better(registry, cache, trai
     )
     losses = {}
     for weight in ("none", "pixels"):
-        model = chair_hgb(registry, names, n_estimators=30, example_weight=weight)
-        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
-        p = 1 / (1 + np.exp(-unary.decision_function(X)))
+        model = chair_hgb(
+            light_registry,
+            names,
+            n_estimators=30,
+            example_weight=weight,
+            feature_blocks=WEIGHTED_FIT_BLOCKS,
+        )
+        columns = model.columns_
+        unary = model._boost(
+            train_features, cooc, np.random.default_rng(0), {}, lambda f, c=columns: f.X[:, c]
+        )[0]
+        p = 1 / (1 + np.exp(-unary.decision_function(X[:, columns])))
         losses[weight] = log_loss(y, p, sample_weight=pixels)
     assert losses["pixels"] < losses["none"]
     with pytest.raises(ParameterError, match="example_weight 'area'"):
-        BoostedCRFSegmenter(registry.category("chair"), names, example_weight="area")
+        BoostedCRFSegmenter(light_registry.category("chair"), names, example_weight="area")
 
 
 def test_a_larger_hgb_learning_rate_fits_the_examples_in_fewer_trees(
-    registry, cache, train_features
+    light_registry, cache, train_features
 ):
     from sklearn.metrics import log_loss
 
@@ -425,17 +467,17 @@ def test_a_larger_hgb_learning_rate_fits_the_examples_in_fewer_trees(
     X, y = region_examples(train_features, 5, cooc, np.random.default_rng(0))
     losses = {}
     for rate in (0.05, 0.3):
-        model = chair_hgb(registry, names, n_estimators=10, hgb_learning_rate=rate)
+        model = chair_hgb(light_registry, names, n_estimators=10, hgb_learning_rate=rate)
         unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
         losses[rate] = log_loss(y, 1 / (1 + np.exp(-unary.decision_function(X))))
     assert losses[0.3] < losses[0.05]
 
 
-def test_fewer_bins_cut_each_feature_at_fewer_thresholds(registry, cache, train_features):
+def test_fewer_bins_cut_each_feature_at_fewer_thresholds(light_registry, cache, train_features):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
     distinct = {}
     for bins in (4, 255):
-        model = chair_hgb(registry, names, n_estimators=20, max_bins=bins)
+        model = chair_hgb(light_registry, names, n_estimators=20, max_bins=bins)
         unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
         split = unary.left >= 0
         per_feature = [
@@ -466,12 +508,12 @@ def test_hardest_negatives_are_the_top_scoring_undrawn_candidates(train_features
     assert np.array_equal(got, scores[:50])
 
 
-def test_hard_negatives_lower_the_unarys_false_positives(registry, cache, train_features):
+def test_hard_negatives_lower_the_unarys_false_positives(light_registry, cache, train_features):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
     X, y = region_examples(train_features, 5, cooc, np.random.default_rng(1), negative_ratio=20.0)
     false_positives, sizes = {}, {}
     for ratio in (0.0, 1.0):
-        model = chair_hgb(registry, names, n_estimators=30, hard_negatives=ratio)
+        model = chair_hgb(light_registry, names, n_estimators=30, hard_negatives=ratio)
         unary, target = model._boost(
             train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X
         )
@@ -481,11 +523,11 @@ def test_hard_negatives_lower_the_unarys_false_positives(registry, cache, train_
     assert false_positives[1.0] < false_positives[0.0]
 
 
-def test_early_stopping_keeps_fewer_trees(registry, cache, train_features):
+def test_early_stopping_keeps_fewer_trees(light_registry, cache, train_features):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
     sizes = [
         BoostedCRFSegmenter(
-            registry.category("floor"),
+            light_registry.category("floor"),
             names,
             classifier="hgb",
             n_estimators=200,
@@ -499,7 +541,7 @@ def test_early_stopping_keeps_fewer_trees(registry, cache, train_features):
 
 
 def test_a_model_file_from_before_a_new_parameter_is_still_current(
-    tmp_path, models, registry, cache, train_features
+    tmp_path, models, light_registry, cache, train_features
 ):
     import shutil
 
@@ -508,7 +550,7 @@ def test_a_model_file_from_before_a_new_parameter_is_still_current(
     folder = tmp_path / "floor"
     shutil.copytree(models / "floor", folder)
     fingerprint = training_fingerprint(train_features)
-    model = make_segmenter(registry, "floor", cache.extractor.feature_names)
+    model = make_segmenter(light_registry, "floor", cache.extractor.feature_names)
     assert is_current(folder, model, cache.extractor.config_hash, fingerprint)
     manifest = json.loads((folder / "manifest.json").read_text())
     del manifest["params"]["early_stopping"]  # as written before the parameter existed
@@ -522,7 +564,9 @@ def test_a_model_file_from_before_a_new_parameter_is_still_current(
     assert not is_current(folder, model, cache.extractor.config_hash, fingerprint)
 
 
-def test_categories_without_a_positive_region_are_untrainable(registry, cache, train_features):
+def test_categories_without_a_positive_region_are_untrainable(
+    light_registry, cache, train_features
+):
     from dataclasses import replace
 
     from rlseg_core.segmenter.training import make_segmenter, trainable_categories
@@ -530,33 +574,33 @@ def test_categories_without_a_positive_region_are_untrainable(registry, cache, t
     names = cache.extractor.feature_names
     labelled = [f for f in train_features if f.label_hist[:, 4].sum() > 0]
     assert labelled  # bed is labelled in the sample ...
-    assert trainable_categories(registry, train_features, ["bed", "otherprop"], names) == (
+    assert trainable_categories(light_registry, train_features, ["bed", "otherprop"], names) == (
         ["bed"],
         ["otherprop"],
     )
     # ... but no region can be more than 100% bed: the category is listed, not trained
-    strict = replace(registry.categories["bed"], params={"positive_fraction": 1.0})
-    registry.categories["bed"], original = strict, registry.categories["bed"]
+    strict = replace(light_registry.categories["bed"], params={"positive_fraction": 1.0})
+    light_registry.categories["bed"], original = strict, light_registry.categories["bed"]
     try:
-        assert trainable_categories(registry, train_features, ["bed", "chair"], names) == (
+        assert trainable_categories(light_registry, train_features, ["bed", "chair"], names) == (
             ["chair"],
             ["bed"],
         )
         with pytest.raises(RlsegError, match="no positive training regions"):
-            make_segmenter(registry, "bed", names).fit(
+            make_segmenter(light_registry, "bed", names).fit(
                 train_features, cooccurrence(train_features, 40)
             )
     finally:
-        registry.categories["bed"] = original
+        light_registry.categories["bed"] = original
 
 
 def test_a_category_is_untrainable_when_its_only_positive_frame_is_held_out(
-    registry, cache, train_features
+    light_registry, cache, train_features
 ):
     from rlseg_core.segmenter.training import make_segmenter
 
     names = cache.extractor.feature_names
-    model = make_segmenter(registry, "bed", names)
+    model = make_segmenter(light_registry, "bed", names)
     cut = model.params["positive_fraction"]
     positive = next(f for f in train_features if (f.region_fraction(4) > cut).any())
     others = [f for f in train_features if not (f.region_fraction(4) > cut).any()]
@@ -569,12 +613,12 @@ def test_a_category_is_untrainable_when_its_only_positive_frame_is_held_out(
 
 
 def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
-    registry, cache, train_features, test_features
+    light_registry, cache, train_features, test_features
 ):
     """A unary trained and calibrated on as many negatives as positives overstates how much of
     the frame is chair; the posterior, refitted on every held-out region, does not."""
     chair = BoostedCRFSegmenter(
-        registry.category("chair"),
+        light_registry.category("chair"),
         cache.extractor.feature_names,
         classifier="hgb",
         n_estimators=30,
@@ -582,7 +626,7 @@ def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
         negative_ratio=1.0,
         negative_frames="all",
     ).fit(train_features, cooccurrence(train_features, 40))
-    cid = registry.category("chair").class_id
+    cid = light_registry.category("chair").class_id
     labelled = np.concatenate([f.label_hist[:, 1:].sum(axis=1) for f in test_features])
     share = np.concatenate([f.region_fraction(cid) for f in test_features])
     prob = np.concatenate([chair.unary(f) for f in test_features])
