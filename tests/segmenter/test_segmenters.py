@@ -447,11 +447,8 @@ def test_pixel_weighted_examples_fit_the_pixel_loss_better(light_registry, cache
             example_weight=weight,
             feature_blocks=WEIGHTED_FIT_BLOCKS,
         )
-        columns = model.columns_
-        unary = model._boost(
-            train_features, cooc, np.random.default_rng(0), {}, lambda f, c=columns: f.X[:, c]
-        )[0]
-        p = 1 / (1 + np.exp(-unary.decision_function(X[:, columns])))
+        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, model.design)[0]
+        p = 1 / (1 + np.exp(-unary.decision_function(X[:, model.columns_])))
         losses[weight] = log_loss(y, p, sample_weight=pixels)
     assert losses["pixels"] < losses["none"]
     with pytest.raises(ParameterError, match="example_weight 'area'"):
