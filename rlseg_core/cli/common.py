@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,14 +49,31 @@ def make_parents() -> Parents:
     data.add_argument(
         "--class-mapping", type=Path, help="classMapping40.mat for the official .mat file"
     )
+    return Parents(common, data, work_options())
+
+
+def work_options(default_jobs: int = 1, said: str = "%(default)s") -> argparse.ArgumentParser:
+    """The feature cache and parallel-worker options: ``default_jobs`` workers unless ``--jobs``
+    says otherwise, a default the help describes as ``said``."""
     work = argparse.ArgumentParser(add_help=False)
     work.add_argument("--cache", help="feature cache folder (default: the registry's cache_dir)")
     work.add_argument(
-        "--jobs", type=positive_int, default=1, help="parallel workers (default: %(default)s)"
+        "--jobs",
+        type=positive_int,
+        default=default_jobs,
+        help=f"parallel workers (default: {said})",
     )
     work.add_argument("--backend", choices=["loky", "dask"], default="loky", help="joblib backend")
     work.add_argument("--scheduler", help="Dask scheduler address for --backend dask")
-    return Parents(common, data, work)
+    return work
+
+
+def available_cores() -> int:
+    """The processor cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def open_registry(args):

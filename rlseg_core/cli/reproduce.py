@@ -7,7 +7,14 @@ import sys
 import time
 from pathlib import Path
 
-from rlseg_core.cli.common import add_combination_options, at_least_two, backend, open_registry
+from rlseg_core.cli.common import (
+    add_combination_options,
+    at_least_two,
+    available_cores,
+    backend,
+    open_registry,
+    work_options,
+)
 from rlseg_core.experiments.reproduce import POLICY_FRAMES
 from rlseg_core.io.dataset import sample_dataset_path
 
@@ -104,7 +111,10 @@ def add_commands(sub, parents) -> None:
 
     p = sub.add_parser(
         "demo",
-        parents=[parents.common, parents.work],
+        parents=[
+            parents.common,
+            work_options(available_cores(), "every available core, here %(default)s"),
+        ],
         help="train, learn a policy and report on the bundled sample (a few minutes)",
     )
     p.add_argument("--out", type=Path, default=Path("rlseg-demo"), help="output folder")

@@ -1,14 +1,24 @@
 import json
+import os
 
 import cv2
 
-from rlseg_core.cli import main
+from rlseg_core.cli import build_parser, main
 
 
 def run(capsys, *argv):
     code = main([str(a) for a in argv])
     out = capsys.readouterr()
     return code, out.out, out.err
+
+
+def test_the_demo_runs_on_every_available_core_and_other_commands_on_one(monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    parser = build_parser()
+    assert parser.parse_args(["demo"]).jobs == 3
+    assert parser.parse_args(["demo", "--jobs", "1"]).jobs == 1
+    assert parser.parse_args(["train", "--models", "M"]).jobs == 1
+    assert parser.parse_args(["features"]).jobs == 1
 
 
 def test_plugins_json(capsys):
