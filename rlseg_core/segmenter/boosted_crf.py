@@ -834,7 +834,6 @@ class BoostedCRFSegmenter:
         model.first_stage_ = parts.get("first_stage")
         metrics = manifest.get("metrics", {})
         model.metrics_ = metrics if isinstance(metrics, dict) else {}
-        model.manifest_ = manifest
         return model
 
 
