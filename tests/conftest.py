@@ -1,9 +1,11 @@
 """Shared fixtures: the bundled real NYUv2 sample, its registry, cached features, trained models."""
 
+import os
 from pathlib import Path
 
 import pytest
 from helpers import SCENE_MODEL_CATEGORIES, registry_file
+from threadpoolctl import threadpool_limits
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.cache import FeatureCache
@@ -13,6 +15,17 @@ from rlseg_core.regions.features import make_extractor
 #: Fixtures that train category models on the sample (seconds each, once a session or module);
 #: every test that uses one is marked ``slow``.
 TRAINING_FIXTURES = {"scene_models", "models"}
+
+
+def pytest_configure(config):
+    """One thread per test worker: the suite runs on every core through pytest-xdist, and a
+    worker's histogram gradient boosting would otherwise start an OpenMP thread per core, whose
+    waits spin against the other workers' threads (the suite took several times as long).
+    OpenMP reads its thread count when scikit-learn first loads it, after this hook; the BLAS
+    libraries numpy has loaded already are limited in place."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        os.environ["OMP_NUM_THREADS"] = "1"
+        threadpool_limits(1)
 
 
 def pytest_collection_modifyitems(items):
