@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,9 +51,11 @@ def make_parents() -> Parents:
     return Parents(common, data, work_options())
 
 
-def work_options(default_jobs: int = 1, said: str = "%(default)s") -> argparse.ArgumentParser:
+def work_options(
+    default_jobs: int | None = 1, said: str = "%(default)s"
+) -> argparse.ArgumentParser:
     """The feature cache and parallel-worker options: ``default_jobs`` workers unless ``--jobs``
-    says otherwise, a default the help describes as ``said``."""
+    says otherwise (None: the command decides), a default the help describes as ``said``."""
     work = argparse.ArgumentParser(add_help=False)
     work.add_argument("--cache", help="feature cache folder (default: the registry's cache_dir)")
     work.add_argument(
@@ -69,11 +70,11 @@ def work_options(default_jobs: int = 1, said: str = "%(default)s") -> argparse.A
 
 
 def available_cores() -> int:
-    """The processor cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    """The processor cores this process may use: joblib's count, which heeds the CPU affinity
+    and a container's CPU quota."""
+    from joblib import cpu_count
+
+    return cpu_count()
 
 
 def open_registry(args):

@@ -57,13 +57,21 @@ def cmd_reproduce(args) -> int:
     return _run(args, config, args.data or sample_dataset_path())
 
 
-def cmd_demo(args) -> int:
+def demo_config(args):
+    """The demo's reproduction settings: two scenes, on every available core unless ``--jobs``
+    says otherwise."""
     from rlseg_core.experiments.reproduce import ReproduceConfig
 
-    config = ReproduceConfig(
-        scenes=["bedroom", "living_room"], folds=2, jobs=args.jobs, qualitative_frames=3
+    return ReproduceConfig(
+        scenes=["bedroom", "living_room"],
+        folds=2,
+        jobs=args.jobs or available_cores(),
+        qualitative_frames=3,
     )
-    return _run(args, config, sample_dataset_path())
+
+
+def cmd_demo(args) -> int:
+    return _run(args, demo_config(args), sample_dataset_path())
 
 
 def add_commands(sub, parents) -> None:
@@ -113,7 +121,7 @@ def add_commands(sub, parents) -> None:
         "demo",
         parents=[
             parents.common,
-            work_options(available_cores(), "every available core, here %(default)s"),
+            work_options(None, "every available core"),
         ],
         help="train, learn a policy and report on the bundled sample (a few minutes)",
     )

@@ -1,9 +1,9 @@
 import json
-import os
 
 import cv2
 
 from rlseg_core.cli import build_parser, main
+from rlseg_core.cli import reproduce as reproduce_cli
 
 
 def run(capsys, *argv):
@@ -13,10 +13,10 @@ def run(capsys, *argv):
 
 
 def test_the_demo_runs_on_every_available_core_and_other_commands_on_one(monkeypatch):
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    monkeypatch.setattr(reproduce_cli, "available_cores", lambda: 3)
     parser = build_parser()
-    assert parser.parse_args(["demo"]).jobs == 3
-    assert parser.parse_args(["demo", "--jobs", "1"]).jobs == 1
+    assert reproduce_cli.demo_config(parser.parse_args(["demo"])).jobs == 3
+    assert reproduce_cli.demo_config(parser.parse_args(["demo", "--jobs", "1"])).jobs == 1
     assert parser.parse_args(["train", "--models", "M"]).jobs == 1
     assert parser.parse_args(["features"]).jobs == 1
 
