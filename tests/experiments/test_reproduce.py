@@ -17,7 +17,6 @@ def test_paper_table_matches_the_papers_cells():
     assert len(table) == 29
 
 
-@pytest.mark.slow
 def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
     tmp_path, sample, cache, scene_models, monkeypatch
 ):
