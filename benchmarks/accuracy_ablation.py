@@ -236,6 +236,11 @@ VARIANTS = {
         "min_negatives": 20000,
         "context": ["vertical", "vertical_ring", "vertical_ring3"],
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half": {
+        **TWO_RINGS,
+        "min_negatives": 20000,
+        "positive_fraction": 0.5,
+    },
 }
 
 
