@@ -83,9 +83,13 @@ defaults:
   # boundary-weighted means of the colour, geometry and perspective features of the neighbours
   # above a region in 3D and of those below it as context, over its neighbours and over the
   # regions two steps away (the same validation, 29 categories: CRF 22.8 with both rings, 22.1
-  # with the neighbours alone, 21.3 with all neighbours' mean and 20.0 without context).
+  # with the neighbours alone, 21.3 with all neighbours' mean and 20.0 without context); a
+  # region more than half of whose labelled pixels are the class is a positive example and one
+  # less than half a candidate negative, where the paper's 80% leaves the regions in between
+  # out (the same validation: CRF 23.7 vs 23.2, unary 20.1 vs 19.9).
   segmenter_params: {classifier: hgb, n_estimators: 300, max_depth: 6, max_leaf_nodes: 31,
                      max_positives: null, negative_ratio: 3.0, min_negatives: 20000,
+                     positive_fraction: 0.5,
                      negative_frames: all, context: [vertical, vertical_ring],
                      bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
   feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]

@@ -100,8 +100,12 @@ class BoostedCRFSegmenter:
         Negative mining (see :func:`rlseg_core.segmenter.examples.example_pairs`).
     negative_frames : {"with_class", "all"}
         Frames negatives are drawn from.
-    positive_fraction, negative_ratio : float
-        Example selection.
+    positive_fraction : float
+        A region is a positive example when more than this share of its labelled pixels is
+        the class, a candidate negative when less than ``1 - positive_fraction`` is (in
+        ``[0.5, 1]``; the paper's 0.8 leaves the regions in between out).
+    negative_ratio : float
+        Negatives drawn per positive.
     example_weight : {"none", "pixels"}
         Weight of each training example in the unary and its sigmoid: equal, or the region's
         pixel count (relative to the mean), so the loss counts pixels as the Jaccard does.
@@ -241,13 +245,15 @@ class BoostedCRFSegmenter:
             or self.params["min_samples_leaf"] < 1
             or self.params["l2_regularization"] < 0
             or not 2 <= self.params["max_bins"] <= 255
+            or not 0.5 <= self.params["positive_fraction"] <= 1
             or not np.isfinite(self.params["hard_negatives"])
             or self.params["hard_negatives"] < 0
         ):
             raise ParameterError(
                 f"{where}: n_estimators must be >= 1, max_depth >= 0, learning_rate and "
                 "hgb_learning_rate > 0, min_samples_leaf >= 1, l2_regularization >= 0, "
-                "max_bins in [2, 255], hard_negatives >= 0, holdout in (0, 1), and "
+                "max_bins in [2, 255], hard_negatives >= 0, holdout in (0, 1), "
+                "positive_fraction in [0.5, 1], and "
                 "auto_context_folds and calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:

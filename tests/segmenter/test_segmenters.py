@@ -156,6 +156,26 @@ def test_min_negatives_draws_at_least_that_many(train_features):
     assert (1 - y_all).sum() == candidates
 
 
+def test_a_half_positive_fraction_makes_every_labelled_region_a_candidate(train_features):
+    """At 0.5 a labelled region is a positive or a candidate negative unless exactly half of it
+    is the class; at the paper's 0.8 the regions between 20% and 80% are left out."""
+    cooc = cooccurrence(train_features, 40)
+    args = dict(negative_frames="all", min_negatives=10**9, max_positives=None)
+    counts = {}
+    for fraction in (0.5, 0.8):
+        pairs = example_pairs(
+            train_features, 4, cooc, np.random.default_rng(0), positive_fraction=fraction, **args
+        )
+        counts[fraction] = (len(pairs.positives), len(pairs.candidates))
+    labelled = sum(int((f.label_hist[:, 1:].sum(1) > 0).sum()) for f in train_features)
+    half = sum(
+        int(((f.label_hist[:, 1:].sum(1) > 0) & (f.region_fraction(4) == 0.5)).sum())
+        for f in train_features
+    )
+    assert sum(counts[0.5]) == labelled - half
+    assert counts[0.5][0] > counts[0.8][0] and counts[0.5][1] > counts[0.8][1]
+
+
 def test_examples_are_the_frames_own_rows(train_features):
     """Only the chosen rows are gathered: the same as stacking every frame's rows and picking."""
     cooc = cooccurrence(train_features, 40)
@@ -420,6 +440,9 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(
         {"max_bins": 256},
         {"learning_rate": -0.5},
         {"hard_negatives": -0.5},
+        {"positive_fraction": 0.4},  # a region could be both a positive and a negative
+        {"positive_fraction": 1.5},
+        {"positive_fraction": float("nan")},
         {"calibration_folds": 1},
         {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
     ],
