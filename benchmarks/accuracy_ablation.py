@@ -241,6 +241,13 @@ VARIANTS = {
         "min_negatives": 20000,
         "positive_fraction": 0.5,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "surface shape as context": {
+        **TWO_RINGS,
+        "min_negatives": 20000,
+        "positive_fraction": 0.5,
+        "context_blocks": ["colour", "geometry", "perspective", "surface_shape"],
+    },
 }
 
 
