@@ -71,6 +71,8 @@ TEXTONS = {"feature_blocks": [*SIX_BLOCKS, "texton"]}
 BOTH_TEXTONS = {"feature_blocks": [*SIX_BLOCKS, "texton", "geometry_texton"]}
 #: The default's context: the neighbours above and below, one and two steps away.
 TWO_RINGS = {**CHOSEN, **ALL_BLOCKS, "context": ["vertical", "vertical_ring"]}
+#: The default since: both rings, at least 20000 negatives, positives more than half the class.
+HALF_POSITIVES = {**TWO_RINGS, "min_negatives": 20000, "positive_fraction": 0.5}
 
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
@@ -236,16 +238,12 @@ VARIANTS = {
         "min_negatives": 20000,
         "context": ["vertical", "vertical_ring", "vertical_ring3"],
     },
-    "hgb, all data, bias up to +4, every feature block, two rings, positives above half": {
-        **TWO_RINGS,
-        "min_negatives": 20000,
-        "positive_fraction": 0.5,
-    },
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half": (
+        HALF_POSITIVES
+    ),
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "surface shape as context": {
-        **TWO_RINGS,
-        "min_negatives": 20000,
-        "positive_fraction": 0.5,
+        **HALF_POSITIVES,
         "context_blocks": ["colour", "geometry", "perspective", "surface_shape"],
     },
 }

@@ -167,12 +167,12 @@ def test_a_half_positive_fraction_makes_every_labelled_region_a_candidate(train_
             train_features, 4, cooc, np.random.default_rng(0), positive_fraction=fraction, **args
         )
         counts[fraction] = (len(pairs.positives), len(pairs.candidates))
-    labelled = sum(int((f.label_hist[:, 1:].sum(1) > 0).sum()) for f in train_features)
-    half = sum(
-        int(((f.label_hist[:, 1:].sum(1) > 0) & (f.region_fraction(4) == 0.5)).sum())
-        for f in train_features
+    labelled = [f.label_hist[:, 1:].sum(1) > 0 for f in train_features]
+    kept = sum(
+        int((m & (f.region_fraction(4) != 0.5)).sum())
+        for f, m in zip(train_features, labelled, strict=True)
     )
-    assert sum(counts[0.5]) == labelled - half
+    assert sum(counts[0.5]) == kept
     assert counts[0.5][0] > counts[0.8][0] and counts[0.5][1] > counts[0.8][1]
 
 
