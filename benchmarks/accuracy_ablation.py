@@ -246,6 +246,8 @@ VARIANTS = {
         **HALF_POSITIVES,
         "context_blocks": ["colour", "geometry", "perspective", "surface_shape"],
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "region shape": {**HALF_POSITIVES, "feature_blocks": [*SIX_BLOCKS, "region_shape"]},
 }
 
 
@@ -435,8 +437,11 @@ def markdown(
         "with `feature_block_params: {texture: {n_orientations: 4}}` (its cache filled by `rlseg "
         "features DATA --split train` under it); they ran on the machine of the surface-shape "
         "context run, with nothing else running, so the 2505 s of that variant on 4 "
-        "orientations roughly compare with its 2984 s on 8. Made by (the table itself by the "
-        "last command):",
+        "orientations roughly compare with its 2984 s on 8. The region-shape run read features "
+        "made the same way under `RLSEG_REGISTRY=SHAPE_REGISTRY`, the built-in registry with "
+        "`region_shape` added to `defaults.feature_blocks`, alone on a machine of yet another "
+        "day, so its training time compares with none of the others. Made by (the table itself "
+        "by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],

@@ -1,5 +1,5 @@
 """Built-in per-region feature blocks: colour, texture, textons (of colour and of geometry), local
-patterns, geometry, surface shape, perspective.
+patterns, geometry, surface shape, region shape, perspective.
 
 Each block is a class with ``names`` (its feature names), ``config`` (what determines its
 output) and ``compute(ctx) -> (R, len(names))`` over a
@@ -471,6 +471,117 @@ class SurfaceShapeBlock:
         )
 
 
+def _lattice_hull_pixels(cols: np.ndarray, rows: np.ndarray) -> int:
+    """Pixels inside or on the convex hull of the pixel centres ``(cols, rows)``, by Pick's
+    theorem: ``A + B / 2 + 1`` for the hull's area ``A`` and ``B`` lattice points on its
+    boundary (a point or a segment has no area: its ``B / 2 + 1`` points remain)."""
+    points = np.column_stack([cols, rows]).astype(np.int32)
+    hull = cv2.convexHull(points)[:, 0].astype(np.int64)
+    if len(hull) == 1:
+        return 1
+    steps = np.abs(np.diff(np.vstack([hull, hull[:1]]), axis=0))
+    boundary = int(np.gcd(steps[:, 0], steps[:, 1]).sum())
+    doubled_area = abs(
+        int(np.sum(hull[:, 0] * np.roll(hull[:, 1], -1) - np.roll(hull[:, 0], -1) * hull[:, 1]))
+    )
+    return (doubled_area + boundary) // 2 + 1
+
+
+class RegionShapeBlock:
+    """Shape of each region in the image, whatever its colour or depth.
+
+    The fill of its bounding box and the box's aspect (log of width over height); from the
+    second moments of its pixel coordinates, the eccentricity of the fitted ellipse, its
+    elongation (log of the axes' variance ratio) and how vertical its major axis is
+    (``|sin|`` of its angle to the image rows); compactness, ``4 pi area / perimeter^2`` over
+    the pixel sides on the region's border (at most ``pi / 4``, a square's); and solidity, its
+    pixels over those of its convex hull (1 for a convex region). Plane segments of walls and
+    floors, long table edges and compact objects differ here where their superpixel means agree.
+    """
+
+    names = [
+        "bbox_fill",
+        "bbox_aspect",
+        "eccentricity",
+        "elongation",
+        "major_vertical",
+        "compactness",
+        "solidity",
+    ]
+
+    @property
+    def config(self) -> dict:
+        return {"version": 1}
+
+    def compute(self, ctx: RegionContext) -> np.ndarray:
+        labels = ctx.superpixels.labels
+        h, w = labels.shape
+        rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
+        count = ctx.count
+        width = ctx.extreme(cols, largest=True) - ctx.extreme(cols) + 1
+        height = ctx.extreme(rows, largest=True) - ctx.extreme(rows) + 1
+        moments = ctx.mean(np.stack([cols, rows, cols * cols, rows * rows, cols * rows], axis=2))
+        mx, my = moments[:, 0], moments[:, 1]
+        # a pixel is a unit square: its own variance 1/12 keeps one-pixel-wide regions finite
+        sxx = moments[:, 2] - mx * mx + 1 / 12
+        syy = moments[:, 3] - my * my + 1 / 12
+        sxy = moments[:, 4] - mx * my
+        half_gap = np.sqrt(((sxx - syy) / 2) ** 2 + sxy**2)
+        major, minor = (sxx + syy) / 2 + half_gap, np.maximum((sxx + syy) / 2 - half_gap, 1e-12)
+        angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+        return np.column_stack(
+            [
+                count / np.maximum(width * height, 1),
+                np.log(np.maximum(width, 1) / np.maximum(height, 1)),
+                np.sqrt(np.clip(1 - minor / major, 0, 1)),
+                np.log(major / minor),
+                np.abs(np.sin(angle)),
+                4 * np.pi * count / np.maximum(self._perimeter(labels, ctx.n), 1) ** 2,
+                count / np.maximum(self._hull_pixels(labels, ctx.n), 1),
+            ]
+        )
+
+    @staticmethod
+    def _perimeter(labels: np.ndarray, n: int) -> np.ndarray:
+        """Pixel sides on each region's border: against another region or the image's edge."""
+        padded = np.pad(labels, 1, constant_values=-1)
+        sides = np.zeros(n, np.float64)
+        for a, b in (
+            (padded[1:-1, 1:], padded[1:-1, :-1]),  # between columns, the image edges too
+            (padded[1:, 1:-1], padded[:-1, 1:-1]),  # between rows
+        ):
+            cut = a != b
+            for side in (a[cut], b[cut]):
+                sides += np.bincount(side[side >= 0], minlength=n)
+        return sides
+
+    @staticmethod
+    def _hull_pixels(labels: np.ndarray, n: int) -> np.ndarray:
+        """Pixels of each region's convex hull, from its border pixels (the hull's corners are
+        among them)."""
+        padded = np.pad(labels, 1, mode="edge")
+        inner = (
+            (padded[:-2, 1:-1] == labels)
+            & (padded[2:, 1:-1] == labels)
+            & (padded[1:-1, :-2] == labels)
+            & (padded[1:-1, 2:] == labels)
+        )
+        inner[[0, -1], :] = False  # the image's edge is the border of the regions on it
+        inner[:, [0, -1]] = False
+        rows, cols = np.nonzero(~inner)
+        owner = labels[rows, cols]
+        order = np.argsort(owner, kind="stable")
+        starts = np.searchsorted(owner[order], np.arange(n + 1))
+        rows, cols = rows[order], cols[order]
+        return np.array(
+            [
+                _lattice_hull_pixels(cols[a:b], rows[a:b]) if b > a else 0
+                for a, b in zip(starts[:-1], starts[1:], strict=True)
+            ],
+            np.float64,
+        )
+
+
 class PerspectiveBlock:
     """Straight lines and their alignment with the scene's three vanishing directions.
 
@@ -587,4 +698,5 @@ def rlseg_register_feature_blocks(register):
     register("local_pattern", LocalPatternBlock)
     register("geometry", GeometryBlock)
     register("surface_shape", SurfaceShapeBlock)
+    register("region_shape", RegionShapeBlock)
     register("perspective", PerspectiveBlock)
