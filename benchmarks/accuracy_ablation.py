@@ -248,6 +248,8 @@ VARIANTS = {
     },
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "region shape": {**HALF_POSITIVES, "feature_blocks": [*SIX_BLOCKS, "region_shape"]},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "half the columns at each split": {**HALF_POSITIVES, "max_features": 0.5},
 }
 
 
@@ -440,8 +442,9 @@ def markdown(
         "orientations roughly compare with its 2984 s on 8. The region-shape run read features "
         "made the same way under `RLSEG_REGISTRY=SHAPE_REGISTRY`, the built-in registry with "
         "`region_shape` added to `defaults.feature_blocks`, alone on a machine of yet another "
-        "day, so its training time compares with none of the others. Made by (the table itself "
-        "by the last command):",
+        "day, so its training time compares with none of the others; the half-columns run "
+        "followed it on the same machine, alone, from the built-in registry's cache. Made by "
+        "(the table itself by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],

@@ -76,6 +76,10 @@ class BoostedCRFSegmenter:
     max_bins : int
         Histogram gradient boosting only: bins each feature is cut into before boosting
         (2 to 255; scikit-learn's parameter). Fewer bins make each tree faster to grow.
+    max_features : float
+        Histogram gradient boosting only: the share of the feature columns, drawn at random
+        (seeded) at every node, among which its split is chosen (in ``(0, 1]``;
+        scikit-learn's parameter). Below 1 each tree is weaker and the trees differ more.
     early_stopping : bool
         Histogram gradient boosting only: stop adding trees once the loss on a tenth of the
         examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
@@ -169,6 +173,7 @@ class BoostedCRFSegmenter:
         min_samples_leaf: int = 20,
         l2_regularization: float = 0.0,
         max_bins: int = 255,
+        max_features: float = 1.0,
         early_stopping: bool = False,
         feature_blocks: Sequence[str] | None = None,
         context: Sequence[str] = (),
@@ -208,6 +213,7 @@ class BoostedCRFSegmenter:
             min_samples_leaf=int(min_samples_leaf),
             l2_regularization=float(l2_regularization),
             max_bins=int(max_bins),
+            max_features=float(max_features),
             early_stopping=bool(early_stopping),
             feature_blocks=list(feature_blocks) if feature_blocks else None,
             context=check_context(context, where),
@@ -245,6 +251,7 @@ class BoostedCRFSegmenter:
             or self.params["min_samples_leaf"] < 1
             or self.params["l2_regularization"] < 0
             or not 2 <= self.params["max_bins"] <= 255
+            or not 0 < self.params["max_features"] <= 1
             or not 0.5 <= self.params["positive_fraction"] <= 1
             or not np.isfinite(self.params["hard_negatives"])
             or self.params["hard_negatives"] < 0
@@ -252,8 +259,8 @@ class BoostedCRFSegmenter:
             raise ParameterError(
                 f"{where}: n_estimators must be >= 1, max_depth >= 0, learning_rate and "
                 "hgb_learning_rate > 0, min_samples_leaf >= 1, l2_regularization >= 0, "
-                "max_bins in [2, 255], hard_negatives >= 0, holdout in (0, 1), "
-                "positive_fraction in [0.5, 1], and "
+                "max_bins in [2, 255], max_features in (0, 1], hard_negatives >= 0, "
+                "holdout in (0, 1), positive_fraction in [0.5, 1], and "
                 "auto_context_folds and calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
@@ -296,6 +303,7 @@ class BoostedCRFSegmenter:
                 min_samples_leaf=p["min_samples_leaf"],
                 l2_regularization=p["l2_regularization"],
                 max_bins=p["max_bins"],
+                max_features=p["max_features"],
                 learning_rate=p["hgb_learning_rate"],
                 early_stopping=p["early_stopping"],
                 validation_fraction=0.1,

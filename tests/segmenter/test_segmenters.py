@@ -438,6 +438,8 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(
         {"hgb_learning_rate": 0.0},
         {"max_bins": 1},
         {"max_bins": 256},
+        {"max_features": 0.0},
+        {"max_features": 1.5},
         {"learning_rate": -0.5},
         {"hard_negatives": -0.5},
         {"positive_fraction": 0.4},  # a region could be both a positive and a negative
@@ -506,6 +508,26 @@ def test_fewer_bins_cut_each_feature_at_fewer_thresholds(light_registry, cache, 
         ]
         distinct[bins] = max(per_feature)
     assert distinct[4] <= 3 < distinct[255]  # 4 bins leave 3 places to cut a feature
+
+
+def test_column_subsampling_spreads_the_splits_over_more_features_and_is_seeded(
+    light_registry, cache, train_features
+):
+    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
+
+    def unary(share, seed=0):
+        model = chair_hgb(light_registry, names, n_estimators=20, max_features=share, seed=seed)
+        return model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
+
+    def used(trees):
+        return len(np.unique(trees.feature[trees.left >= 0]))
+
+    subsampled = unary(0.1)
+    assert used(subsampled) > used(unary(1.0))  # the best column is often not on offer
+    again, other_seed = unary(0.1), unary(0.1, seed=1)
+    assert np.array_equal(again.feature, subsampled.feature)
+    assert np.array_equal(again.threshold, subsampled.threshold)
+    assert not np.array_equal(other_seed.feature, subsampled.feature)
 
 
 def test_hardest_negatives_are_the_top_scoring_undrawn_candidates(train_features):
