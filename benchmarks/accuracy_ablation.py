@@ -250,6 +250,10 @@ VARIANTS = {
     "region shape": {**HALF_POSITIVES, "feature_blocks": [*SIX_BLOCKS, "region_shape"]},
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "half the columns at each split": {**HALF_POSITIVES, "max_features": 0.5},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above 60%": {
+        **HALF_POSITIVES,
+        "positive_fraction": 0.6,
+    },
 }
 
 
@@ -443,8 +447,8 @@ def markdown(
         "made the same way under `RLSEG_REGISTRY=SHAPE_REGISTRY`, the built-in registry with "
         "`region_shape` added to `defaults.feature_blocks`, alone on a machine of yet another "
         "day, so its training time compares with none of the others; the half-columns run "
-        "followed it on the same machine, alone, from the built-in registry's cache. Made by "
-        "(the table itself by the last command):",
+        "followed it on the same machine, alone, from the built-in registry's cache, and so did "
+        "the positives-above-60% run. Made by (the table itself by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],
