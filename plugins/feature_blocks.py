@@ -536,24 +536,23 @@ class RegionShapeBlock:
                 np.sqrt(np.clip(1 - minor / major, 0, 1)),
                 np.log(major / minor),
                 np.abs(np.sin(angle)),
-                4 * np.pi * count / np.maximum(self._perimeter(labels, ctx.n), 1) ** 2,
+                4 * np.pi * count / np.maximum(self._perimeter(ctx.superpixels, ctx.n), 1) ** 2,
                 count / np.maximum(self._hull_pixels(labels, ctx.n), 1),
             ]
         )
 
     @staticmethod
-    def _perimeter(labels: np.ndarray, n: int) -> np.ndarray:
-        """Pixel sides on each region's border: against another region or the image's edge."""
-        padded = np.pad(labels, 1, constant_values=-1)
-        sides = np.zeros(n, np.float64)
-        for a, b in (
-            (padded[1:-1, 1:], padded[1:-1, :-1]),  # between columns, the image edges too
-            (padded[1:, 1:-1], padded[:-1, 1:-1]),  # between rows
-        ):
-            cut = a != b
-            for side in (a[cut], b[cut]):
-                sides += np.bincount(side[side >= 0], minlength=n)
-        return sides
+    def _perimeter(superpixels, n: int) -> np.ndarray:
+        """Pixel sides on each region's border: those it shares with its neighbours (the
+        region graph's boundary lengths) and those on the image's edge."""
+        edges, shared = superpixels.edges, superpixels.boundary
+        labels = superpixels.labels
+        on_edge = np.concatenate([labels[[0, -1], :].ravel(), labels[:, [0, -1]].ravel()])
+        return (
+            np.bincount(edges[:, 0], shared, n)
+            + np.bincount(edges[:, 1], shared, n)
+            + np.bincount(on_edge, minlength=n)
+        )
 
     @staticmethod
     def _hull_pixels(labels: np.ndarray, n: int) -> np.ndarray:
