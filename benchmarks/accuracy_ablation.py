@@ -8,7 +8,11 @@ scored by the pooled Jaccard (percent) of its unary (``p > 0.5``) and CRF masks 
 validation frames (with folds: pooled over all of them, so every train frame is validated once).
 The features are those of the registry (``$RLSEG_REGISTRY`` or the built-in one), so a registry
 with other ``feature_block_params`` measures the variants on other features (its cache made by
-``rlseg features`` under the same registry); the results record the parameters.
+``rlseg features`` under the same registry); the results record the parameters, and each
+validation frame's intersection and union counts per category go beside them
+(``NAME.counts.npz``), so that ``--compare BASE.json OTHER.json ...`` can say how surely a
+variant beats another: a paired bootstrap over the validation frames of the difference in mean
+Jaccard, with its 90% interval.
 Run: ``python benchmarks/accuracy_ablation.py --cache CACHE [--variants a,b] [--folds k]
 [--jobs 2]``.
 """
@@ -29,6 +33,7 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.cross_fit import kfold_frames
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
+from rlseg_core.metrics import jaccard_counts, paired_bootstrap
 from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.training import (
@@ -254,6 +259,12 @@ VARIANTS = {
         **HALF_POSITIVES,
         "positive_fraction": 0.6,
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "15% of frames held out": {**HALF_POSITIVES, "holdout": 0.15},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "learning rate 0.07": {**HALF_POSITIVES, "hgb_learning_rate": 0.07},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "learning rate 0.13": {**HALF_POSITIVES, "hgb_learning_rate": 0.13},
 }
 
 
@@ -272,9 +283,10 @@ def validation_folds(frames, folds: int, seed: int = 0):
     return kfold_frames(frames, folds, seed)
 
 
-def validate(registry, cache, splits, names, jobs) -> tuple[list[dict], float]:
-    """Per-category pooled Jaccard over the validation frames of ``splits``, and the training
-    seconds summed over them."""
+def validate(registry, cache, splits, names, jobs) -> tuple[list[dict], np.ndarray, float]:
+    """Per-category pooled Jaccard over the validation frames of ``splits``, their per-frame
+    counts (``(2, C, F, 2)``: unary then CRF, :func:`~rlseg_core.metrics.jaccard_counts` of each
+    category) and the training seconds summed over the splits."""
     seconds, frames, masks = 0.0, [], {n: ([], []) for n in names}
     for fit, val in splits:
         with tempfile.TemporaryDirectory() as tmp:
@@ -293,7 +305,89 @@ def validate(registry, cache, splits, names, jobs) -> tuple[list[dict], float]:
                 masks[name][0].extend(unary)
                 masks[name][1].extend(crf_masks)
         frames += val
-    return evaluate_binary(models, frames, masks), seconds
+    counts = np.array(
+        [
+            [jaccard_counts(frames, masks[n][kind], models[n].category.class_id) for n in names]
+            for kind in (0, 1)
+        ]
+    )
+    return evaluate_binary(models, frames, masks), counts, seconds
+
+
+def counts_path(results: Path) -> Path:
+    """Where the per-frame counts of the results file ``results`` are kept (beside it)."""
+    return results.with_name(results.stem + ".counts.npz")
+
+
+def save_counts(path: Path, variants, counts, frame_ids, names) -> None:
+    """Write the per-frame counts of every measured variant (``(2, C, F, 2)`` each) as plain
+    arrays, atomically."""
+    from rlseg_core.io.atomic import write_with
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as out:
+            np.savez_compressed(
+                out,
+                variants=np.array(variants, str),
+                counts=np.array(counts, np.int64),
+                frames=np.array(frame_ids, str),
+                categories=np.array(names, str),
+            )
+
+    write_with(path, writer)
+
+
+def load_counts(results: Path) -> dict:
+    """The per-frame counts beside the results file ``results``: ``variants``, ``counts``
+    ``(V, 2, C, F, 2)``, ``frames`` and ``categories``; a missing or malformed file is named."""
+    path = counts_path(results)
+    if not path.is_file():
+        raise SystemExit(
+            f"{path}: no per-frame counts beside {results} (runs before they were kept)"
+        )
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in ("variants", "counts", "frames", "categories")}
+    except (OSError, ValueError, KeyError) as e:
+        raise SystemExit(f"{path}: not a per-frame counts file ({e})") from None
+    shape = (len(data["variants"]), 2, len(data["categories"]), len(data["frames"]), 2)
+    if data["counts"].shape != shape:
+        raise SystemExit(f"{path}: counts of shape {data['counts'].shape}, expected {shape}")
+    return data
+
+
+def compare(base: Path, others: list[Path], out: Path, command: str) -> None:
+    """Paired bootstrap over the validation frames of every variant of ``others`` against the
+    first variant of ``base``: the difference in mean unary and CRF Jaccard with a 90%
+    interval; printed and written to ``out``."""
+    reference = load_counts(base)
+    rows = []
+    for path in others:
+        run = load_counts(path)
+        for key in ("frames", "categories"):
+            if not np.array_equal(run[key], reference[key]):
+                raise SystemExit(f"{path}: other {key} than {base}; a paired comparison needs both")
+        for variant, counts in zip(run["variants"], run["counts"], strict=True):
+            row = {"variant": str(variant)}
+            for kind, name in enumerate(("unary", "crf")):
+                result = paired_bootstrap(reference["counts"][0][kind], counts[kind])
+                row.update({f"{name}_{k}": v for k, v in result.items()})
+            rows.append(row)
+    print(f"against {reference['variants'][0]}:")
+    print_table(
+        rows,
+        [
+            "variant",
+            "crf_difference",
+            "crf_low",
+            "crf_high",
+            "crf_share_above_zero",
+            "unary_difference",
+            "unary_low",
+            "unary_high",
+        ],
+    )
+    save(out, {"baseline": str(reference["variants"][0]), "level": 0.9, "rows": rows}, command)
 
 
 def main():
@@ -327,7 +421,21 @@ def main():
         metavar="LABEL=JSON",
         help="binary_jaccard.json files of earlier configurations, for --markdown",
     )
+    p.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        metavar="JSON",
+        help="instead of measuring: the variants of the other results files against the first "
+        "one's, by a paired bootstrap over the validation frames (their .counts.npz files)",
+    )
     args = p.parse_args()
+    if args.compare:
+        if len(args.compare) < 2:
+            p.error("--compare takes the baseline's results file and at least one other")
+        return compare(
+            args.compare[0], args.compare[1:], args.out, "python " + shlex.join(sys.argv)
+        )
     if args.markdown:
         command = "python " + shlex.join(sys.argv)
         return markdown(args.results, args.markdown, args.test, args.before, command)
@@ -344,13 +452,14 @@ def main():
     if args.variants:
         chosen = [chosen[int(i)] for i in args.variants.split(",")]
     original = {n: registry.categories[n] for n in names}
-    rows, per_category = [], {}
+    rows, per_category, counts = [], {}, {}
+    frame_ids = [f.frame_id for _, val in splits for f in val]
     for variant, params in chosen:
         for name in names:
             registry.categories[name] = replace(
                 original[name], params={**original[name].params, **params}
             )
-        result, seconds = validate(registry, cache, splits, names, args.jobs)
+        result, counts[variant], seconds = validate(registry, cache, splits, names, args.jobs)
         per_category[variant] = result
         rows.append(
             {
@@ -384,6 +493,7 @@ def main():
             },
             " ".join(["python"] + sys.argv),
         )
+        save_counts(counts_path(args.out), list(counts), list(counts.values()), frame_ids, names)
     registry.categories.update(original)
     print_table(rows, ["variant", "unary", "crf", "train_s"])
 
@@ -448,7 +558,10 @@ def markdown(
         "`region_shape` added to `defaults.feature_blocks`, alone on a machine of yet another "
         "day, so its training time compares with none of the others; the half-columns run "
         "followed it on the same machine, alone, from the built-in registry's cache, and so did "
-        "the positives-above-60% run. Made by (the table itself by the last command):",
+        "the positives-above-60% run. The 15%-held-out and rate-0.07 runs ran side by side, "
+        "one job and one thread each, on another day's machine, so their training times (about "
+        "twice the others') compare only with each other. Made by (the table itself by the last "
+        "command):",
         "",
         "```",
         *[r["command"] for r in runs],

@@ -2,7 +2,9 @@
 
 Region masks and maps are scored at pixel level through each region's ground-truth class
 histogram (``label_hist``), so the scores are exact without the pixel map:
-:func:`pooled_jaccard` (one category's binary masks over frames),
+:func:`pooled_jaccard` (one category's binary masks over frames, from the per-frame counts of
+:func:`jaccard_counts`; :func:`paired_bootstrap` says how surely one model's masks beat
+another's),
 :func:`frequency_weighted_jaccard` (the paper's reward for a label map), and, from a pixel
 confusion matrix (:func:`region_confusion`), the per-class Jaccard (IoU) and the metrics the
 field reports (:func:`scores`: pixel accuracy, mean class accuracy, mean IoU and
@@ -80,18 +82,82 @@ def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
     }
 
 
+def jaccard_counts(
+    frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int
+) -> np.ndarray:
+    """``(F, 2)`` int64: each frame's intersection and union pixel counts of its region mask
+    with ``class_id`` (unlabelled pixels ignored), from which :func:`pooled_jaccard` pools."""
+    counts = np.zeros((len(frames), 2), np.int64)
+    for i, (f, m) in enumerate(zip(frames, masks, strict=True)):
+        labelled = f.label_hist[:, 1:].sum(axis=1)
+        hit = f.label_hist[:, class_id]
+        counts[i] = hit[m].sum(), labelled[m].sum() + hit[~m].sum()
+    return counts
+
+
 def pooled_jaccard(
     frames: Sequence[FrameFeatures], masks: Sequence[np.ndarray], class_id: int
 ) -> float:
     """Pixel Jaccard of region masks against the labels, pooled over frames (unlabelled pixels
     ignored)."""
-    inter = union = 0.0
-    for f, m in zip(frames, masks, strict=True):
-        labelled = f.label_hist[:, 1:].sum(axis=1)
-        hit = f.label_hist[:, class_id]
-        inter += hit[m].sum()
-        union += labelled[m].sum() + hit[~m].sum()
+    inter, union = jaccard_counts(frames, masks, class_id).sum(axis=0)
     return float(inter / union) if union > 0 else 0.0
+
+
+def paired_bootstrap(
+    first: np.ndarray,
+    second: np.ndarray,
+    resamples: int = 2000,
+    level: float = 0.9,
+    seed: int = 0,
+) -> dict:
+    """How much ``second`` beats ``first`` in mean pooled Jaccard over categories, and how
+    surely: the frames are drawn again with replacement, the same draw for both.
+
+    Parameters
+    ----------
+    first, second : (C, F, 2) int
+        :func:`jaccard_counts` of the same C categories on the same F frames, by two models.
+    resamples : int
+        Bootstrap draws of F frames.
+    level : float
+        Coverage of the central interval, in (0, 1).
+    seed : int
+
+    Returns
+    -------
+    dict
+        ``difference``: second's mean pooled Jaccard minus first's on the frames as they are
+        (percent); ``low``, ``high``: the percentile interval of the resampled differences;
+        ``share_above_zero``: the share of draws in which second scores higher.
+    """
+    first, second = np.asarray(first), np.asarray(second)
+    if first.shape != second.shape or first.ndim != 3 or first.shape[2] != 2:
+        raise ValueError(
+            f"jaccard counts of shape (categories, frames, 2) expected, the same for both; "
+            f"got {first.shape} and {second.shape}"
+        )
+    if resamples < 1 or not 0 < level < 1:
+        raise ValueError(f"resamples >= 1 and 0 < level < 1 expected, got {resamples}, {level}")
+    n_frames = first.shape[1]
+    draws = np.random.default_rng(seed).multinomial(
+        n_frames, np.full(n_frames, 1 / n_frames), size=resamples
+    )
+
+    def mean_jaccard(counts: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        inter, union = weights @ counts[:, :, 0].T, weights @ counts[:, :, 1].T
+        return 100 * np.where(union > 0, inter / np.maximum(union, 1), 0.0).mean(axis=-1)
+
+    whole = np.ones((1, n_frames))
+    difference = float((mean_jaccard(second, whole) - mean_jaccard(first, whole))[0])
+    spread = mean_jaccard(second, draws) - mean_jaccard(first, draws)
+    tail = 100 * (1 - level) / 2
+    return {
+        "difference": difference,
+        "low": float(np.percentile(spread, tail)),
+        "high": float(np.percentile(spread, 100 - tail)),
+        "share_above_zero": float(np.mean(spread > 0)),
+    }
 
 
 def frequency_weighted_jaccard(features, label: np.ndarray, class_ids) -> float:

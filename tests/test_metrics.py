@@ -7,7 +7,7 @@ import pytest
 from sklearn.metrics import accuracy_score, jaccard_score, recall_score
 
 from rlseg_core.cli import main
-from rlseg_core.metrics import class_iou, region_confusion, scores
+from rlseg_core.metrics import class_iou, paired_bootstrap, region_confusion, scores
 
 
 def test_metrics_equal_sklearn_on_small_arrays():
@@ -41,6 +41,44 @@ def test_class_iou_of_a_class_neither_labelled_nor_laid_is_null():
     iou = class_iou(region_confusion(hist, pred, 4), [1, 2, 3, 4])
     assert iou == {1: 0.5, 2: 0.5, 3: None, 4: None}
     assert json.loads(json.dumps(iou)) == {"1": 0.5, "2": 0.5, "3": None, "4": None}
+
+
+def _pooled_mean(counts, frames):
+    """Mean pooled Jaccard (percent) over categories of ``counts`` (C, F, 2) on ``frames``,
+    frame by frame (a frame drawn twice counts twice)."""
+    return 100 * np.mean([c[frames, 0].sum() / c[frames, 1].sum() for c in counts])
+
+
+def test_paired_bootstrap_matches_resampling_frame_by_frame():
+    rng = np.random.default_rng(1)
+    union = rng.integers(50, 500, (3, 40))
+    first = np.stack([rng.integers(0, union), union], axis=-1)
+    second = np.stack([np.minimum(first[..., 0] + rng.integers(0, 30, (3, 40)), union), union], -1)
+    got = paired_bootstrap(first, second, resamples=300, seed=4)
+    assert got["difference"] == pytest.approx(
+        _pooled_mean(second, np.arange(40)) - _pooled_mean(first, np.arange(40))
+    )
+    # the same draws, made one frame list at a time
+    draws = np.random.default_rng(4).multinomial(40, np.full(40, 1 / 40), size=300)
+    spread = [
+        _pooled_mean(second, np.repeat(np.arange(40), w))
+        - _pooled_mean(first, np.repeat(np.arange(40), w))
+        for w in draws
+    ]
+    assert got["low"] == pytest.approx(np.percentile(spread, 5))
+    assert got["high"] == pytest.approx(np.percentile(spread, 95))
+    assert got["share_above_zero"] == pytest.approx(np.mean(np.array(spread) > 0))
+    assert 0 < got["low"] <= got["difference"] <= got["high"]  # second never scores lower
+    same = paired_bootstrap(first, first, resamples=50)
+    assert (same["difference"], same["low"], same["high"], same["share_above_zero"]) == (0, 0, 0, 0)
+
+
+def test_paired_bootstrap_refuses_unpaired_counts():
+    counts = np.ones((2, 5, 2), np.int64)
+    with pytest.raises(ValueError, match=r"\(categories, frames, 2\)"):
+        paired_bootstrap(counts, counts[:, :4])
+    with pytest.raises(ValueError, match="level"):
+        paired_bootstrap(counts, counts, level=1.0)
 
 
 @pytest.mark.parametrize("overlap", ["size_ratio", "probability"])

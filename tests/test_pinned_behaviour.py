@@ -17,7 +17,7 @@ from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
 from rlseg_core.io.cache import FeatureCache
-from rlseg_core.metrics import frequency_weighted_jaccard, pooled_jaccard
+from rlseg_core.metrics import frequency_weighted_jaccard, jaccard_counts, pooled_jaccard
 from rlseg_core.segmenter.examples import cooccurrence, region_examples
 
 
@@ -53,6 +53,7 @@ def test_pooled_jaccard_counts_false_negatives_and_pools_unequal_frames():
     masks = [mask(3, [0, 2]), mask(2, [1])]
     # a: hit 10, labelled in mask 10 + 5, missed 30; b: hit 0, labelled in mask 20, missed 20
     assert pooled_jaccard([a, b], masks, 1) == pytest.approx(10 / (15 + 30 + 20 + 20))
+    assert jaccard_counts([a, b], masks, 1).tolist() == [[10, 45], [0, 40]]
 
 
 def _observation(present, prior=None, gt=(4, 18, 5), frame_id="f"):
