@@ -265,6 +265,8 @@ VARIANTS = {
     "learning rate 0.07": {**HALF_POSITIVES, "hgb_learning_rate": 0.07},
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "learning rate 0.13": {**HALF_POSITIVES, "hgb_learning_rate": 0.13},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "leaves of 10": {**HALF_POSITIVES, "min_samples_leaf": 10},
 }
 
 
@@ -560,7 +562,9 @@ def markdown(
         "followed it on the same machine, alone, from the built-in registry's cache, and so did "
         "the positives-above-60% run. The 15%-held-out and rate-0.07 runs ran side by side, "
         "one job and one thread each, on another day's machine, so their training times (about "
-        "twice the others') compare only with each other. Made by (the table itself by the last "
+        "twice the others') compare only with each other, and with the rate-0.13 run, made the "
+        "same way beside a re-run of the default that scored every category as its first run "
+        "(`ablation29_positives_half_counts.json`). Made by (the table itself by the last "
         "command):",
         "",
         "```",
