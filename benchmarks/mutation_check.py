@@ -45,8 +45,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/metrics.py",
-        "union += labelled[m].sum() + hit[~m].sum()",
-        "union += labelled[m].sum()",
+        "counts[i] = hit[m].sum(), labelled[m].sum() + hit[~m].sum()",
+        "counts[i] = hit[m].sum(), labelled[m].sum()",
         ["test_pinned_behaviour.py"],
     ),
     (
@@ -528,6 +528,12 @@ MUTANTS = [
         'digest.update(f"{mask.size}:".encode() + np.packbits(mask).tobytes())',
         "digest.update(np.packbits(mask).tobytes())",
         ["regions/test_context.py"],
+    ),
+    (
+        "rlseg_core/metrics.py",
+        "spread = mean_jaccard(second, draws) - mean_jaccard(first, draws)",
+        "spread = mean_jaccard(second, draws) - mean_jaccard(first, draws[::-1])",
+        ["test_metrics.py::test_paired_bootstrap_matches_resampling_frame_by_frame"],
     ),
 ]
 
