@@ -564,8 +564,8 @@ def markdown(
         "one job and one thread each, on another day's machine, so their training times (about "
         "twice the others') compare only with each other, and with the rate-0.13 run, made the "
         "same way beside a re-run of the default that scored every category as its first run "
-        "(`ablation29_positives_half_counts.json`). Made by (the table itself by the last "
-        "command):",
+        "(`ablation29_positives_half_counts.json`). The leaves-of-10 run followed them alone on "
+        "that machine. Made by (the table itself by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],
