@@ -267,6 +267,8 @@ VARIANTS = {
     "learning rate 0.13": {**HALF_POSITIVES, "hgb_learning_rate": 0.13},
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "leaves of 10": {**HALF_POSITIVES, "min_samples_leaf": 10},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "2 negatives per positive": {**HALF_POSITIVES, "negative_ratio": 2.0},
 }
 
 

@@ -30,7 +30,7 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.cross_fit import cross_fitted_observations
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.metrics import region_confusion, scores
+from rlseg_core.metrics import frequency_weighted_jaccard, region_confusion, scores
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
 from rlseg_core.segmenter.training import trainable_categories
@@ -57,9 +57,17 @@ def laid_names(registry, feature_names, splits, names) -> list[str]:
 
 
 def score_combination(
-    registry, observations, names, overlap: str, fill: bool, presence_threshold: float = 0.0
+    registry,
+    observations,
+    names,
+    overlap: str,
+    fill: bool,
+    presence_threshold: float = 0.0,
+    leftovers=Episode.fill_leftovers,
 ) -> dict:
-    """Metrics of laying ``names`` in order on every observation (see the module docstring)."""
+    """Metrics of laying ``names`` in order on every observation (see the module docstring);
+    with ``fill``, ``leftovers(episode)`` labels the regions no mask covers (by default the
+    laid category of the largest expected share)."""
     scenario = scenario_for(registry, names, overlap, presence_threshold)
     n = len(registry.class_names)
     conf = np.zeros((n + 1, n + 1), np.int64)
@@ -72,8 +80,10 @@ def score_combination(
             if a == 0:
                 first.append(episode.value)
         if fill:
-            episode.fill_leftovers()
-        final.append(episode.value)
+            leftovers(episode)
+        final.append(
+            frequency_weighted_jaccard(obs.features, episode.canvas.label, episode.class_ids)
+        )
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
     measured = scores(conf, [registry.category(name).class_id for name in names])
     return {
@@ -126,6 +136,14 @@ def fold_observations(args):
     return registry, splits, names, observations
 
 
+def save_rows(args, names, observations, rows, **extra) -> None:
+    """Write a fold benchmark's ``rows`` to ``args.out`` with its split, laid categories and
+    ``extra`` fields."""
+    split = {"folds": args.folds, "validation_frames": len(observations), "seed": 0}
+    payload = {"split": split, "categories": names, **extra, "rows": rows}
+    save(args.out, payload, " ".join(["python"] + sys.argv))
+
+
 def main():
     p = parser(__doc__, "combination_validation.json")
     add_fold_arguments(p)
@@ -147,15 +165,7 @@ def main():
     columns += ["mean_iou", "fw_iou"]
     columns += ["reward_background", "reward_first", "reward_final"]
     print_table(rows, columns)
-    save(
-        args.out,
-        {
-            "split": {"folds": args.folds, "validation_frames": len(observations), "seed": 0},
-            "categories": names,
-            "rows": rows,
-        },
-        " ".join(["python"] + sys.argv),
-    )
+    save_rows(args, names, observations, rows)
 
 
 if __name__ == "__main__":

@@ -15,12 +15,16 @@ Run: ``python benchmarks/recalibration_validation.py --cache CACHE --models-root
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 
 import numpy as np
-from combination_validation import add_fold_arguments, fold_observations, score_combination
-from common import parser, print_table, save
+from combination_validation import (
+    add_fold_arguments,
+    fold_observations,
+    save_rows,
+    score_combination,
+)
+from common import parser, print_table
 from scipy.optimize import minimize
 
 from rlseg_core.segmenter.crf import logit
@@ -95,16 +99,7 @@ def main():
             rows.append({"recalibration": label, **row})
     columns = ["recalibration", "fill", "pixel_accuracy", "mean_accuracy", "mean_iou", "fw_iou"]
     print_table(rows, columns + ["reward_final"])
-    save(
-        args.out,
-        {
-            "split": {"folds": args.folds, "validation_frames": len(observations), "seed": 0},
-            "categories": names,
-            "penalty": PENALTY,
-            "rows": rows,
-        },
-        " ".join(["python"] + sys.argv),
-    )
+    save_rows(args, names, observations, rows, penalty=PENALTY)
 
 
 if __name__ == "__main__":
