@@ -152,6 +152,7 @@ class Segmenter:
         depth_scale: float = 1000.0,
         steps: int | None = None,
         fill: bool | None = None,
+        source: str = "<arrays>",
     ) -> Segmentation:
         """Segment one frame.
 
@@ -171,6 +172,9 @@ class Segmenter:
             Give the pixels no laid mask covers the most probable laid category (a complete
             map), instead of 0. Default: when the segmenter lays every trained category (loaded
             without ``labels`` and ``scene``, or with ``labels="all"``), not for a subset.
+        source : str
+            Names the frame (e.g. its depth file) in the warnings of feature extraction (too
+            little valid depth, no floor or wall to find gravity).
         """
         rgb, depth = np.asarray(rgb), _metres(np.asarray(depth), depth_scale)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
@@ -183,7 +187,7 @@ class Segmenter:
             raise FrameError(f"steps must be a non-negative integer, got {steps!r}")
         h, w = depth.shape
         rgb, depth, k, scale = to_working_width(rgb, depth, _intrinsics(intrinsics, w))
-        features = self.extractor.extract(RGBDFrame(rgb, depth, k))
+        features = self.extractor.extract(RGBDFrame(rgb, depth, k, source=source))
         obs = observe(features, self.models)
         label, order, maps = segment_observation(
             obs, self.policy, self.scenario, self.allowed, steps, chosen_fill(fill, self.complete)

@@ -1,7 +1,8 @@
 """The ``rlseg`` command line: one module per command group (:mod:`.data`, :mod:`.train`,
 :mod:`.models`, :mod:`.segment`, :mod:`.reproduce`) over the shared options of
 :mod:`.common`; :func:`main` is the console script. Every error on bad input is one line
-naming the input; ``--debug`` shows the traceback."""
+naming the input, and so is every warning (``rlseg: warning: ...``); ``--debug`` shows the
+traceback and the warnings' origins."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 
 from rlseg_core.cli import data, models, reproduce, segment, train
 from rlseg_core.cli.common import make_parents
@@ -42,7 +44,10 @@ def main(argv=None) -> int:
     level = logging.INFO if args.verbose else logging.WARNING
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            if not getattr(args, "debug", False):
+                warnings.showwarning = show_warning
+            return args.func(args)
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - replaces the closed pipe for exit
         return 0
@@ -58,6 +63,12 @@ def main(argv=None) -> int:
         message, code = describe_error(exc)
         print(f"rlseg: {message}", file=sys.stderr)
         return code
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Print a warning as one line, ``rlseg: warning: MESSAGE`` (the signature of
+    :func:`warnings.showwarning`)."""
+    print(f"rlseg: warning: {message}", file=file or sys.stderr)
 
 
 def describe_error(exc: Exception) -> tuple[str, int]:

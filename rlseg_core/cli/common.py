@@ -35,7 +35,11 @@ def make_parents() -> Parents:
         "--block", action="append", metavar="PLUGIN", help="do not load this plugin (repeatable)"
     )
     common.add_argument("-v", "--verbose", action="store_true", help="log progress details")
-    common.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    common.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error and where each warning comes from",
+    )
     data = argparse.ArgumentParser(add_help=False)
     data.add_argument(
         "data",

@@ -84,7 +84,9 @@ def _segment_file(args, segmenter) -> None:
             f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is "
             f"{rgb.shape[1]}x{rgb.shape[0]}; register depth to the colour image first"
         )
-    result = segmenter.segment(rgb, depth, _camera(args), steps=args.steps, fill=args.fill)
+    result = segmenter.segment(
+        rgb, depth, _camera(args), steps=args.steps, fill=args.fill, source=str(args.depth)
+    )
     write_label_png(args.output, result.label, rgb, segmenter.registry.class_names)
     print(f"{args.output}: {' > '.join(result.order)}")
 

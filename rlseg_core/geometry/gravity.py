@@ -88,7 +88,11 @@ def estimate_normals(points: np.ndarray, radius: int = 3) -> np.ndarray:
 
 
 def estimate_up(
-    normals: np.ndarray, valid: np.ndarray, step: int = 3, min_fraction: float = 0.05
+    normals: np.ndarray,
+    valid: np.ndarray,
+    step: int = 3,
+    min_fraction: float = 0.05,
+    where: str = "<arrays>",
 ) -> tuple[np.ndarray, str]:
     """Estimate the up direction from surface normals (Gupta et al.'s iterative scheme).
 
@@ -101,7 +105,7 @@ def estimate_up(
     -------
     up : (3,) unit vector
     source : ``"surfaces"``, or ``"camera"`` when too few aligned surfaces were found (a
-        warning is issued).
+        warning naming the frame ``where`` is issued).
     """
     n = normals[::step, ::step][valid[::step, ::step]].astype(np.float64)
     up, refined = CAMERA_UP.copy(), False
@@ -119,7 +123,7 @@ def estimate_up(
     if refined:
         return up, "surfaces"
     warnings.warn(
-        "no floor or wall surfaces found to estimate gravity; using the camera's up axis",
+        f"{where}: no floor or wall surfaces found to estimate gravity; using the camera's up axis",
         RuntimeWarning,
         stacklevel=2,
     )
@@ -136,7 +140,7 @@ def compute_geometry(
     points = backproject(frame.depth, frame.intrinsics)
     normals = estimate_normals(points, normal_radius)
     valid = np.isfinite(normals[..., 0])
-    up, source = estimate_up(normals, valid)
+    up, source = estimate_up(normals, valid, where=frame.source)
     h = points @ up.astype(np.float32)
     finite = np.isfinite(h)
     floor = np.percentile(h[finite], floor_percentile) if finite.any() else 0.0

@@ -154,6 +154,31 @@ def test_a_folder_given_for_a_file_is_one_line(capsys, tmp_path, sample_path, sc
     assert not (tmp_path / "o.png").exists()
 
 
+def test_a_frame_without_depth_warns_in_one_line_naming_its_file(
+    capsys, tmp_path, sample_path, scene_models
+):
+    """No valid depth: the frame is still segmented (SLIC only, the camera's up axis), and each
+    warning is one ``rlseg: warning:`` line naming the depth file; ``--debug`` keeps Python's
+    warnings with their origin."""
+    depth = tmp_path / "empty.png"
+    cv2.imwrite(str(depth), np.zeros((240, 320), np.uint16))
+    argv = ["segment", "--rgb", sample_path / "rgb" / "0060.jpg", "--depth", depth]
+    argv += ["--models", scene_models, "--labels", "wall,floor", "-o", tmp_path / "o.png"]
+    code, _, err = run(capsys, *argv)
+    lines = err.splitlines()
+    assert code == 0 and (tmp_path / "o.png").exists()
+    assert f"rlseg: warning: {depth}: too little valid depth for planes; using SLIC only" in lines
+    assert any(f"rlseg: warning: {depth}: no floor or wall surfaces" in line for line in lines)
+    assert all(line.startswith("rlseg: warning: ") for line in lines)
+    with pytest.warns(RuntimeWarning) as caught:
+        assert main([str(a) for a in [*argv, "--debug"]]) == 0
+    assert {str(w.message).split(": ")[1] for w in caught} == {
+        "too little valid depth for planes; using SLIC only",
+        "no floor or wall surfaces found to estimate gravity; using the camera's up axis",
+    }
+    assert "rlseg: warning" not in capsys.readouterr().err
+
+
 def test_data_info_reports_missing_and_mis_sized_files(capsys, tmp_path, sample_path):
     root = copy_sample(sample_path, tmp_path)
     (root / "depth" / "0003.png").unlink()
