@@ -535,6 +535,18 @@ MUTANTS = [
         "spread = mean_jaccard(second, draws) - mean_jaccard(first, draws[::-1])",
         ["test_metrics.py::test_paired_bootstrap_matches_resampling_frame_by_frame"],
     ),
+    (
+        "rlseg_core/cli/__init__.py",
+        'if not getattr(args, "debug", False):',
+        'if getattr(args, "debug", False):',
+        ["cli/test_bad_input.py::test_a_frame_without_depth_warns_in_one_line_naming_its_file"],
+    ),
+    (
+        "rlseg_core/geometry/gravity.py",
+        "estimate_up(normals, valid, where=frame.source)",
+        "estimate_up(normals, valid)",
+        ["cli/test_bad_input.py::test_a_frame_without_depth_warns_in_one_line_naming_its_file"],
+    ),
 ]
 
 
