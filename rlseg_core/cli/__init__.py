@@ -1,8 +1,9 @@
 """The ``rlseg`` command line: one module per command group (:mod:`.data`, :mod:`.train`,
 :mod:`.models`, :mod:`.segment`, :mod:`.reproduce`) over the shared options of
 :mod:`.common`; :func:`main` is the console script. Every error on bad input is one line
-naming the input, and so is every warning (``rlseg: warning: ...``); ``--debug`` shows the
-traceback and the warnings' origins."""
+naming the input, and so is every warning the command's own process shows (``rlseg: warning:
+...``; workers of ``--jobs N`` print Python's form); ``--debug`` shows the traceback and the
+warnings' origins."""
 
 from __future__ import annotations
 
