@@ -31,6 +31,7 @@ from common import parser, print_table, save
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.cross_fit import kfold_frames
+from rlseg_core.io.atomic import write_with
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import jaccard_counts, paired_bootstrap
@@ -326,19 +327,13 @@ def counts_path(results: Path) -> Path:
 def save_counts(path: Path, variants, counts, frame_ids, names) -> None:
     """Write the per-frame counts of every measured variant (``(2, C, F, 2)`` each) as plain
     arrays, atomically."""
-    from rlseg_core.io.atomic import write_with
-
-    def writer(tmp: Path) -> None:
-        with open(tmp, "wb") as out:
-            np.savez_compressed(
-                out,
-                variants=np.array(variants, str),
-                counts=np.array(counts, np.int64),
-                frames=np.array(frame_ids, str),
-                categories=np.array(names, str),
-            )
-
-    write_with(path, writer)
+    arrays = {
+        "variants": np.array(variants, str),
+        "counts": np.array(counts, np.int64),
+        "frames": np.array(frame_ids, str),
+        "categories": np.array(names, str),
+    }
+    write_with(path, lambda tmp: np.savez_compressed(tmp, **arrays))
 
 
 def load_counts(results: Path) -> dict:

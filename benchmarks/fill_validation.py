@@ -36,8 +36,7 @@ from rlseg_core.combine.mdp import Episode
 def laid_scores(episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(class ids, (R, L) expected shares, (R, L) masks)`` of the categories the episode laid,
     in the order laid."""
-    obs, scenario = episode.obs, episode.scenario
-    names = scenario.background + [scenario.actions[a] for a in episode.taken]
+    obs, scenario, names = episode.obs, episode.scenario, episode.laid_names
     shares = np.stack([obs.scores(n, scenario.overlap) for n in names], axis=1)
     masks = np.stack([obs.laid_mask(n, scenario.presence_threshold) for n in names], axis=1)
     return np.array([obs.class_ids[n] for n in names], np.int64), shares, masks
@@ -49,9 +48,7 @@ def fill_from_frame_categories(episode) -> None:
     ids, shares, masks = laid_scores(episode)
     found = masks.any(axis=0)
     found[: len(episode.scenario.background)] = True
-    free = episode.canvas.label == 0
-    best = np.argmax(np.where(found, shares[free], -np.inf), axis=1)
-    episode.canvas.label[free] = ids[best]
+    episode.canvas.fill(list(ids[found]), list(shares[:, found].T))
 
 
 def fill_from_neighbours(episode) -> None:

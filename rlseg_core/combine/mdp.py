@@ -170,6 +170,11 @@ class Episode:
         return twin
 
     @property
+    def laid_names(self) -> list[str]:
+        """The categories laid so far, in the order laid (the background first)."""
+        return self.scenario.background + [self.scenario.actions[a] for a in self.taken]
+
+    @property
     def available(self) -> list[int]:
         return [i for i in range(self.scenario.k) if i not in self.taken]
 
@@ -189,7 +194,7 @@ class Episode:
     def fill_leftovers(self) -> None:
         """Label the regions no laid mask covers with the most probable laid category, for a
         complete map (as a 40-class evaluation wants); re-scores the episode if labelled."""
-        names = self.scenario.background + [self.scenario.actions[a] for a in self.taken]
+        names = self.laid_names
         self.canvas.fill(
             [self.obs.class_ids[n] for n in names],
             [self.obs.scores(n, self.scenario.overlap) for n in names],
