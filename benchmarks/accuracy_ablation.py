@@ -270,6 +270,12 @@ VARIANTS = {
     "leaves of 10": {**HALF_POSITIVES, "min_samples_leaf": 10},
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "2 negatives per positive": {**HALF_POSITIVES, "negative_ratio": 2.0},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "CRF distance scales searched": {
+        **HALF_POSITIVES,
+        "colour_scale_grid": [5.0, 10.0, 20.0],
+        "spatial_scale_grid": [0.1, 0.3, 1.0],
+    },
 }
 
 
@@ -487,6 +493,7 @@ def main():
                 "categories": names,
                 "feature_blocks": [name for name, _ in cache.extractor.blocks],
                 "feature_block_params": registry.config.defaults["feature_block_params"],
+                "superpixelizer_params": registry.config.defaults["superpixelizer_params"],
                 "rows": rows,
                 "per_category": per_category,
             },
@@ -499,12 +506,16 @@ def main():
 
 def features_label(run: dict) -> str:
     """The table's *features* cell of a results file: its blocks beyond the first four, then
-    each block parameter its registry changed (e.g. ``4 blocks + surface_shape, texture
-    n_orientations=4``)."""
+    each block or superpixelizer parameter its registry changed (e.g. ``4 blocks +
+    surface_shape, texture n_orientations=4``)."""
     extra = [b for b in run.get("feature_blocks", FIRST_BLOCKS) if b not in FIRST_BLOCKS]
     changed = [
         f"{block} " + ", ".join(f"{key}={value}" for key, value in params.items())
-        for block, params in run.get("feature_block_params", {}).items()
+        for block, params in [
+            *run.get("feature_block_params", {}).items(),
+            ("superpixels", run.get("superpixelizer_params") or {}),
+        ]
+        if params
     ]
     return ", ".join([" + ".join(["4 blocks", *extra]), *changed])
 

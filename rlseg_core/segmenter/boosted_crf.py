@@ -149,6 +149,10 @@ class BoostedCRFSegmenter:
     bias_grid : sequence of float
         Candidate unary threshold shifts (logit units). Bias, then the pairwise weights, then
         the bias again are chosen for the best held-out pooled Jaccard (coordinate search).
+    colour_scale_grid, spatial_scale_grid : sequence of float
+        Candidate distance scales of the colour term (Lab units) and of the spatial term
+        (metres), positive. With more than one candidate, the scale pair is searched after the
+        normal weight, then the colour and spatial weights again, before the last bias.
     presence_estimators : int
         RUSBoost rounds.
     gate_grid : sequence of float
@@ -194,6 +198,8 @@ class BoostedCRFSegmenter:
         crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
         normal_grid: Sequence[float] = (0.0,),
         bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
+        colour_scale_grid: Sequence[float] = (10.0,),
+        spatial_scale_grid: Sequence[float] = (0.3,),
         presence_estimators: int = 50,
         gate_grid: Sequence[float] = (0.0,),
         seed: int = 0,
@@ -234,6 +240,8 @@ class BoostedCRFSegmenter:
             crf_grid=[float(g) for g in crf_grid],
             normal_grid=[float(g) for g in normal_grid],
             bias_grid=[float(g) for g in bias_grid],
+            colour_scale_grid=[float(g) for g in colour_scale_grid],
+            spatial_scale_grid=[float(g) for g in spatial_scale_grid],
             presence_estimators=int(presence_estimators),
             gate_grid=[float(g) for g in gate_grid],
             seed=int(seed),
@@ -255,13 +263,16 @@ class BoostedCRFSegmenter:
             or not 0.5 <= self.params["positive_fraction"] <= 1
             or not np.isfinite(self.params["hard_negatives"])
             or self.params["hard_negatives"] < 0
+            or not _positive_grid(self.params["colour_scale_grid"])
+            or not _positive_grid(self.params["spatial_scale_grid"])
         ):
             raise ParameterError(
                 f"{where}: n_estimators must be >= 1, max_depth >= 0, learning_rate and "
                 "hgb_learning_rate > 0, min_samples_leaf >= 1, l2_regularization >= 0, "
                 "max_bins in [2, 255], max_features in (0, 1], hard_negatives >= 0, "
-                "holdout in (0, 1), positive_fraction in [0.5, 1], and "
-                "auto_context_folds and calibration_folds 0 or at least 2"
+                "holdout in (0, 1), positive_fraction in [0.5, 1], colour_scale_grid and "
+                "spatial_scale_grid non-empty and positive, and auto_context_folds and "
+                "calibration_folds 0 or at least 2"
             )
         if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
             raise ParameterError(
@@ -662,31 +673,44 @@ class BoostedCRFSegmenter:
     def _fit_crf(
         self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]
     ) -> tuple[crf.CRFWeights, dict]:
-        """Coordinate search of bias, colour and spatial weights, normal weight, bias for the best
-        held-out pooled Jaccard, given the held-out frames' unary ``probs``."""
-        cid = self.category.class_id
-        base = crf.CRFWeights()
+        """Coordinate search of bias, colour and spatial weights, normal weight, (with more than
+        one candidate scale) distance scales and the weights again, bias for the best held-out
+        pooled Jaccard, given the held-out frames' unary ``probs``."""
+        p, cid = self.params, self.category.class_id
+        base = crf.CRFWeights(
+            colour_scale=p["colour_scale_grid"][0], spatial_scale=p["spatial_scale_grid"][0]
+        )
         if not hold:
             return base, {}
-        graphs = [self._graph(f, base, any(self.params["normal_grid"])) for f in hold]
+        graphs = {}
 
         def score(w: crf.CRFWeights) -> float:
+            scales = (w.colour_scale, w.spatial_scale)
+            if scales not in graphs:
+                graphs[scales] = [self._graph(f, w, any(p["normal_grid"])) for f in hold]
             return pooled_jaccard(
-                hold, [crf.solve(p, g, w) for p, g in zip(probs, graphs, strict=True)], cid
+                hold, [crf.solve(q, g, w) for q, g in zip(probs, graphs[scales], strict=True)], cid
             )
 
         def best_of(candidates):
             scored = [(score(w), -i, w) for i, w in enumerate(candidates)]
-            return max(scored, key=lambda t: (t[0], t[1]))
+            return max(scored, key=lambda t: (t[0], t[1]))[::2]
 
-        unary_j = pooled_jaccard(hold, [p > 0.5 for p in probs], cid)
-        best_j, _, best = best_of([crf.CRFWeights(bias=b) for b in self.params["bias_grid"]])
-        pairs = itertools.product(self.params["crf_grid"], repeat=2)
-        best_j, _, best = best_of(
-            [crf.CRFWeights(bias=best.bias, colour=wc, spatial=ws) for wc, ws in pairs]
-        )
-        best_j, _, best = best_of([replace(best, normal=wn) for wn in self.params["normal_grid"]])
-        best_j, _, best = best_of([replace(best, bias=b) for b in self.params["bias_grid"]])
+        def pairwise(best):
+            pairs = itertools.product(p["crf_grid"], repeat=2)
+            return best_of([replace(best, colour=wc, spatial=ws) for wc, ws in pairs])
+
+        unary_j = pooled_jaccard(hold, [q > 0.5 for q in probs], cid)
+        best_j, best = best_of([replace(base, bias=b) for b in p["bias_grid"]])
+        best_j, best = pairwise(best)
+        best_j, best = best_of([replace(best, normal=wn) for wn in p["normal_grid"]])
+        scales = list(itertools.product(p["colour_scale_grid"], p["spatial_scale_grid"]))
+        if len(scales) > 1:
+            best_j, best = best_of(
+                [replace(best, colour_scale=sc, spatial_scale=ss) for sc, ss in scales]
+            )
+            best_j, best = pairwise(best)
+        best_j, best = best_of([replace(best, bias=b) for b in p["bias_grid"]])
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
     def _fit_posterior(
@@ -890,6 +914,11 @@ def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:
             f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}"
         )
     return tuple(float(v) for v in value)
+
+
+def _positive_grid(grid: Sequence[float]) -> bool:
+    """Whether ``grid`` holds at least one candidate and every one is finite and positive."""
+    return len(grid) > 0 and all(np.isfinite(g) and g > 0 for g in grid)
 
 
 def _is_finite_number(v) -> bool:

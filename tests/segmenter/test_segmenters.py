@@ -447,6 +447,9 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(
         {"positive_fraction": float("nan")},
         {"calibration_folds": 1},
         {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
+        {"colour_scale_grid": []},
+        {"colour_scale_grid": [10.0, 0.0]},
+        {"spatial_scale_grid": [float("inf")]},
     ],
 )
 def test_bad_segmenter_settings_are_refused(light_registry, cache, params):
@@ -680,3 +683,28 @@ def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
     # a monotone map of the unary: the order of the regions is kept
     order = np.argsort(prob, kind="stable")
     assert np.all(np.diff(posterior[order]) >= 0)
+
+
+def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segments_with(
+    tmp_path, light_registry, cache, train_features, test_features
+):
+    names, category = cache.extractor.feature_names, light_registry.category("chair")
+    grids = {"colour_scale_grid": (3.0, 30.0), "spatial_scale_grid": (0.05, 2.0)}
+    model = BoostedCRFSegmenter(
+        category, names, classifier="hgb", n_estimators=20, min_negatives=2000, **grids
+    )
+    model.fit(train_features, cooccurrence(train_features, 40))
+    w = model.crf_weights_
+    assert w.colour_scale in grids["colour_scale_grid"]
+    assert w.spatial_scale in grids["spatial_scale_grid"]
+    model.save(tmp_path / "chair", cache.extractor.config_hash, "x")
+    loaded = BoostedCRFSegmenter.load(
+        tmp_path / "chair", category, names, cache.extractor.config_hash
+    )
+    assert loaded.crf_weights_ == w
+    for f in test_features[:3]:
+        prob = model.unary(f)
+        assert np.array_equal(
+            loaded.segment(f, gate=False)[0],
+            crf.solve(prob, crf.RegionGraph.from_features(f, w), w),
+        )
