@@ -364,7 +364,8 @@ def load_counts(results: Path) -> dict:
 def compare(base: Path, others: list[Path], out: Path, command: str) -> None:
     """Paired bootstrap over the validation frames of every variant of ``others`` against the
     first variant of ``base``: the difference in mean unary and CRF Jaccard with a 90%
-    interval; printed and written to ``out``."""
+    interval, each row naming its results file (the same variant may have run on other
+    features); printed and written to ``out``."""
     reference = load_counts(base)
     rows = []
     for path in others:
@@ -373,7 +374,7 @@ def compare(base: Path, others: list[Path], out: Path, command: str) -> None:
             if not np.array_equal(run[key], reference[key]):
                 raise SystemExit(f"{path}: other {key} than {base}; a paired comparison needs both")
         for variant, counts in zip(run["variants"], run["counts"], strict=True):
-            row = {"variant": str(variant)}
+            row = {"results": Path(path).name, "variant": str(variant)}
             for kind, name in enumerate(("unary", "crf")):
                 result = paired_bootstrap(reference["counts"][0][kind], counts[kind])
                 row.update({f"{name}_{k}": v for k, v in result.items()})
@@ -382,6 +383,7 @@ def compare(base: Path, others: list[Path], out: Path, command: str) -> None:
     print_table(
         rows,
         [
+            "results",
             "variant",
             "crf_difference",
             "crf_low",
@@ -573,7 +575,14 @@ def markdown(
         "twice the others') compare only with each other, and with the rate-0.13 run, made the "
         "same way beside a re-run of the default that scored every category as its first run "
         "(`ablation29_positives_half_counts.json`). The leaves-of-10 run followed them alone on "
-        "that machine. Made by (the table itself by the last command):",
+        "that machine. The two superpixel runs read features made under "
+        "`RLSEG_REGISTRY=SLIC600_REGISTRY` and `SLIC300_REGISTRY`, the built-in registry with "
+        "`superpixelizer_params: {n_segments: 600}` and `{n_segments: 300}` (SLIC into about 600 "
+        "or 300 pieces before the planes cut them, instead of 400; caches filled by `rlseg "
+        "features DATA --split train` under each), one after the other with the CRF-scale run "
+        "between them on one machine of another day; the 300-piece features were made during "
+        "the CRF-scale run, whose training time is therefore a little long. Made by (the table "
+        "itself by the last command):",
         "",
         "```",
         *[r["command"] for r in runs],
