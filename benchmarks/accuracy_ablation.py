@@ -276,6 +276,8 @@ VARIANTS = {
         "colour_scale_grid": [5.0, 10.0, 20.0],
         "spatial_scale_grid": [0.1, 0.3, 1.0],
     },
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "threshold shift alone, no pairwise term": {**HALF_POSITIVES, "crf_grid": [0.0]},
 }
 
 

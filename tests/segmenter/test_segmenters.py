@@ -688,8 +688,9 @@ def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
 def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segments_with(
     tmp_path, light_registry, cache, train_features, test_features
 ):
-    names, category = cache.extractor.feature_names, light_registry.category("chair")
-    grids = {"colour_scale_grid": (3.0, 30.0), "spatial_scale_grid": (0.05, 2.0)}
+    names, category = cache.extractor.feature_names, light_registry.category("floor")
+    # the first pair smooths across most boundaries, too much for the floor of the sample
+    grids = {"colour_scale_grid": (30.0, 3.0), "spatial_scale_grid": (2.0, 0.05)}
     model = BoostedCRFSegmenter(
         category, names, classifier="hgb", n_estimators=20, min_negatives=2000, **grids
     )
@@ -697,9 +698,9 @@ def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segmen
     w = model.crf_weights_
     assert w.colour_scale in grids["colour_scale_grid"]
     assert w.spatial_scale in grids["spatial_scale_grid"]
-    model.save(tmp_path / "chair", cache.extractor.config_hash, "x")
+    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
     loaded = BoostedCRFSegmenter.load(
-        tmp_path / "chair", category, names, cache.extractor.config_hash
+        tmp_path / "floor", category, names, cache.extractor.config_hash
     )
     assert loaded.crf_weights_ == w
     for f in test_features[:3]:
@@ -708,3 +709,29 @@ def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segmen
             loaded.segment(f, gate=False)[0],
             crf.solve(prob, crf.RegionGraph.from_features(f, w), w),
         )
+    # the search scores every candidate on graphs of its own scales: its best score is that of
+    # the weights it returns, scored on graphs built afresh at their scales
+    from rlseg_core.metrics import pooled_jaccard
+
+    probs = [model.unary(f) for f in test_features]
+
+    def score(weights):
+        masks = [
+            crf.solve(q, crf.RegionGraph.from_features(f, weights), weights)
+            for q, f in zip(probs, test_features, strict=True)
+        ]
+        return pooled_jaccard(test_features, masks, category.class_id)
+
+    searched, metrics = model._fit_crf(test_features, probs)
+    assert metrics["holdout_jaccard_crf"] == pytest.approx(score(searched))
+    # with the weights and threshold fixed, the scale pair chosen is the best of the grids'
+    fixed_rest = dict(crf_grid=(1.0,), bias_grid=(0.0,), **grids)
+    searched, _ = BoostedCRFSegmenter(category, names, **fixed_rest)._fit_crf(test_features, probs)
+    pairs = [
+        crf.CRFWeights(colour=1.0, spatial=1.0, colour_scale=sc, spatial_scale=ss)
+        for sc, ss in itertools.product(*grids.values())
+    ]
+    assert score(searched) == max(score(w) for w in pairs) > score(pairs[0])
+    fixed, fixed_metrics = BoostedCRFSegmenter(category, names)._fit_crf(test_features, probs)
+    assert (fixed.colour_scale, fixed.spatial_scale) == (10.0, 0.3)
+    assert fixed_metrics["holdout_jaccard_crf"] == pytest.approx(score(fixed))
