@@ -48,7 +48,15 @@ class FeatureCache:
             write_json(config_file, extractor.config)
 
     def path(self, key: str) -> Path:
-        """File of the entry with content key ``key``."""
+        """File of the entry with content key ``key`` (a frame's
+        :attr:`~rlseg_core.io.frame.RGBDFrame.content_hash`)."""
+        if not isinstance(key, str) or not key or any(c in key for c in "/\\\0"):
+            shown = type(key).__name__ if not isinstance(key, str) else repr(key)
+            raise CacheError(
+                f"{self.folder}: a feature-cache key is a frame's content key, a plain file name "
+                f"(RGBDFrame.content_hash), got {shown:.60}; FeatureCache.get(frame) reads or "
+                "computes a frame's entry"
+            )
         return self.folder / f"{key}.npz"
 
     def has(self, key: str) -> bool:

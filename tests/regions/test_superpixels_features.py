@@ -95,6 +95,14 @@ def test_cache_is_reused_and_keyed_by_config(tmp_path, registry, sample):
     cache.path("0003").write_bytes(b"not a zip")
     with pytest.raises(RlsegError, match=r"0003\.npz: corrupt feature-cache entry"):
         cache.load("0003")
+    # a frame where its content key belongs, or a key that is a path, is named as such
+    frame = subset[0]
+    with pytest.raises(RlsegError, match=r"content key.*got RGBDFrame; FeatureCache\.get\(frame\)"):
+        cache.load(frame)
+    for key in ("../0003", "", "a\\b"):
+        with pytest.raises(RlsegError, match="a feature-cache key is a frame's content key"):
+            cache.path(key)
+    assert cache.load(frame.content_hash, frame.frame_id).frame_id == "0003"
 
 
 def frame_with(sample, **changes):
