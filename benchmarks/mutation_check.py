@@ -17,6 +17,11 @@ from common import print_table, save
 
 ROOT = Path(__file__).resolve().parent.parent
 
+SCALE_TEST = (
+    "segmenter/test_segmenters.py::"
+    "test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segments_with"
+)
+
 #: (file, original snippet, mutated snippet, test modules that should catch it)
 MUTANTS = [
     (
@@ -546,6 +551,24 @@ MUTANTS = [
         "estimate_up(normals, valid, where=frame.source)",
         "estimate_up(normals, valid)",
         ["cli/test_bad_input.py::test_a_frame_without_depth_warns_in_one_line_naming_its_file"],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "scales = (w.colour_scale, w.spatial_scale)",
+        "scales = (base.colour_scale, base.spatial_scale)",
+        [SCALE_TEST],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "if len(scales) > 1:",
+        "if len(scales) > 1 and False:",
+        [SCALE_TEST],
+    ),
+    (
+        "rlseg_core/io/cache.py",
+        'if not isinstance(key, str) or not key or any(c in key for c in "/\\\\\\0"):',
+        "if False:",
+        ["regions/test_superpixels_features.py::test_cache_is_reused_and_keyed_by_config"],
     ),
 ]
 
