@@ -152,7 +152,9 @@ class BoostedCRFSegmenter:
     colour_scale_grid, spatial_scale_grid : sequence of float
         Candidate distance scales of the colour term (Lab units) and of the spatial term
         (metres), positive. With more than one candidate, the scale pair is searched after the
-        normal weight, then the colour and spatial weights again, before the last bias.
+        normal weight, then the colour and spatial weights again, before the last bias. The
+        search starts from the first pair: one that switches the pairwise terms off (a tiny
+        scale) leaves every weight, and then every pair, tied, so put working scales first.
     presence_estimators : int
         RUSBoost rounds.
     gate_grid : sequence of float
