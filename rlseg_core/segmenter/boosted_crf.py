@@ -920,7 +920,7 @@ def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:
 
 def _positive_grid(grid: Sequence[float]) -> bool:
     """Whether ``grid`` holds at least one candidate and every one is finite and positive."""
-    return len(grid) > 0 and all(np.isfinite(g) and g > 0 for g in grid)
+    return len(grid) > 0 and all(_is_finite_number(g) and g > 0 for g in grid)
 
 
 def _is_finite_number(v) -> bool:

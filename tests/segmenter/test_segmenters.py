@@ -7,6 +7,7 @@ import pytest
 
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.model_store import load_ensembles, read_manifest
+from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
@@ -711,8 +712,6 @@ def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segmen
         )
     # the search scores every candidate on graphs of its own scales: its best score is that of
     # the weights it returns, scored on graphs built afresh at their scales
-    from rlseg_core.metrics import pooled_jaccard
-
     probs = [model.unary(f) for f in test_features]
 
     def score(weights):
