@@ -48,6 +48,8 @@ def _check_outputs(args) -> bool:
     single = bool(args.rgb or args.depth)
     if single and args.output.is_dir():
         raise RlsegError(f"{args.output}: is a folder; with --rgb give an output PNG path")
+    if single and args.output.suffix.lower() != ".png":
+        raise RlsegError(f"{args.output}: the label map is a PNG; give a path ending in .png")
     if not single and args.output.exists() and not args.output.is_dir():
         raise RlsegError(
             f"{args.output}: is a file; segmenting a dataset writes into an output folder"

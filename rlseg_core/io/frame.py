@@ -191,6 +191,8 @@ def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
     if not path.is_file():
         raise MissingFrameFileError(f"{path}: {kind} file not found")
     data = path.read_bytes()
+    if not data:
+        raise FrameError(f"{path}: {kind} file is empty (0 bytes)")
     if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
         raise FrameError(f"{path}: truncated JPEG (no end-of-image marker); the file is incomplete")
     if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
@@ -205,9 +207,16 @@ def read_rgb(path: str | Path) -> np.ndarray:
     """Read a colour image as ``(H, W, 3)`` uint8 RGB.
 
     Grayscale files are expanded to three channels and an alpha channel is dropped, as
-    OpenCV's ``IMREAD_COLOR`` does.
+    OpenCV's ``IMREAD_COLOR`` does; a file of more than 8 bits per channel (often a depth image
+    given as colour) is refused.
     """
-    return cv2.cvtColor(_imread(Path(path), "rgb", cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    image = _imread(Path(path), "rgb", cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH)
+    if image.dtype != np.uint8:
+        raise FrameError(
+            f"{path}: colour image of {image.dtype} values; expected 8 bits per channel "
+            "(is this the depth image?)"
+        )
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 #: Depth file types :func:`read_depth` reads.

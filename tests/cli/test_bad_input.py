@@ -44,6 +44,22 @@ def test_truncated_jpeg_is_refused_as_rgb_and_in_a_dataset(tmp_path, sample_path
     assert [p.stem for p in cache.folder.glob("*.npz")] == [good.content_hash]
 
 
+def test_an_empty_file_or_a_depth_image_given_as_colour_is_refused(tmp_path, sample_path):
+    empty = tmp_path / "empty.png"
+    empty.write_bytes(b"")
+    with pytest.raises(FrameError, match=r"empty\.png: rgb file is empty"):
+        read_rgb(empty)
+    with pytest.raises(FrameError, match=r"empty\.png: depth file is empty"):
+        read_depth(empty)
+    with pytest.raises(FrameError, match=r"0060\.png: colour image of uint16 .*depth image"):
+        read_rgb(sample_path / "depth" / "0060.png")
+    grey = tmp_path / "grey.png"
+    cv2.imwrite(str(grey), cv2.imread(str(sample_path / "rgb" / "0060.jpg"), cv2.IMREAD_GRAYSCALE))
+    rgb = read_rgb(grey)
+    assert rgb.dtype == np.uint8 and rgb.shape == (240, 320, 3)
+    assert np.array_equal(rgb[..., 0], rgb[..., 2])
+
+
 @pytest.mark.parametrize("factor, scale", [(1 / 1000, 1000.0), (10, 1000.0), (1, 1.0)])
 def test_depth_in_the_wrong_units_names_the_file_and_the_option(
     tmp_path, sample_path, factor, scale
@@ -127,6 +143,12 @@ def test_outputs_of_the_wrong_kind_are_refused(capsys, tmp_path, sample_path, sc
         tmp_path,
     )
     assert code == 2 and "is a folder; with --rgb give an output PNG path" in err
+    jpeg = tmp_path / "map.jpg"
+    code, _, err = run(
+        capsys, "segment", *frame_args(sample_path), "--models", scene_models, "-o", jpeg
+    )
+    assert code == 2 and "map.jpg: the label map is a PNG; give a path ending in .png" in err
+    assert not jpeg.exists()
     existing = tmp_path / "taken.png"
     existing.write_bytes(b"mine")
     code, _, err = run(
