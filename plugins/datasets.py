@@ -43,6 +43,8 @@ class NYUFolder(Dataset):
     ``classes40.txt``. Frames are read when accessed.
     """
 
+    layout = "a folder with frames.csv, rgb/, depth/ and label40/"
+
     def __init__(self, path: str | Path):
         self.root = Path(path)
         self.source = str(self.root)
@@ -170,6 +172,8 @@ class NYUMat(Dataset):
     ``depths``/``labels`` as (N, W, H); frames are transposed back to (H, W[, 3]). The split
     is the standard one (795 train / 654 test, ``splits.mat``), shipped with rlseg.
     """
+
+    layout = "the official nyu_depth_v2_labeled.mat (HDF5)"
 
     def __init__(
         self, path: str | Path, class_mapping: str | Path | None = None, scale: float = 1.0
@@ -310,6 +314,8 @@ class RGBDFolder(Dataset):
     (:data:`~rlseg_core.io.frame.WORKING_WIDTH`), intrinsics scaled with them; colour images
     without a depth image are reported by ``rlseg data info``.
     """
+
+    layout = "a folder with intrinsics.json, depth/ and rgb/ or color/"
 
     COLOUR = ("rgb", "color")
 

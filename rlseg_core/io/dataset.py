@@ -33,9 +33,11 @@ class Dataset:
     """Base class of dataset readers (registered by plugins through ``rlseg_register_datasets``).
 
     Subclasses set ``self.records`` (a list of :class:`FrameRecord`), ``self.class_names`` and
-    ``self.source``, and implement :meth:`can_open` and :meth:`_load`.
+    ``self.source``, and implement :meth:`can_open` and :meth:`_load`; ``layout`` says in a few
+    words what :meth:`can_open` looks for, for the error of a path no reader opens.
     """
 
+    layout: str = ""
     records: list[FrameRecord]
     class_names: list[str]
     source: str
@@ -156,7 +158,8 @@ def open_dataset(path: str | Path, host, **options) -> Dataset:
     for provided in host.tables["datasets"].values():
         if provided.obj.can_open(path):
             return provided.obj(path, **options)
-    known = ", ".join(sorted(host.tables["datasets"])) or "none"
+    readers = sorted(host.tables["datasets"].items())
+    known = "; ".join(f"{name}: {p.obj.layout}" if p.obj.layout else name for name, p in readers)
     raise DatasetError(
-        f"{path}: not a dataset layout any installed reader recognises (readers: {known})"
+        f"{path}: not a dataset layout any installed reader recognises (readers: {known or 'none'})"
     )

@@ -126,6 +126,15 @@ def test_unrecognised_dataset(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(DatasetError, match="not a dataset layout any installed reader recognises"):
         open_dataset(tmp_path / "empty", PluginHost())
+    # the message says what each reader looks for
+    with pytest.raises(DatasetError) as error:
+        open_dataset(tmp_path / "empty", PluginHost())
+    for reader, layout in [
+        ("nyuv2-folder", "frames.csv"),
+        ("nyuv2-mat", "nyu_depth_v2_labeled.mat"),
+        ("rgbd-folder", "intrinsics.json, depth/ and rgb/ or color/"),
+    ]:
+        assert f"{reader}: " in str(error.value) and layout in str(error.value)
 
 
 def _camera_folder(sample_path, tmp_path, frames=("0060", "0154")):
