@@ -97,6 +97,27 @@ def open_data(args, registry):
     return open_dataset(args.data or sample_dataset_path(), registry.host, **options)
 
 
+def open_selection(args, registry, split: str | None, scenes=None):
+    """The frames of ``split`` (and ``scenes``) of the ``data`` argument; an empty selection is
+    an error saying which frames the dataset holds."""
+    from collections import Counter
+
+    dataset = open_data(args, registry)
+    chosen = dataset.subset(split, scenes=scenes)
+    if len(chosen) == 0:
+        in_split, which = dataset.subset(split), "" if split in (None, "all") else f"{split} "
+        if scenes and len(in_split):
+            held = ", ".join(sorted({r.scene for r in in_split.records if r.scene})) or "none"
+            raise RlsegError(
+                f"{dataset.source}: no {which}frames of scene {scenes} (the scenes of its "
+                f"{which}frames: {held})"
+            )
+        splits = Counter(r.split or "no split" for r in dataset.records)
+        held = ", ".join(f"{n} {s}" for s, n in sorted(splits.items())) or "none"
+        raise RlsegError(f"{dataset.source}: no {split} frames (its frames: {held}); see --split")
+    return chosen
+
+
 def open_cache(args, registry):
     """The feature cache of ``--cache`` (default: the registry's ``cache_dir``)."""
     from rlseg_core.io.cache import FeatureCache

@@ -14,6 +14,7 @@ from rlseg_core.cli.common import (
     open_cache,
     open_data,
     open_registry,
+    open_selection,
     positive_int,
 )
 
@@ -110,7 +111,7 @@ def cmd_superpixels(args) -> int:
 
 def cmd_features(args) -> int:
     registry = open_registry(args)
-    dataset = open_data(args, registry).subset(args.split)
+    dataset = open_selection(args, registry, args.split)
     cache = open_cache(args, registry)
     with backend(args):
         done = cache.fill(dataset, jobs=args.jobs)
@@ -126,7 +127,7 @@ def cmd_textons(args) -> int:
     from rlseg_core.regions.textons import block_name, learn_codebook, source_image
 
     registry = open_registry(args)
-    dataset = open_data(args, registry).subset(args.split)
+    dataset = open_selection(args, registry, args.split)
 
     def images():
         for i in tqdm(range(len(dataset)), desc=f"{args.source} textons"):

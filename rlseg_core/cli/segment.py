@@ -18,6 +18,7 @@ from rlseg_core.cli.common import (
     open_cache,
     open_data,
     open_registry,
+    open_selection,
     positive_float,
     refuse_conflicting_choices,
 )
@@ -148,7 +149,7 @@ def cmd_evaluate(args) -> int:
     cache = open_cache(args, registry)
     plan = _plan(args, registry, cache.extractor)
     scenario, policy = plan.scenario, plan.policy
-    dataset = open_data(args, registry).subset(args.split, scenes=args.scene_filter)
+    dataset = open_selection(args, registry, args.split, args.scene_filter)
     frames = cache.load_all(dataset, jobs=args.jobs)
     observations = observe_frames(frames, plan.models, jobs=args.jobs)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)

@@ -11,8 +11,8 @@ from rlseg_core.cli.common import (
     add_split_option,
     backend,
     open_cache,
-    open_data,
     open_registry,
+    open_selection,
     positive_int,
 )
 from rlseg_core.errors import RlsegError
@@ -28,7 +28,7 @@ def cmd_train(args) -> int:
     if not (args.all or args.scene or args.categories):
         raise RlsegError("choose what to train: --categories a,b,... | --scene S | --all")
     names = registry.choose(labels="all" if args.all else args.categories, scene=args.scene)
-    dataset = open_data(args, registry).subset("train")
+    dataset = open_selection(args, registry, "train")
     cache = open_cache(args, registry)
     with backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs, region_maps=False)
@@ -69,7 +69,7 @@ def cmd_eval_binary(args) -> int:
     )
 
     registry = open_registry(args)
-    dataset = open_data(args, registry).subset(args.split)
+    dataset = open_selection(args, registry, args.split)
     cache = open_cache(args, registry)
     folder = models_folder(args.models)
     names = registry.choose(labels=args.categories, trained=trained_categories(folder))
@@ -102,9 +102,7 @@ def cmd_train_policy(args) -> int:
     registry = open_registry(args)
     scenario = scenario_for(registry, registry.choose(labels=args.labels, scene=args.scene))
     scenario.reward = args.reward
-    dataset = open_data(args, registry).subset(args.split, scenes=args.scene)
-    if len(dataset) == 0:
-        raise RlsegError(f"no {args.split} frames of scene '{args.scene}' in {dataset.source}")
+    dataset = open_selection(args, registry, args.split, args.scene)
     cache = open_cache(args, registry)
     models = load_models(registry, models_folder(args.models), scenario.names, cache.extractor)
     observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)

@@ -221,3 +221,18 @@ def test_camera_folder_problems_and_segmentation(
         "frame0_legend.json",
         "frame1_legend.json",
     ]
+
+
+def test_an_empty_selection_says_what_the_dataset_holds(sample_path, tmp_path, capsys):
+    from rlseg_core.cli import main
+
+    root = _camera_folder(sample_path, tmp_path)
+    assert main(["evaluate", str(root), "--labels", "wall"]) == 2
+    assert "camera: no test frames (its frames: 2 no split); see --split" in capsys.readouterr().err
+    argv = ["evaluate", str(sample_path), "--labels", "wall", "--scene-filter", "kitchen"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert (
+        "no test frames of scene kitchen (the scenes of its test frames: bedroom, living_room)"
+        in err
+    )
