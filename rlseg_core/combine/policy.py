@@ -120,9 +120,10 @@ def choose_policy(
     chosen = make_policy(registry, policy or registry.config.defaults["policy"], scenario)
     if chosen.needs_fitting:
         raise RlsegError(
-            f"policy '{chosen.name}' must be learned first: pass --policy-file (from `rlseg "
-            f"train-policy`) "
-            "or choose a policy that needs no fitting (--policy fixed|random|max-confidence)"
+            f"policy '{chosen.name}' must be learned first: give a learned policy file "
+            "(--policy-file, or policy_file= in Python; `rlseg train-policy` learns one), a "
+            "scene whose policy the models folder holds, or a policy that needs no fitting "
+            "(fixed, random, max-confidence)"
         )
     return chosen, None, scenario
 

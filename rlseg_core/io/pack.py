@@ -68,6 +68,11 @@ class PackInfo:
         """Per category, the number of training frames that contain its class."""
         return {n: c["frames_with_class"] for n, c in self.manifest["categories"].items()}
 
+    @property
+    def untrainable(self) -> list[str]:
+        """Categories the pack's training frames could not train (no labelled pixel)."""
+        return list(self.manifest.get("untrainable", []))
+
 
 def read_pack(folder: str | Path) -> PackInfo | None:
     """The pack manifest of a models folder (None for a folder without one), validated."""
@@ -90,6 +95,9 @@ def read_pack(folder: str | Path) -> PackInfo | None:
             raise ModelError(
                 f"{path}: categories.{name}.frames_with_class must be a non-negative integer"
             )
+    untrainable = data.get("untrainable", [])
+    if not isinstance(untrainable, list) or not all(isinstance(n, str) for n in untrainable):
+        raise ModelError(f"{path}: key 'untrainable' must be a list of category names")
     policies = data.get("policies", {})
     if not isinstance(policies, dict) or not all(
         isinstance(s, str) and p == f"{POLICY_FOLDER}/{s}.json" for s, p in policies.items()

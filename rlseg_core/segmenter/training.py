@@ -14,6 +14,7 @@ from rlseg_core.errors import MissingModelError, ModelError, ParameterError, Rls
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.frame_store import FrameStore
 from rlseg_core.io.model_store import category_folder, read_manifest
+from rlseg_core.io.pack import read_pack
 from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.parallel import parallel_map
@@ -199,6 +200,12 @@ def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extrac
     category = registry.category(name)
     folder = category_folder(models_dir, name)
     if not folder.is_dir():
+        pack = read_pack(models_dir)
+        if pack is not None and name in pack.untrainable:
+            raise MissingModelError(
+                f"{folder}: the pack has no model of category '{name}': its training frames "
+                "have no labelled pixel of the class; leave it out of the labels"
+            )
         raise MissingModelError(
             f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories "
             f"{name}`)"

@@ -7,7 +7,7 @@ import pytest
 
 from rlseg_core import Segmenter
 from rlseg_core.cli import main
-from rlseg_core.errors import ModelError
+from rlseg_core.errors import MissingModelError, ModelError
 from rlseg_core.io.pack import PACK_FILE, installed_pack_path, read_pack
 
 installed = pytest.mark.skipif(
@@ -59,6 +59,14 @@ def test_api_loads_the_pack_and_its_scene_policy(sample):
     assert result.label.shape == frame.depth.shape and len(result.order) == 12
 
 
+@installed
+def test_a_class_the_pack_could_not_train_says_why():
+    with pytest.raises(
+        MissingModelError, match="pack has no model of category 'otherprop': its training frames"
+    ):
+        Segmenter.load(labels="wall,otherprop")
+
+
 @pytest.mark.parametrize(
     "change, message",
     [
@@ -66,6 +74,7 @@ def test_api_loads_the_pack_and_its_scene_policy(sample):
         (lambda m: m.update(data_fingerprint=3), "key 'data_fingerprint' must be a string"),
         (lambda m: m["categories"]["wall"].update(frames_with_class=-1), "frames_with_class"),
         (lambda m: m.update(policies={"bedroom": "../x.json"}), "key 'policies'"),
+        (lambda m: m.update(untrainable="otherprop"), "key 'untrainable' must be a list"),
     ],
 )
 def test_tampered_pack_manifest_is_refused(tmp_path, change, message):
