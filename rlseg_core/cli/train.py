@@ -22,11 +22,13 @@ SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
 
 
 def cmd_train(args) -> int:
+    from rlseg_core.io.model_store import check_models_destination
     from rlseg_core.segmenter.training import train_categories, trainable_categories
 
     registry = open_registry(args)
     if not (args.all or args.scene or args.categories):
         raise RlsegError("choose what to train: --categories a,b,... | --scene S | --all")
+    check_models_destination(args.models)  # before the features are made
     names = registry.choose(labels="all" if args.all else args.categories, scene=args.scene)
     dataset = open_selection(args, registry, "train")
     cache = open_cache(args, registry)

@@ -25,6 +25,7 @@ from rlseg_core.experiments.cross_fit import (
 from rlseg_core.experiments.report import shown_path
 from rlseg_core.io.atomic import write_json
 from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.model_store import check_models_destination
 from rlseg_core.io.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
@@ -59,6 +60,7 @@ def build_pack(
     written last (``pack.json``), so a pack without one is incomplete.
     """
     out = Path(out)
+    check_models_destination(out)
     cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))
     frames = cache.load_all(dataset.subset("train"), jobs=jobs)
     names, untrainable = trainable_categories(

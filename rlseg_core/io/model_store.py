@@ -19,6 +19,7 @@ from pathlib import Path
 from rlseg_core.config.registry import name_problem
 from rlseg_core.errors import ModelError
 from rlseg_core.io.atomic import make_temp_dir, read_json, write_json
+from rlseg_core.io.pack import PACK_FILE, POLICY_FOLDER
 from rlseg_core.segmenter.trees import TreeEnsemble
 
 MANIFEST = "manifest.json"
@@ -44,6 +45,30 @@ def category_folder(models_dir: str | Path, name: str) -> Path:
     if folder.resolve().parent != root.resolve():
         raise ModelError(f"{folder}: category folder would leave the models folder {root}")
     return folder
+
+
+#: What a models folder may hold besides category folders (each with a manifest) and hidden
+#: entries: a pack's manifest and its policies.
+MODELS_FOLDER_EXTRAS = (PACK_FILE, POLICY_FOLDER)
+
+
+def check_models_destination(models_dir: str | Path) -> None:
+    """Refuse to write models into a folder that holds anything but models (a source tree, a
+    home folder): every visible entry must be a category folder with a manifest, or one of
+    :data:`MODELS_FOLDER_EXTRAS`. A new or empty folder is fine."""
+    root = Path(models_dir)
+    if root.exists() and not root.is_dir():
+        raise ModelError(f"{root}: is a file; models are written into a folder")
+    if not root.is_dir():
+        return
+    for entry in sorted(root.iterdir()):
+        if entry.name.startswith(".") or entry.name in MODELS_FOLDER_EXTRAS:
+            continue
+        if not (entry / MANIFEST).is_file():
+            raise ModelError(
+                f"{root}: holds {entry.name!r}, which is no category model; models are written "
+                "into a new or empty folder, or one that holds models only"
+            )
 
 
 def save_model_folder(

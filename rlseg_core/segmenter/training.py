@@ -13,7 +13,7 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.errors import MissingModelError, ModelError, ParameterError, RlsegError
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.frame_store import FrameStore
-from rlseg_core.io.model_store import category_folder, read_manifest
+from rlseg_core.io.model_store import category_folder, check_models_destination, read_manifest
 from rlseg_core.io.pack import read_pack
 from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.metrics import pooled_jaccard
@@ -147,6 +147,7 @@ def train_categories(
             "your own"
         )
     cooc = cooccurrence(train_frames, len(registry.class_names))
+    check_models_destination(models_dir)
     Path(models_dir).mkdir(parents=True, exist_ok=True)
     # every job maps the same files instead of receiving a copy of the frames
     shared = shared_input_rows(models)

@@ -118,6 +118,30 @@ def test_missing_model_folder(tmp_path, light_registry, cache):
         load_segmenter(light_registry, tmp_path, "sofa", cache.extractor)
 
 
+def test_models_are_not_written_into_a_folder_holding_other_things(
+    tmp_path, light_registry, cache, train_features
+):
+    from rlseg_core.io.model_store import check_models_destination
+
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "notes.txt").write_text("mine")
+    with pytest.raises(ModelError, match="src: holds 'notes.txt', which is no category model"):
+        train_categories(light_registry, cache, train_features, ["floor"], tmp_path / "src")
+    with pytest.raises(ModelError, match="holds 'src', which is no category model"):
+        train_categories(light_registry, cache, train_features, ["floor"], tmp_path)
+    assert [p.name for p in tmp_path.rglob("*")] == ["src", "notes.txt"]
+    with pytest.raises(ModelError, match="notes.txt: is a file"):
+        check_models_destination(tmp_path / "src" / "notes.txt")
+    # a pack: category folders, pack.json, policies and hidden work folders
+    pack = tmp_path / "pack"
+    for folder in ("wall", "policies", ".fold-models"):
+        (pack / folder).mkdir(parents=True)
+    (pack / "wall" / "manifest.json").write_text("{}")
+    (pack / "pack.json").write_text("{}")
+    check_models_destination(pack)
+    check_models_destination(tmp_path / "new")
+
+
 def test_category_without_positive_regions(tmp_path, light_registry, cache, train_features):
     with pytest.raises(RlsegError, match="no positive training regions"):
         train_categories(
