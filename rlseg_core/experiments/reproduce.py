@@ -51,6 +51,27 @@ from rlseg_core.version import __version__
 log = logging.getLogger(__name__)
 
 
+#: The folders a run makes in its output folder before its first step is recorded.
+RUN_FOLDERS = ("cache", "models", "fold-models", "steps")
+
+
+def check_output_folder(out: Path) -> None:
+    """Refuse an output folder holding anything but an earlier run (which is resumed), so that
+    a report never lands in, or overwrites the files of, a folder of other things."""
+    if out.exists() and not out.is_dir():
+        raise RlsegError(f"{out}: is a file; the report is written into a folder")
+    if not out.is_dir() or (out / "steps").is_dir():
+        return
+    other = sorted(
+        p.name for p in out.iterdir() if not p.name.startswith(".") and p.name not in RUN_FOLDERS
+    )
+    if other:
+        raise RlsegError(
+            f"{out}: holds {other[0]!r} and no earlier run (steps/); give a new or empty "
+            "folder, or an earlier run's to resume it"
+        )
+
+
 @dataclass
 class ReproduceConfig:
     """What to run. The defaults are the paper's protocol, except ``overlap``, the combination's
@@ -122,6 +143,7 @@ class Reproduction:
             raise ParameterError(
                 f"cross_fit_folds must be at least 2, got {self.config.cross_fit_folds}"
             )
+        check_output_folder(self.out)
         self.scenes = self.config.scenes or list(registry.config.scenes)
         for scene in self.scenes:
             registry.scene_objects(scene)

@@ -6,6 +6,7 @@ import pytest
 from helpers import SCENE_MODEL_CATEGORIES, registry_file
 
 from rlseg_core.config.registry import Registry
+from rlseg_core.errors import RlsegError
 from rlseg_core.experiments.paper import paper_table
 from rlseg_core.experiments.reproduce import ReproduceConfig, Reproduction
 
@@ -179,3 +180,19 @@ def test_unknown_policy_frames_are_refused(tmp_path, registry, sample):
         ParameterError, match="unknown policy_frames 'test'; expected cross-fitted, scene, train"
     ):
         Reproduction(registry, sample, tmp_path, ReproduceConfig(policy_frames="test"))
+
+
+def test_a_run_is_not_written_into_a_folder_of_other_things(tmp_path, registry, sample):
+    out = tmp_path / "project"
+    out.mkdir()
+    (out / "report.md").write_text("my own report")
+    with pytest.raises(RlsegError, match="project: holds 'report.md' and no earlier run"):
+        Reproduction(registry, sample, out)
+    assert [p.name for p in out.iterdir()] == ["report.md"]
+    with pytest.raises(RlsegError, match="report.md: is a file"):
+        Reproduction(registry, sample, out / "report.md")
+    # an earlier run, or one stopped while making its features, is resumed
+    (out / "steps").mkdir()
+    Reproduction(registry, sample, out)
+    (tmp_path / "stopped" / "cache").mkdir(parents=True)
+    Reproduction(registry, sample, tmp_path / "stopped")
