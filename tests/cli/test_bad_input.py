@@ -158,6 +158,21 @@ def test_outputs_of_the_wrong_kind_are_refused(capsys, tmp_path, sample_path, sc
     assert existing.read_bytes() == b"mine"
 
 
+@pytest.mark.parametrize(
+    "command",
+    [["train", "DATA", "--categories", "wall", "--models"], ["models", "build", "DATA", "--out"]],
+)
+def test_models_are_not_written_into_a_source_tree(capsys, tmp_path, sample_path, command):
+    tree = tmp_path / "project"
+    tree.mkdir()
+    (tree / "main.py").write_text("print('mine')")
+    cache = tmp_path / "cache"
+    argv = [sample_path if a == "DATA" else a for a in command]
+    code, _, err = run(capsys, *argv, tree, "--cache", cache)
+    assert code == 2 and "project: holds 'main.py', which is no category model" in err
+    assert [p.name for p in tree.iterdir()] == ["main.py"] and not cache.exists()
+
+
 @pytest.mark.parametrize("target", ["registry", "policy"])
 def test_a_folder_given_for_a_file_is_one_line(capsys, tmp_path, sample_path, scene_models, target):
     argv = [

@@ -124,11 +124,11 @@ def test_unrecognised_dataset(tmp_path):
     from rlseg_core.plugin.manager import PluginHost
 
     (tmp_path / "empty").mkdir()
-    with pytest.raises(DatasetError, match="not a dataset layout any installed reader recognises"):
+    with pytest.raises(
+        DatasetError, match="not a dataset layout any installed reader recognises"
+    ) as error:
         open_dataset(tmp_path / "empty", PluginHost())
     # the message says what each reader looks for
-    with pytest.raises(DatasetError) as error:
-        open_dataset(tmp_path / "empty", PluginHost())
     for reader, layout in [
         ("nyuv2-folder", "frames.csv"),
         ("nyuv2-mat", "nyu_depth_v2_labeled.mat"),
