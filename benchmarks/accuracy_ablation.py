@@ -278,6 +278,10 @@ VARIANTS = {
     },
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "threshold shift alone, no pairwise term": {**HALF_POSITIVES, "crf_grid": [0.0]},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "place in the room": {**HALF_POSITIVES, "context": ["vertical", "vertical_ring", "room"]},
+    "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
+    "frame mean": {**HALF_POSITIVES, "context": ["vertical", "vertical_ring", "frame"]},
 }
 
 
