@@ -97,12 +97,15 @@ def open_data(args, registry):
     return open_dataset(args.data or sample_dataset_path(), registry.host, **options)
 
 
-def open_selection(args, registry, split: str | None, scenes=None):
-    """The frames of ``split`` (and ``scenes``) of the ``data`` argument; an empty selection is
-    an error saying which frames the dataset holds."""
+def open_selection(args, registry, split: str | None, scenes=None, whole_if_unsplit=False):
+    """The frames of ``split`` (and ``scenes``) of the ``data`` argument (with
+    ``whole_if_unsplit``, every split of a dataset without splits); an empty selection is an
+    error saying which frames the dataset holds."""
     from collections import Counter
 
     dataset = open_data(args, registry)
+    if whole_if_unsplit and not any(r.split for r in dataset.records):
+        split = "all"
     chosen = dataset.subset(split, scenes=scenes)
     if len(chosen) == 0:
         in_split, which = dataset.subset(split), "" if split in (None, "all") else f"{split} "

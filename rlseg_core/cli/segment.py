@@ -16,7 +16,6 @@ from rlseg_core.cli.common import (
     add_split_option,
     non_negative_int,
     open_cache,
-    open_data,
     open_registry,
     open_selection,
     positive_float,
@@ -110,9 +109,7 @@ def cmd_segment(args) -> int:
     if single:
         _segment_file(args, Segmenter.from_plan(registry, extractor, plan))
         return 0
-    dataset = open_data(args, registry)
-    split = args.split if any(r.split for r in dataset.records) else "all"  # unsplit folders
-    dataset = dataset.subset(split, scenes=args.scene_filter)
+    dataset = open_selection(args, registry, args.split, args.scene_filter, whole_if_unsplit=True)
     features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)

@@ -236,3 +236,7 @@ def test_an_empty_selection_says_what_the_dataset_holds(sample_path, tmp_path, c
         "no test frames of scene kitchen (the scenes of its test frames: bedroom, living_room)"
         in err
     )
+    # segmenting a dataset shares the check
+    argv = ["segment", str(sample_path), "--labels", "wall", "--scene-filter", "kitchen"]
+    assert main([*argv, "-o", str(tmp_path / "maps")]) == 2
+    assert "no test frames of scene kitchen" in capsys.readouterr().err
