@@ -44,7 +44,10 @@ def _plan(args, registry, extractor):
 
 
 def _check_outputs(args) -> bool:
-    """Whether one frame is segmented (``--rgb``); refuses an output of the wrong kind."""
+    """Whether one frame is segmented (``--rgb``); refuses an output of the wrong kind and,
+    for one frame, one that would overwrite another file."""
+    from rlseg_core.io.label_images import check_overwritable
+
     single = bool(args.rgb or args.depth)
     if single and args.output.is_dir():
         raise RlsegError(f"{args.output}: is a folder; with --rgb give an output PNG path")
@@ -56,6 +59,8 @@ def _check_outputs(args) -> bool:
         )
     if single and not (args.rgb and args.depth):
         raise RlsegError("give both --rgb and --depth (or a dataset folder)")
+    if single:
+        check_overwritable([args.output])
     return single
 
 
@@ -98,7 +103,7 @@ def cmd_segment(args) -> int:
     from rlseg_core.combine.plan import chosen_fill
     from rlseg_core.combine.play import play_policy
     from rlseg_core.inference import Segmenter
-    from rlseg_core.io.label_images import write_label_png
+    from rlseg_core.io.label_images import check_overwritable, write_label_png
     from rlseg_core.metrics import region_confusion, scores
     from rlseg_core.regions.features import make_extractor
 
@@ -110,11 +115,13 @@ def cmd_segment(args) -> int:
         _segment_file(args, Segmenter.from_plan(registry, extractor, plan))
         return 0
     dataset = open_selection(args, registry, args.split, args.scene_filter, whole_if_unsplit=True)
+    outputs = [Path(args.output) / f"{frame_id}.png" for frame_id in dataset.ids]
+    check_overwritable(outputs)
     features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
-        out = Path(args.output) / f"{dataset.ids[k]}.png"
+        out = outputs[k]
         obs = observe(f, {name: plan.models[name] for name in plan.played.names})
         episode, order = play_policy(
             obs, plan.policy, plan.played, plan.allowed, args.steps, fill=fill

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rlseg_core.errors import RlsegError
 from rlseg_core.experiments.figures import colour_labels, label_palette
 from rlseg_core.io.atomic import write_json, write_with
 
@@ -17,26 +18,53 @@ LEGEND_BACKGROUND = (32, 32, 32)
 LEGEND_TEXT = (235, 235, 235)
 
 
+def label_files(path: Path) -> tuple[Path, Path, Path]:
+    """The files :func:`write_label_png` writes for ``path``: the label PNG, its overlay and
+    its legend."""
+    path = Path(path)
+    return (
+        path,
+        path.with_name(path.stem + "_overlay.png"),
+        path.with_name(path.stem + "_legend.json"),
+    )
+
+
+def check_overwritable(paths: Sequence[Path]) -> None:
+    """Refuse label-map paths whose files would overwrite anything but an earlier label map
+    (one with its legend beside it), e.g. a dataset's own depth or label images."""
+    for path in paths:
+        files = label_files(path)
+        taken = [f for f in files if f.exists()]
+        if any(f.is_dir() for f in taken):
+            raise RlsegError(f"{next(f for f in taken if f.is_dir())}: is a folder")
+        if taken and not files[2].is_file():
+            raise RlsegError(
+                f"{taken[0]}: exists and is no label map of an earlier segmentation (no "
+                f"{files[2].name} beside it); label maps never overwrite other files: "
+                "choose another output"
+            )
+
+
 def write_label_png(
     path: Path, label: np.ndarray, rgb: np.ndarray, class_names: Sequence[str]
 ) -> None:
     """Write ``path`` (palette PNG of class ids), ``*_overlay.png`` (:func:`overlay_with_legend`)
-    and ``*_legend.json``."""
+    and ``*_legend.json`` (:func:`label_files`); the legend, written last, marks the files as a
+    label map that a later run may overwrite (:func:`check_overwritable`)."""
     from PIL import Image
 
+    png, overlay_png, legend_json = label_files(path)
     palette = label_palette(len(class_names))
     image = Image.fromarray(label.astype(np.uint8), mode="P")
     image.putpalette(palette.ravel().tolist())
-    write_with(path, lambda tmp: image.save(tmp, format="PNG"))
+    write_with(png, lambda tmp: image.save(tmp, format="PNG"))
     overlay = Image.fromarray(overlay_with_legend(label, rgb, class_names))
-    write_with(
-        path.with_name(path.stem + "_overlay.png"), lambda tmp: overlay.save(tmp, format="PNG")
-    )
+    write_with(overlay_png, lambda tmp: overlay.save(tmp, format="PNG"))
     legend = {
         int(c): {"name": _name(class_names, c), "rgb": [int(v) for v in palette[c]]}
         for c in np.unique(label)
     }
-    write_json(path.with_name(path.stem + "_legend.json"), legend)
+    write_json(legend_json, legend)
 
 
 def overlay_with_legend(

@@ -450,7 +450,14 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
     assert "depth is 160x120 but" in capsys.readouterr().err
     assert main(base + ["--labels", "wall,sofa", "--policy", "lspi"]) == 2
     assert "policy 'lspi' must be learned first" in capsys.readouterr().err
+    taken = tmp_path / "taken.png"  # e.g. -o naming the depth image itself
+    taken.write_bytes(depth.read_bytes())
+    argv = ["segment", "--rgb", str(rgb), "--depth", str(taken), "--models", str(scene_models)]
+    assert main([*argv, "-o", str(taken), "--labels", "wall,sofa"]) == 2
+    assert "taken.png: exists and is no label map of an earlier" in capsys.readouterr().err
+    assert taken.read_bytes() == depth.read_bytes()
     assert main(base + ["--labels", "wall,sofa"]) == 0  # no policy named: the fixed order
+    assert main(base + ["--labels", "wall,sofa"]) == 0  # its own label map is overwritten
 
 
 def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
@@ -475,6 +482,14 @@ def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
     from rlseg_core.cli import main
 
     out = tmp_path / "maps"
+    living = [
+        line.split(",")[0]
+        for line in (sample_path / "frames.csv").read_text().splitlines()
+        if line.endswith(",living_room")
+    ]
+    out.mkdir()
+    truth = sample_path / "label40" / f"{int(living[0]):04d}.png"
+    (out / truth.name).write_bytes(truth.read_bytes())  # e.g. -o naming the labels' folder
     argv = [
         "segment",
         str(sample_path),
@@ -489,13 +504,12 @@ def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
         "-o",
         str(out),
     ]
+    assert main(argv) == 2
+    assert f"{truth.name}: exists and is no label map" in capsys.readouterr().err
+    assert (out / truth.name).read_bytes() == truth.read_bytes() and len(list(out.iterdir())) == 1
+    (out / truth.name).unlink()
     assert main(argv) == 0
     text = capsys.readouterr().out
-    living = [
-        line
-        for line in (sample_path / "frames.csv").read_text().splitlines()
-        if line.endswith(",living_room")
-    ]
     assert len(list(out.glob("*_legend.json"))) == len(living)
     assert f"{len(living)} frames against their labels, 4 classes (percent): pixel accuracy" in text
     # the printed scores are those of `rlseg evaluate` on the same frames and policy
