@@ -228,7 +228,8 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
 
     A 16-bit PNG or TIFF, or an integer ``.npy`` array, holds ``depth_scale`` units per metre
     (1000: millimetres, as Kinect and RealSense tools write; 0 = missing); a float32 TIFF or a
-    float ``.npy`` array holds metres (0 or NaN = missing).
+    float ``.npy`` array holds metres (0 or NaN = missing). Negative values are missing too,
+    but depth that is mostly negative is refused.
     """
     path = Path(path)
     if path.suffix.lower() not in DEPTH_SUFFIXES:
@@ -266,8 +267,7 @@ def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
         raise FrameError(
             f"depth scale must be a positive number of depth units per metre, got {depth_scale!r}"
         )
-    depth = raw.astype(np.float32) / float(depth_scale)
-    depth[raw == 0] = np.nan
+    depth = _mark_missing(raw.astype(np.float32) / float(depth_scale), where)
     check_depth_units(depth, where, depth_scale)
     return depth
 
@@ -275,10 +275,24 @@ def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
 def float_depth_to_metres(depth: np.ndarray, where) -> np.ndarray:
     """Float depth in metres as float32 with NaN where missing (0, negative or not finite),
     checked for plausible units (:func:`check_depth_units`)."""
-    out = depth.astype(np.float32)
-    out[~np.isfinite(out) | (out <= 0)] = np.nan
+    out = _mark_missing(depth.astype(np.float32), where)
     check_depth_units(out, where, 1.0)
     return out
+
+
+def _mark_missing(depth: np.ndarray, where) -> np.ndarray:
+    """``depth`` with NaN where it is 0, negative (e.g. a -1 marker) or not finite; refuses
+    depth that is mostly negative, the sign of a camera whose z axis points backwards."""
+    finite = np.isfinite(depth)
+    negative = int(np.count_nonzero(finite & (depth < 0)))
+    if negative > np.count_nonzero(finite & (depth > 0)):
+        raise FrameError(
+            f"{where}: {100 * negative / depth.size:.0f}% of the depth values are negative; "
+            "depth is the distance in front of the camera along its optical axis (positive): "
+            "negate depth whose z axis points backwards"
+        )
+    depth[~finite | (depth <= 0)] = np.nan
+    return depth
 
 
 def check_depth_units(depth: np.ndarray, path, depth_scale: float) -> None:

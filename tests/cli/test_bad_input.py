@@ -60,6 +60,19 @@ def test_an_empty_file_or_a_depth_image_given_as_colour_is_refused(tmp_path, sam
     assert np.array_equal(rgb[..., 0], rgb[..., 2])
 
 
+def test_negative_depth_is_missing_unless_it_is_most_of_the_frame(tmp_path, sample_path):
+    depth = cv2.imread(str(sample_path / "depth" / "0060.png"), cv2.IMREAD_UNCHANGED)
+    marked = depth.astype(np.int32)
+    marked[:40] = -1  # a "no reading" marker
+    np.save(tmp_path / "marked.npy", marked)
+    metres = read_depth(tmp_path / "marked.npy")
+    assert np.isnan(metres[:40]).all()
+    assert np.array_equal(metres[40:], depth[40:].astype(np.float32) / 1000)
+    np.save(tmp_path / "flipped.npy", -depth.astype(np.float32) / 1000)
+    with pytest.raises(FrameError, match=r"flipped\.npy: 100% of the depth values are negative"):
+        read_depth(tmp_path / "flipped.npy")
+
+
 @pytest.mark.parametrize("factor, scale", [(1 / 1000, 1000.0), (10, 1000.0), (1, 1.0)])
 def test_depth_in_the_wrong_units_names_the_file_and_the_option(
     tmp_path, sample_path, factor, scale
