@@ -142,7 +142,9 @@ def test_steps_and_bad_arrays(scene_models, frame):
         seg.segment(frame.rgb, frame.depth, steps=-1)
     with pytest.raises(FrameError, match="rgb must be an HxWx3 uint8 array"):
         seg.segment(frame.rgb.astype(np.float32), frame.depth)
-    with pytest.raises(FrameError, match="median depth .* outside the plausible"):
+    with pytest.raises(
+        FrameError, match="median depth .* outside the plausible .*: divide millimetres by 1000"
+    ):
         seg.segment(frame.rgb, frame.depth * 1000)
     with pytest.raises(ParameterError, match="give labels or a scene, not both"):
         Segmenter.load(scene_models, labels="wall", scene="bedroom")

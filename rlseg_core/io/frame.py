@@ -276,7 +276,7 @@ def float_depth_to_metres(depth: np.ndarray, where) -> np.ndarray:
     """Float depth in metres as float32 with NaN where missing (0, negative or not finite),
     checked for plausible units (:func:`check_depth_units`)."""
     out = _mark_missing(depth.astype(np.float32), where)
-    check_depth_units(out, where, 1.0)
+    check_depth_units(out, where, None)
     return out
 
 
@@ -295,21 +295,30 @@ def _mark_missing(depth: np.ndarray, where) -> np.ndarray:
     return depth
 
 
-def check_depth_units(depth: np.ndarray, path, depth_scale: float) -> None:
-    """Refuse depth whose median is no plausible indoor distance (units off by a factor of 10+)."""
+def check_depth_units(depth: np.ndarray, path, depth_scale: float | None) -> None:
+    """Refuse depth whose median is no plausible indoor distance (units off by a factor of 10+);
+    ``depth_scale`` None: the depth was given as float metres."""
     finite = depth[np.isfinite(depth) & (depth > 0)]
     if finite.size < 0.01 * depth.size:
         return
     median = float(np.median(finite))
     low, high = PLAUSIBLE_MEDIAN_DEPTH_M
-    if not low <= median <= high:
-        raise FrameError(
-            f"{path}: median depth is {median:.4g} m with a depth scale of {depth_scale:g} units "
-            f"per metre, "
-            f"outside the plausible {low:g}-{high:g} m; expected millimetres in a 16-bit PNG "
-            f"(--depth-scale 1000), "
-            "or set --depth-scale to the file's units per metre"
+    if low <= median <= high:
+        return
+    if depth_scale is None:
+        fix = (
+            "float depth is read as metres: divide millimetres by 1000, or give integers with "
+            "their units per metre (--depth-scale, depth_scale= in Python)"
         )
+    else:
+        fix = (
+            f"read with a depth scale of {depth_scale:g} units per metre; expected millimetres "
+            "in a 16-bit PNG (--depth-scale 1000), or set --depth-scale (depth_scale= in "
+            "Python) to the file's units per metre"
+        )
+    raise FrameError(
+        f"{path}: median depth is {median:.4g} m, outside the plausible {low:g}-{high:g} m; {fix}"
+    )
 
 
 def read_label(path: str | Path, n_classes: int) -> np.ndarray:
