@@ -15,11 +15,14 @@ background: [wall, floor, ceiling]
 # Each category is one independent binary object/background segmenter. `segmenter` names a
 # registered segmenter plugin; `params` override that plugin's defaults for this category.
 # The surfaces use every feature block too (`geometric_surface`, which leaves out texture,
-# scored lower by validation on the train frames).
+# scored lower by validation on the train frames). The ceiling also sees the region's place in
+# the room as context (`room`: 4-fold validation over the train frames, ceiling CRF Jaccard
+# 65.2 vs 62.5; benchmarks/results/ablation_surfaces_room4.json).
 categories:
   wall:           {class: wall, segmenter: boosted_crf}
   floor:          {class: floor, segmenter: boosted_crf}
-  ceiling:        {class: ceiling, segmenter: boosted_crf}
+  ceiling:        {class: ceiling, segmenter: boosted_crf,
+                   params: {context: [vertical, vertical_ring, room]}}
   cabinet:        {class: cabinet, segmenter: boosted_crf}
   bed:            {class: bed, segmenter: boosted_crf}
   chair:          {class: chair, segmenter: boosted_crf}

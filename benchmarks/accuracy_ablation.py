@@ -587,7 +587,9 @@ def markdown(
         "or 300 pieces before the planes cut them, instead of 400; caches filled by `rlseg "
         "features DATA --split train` under each), one after the other with the CRF-scale run "
         "between them on one machine of another day; the 300-piece features were made during "
-        "the CRF-scale run, whose training time is therefore a little long. Made by (the table "
+        "the CRF-scale run, whose training time is therefore a little long. In the 4-fold run "
+        "of the surfaces, the default's folds shared the machine with test runs (999 s), the "
+        "room context's did not (668 s). Made by (the table "
         "itself by the last command):",
         "",
         "```",

@@ -8,7 +8,10 @@ import pytest
 from rlseg_core import Segmenter
 from rlseg_core.cli import main
 from rlseg_core.errors import MissingModelError, ModelError
+from rlseg_core.io.model_store import category_folder
 from rlseg_core.io.pack import PACK_FILE, installed_pack_path, read_pack
+from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.training import is_current, make_segmenter
 
 installed = pytest.mark.skipif(
     not (installed_pack_path() / PACK_FILE).is_file(), reason="no pack installed"
@@ -24,6 +27,25 @@ def test_installed_pack_covers_every_trainable_class_and_scene(registry):
     assert info.manifest["policy_frames"] == "cross-fitted"
     size = sum(p.stat().st_size for p in installed_pack_path().rglob("*") if p.is_file())
     assert size <= 15 * 2**20
+
+
+@installed
+def test_installed_pack_is_trained_with_the_registrys_settings(registry):
+    """A category's settings changed in registry.yaml come with its model rebuilt."""
+    extractor = make_extractor(registry)
+    info = read_pack(installed_pack_path())
+    assert info.manifest["feature_hash"] == extractor.config_hash
+    stale = [
+        name
+        for name in info.manifest["categories"]
+        if not is_current(
+            category_folder(installed_pack_path(), name),
+            make_segmenter(registry, name, extractor.feature_names),
+            extractor.config_hash,
+            info.manifest["data_fingerprint"],
+        )
+    ]
+    assert stale == []
 
 
 @installed
