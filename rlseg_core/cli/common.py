@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,8 +102,6 @@ def open_selection(args, registry, split: str | None, scenes=None, whole_if_unsp
     """The frames of ``split`` (and ``scenes``) of the ``data`` argument (with
     ``whole_if_unsplit``, every split of a dataset without splits); an empty selection is an
     error saying which frames the dataset holds."""
-    from collections import Counter
-
     dataset = open_data(args, registry)
     if whole_if_unsplit and not any(r.split for r in dataset.records):
         split = "all"

@@ -34,7 +34,7 @@ from rlseg_core.experiments.cross_fit import (
 from rlseg_core.experiments.paper import CONTROL_OBJECTS, CONTROL_PAIRS
 from rlseg_core.experiments.report import shown_path, write_report
 from rlseg_core.experiments.scenes import cross_validate, observe_frames
-from rlseg_core.io.atomic import write_json
+from rlseg_core.io.atomic import foreign_entries, write_json
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import Dataset
 from rlseg_core.io.pack import installed_pack_path
@@ -58,14 +58,8 @@ RUN_FOLDERS = ("cache", "models", "fold-models", "steps")
 def check_output_folder(out: Path) -> None:
     """Refuse an output folder holding anything but an earlier run (which is resumed), so that
     a report never lands in, or overwrites the files of, a folder of other things."""
-    if out.exists() and not out.is_dir():
-        raise RlsegError(f"{out}: is a file; the report is written into a folder")
-    if not out.is_dir() or (out / "steps").is_dir():
-        return
-    other = sorted(
-        p.name for p in out.iterdir() if not p.name.startswith(".") and p.name not in RUN_FOLDERS
-    )
-    if other:
+    other = foreign_entries(out, lambda e: e.name in RUN_FOLDERS, "the report is written")
+    if other and not (out / "steps").is_dir():
         raise RlsegError(
             f"{out}: holds {other[0]!r} and no earlier run (steps/); give a new or empty "
             "folder, or an earlier run's to resume it"

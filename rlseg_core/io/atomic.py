@@ -1,5 +1,6 @@
-"""Atomic file output (write to a temporary file in the target folder, then rename), and the
-matching JSON reader with errors that name the file."""
+"""Atomic file output (write to a temporary file in the target folder, then rename), the check
+that an output folder holds nothing but its own kind of output, and the matching JSON reader
+with errors that name the file."""
 
 from __future__ import annotations
 
@@ -11,7 +12,20 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from rlseg_core.errors import missing_error
+from rlseg_core.errors import RlsegError, missing_error
+
+
+def foreign_entries(
+    folder: Path, is_own: Callable[[Path], bool], written: str, error: type = RlsegError
+) -> list[str]:
+    """The names of ``folder``'s visible entries that ``is_own`` does not claim, sorted (none for
+    a folder not made yet); a file at ``folder`` is an ``error`` ("... is a file; ``written``
+    into a folder")."""
+    if folder.exists() and not folder.is_dir():
+        raise error(f"{folder}: is a file; {written} into a folder")
+    if not folder.is_dir():
+        return []
+    return sorted(e.name for e in folder.iterdir() if not e.name.startswith(".") and not is_own(e))
 
 
 @contextlib.contextmanager

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from rlseg_core.config.registry import name_problem
 from rlseg_core.errors import ModelError
-from rlseg_core.io.atomic import make_temp_dir, read_json, write_json
+from rlseg_core.io.atomic import foreign_entries, make_temp_dir, read_json, write_json
 from rlseg_core.io.pack import PACK_FILE, POLICY_FOLDER
 from rlseg_core.segmenter.trees import TreeEnsemble
 
@@ -57,18 +57,17 @@ def check_models_destination(models_dir: str | Path) -> None:
     home folder): every visible entry must be a category folder with a manifest, or one of
     :data:`MODELS_FOLDER_EXTRAS`. A new or empty folder is fine."""
     root = Path(models_dir)
-    if root.exists() and not root.is_dir():
-        raise ModelError(f"{root}: is a file; models are written into a folder")
-    if not root.is_dir():
-        return
-    for entry in sorted(root.iterdir()):
-        if entry.name.startswith(".") or entry.name in MODELS_FOLDER_EXTRAS:
-            continue
-        if not (entry / MANIFEST).is_file():
-            raise ModelError(
-                f"{root}: holds {entry.name!r}, which is no category model; models are written "
-                "into a new or empty folder, or one that holds models only"
-            )
+    other = foreign_entries(
+        root,
+        lambda e: e.name in MODELS_FOLDER_EXTRAS or (e / MANIFEST).is_file(),
+        "models are written",
+        ModelError,
+    )
+    if other:
+        raise ModelError(
+            f"{root}: holds {other[0]!r}, which is no category model; models are written "
+            "into a new or empty folder, or one that holds models only"
+        )
 
 
 def save_model_folder(
