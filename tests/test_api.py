@@ -146,6 +146,9 @@ def test_steps_and_bad_arrays(scene_models, frame):
         FrameError, match="median depth .* outside the plausible .*: divide millimetres by 1000"
     ):
         seg.segment(frame.rgb, frame.depth * 1000)
+    millimetres = np.round(np.nan_to_num(frame.depth) * 1000).astype(np.uint16)
+    with pytest.raises(FrameError, match="metres per unit .* use --depth-scale 1000 "):
+        seg.segment(frame.rgb, millimetres, depth_scale=0.001)  # RealSense's metres per unit
     with pytest.raises(ParameterError, match="give labels or a scene, not both"):
         Segmenter.load(scene_models, labels="wall", scene="bedroom")
     with pytest.raises(ParameterError, match="give a policy or a policy file, not both"):

@@ -310,6 +310,14 @@ def check_depth_units(depth: np.ndarray, path, depth_scale: float | None) -> Non
             "float depth is read as metres: divide millimetres by 1000, or give integers with "
             "their units per metre (--depth-scale, depth_scale= in Python)"
         )
+    elif low <= median * depth_scale**2 <= high:
+        # the raw median read with the inverse scale would be plausible
+        fix = (
+            f"read with a depth scale of {depth_scale:g} units per metre; a scale in metres "
+            f"per unit (as a RealSense camera reports its depth scale) is the inverse of "
+            f"rlseg's: use --depth-scale {1 / depth_scale:g} (depth_scale={1 / depth_scale:g} "
+            "in Python)"
+        )
     else:
         fix = (
             f"read with a depth scale of {depth_scale:g} units per metre; expected millimetres "
