@@ -56,7 +56,7 @@ def cmd_data_info(args) -> int:
     total = sum(info["class_pixels"].values()) or 1
     top = sorted(info["class_pixels"].items(), key=lambda kv: -kv[1])
     shares = ", ".join(f"{k} {100 * v / total:.1f}%" for k, v in top if v)
-    print(f"pixels per class: {shares}")
+    print(f"pixels per class: {shares or 'none (no frame has labels)'}")
     return 1 if info["problems"] else 0
 
 

@@ -183,6 +183,8 @@ def test_camera_folder_problems_and_segmentation(
     assert main(["data", "info", str(root)]) == 1
     assert "frame orphan: no depth image depth/orphan" in capsys.readouterr().out
     (root / "color" / "orphan.png").unlink()
+    assert main(["data", "info", str(root)]) == 0
+    assert "pixels per class: none (no frame has labels)" in capsys.readouterr().out
     out = tmp_path / "maps"
     models = tmp_path / "models"
     assert (
