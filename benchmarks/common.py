@@ -38,6 +38,20 @@ def stats(values) -> dict:
     }
 
 
+def slic_yardstick_ms(frames) -> list[float]:
+    """Milliseconds of a bare ``skimage.segmentation.slic(rgb, n_segments=400)`` on each of
+    ``frames``: the machine's speed at the time of a run, so that timings from runs on other
+    machines, or on this one when it is busier, compare as multiples of it."""
+    from skimage.segmentation import slic
+
+    times = []
+    for f in frames:
+        t = time.perf_counter()
+        slic(f.rgb, n_segments=400)
+        times.append(1000 * (time.perf_counter() - t))
+    return times
+
+
 def print_table(rows: list[dict], columns: list[str]) -> None:
     widths = [max(len(c), *(len(_fmt(r.get(c))) for r in rows)) for c in columns]
     print("  ".join(c.rjust(w) for c, w in zip(columns, widths, strict=True)))

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from common import parser, print_table, save
+from common import parser, print_table, save, slic_yardstick_ms
 
 from rlseg_core import Registry, RGBDFrame, Segmenter
 from rlseg_core.combine.mdp import observe
@@ -69,16 +69,10 @@ def main() -> None:
     p.add_argument("--markdown", type=Path, help="write a table here and a plot beside it")
     args = p.parse_args()
     cv2.setNumThreads(1)
-    from skimage.segmentation import slic
-
     registry = Registry()
     bedroom = open_dataset(args.data, registry.host).subset("test", scenes="bedroom")
     frames = [bedroom[i] for i in range(min(args.frames, len(bedroom)))]
-    slic_ms = []
-    for f in frames:
-        t = time.perf_counter()
-        slic(f.rgb, n_segments=400)
-        slic_ms.append(1000 * (time.perf_counter() - t))
+    slic_ms = slic_yardstick_ms(frames)
     rows = []
     for k, labels in _subsets(registry).items():
         seg = Segmenter.load(labels=labels)

@@ -1,6 +1,7 @@
 """The installed model pack as a user meets it: its size, loading 12 bedroom models (in a fresh
 Python, imports included), segmenting frames through the Python API, and one ``rlseg segment``
-of a single frame from the shell, Python start included.
+of a single frame from the shell, Python start included; beside them a bare ``slic`` call on
+the same frames, the machine's speed at the time of the run (timings vary with it).
 
 Run: ``python benchmarks/pack_and_cli.py [--frames 30] [--repeats 5]``; frames are bedroom test
 frames of the shared NYUv2 data (the bundled sample's when it is missing).
@@ -14,7 +15,7 @@ import sys
 import tempfile
 import time
 
-from common import parser, print_table, save, stats
+from common import parser, print_table, save, slic_yardstick_ms, stats
 
 from rlseg_core import Registry, Segmenter
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
@@ -40,6 +41,7 @@ def main() -> None:
     frames = [frames[i] for i in range(min(args.frames, len(frames)))]
     seg = Segmenter.load(scene="bedroom")
     seg.segment(frames[0].rgb, frames[0].depth)  # warm caches (imports, allocators)
+    slic_ms = slic_yardstick_ms(frames)
     per_frame = []
     for f in frames:
         t = time.perf_counter()
@@ -82,6 +84,11 @@ def main() -> None:
             "target": None,
         },
         {
+            "measure": "bare slic(rgb, n_segments=400) per frame, the yardstick (ms)",
+            "value": stats(slic_ms)["median"],
+            "target": None,
+        },
+        {
             "measure": "rlseg segment one frame, Python start included (s)",
             "value": stats(cli)["median"],
             "target": 3.0,
@@ -94,6 +101,8 @@ def main() -> None:
             "pack_mb": size_mb,
             "load_s": stats(loads),
             "api_frame_ms": stats(per_frame),
+            "slic_ms": stats(slic_ms),
+            "api_to_slic": stats(per_frame)["median"] / stats(slic_ms)["median"],
             "cli_single_frame_s": stats(cli),
             "frames": len(frames),
             "data": str(data),
