@@ -22,6 +22,10 @@ SCALE_TEST = (
     "test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segments_with"
 )
 
+NEGATIVE_DEPTH_TEST = (
+    "cli/test_bad_input.py::test_negative_depth_is_missing_unless_it_is_most_of_the_frame"
+)
+
 #: (file, original snippet, mutated snippet, test modules that should catch it)
 MUTANTS = [
     (
@@ -569,6 +573,45 @@ MUTANTS = [
         'if not isinstance(key, str) or not key or any(c in key for c in "/\\\\\\0"):',
         "if False:",
         ["regions/test_superpixels_features.py::test_cache_is_reused_and_keyed_by_config"],
+    ),
+    (
+        "rlseg_core/io/label_images.py",
+        "if taken and not files[2].is_file():",
+        "if False:",
+        ["combine/test_combine_policies.py::test_segment_bad_inputs"],
+    ),
+    (
+        "rlseg_core/io/frame.py",
+        "depth[~finite | (depth <= 0)] = np.nan",
+        "depth[~finite | (depth == 0)] = np.nan",
+        [NEGATIVE_DEPTH_TEST],
+    ),
+    (
+        "rlseg_core/io/frame.py",
+        "if negative > np.count_nonzero(finite & (depth > 0)):",
+        "if False:",
+        [NEGATIVE_DEPTH_TEST],
+    ),
+    (
+        "rlseg_core/io/frame.py",
+        "elif low <= median * depth_scale**2 <= high:",
+        "elif False:",
+        ["test_api.py::test_steps_and_bad_arrays"],
+    ),
+    (
+        "rlseg_core/io/atomic.py",
+        "if folder.exists() and not folder.is_dir():",
+        "if False:",
+        [
+            "segmenter/test_segmenters.py::"
+            "test_models_are_not_written_into_a_folder_holding_other_things"
+        ],
+    ),
+    (
+        "rlseg_core/cli/data.py",
+        "{shares or 'none (no frame has labels)'}",
+        "{shares}",
+        ["io/test_datasets.py::test_camera_folder_problems_and_segmentation"],
     ),
 ]
 
