@@ -123,4 +123,7 @@ def test_no_models_and_no_pack_is_one_clear_error(monkeypatch, tmp_path, capsys)
     monkeypatch.setattr(pack, "installed_pack_path", lambda: tmp_path / "none")
     assert main(["models", "list"]) == 2
     assert "no model pack is installed" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["models", "list", "--models", str(tmp_path / "empty")]) == 2
+    assert "empty: no category models" in capsys.readouterr().err
     shutil.rmtree(tmp_path, ignore_errors=True)
