@@ -212,7 +212,8 @@ def _add_choice_options(p) -> None:
     p.add_argument("--scene", help="the background and this scene's objects")
     p.add_argument(
         "--policy",
-        help="policy plugin by name (default: the models' learned policy of --scene, else fixed)",
+        help="policy plugin by name (default: the models' learned policy of --scene, else "
+        "fixed; the learned policy's own name, e.g. lspi, with --scene plays that learned one)",
     )
     p.add_argument("--policy-file", type=Path, help="a learned policy from `rlseg train-policy`")
     add_combination_options(p)

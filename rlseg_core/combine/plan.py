@@ -1,8 +1,9 @@
 """What a segmentation run lays and how: the categories of the user's choice, their loaded
 models and the policy that orders them, resolved once for the API and the command line.
 
-Without a models folder the installed pack is used; without a policy, the models folder's
-learned policy for the scene (``policies/<scene>.json``) or else the ``fixed`` order, which
+Without a models folder the installed pack is used; without a policy, or with the name of the
+policy the models folder learned for the scene (``policies/<scene>.json``, e.g. ``lspi``), that
+learned policy, or else the ``fixed`` order, which
 for a label subset lays the objects found in the most training frames first (when the models
 folder is a pack that records it) and otherwise in the order given.
 """
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
-from rlseg_core.combine.policy import Policy, choose_policy
+from rlseg_core.combine.policy import Policy, choose_policy, load_policy
 from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario, scenario_for
 from rlseg_core.config.registry import asks_for_every
 from rlseg_core.errors import ParameterError
@@ -82,9 +83,17 @@ def plan_run(
         names = [n for n in names if n in background] + objects
     scenario = scenario_for(registry, names, overlap, presence_threshold)
     loaded = load_models(registry, folder, scenario.names, extractor)
-    if policy is None and policy_file is None:
-        policy_file = scene_policy_file(folder, scene)
-        policy = "fixed" if policy_file is None else None
+    learned = scene_policy_file(folder, scene) if policy_file is None else None
+    if learned is not None and (
+        policy is None
+        or (
+            registry.host.get("policies", policy).needs_fitting
+            and load_policy(learned, registry)[1]["policy"] == policy
+        )
+    ):
+        policy, policy_file = None, learned
+    elif policy is None and policy_file is None:
+        policy = "fixed"
     chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
     complete = scene is None and (labels is None or asks_for_every(labels))
     return RunPlan(folder, scenario, loaded, chosen, allowed, played, complete)

@@ -79,6 +79,10 @@ def test_api_loads_the_pack_and_its_scene_policy(sample):
     frame = sample.frame("0060")
     result = seg.segment(frame.rgb, frame.depth)
     assert result.label.shape == frame.depth.shape and len(result.order) == 12
+    # naming the learned policy plays the same file; naming another plays that one
+    named = Segmenter.load(scene="bedroom", policy="lspi")
+    assert named.segment(frame.rgb, frame.depth).order == result.order
+    assert Segmenter.load(scene="bedroom", policy="fixed").policy.name == "fixed"
 
 
 @installed
