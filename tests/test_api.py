@@ -7,6 +7,7 @@ from helpers import frame_args
 
 import rlseg_core
 from rlseg_core import FrameError, ParameterError, Segmenter
+from rlseg_core.errors import MissingModelError
 
 
 @pytest.fixture(scope="module")
@@ -153,6 +154,13 @@ def test_steps_and_bad_arrays(scene_models, frame):
         Segmenter.load(scene_models, labels="wall", scene="bedroom")
     with pytest.raises(ParameterError, match="give a policy or a policy file, not both"):
         Segmenter.load(scene_models, policy="fixed", policy_file="p.json")
+
+
+def test_a_models_folder_without_models_says_so(tmp_path):
+    (tmp_path / "notes").mkdir()  # a folder, but no manifest in it
+    for labels in (None, "wall,floor"):
+        with pytest.raises(MissingModelError, match=f"{tmp_path}: no category models"):
+            Segmenter.load(tmp_path, labels=labels)
 
 
 def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):

@@ -10,7 +10,6 @@ from rlseg_core.cli.common import backend, open_data, open_registry
 
 
 def cmd_models_list(args) -> int:
-    from rlseg_core.errors import ModelError
     from rlseg_core.io.model_store import read_manifest
     from rlseg_core.io.pack import models_folder, read_pack, scene_policy_file
     from rlseg_core.segmenter.training import trained_categories
@@ -18,13 +17,8 @@ def cmd_models_list(args) -> int:
     registry = open_registry(args)
     folder = models_folder(args.models)
     pack = read_pack(folder)
-    if not pack and not trained_categories(folder):
-        raise ModelError(
-            f"{folder}: no category models (a models folder holds one folder per category, "
-            "each with its manifest.json: `rlseg train --models DIR` writes them)"
-        )
     rows = []
-    for name in trained_categories(folder):
+    for name in trained_categories(folder, required=True):
         manifest = read_manifest(folder / name)
         metrics = manifest.get("metrics", {})
         rows.append(

@@ -74,7 +74,7 @@ def plan_run(
     if policy is not None and policy_file is not None:
         raise ParameterError("give a policy or a policy file, not both")
     folder = models_folder(models)
-    names = registry.choose(labels, scene, trained=trained_categories(folder))
+    names = registry.choose(labels, scene, trained=trained_categories(folder, required=True))
     pack = read_pack(folder)
     if scene is None and pack is not None:
         frames = pack.class_frames

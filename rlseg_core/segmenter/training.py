@@ -215,16 +215,23 @@ def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extrac
     return cls.load(folder, category, extractor.feature_names, extractor.config_hash)
 
 
-def trained_categories(models_dir: str | Path) -> list[str]:
-    """Names of the category folders under ``models_dir`` that hold a manifest."""
+def trained_categories(models_dir: str | Path, required: bool = False) -> list[str]:
+    """Names of the category folders under ``models_dir`` that hold a manifest; with
+    ``required``, a folder without any is a :class:`MissingModelError` saying what it lacks."""
     folder = Path(models_dir)
     if not folder.is_dir():
         raise MissingModelError(f"{folder}: models folder not found")
-    return sorted(
+    names = sorted(
         p.name
         for p in folder.iterdir()
         if not p.name.startswith(".") and (p / "manifest.json").is_file()
     )
+    if required and not names:
+        raise MissingModelError(
+            f"{folder}: no category models (a models folder holds one folder per category, "
+            "each with its manifest.json: `rlseg train --models DIR` writes them)"
+        )
+    return names
 
 
 def load_models(
