@@ -152,9 +152,10 @@ def frame_by_index(dataset, index):
     fid = f"{int(index):04d}"
     if fid in dataset.ids:
         return dataset.frame(fid)
+    ids = dataset.ids
+    shown = ", ".join(ids) if len(ids) <= 8 else f"{', '.join(ids[:6])}, ..., {ids[-1]}"
     raise RlsegError(
-        f"{dataset.source}: no frame with index {index} "
-        f"(ids run {dataset.ids[0]}..{dataset.ids[-1]})"
+        f"{dataset.source}: no frame with index {index} (its {len(ids)} frames: {shown})"
     )
 
 

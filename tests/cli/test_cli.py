@@ -50,7 +50,7 @@ def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
     code, _, err = run(
         capsys, "data", "show", sample_path, "--index", 9999, "-o", tmp_path / "x.png"
     )
-    assert code == 2 and "no frame with index 9999" in err
+    assert code == 2 and "no frame with index 9999 (its 40 frames: 0003, 0004, " in err
     code, _, err = run(
         capsys, "train", sample_path, "--models", tmp_path, "--categories", "chair,unicorn"
     )
