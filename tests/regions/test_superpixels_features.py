@@ -114,8 +114,11 @@ def frame_with(sample, **changes):
 
 def test_all_missing_depth_falls_back_to_slic_with_warning(registry, sample):
     frame = frame_with(sample, depth=np.full((240, 320), np.nan, np.float32))
-    with pytest.warns(RuntimeWarning, match="too little valid depth for planes; using SLIC only"):
+    with pytest.warns(RuntimeWarning) as caught:
         features = make_extractor(registry).extract(frame)
+    messages = [str(w.message) for w in caught]
+    assert any("too little valid depth for planes; using SLIC only" in m for m in messages)
+    assert any("no floor or wall surfaces found to estimate gravity" in m for m in messages)
     assert (features.kinds != PLANE).all() and np.isfinite(features.X).all()
 
 
@@ -146,8 +149,11 @@ def test_frame_smaller_than_the_slic_grid(registry, sample):
         frame_id="tiny",
         source="tiny.png",
     )
-    with pytest.raises(
-        FrameError, match=r"tiny\.png: frame of 20x20 pixels is too small for 400 SLIC segments"
+    with (
+        pytest.warns(RuntimeWarning, match="tiny.png: no floor or wall surfaces found"),
+        pytest.raises(
+            FrameError, match=r"tiny\.png: frame of 20x20 pixels is too small for 400 SLIC segments"
+        ),
     ):
         make_extractor(registry).extract(tiny)
 
