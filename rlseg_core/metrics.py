@@ -62,7 +62,8 @@ def class_iou(conf: np.ndarray, class_ids: Sequence[int]) -> dict[int, float | N
 
 def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
     """Metrics (percent) of a confusion matrix over ``class_ids`` (classes absent from the ground
-    truth of every frame are left out of the means, as is customary)."""
+    truth of every frame are left out of the means, as is customary; the means are None when
+    none of ``class_ids`` has a labelled pixel)."""
     ids = np.asarray(list(class_ids), np.int64)
     labelled = conf[1:, :]
     gt, hit, union = _class_counts(conf, ids)
@@ -72,8 +73,8 @@ def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
     total = float(labelled.sum())
     return {
         "pixel_accuracy": 100 * float(np.trace(conf[1:, 1:]) / max(total, 1)),
-        "mean_accuracy": 100 * float(np.nanmean(acc[present])) if present.any() else 0.0,
-        "mean_iou": 100 * float(np.nanmean(iou[present])) if present.any() else 0.0,
+        "mean_accuracy": 100 * float(np.nanmean(acc[present])) if present.any() else None,
+        "mean_iou": 100 * float(np.nanmean(iou[present])) if present.any() else None,
         "fw_iou": 100 * float(np.nansum(gt[present] / max(gt.sum(), 1) * iou[present])),
         "per_class_iou": {
             int(c): (100 * float(v) if np.isfinite(v) else None)

@@ -33,6 +33,14 @@ def test_metrics_equal_sklearn_on_small_arrays():
     assert got["per_class_iou"][4] is None or got["per_class_iou"][4] == pytest.approx(0.0)
 
 
+def test_means_over_classes_without_a_labelled_pixel_are_undefined():
+    hist = np.zeros((3, 4), np.int64)
+    hist[:, 1] = 5  # every labelled pixel is class 1
+    got = scores(region_confusion(hist, np.array([0, 0, 3]), 3), [2, 3])
+    assert got["mean_iou"] is None and got["mean_accuracy"] is None
+    assert got["pixel_accuracy"] == 0.0 and got["per_class_iou"] == {2: None, 3: 0.0}
+
+
 def test_class_iou_of_a_class_neither_labelled_nor_laid_is_null():
     gt = np.array([1, 1, 2, 0])
     pred = np.array([1, 2, 2, 3])  # class 3 only on an unlabelled pixel, class 4 nowhere

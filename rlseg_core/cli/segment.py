@@ -132,11 +132,9 @@ def cmd_segment(args) -> int:
             conf += region_confusion(f.label_hist, episode.canvas.label, n)
     if conf.sum():
         ids = [registry.category(name).class_id for name in plan.scenario.names]
-        m = scores(conf, ids)
         print(
             f"{len(features)} frames against their labels, {len(ids)} classes (percent): "
-            f"pixel accuracy {m['pixel_accuracy']:.1f}, mean accuracy {m['mean_accuracy']:.1f}, "
-            f"mIoU {m['mean_iou']:.1f}, fwIoU {m['fw_iou']:.1f}"
+            + _score_line(scores(conf, ids))
         )
     return 0
 
@@ -193,13 +191,26 @@ def cmd_evaluate(args) -> int:
 
 def _print_scores(result: dict, n_classes: int) -> None:
     print(f"{result['frames']} frames, {n_classes} classes, policy {result['policy']} (percent):")
-    print(
-        f"pixel accuracy {result['pixel_accuracy']:.1f}, "
-        f"mean accuracy {result['mean_accuracy']:.1f}, "
-        f"mIoU {result['mean_iou']:.1f}, fwIoU {result['fw_iou']:.1f}"
-    )
+    print(_score_line(result))
     for name, v in result["per_class_iou"].items():
-        print(f"{name:>16}: IoU {'-' if v is None else f'{v:.1f}'}")
+        print(f"{name:>16}: IoU {_percent(v)}")
+
+
+def _score_line(m: dict) -> str:
+    """Pixel accuracy, mean accuracy, mIoU and fwIoU of :func:`~rlseg_core.metrics.scores`; the
+    means of classes none of which has a labelled pixel are said to be undefined."""
+    line = (
+        f"pixel accuracy {_percent(m['pixel_accuracy'])}, mean accuracy "
+        f"{_percent(m['mean_accuracy'])}, mIoU {_percent(m['mean_iou'])}, fwIoU "
+        f"{_percent(m['fw_iou'])}"
+    )
+    if m["mean_iou"] is None:
+        line += " (no labelled pixel of these classes in the frames: their means are undefined)"
+    return line
+
+
+def _percent(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"
 
 
 def _add_choice_options(p) -> None:
