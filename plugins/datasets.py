@@ -8,6 +8,7 @@ import logging
 from importlib import resources
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from rlseg_core.errors import DatasetError, FrameError
@@ -35,6 +36,45 @@ def _read_classes(path: Path) -> list[str]:
     return names
 
 
+def _read_frame_table(path: Path, key: str, frame_id) -> list[FrameRecord]:
+    """The frames listed in the CSV file ``path`` (columns ``key``, ``split``, optional
+    ``scene``); ``frame_id(value)`` turns a ``key`` field into a frame id or raises
+    ``ValueError`` with what it expected."""
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = {key, "split"} - set(reader.fieldnames or ())
+        if missing:
+            raise DatasetError(
+                f"{path}: missing column(s) {', '.join(sorted(missing))}; expected "
+                f"{key},split,scene"
+            )
+        records = []
+        for line, row in enumerate(reader, start=2):
+            try:
+                fid = frame_id(row[key])
+            except (TypeError, ValueError) as exc:
+                raise DatasetError(
+                    f"{path}, line {line}: field '{key}' must be {exc}, got {row[key]!r}"
+                ) from None
+            split = (row.get("split") or "").strip() or None
+            if split not in (None, "train", "test"):
+                raise DatasetError(
+                    f"{path}, line {line}: field 'split' must be train or test, got {split!r}"
+                )
+            records.append(FrameRecord(fid, split, (row.get("scene") or "").strip() or None))
+    if not records:
+        raise DatasetError(f"{path}: no frames listed")
+    return records
+
+
+def _nyu_index(value) -> str:
+    """The frame id (``NNNN``) of a 1-based NYUv2 index."""
+    try:
+        return f"{int(value):04d}"
+    except (TypeError, ValueError):
+        raise ValueError("an integer") from None
+
+
 class NYUFolder(Dataset):
     """The folder layout of NYUv2 at any resolution.
 
@@ -56,42 +96,11 @@ class NYUFolder(Dataset):
         )
         classes = self.root / "classes40.txt"
         self.class_names = _read_classes(classes) if classes.is_file() else []
-        self.records = self._read_index(self.root / "frames.csv")
+        self.records = _read_frame_table(self.root / "frames.csv", "index", _nyu_index)
 
     @classmethod
     def can_open(cls, path: Path) -> bool:
         return path.is_dir() and (path / "frames.csv").is_file()
-
-    @staticmethod
-    def _read_index(path: Path) -> list[FrameRecord]:
-        with path.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            missing = {"index", "split"} - set(reader.fieldnames or ())
-            if missing:
-                raise DatasetError(
-                    f"{path}: missing column(s) {', '.join(sorted(missing))}; expected "
-                    f"index,split,scene"
-                )
-            records = []
-            for line, row in enumerate(reader, start=2):
-                try:
-                    index = int(row["index"])
-                except (TypeError, ValueError):
-                    raise DatasetError(
-                        f"{path}, line {line}: field 'index' must be an integer, got "
-                        f"{row['index']!r}"
-                    ) from None
-                split = (row.get("split") or "").strip() or None
-                if split not in (None, "train", "test"):
-                    raise DatasetError(
-                        f"{path}, line {line}: field 'split' must be train or test, got {split!r}"
-                    )
-                records.append(
-                    FrameRecord(f"{index:04d}", split, (row.get("scene") or "").strip() or None)
-                )
-        if not records:
-            raise DatasetError(f"{path}: no frames listed")
-        return records
 
     def _load(self, record: FrameRecord) -> RGBDFrame:
         fid = record.frame_id
@@ -303,16 +312,29 @@ class NYUMat(Dataset):
         return self._resize(self.mapping[raw], nearest=True)
 
 
+def _frame_stem(value) -> str:
+    """A frame id given as a colour image's file stem."""
+    stem = (value or "").strip()
+    if not stem:
+        raise ValueError("the file stem of a colour image")
+    return stem
+
+
 class RGBDFolder(Dataset):
-    """Colour and depth images from any RGB-D camera, without labels.
+    """Colour and depth images from any RGB-D camera, optionally labelled.
 
     ``rgb/`` (or ``color/``) holds the colour images (``.jpg``/``.png``); ``depth/`` the depth
     registered to them, same file stem (16-bit ``.png``/``.tif`` or integer ``.npy`` in
     ``depth_scale`` units per metre, or float metres in ``.tif``/``.npy``); ``intrinsics.json``
     the colour camera's ``fx, fy, cx, cy`` in pixels of those images and optionally
-    ``depth_scale`` (default 1000, millimetres). Frames are read at the models' working width
-    (:data:`~rlseg_core.io.frame.WORKING_WIDTH`), intrinsics scaled with them; colour images
-    without a depth image are reported by ``rlseg data info``.
+    ``depth_scale`` (default 1000, millimetres). Optionally, ``label/`` holds 8-bit label PNGs of
+    the same stems (0 unlabelled, else the class id in the registry's label space) and
+    ``splits.csv`` (columns ``frame,split,scene``: a colour image's stem, ``train`` or
+    ``test``, a scene name or nothing) puts frames in splits, so that ``rlseg train`` learns
+    from the train frames and ``rlseg evaluate`` scores the test frames. Frames are read at the
+    models' working width (:data:`~rlseg_core.io.frame.WORKING_WIDTH`), intrinsics scaled with
+    them, labels by nearest neighbour; colour images without a depth image are reported by
+    ``rlseg data info``.
     """
 
     layout = "a folder with intrinsics.json, depth/ and rgb/ or color/"
@@ -332,8 +354,18 @@ class RGBDFolder(Dataset):
         )
         if not images:
             raise DatasetError(f"{self.colour_dir}: no .jpg or .png colour images")
-        self.records = [FrameRecord(p.stem, None, None) for p in images]
         self._colour = {p.stem: p for p in images}
+        splits = self.root / "splits.csv"
+        listed = {}
+        if splits.is_file():
+            listed = {r.frame_id: r for r in _read_frame_table(splits, "frame", _frame_stem)}
+            unknown = sorted(set(listed) - set(self._colour))
+            if unknown:
+                raise DatasetError(
+                    f"{splits}: frame(s) {', '.join(unknown[:5])} have no colour image in "
+                    f"{self.colour_dir}"
+                )
+        self.records = [listed.get(p.stem, FrameRecord(p.stem, None, None)) for p in images]
 
     @classmethod
     def can_open(cls, path: Path) -> bool:
@@ -355,19 +387,30 @@ class RGBDFolder(Dataset):
             return [f"no depth image depth/{record.frame_id} ({kinds}) for its colour image"]
         return []
 
+    def _load_label(self, record: FrameRecord) -> np.ndarray | None:
+        path = self.root / "label" / f"{record.frame_id}.png"
+        return read_label(path, 255) if path.is_file() else None
+
     def _load(self, record: FrameRecord) -> RGBDFrame:
         fid, rgb_path = record.frame_id, self._colour[record.frame_id]
         depth_path = self._depth_path(fid)
         if depth_path is None:
             raise FrameError(f"{rgb_path}: no depth image depth/{fid} beside it")
         rgb, depth = read_rgb(rgb_path), read_depth(depth_path, self.depth_scale)
-        if depth.shape != rgb.shape[:2]:
-            raise FrameError(
-                f"{depth_path}: depth is {depth.shape[1]}x{depth.shape[0]} but {rgb_path.name} "
-                f"is {rgb.shape[1]}x{rgb.shape[0]}; register depth to the colour image"
-            )
-        rgb, depth, intrinsics, _ = to_working_width(rgb, depth, self.intrinsics)
-        return RGBDFrame(rgb, depth, intrinsics, None, None, fid, source=str(rgb_path))
+        label = self._load_label(record)
+        for kind, path, shape in (
+            ("depth", depth_path, depth.shape),
+            ("label", self.root / "label" / f"{fid}.png", None if label is None else label.shape),
+        ):
+            if shape is not None and shape != rgb.shape[:2]:
+                raise FrameError(
+                    f"{path}: {kind} is {shape[1]}x{shape[0]} but {rgb_path.name} is "
+                    f"{rgb.shape[1]}x{rgb.shape[0]}; register it to the colour image"
+                )
+        rgb, small, intrinsics, _ = to_working_width(rgb, depth, self.intrinsics)
+        if label is not None and small.shape != label.shape:
+            label = cv2.resize(label, small.shape[::-1], interpolation=cv2.INTER_NEAREST)
+        return RGBDFrame(rgb, small, intrinsics, label, record.scene, fid, source=str(rgb_path))
 
 
 @hookimpl

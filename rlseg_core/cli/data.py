@@ -43,7 +43,7 @@ def cmd_plugins(args) -> int:
 
 def cmd_data_info(args) -> int:
     registry = open_registry(args)
-    info = open_data(args, registry).info()
+    info = open_data(args, registry).info(registry.class_names)
     if args.json:
         print(json.dumps(info, indent=2))
         return 0

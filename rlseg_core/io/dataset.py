@@ -103,15 +103,18 @@ class Dataset:
         view.records = records
         return view
 
-    def info(self) -> dict:
-        """Frame counts per split and scene, and labelled pixel counts per class."""
+    def info(self, class_names: Sequence[str] | None = None) -> dict:
+        """Frame counts per split and scene, and labelled pixel counts per class: the classes
+        the dataset names, else ``class_names`` (a registry's label space); a label beyond
+        them counts as ``class k``."""
+        names = list(self.class_names or class_names or ())
         per_split: dict[str, int] = {}
         per_scene: dict[str, int] = {}
         for r in self.records:
             per_split[r.split or "none"] = per_split.get(r.split or "none", 0) + 1
             if r.scene:
                 per_scene[r.scene] = per_scene.get(r.scene, 0) + 1
-        pixels = np.zeros(len(self.class_names) + 1, dtype=np.int64)
+        pixels = np.zeros(len(names) + 1, dtype=np.int64)
         labelled, problems = 0, []
         for record in self.records:
             found = self.problems(record)
@@ -124,7 +127,8 @@ class Dataset:
                 problems.append(f"frame {record.frame_id}: {exc}")
                 continue
             if label is not None:
-                pixels += np.bincount(label.ravel(), minlength=pixels.size)[: pixels.size]
+                counts = np.bincount(label.ravel(), minlength=pixels.size)
+                pixels = np.pad(pixels, (0, counts.size - pixels.size)) + counts
                 labelled += 1
         return {
             "source": self.source,
@@ -134,7 +138,11 @@ class Dataset:
             "scenes": dict(sorted(per_scene.items(), key=lambda kv: (-kv[1], kv[0]))),
             "class_pixels": {
                 "unlabelled": int(pixels[0]),
-                **{n: int(pixels[i + 1]) for i, n in enumerate(self.class_names)},
+                **{
+                    names[k - 1] if k <= len(names) else f"class {k}": int(pixels[k])
+                    for k in range(1, pixels.size)
+                    if k <= len(names) or pixels[k]
+                },
             },
             "problems": problems,
         }

@@ -137,12 +137,21 @@ def test_unrecognised_dataset(tmp_path):
         assert f"{reader}: " in str(error.value) and layout in str(error.value)
 
 
-def _camera_folder(sample_path, tmp_path, frames=("0060", "0154")):
+def _camera_folder(sample_path, tmp_path, frames=("0060", "0154"), splits=None):
     """A folder of 640x480 colour images and depth (16-bit PNG and millimetre .npy) with the
-    camera's intrinsics, as an RGB-D camera's tools would write it."""
+    camera's intrinsics, as an RGB-D camera's tools would write it; with ``splits`` (a split per
+    frame), also their labels (``label/``) and ``splits.csv``."""
     root = tmp_path / "camera"
     (root / "color").mkdir(parents=True)
     (root / "depth").mkdir()
+    if splits is not None:
+        (root / "label").mkdir()
+        rows = [f"frame{i},{split}," for i, split in enumerate(splits)]
+        (root / "splits.csv").write_text("\n".join(["frame,split,scene", *rows]) + "\n")
+        for i, fid in enumerate(frames):
+            label = cv2.imread(str(sample_path / "label40" / f"{fid}.png"), cv2.IMREAD_UNCHANGED)
+            label = cv2.resize(label, (640, 480), interpolation=cv2.INTER_NEAREST)
+            cv2.imwrite(str(root / "label" / f"frame{i}.png"), label)
     k = json.loads((sample_path / "intrinsics.json").read_text())
     (root / "intrinsics.json").write_text(
         json.dumps({**{f: 2 * k[f] for f in ("fx", "fy", "cx", "cy")}, "depth_scale": 1000})
@@ -170,6 +179,49 @@ def test_camera_folder_is_read_at_the_working_width(sample_path, tmp_path, regis
     reference = open_dataset(sample_path, registry.host).frame("0154")
     both = np.isfinite(frame.depth) & np.isfinite(reference.depth)
     assert both.mean() > 0.9 and np.allclose(frame.depth[both], reference.depth[both], atol=0.05)
+
+
+def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry):
+    root = _camera_folder(sample_path, tmp_path, splits=["test", "train"])
+    dataset = open_dataset(root, registry.host)
+    assert dataset.subset("train").ids == ["frame1"] and dataset.subset("test").ids == ["frame0"]
+    frame = dataset.frame("frame1")
+    reference = open_dataset(sample_path, registry.host).frame("0154")
+    assert frame.label.shape == (240, 320) and np.array_equal(frame.label, reference.label)
+    info = dataset.info(registry.class_names)  # a camera folder names no classes of its own
+    assert info["labelled_frames"] == 2 and info["class_pixels"]["wall"] > 0
+    label = root / "label" / "frame0.png"
+    cv2.imwrite(str(label), np.zeros((100, 100), np.uint8))
+    wrong_size = r"frame0\.png: label is 100x100 but frame0\.png is 640x480"
+    with pytest.raises(FrameError, match=wrong_size):
+        dataset.frame("frame0")
+    (root / "splits.csv").write_text("frame,split\nframe0,validation\n")
+    bad_split = r"splits\.csv, line 2: field 'split' must be train or test"
+    with pytest.raises(DatasetError, match=bad_split):
+        open_dataset(root, registry.host)
+    (root / "splits.csv").write_text("frame,split\nframe7,train\n")
+    with pytest.raises(DatasetError, match=r"splits\.csv: frame\(s\) frame7 have no colour image"):
+        open_dataset(root, registry.host)
+
+
+@pytest.mark.slow
+def test_a_category_trains_on_a_labelled_camera_folder(
+    sample_path, tmp_path, capsys, light_registry_path
+):
+    from rlseg_core.cli import main
+
+    train = ["0003", "0004", "0005", "0006", "0007", "0008", "0010", "0011"]
+    root = _camera_folder(sample_path, tmp_path, (*train, "0060"), [*["train"] * 8, "test"])
+    models, cache = tmp_path / "models", str(tmp_path / "cache")
+    argv = ["train", str(root), "--registry", str(light_registry_path), "--cache", cache]
+    assert main([*argv, "--categories", "wall,floor", "--models", str(models)]) == 0
+    manifest = json.loads((models / "wall" / "manifest.json").read_text())
+    assert manifest["metrics"]["fit_frames"] + manifest["metrics"]["holdout_frames"] == 8
+    capsys.readouterr()
+    argv = ["evaluate", str(root), "--registry", str(light_registry_path), "--cache", cache]
+    assert main([*argv, "--models", str(models), "--labels", "wall,floor", "--json"]) == 0
+    scores = json.loads(capsys.readouterr().out)
+    assert scores["frames"] == 1 and scores["per_class_iou"]["wall"] > 50
 
 
 @pytest.mark.slow
