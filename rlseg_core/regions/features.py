@@ -9,7 +9,7 @@ from functools import cached_property
 
 import numpy as np
 
-from rlseg_core.errors import ParameterError, RlsegError
+from rlseg_core.errors import FrameError, ParameterError, RlsegError
 from rlseg_core.geometry.gravity import Geometry, compute_geometry
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.regions.colour import to_hsv, to_lab
@@ -233,6 +233,14 @@ class FeatureExtractor:
 
     def extract(self, frame: RGBDFrame) -> FrameFeatures:
         """Compute the :class:`FrameFeatures` of ``frame``."""
+        if frame.label is not None and frame.label.size:
+            low, high = int(frame.label.min()), int(frame.label.max())
+            if low < 0 or high > self.n_classes:
+                raise FrameError(
+                    f"{frame.source}: label {low if low < 0 else high} is outside the label "
+                    f"space's {self.n_classes} classes (0 unlabelled, 1 to {self.n_classes}); "
+                    "add the class to the registry's dataset.classes, or relabel"
+                )
         geometry, sp = self.superpixels(frame)
         ctx = RegionContext(frame, geometry, sp)
         columns = []
@@ -247,9 +255,7 @@ class FeatureExtractor:
         X = np.nan_to_num(np.concatenate(columns, axis=1), nan=0.0, posinf=0.0, neginf=0.0)
         label_hist = None
         if frame.label is not None:
-            codes = ctx.labels.astype(np.int64) * (self.n_classes + 1) + np.clip(
-                frame.label.ravel(), 0, self.n_classes
-            )
+            codes = ctx.labels.astype(np.int64) * (self.n_classes + 1) + frame.label.ravel()
             label_hist = (
                 np.bincount(codes, minlength=sp.n_regions * (self.n_classes + 1))
                 .reshape(sp.n_regions, -1)

@@ -10,6 +10,7 @@ from scipy.io import savemat
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import Intrinsics, RGBDFrame
+from rlseg_core.regions.features import make_extractor
 
 K = Intrinsics(259.4, 259.7, 162.8, 126.9)
 
@@ -191,6 +192,13 @@ def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry):
     info = dataset.info(registry.class_names)  # a camera folder names no classes of its own
     assert info["labelled_frames"] == 2 and info["class_pixels"]["wall"] > 0
     label = root / "label" / "frame0.png"
+    cv2.imwrite(str(label), np.full((480, 640), 41, np.uint8))  # a class of another label space
+    with pytest.raises(FrameError, match=r"frame0\.png: label 41 is outside the label space's 40"):
+        make_extractor(registry).extract(dataset.frame("frame0"))
+    f = dataset.frame("frame1")
+    negative = RGBDFrame(f.rgb, f.depth, f.intrinsics, f.label.astype(np.int16) - 1, source="neg")
+    with pytest.raises(FrameError, match="neg: label -1 is outside the label space's 40 classes"):
+        make_extractor(registry).extract(negative)
     cv2.imwrite(str(label), np.zeros((100, 100), np.uint8))
     wrong_size = r"frame0\.png: label is 100x100 but frame0\.png is 640x480"
     with pytest.raises(FrameError, match=wrong_size):
