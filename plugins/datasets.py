@@ -387,8 +387,11 @@ class RGBDFolder(Dataset):
             return [f"no depth image depth/{record.frame_id} ({kinds}) for its colour image"]
         return []
 
+    def _label_path(self, frame_id: str) -> Path:
+        return self.root / "label" / f"{frame_id}.png"
+
     def _load_label(self, record: FrameRecord) -> np.ndarray | None:
-        path = self.root / "label" / f"{record.frame_id}.png"
+        path = self._label_path(record.frame_id)
         return read_label(path, 255) if path.is_file() else None
 
     def _load(self, record: FrameRecord) -> RGBDFrame:
@@ -400,7 +403,7 @@ class RGBDFolder(Dataset):
         label = self._load_label(record)
         for kind, path, shape in (
             ("depth", depth_path, depth.shape),
-            ("label", self.root / "label" / f"{fid}.png", None if label is None else label.shape),
+            ("label", self._label_path(fid), None if label is None else label.shape),
         ):
             if shape is not None and shape != rgb.shape[:2]:
                 raise FrameError(
