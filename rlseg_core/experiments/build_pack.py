@@ -97,7 +97,7 @@ def build_pack(
         "data": _data_name(dataset.source),
         "data_fingerprint": training_fingerprint(frames),
         "train_frames": len(frames),
-        "feature_hash": cache.extractor.config_hash,
+        "feature_hash": cache.extractor.feature_hash,
         "feature_config": cache.extractor.config,
         "categories": {
             n: {

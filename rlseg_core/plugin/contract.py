@@ -186,7 +186,7 @@ def check_segmenter(
     _require({"prior", "present", "components"} <= set(presence), what, "presence() misses keys")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "wall"
-        config = frames.extractor.config_hash
+        config = frames.extractor.feature_hash
         model.save(folder, config, "fingerprint")
         loaded = cls.load(folder, category, frames.extractor.feature_names, config)
         mask2, prob2 = loaded.segment(held)

@@ -221,9 +221,16 @@ class FeatureExtractor:
 
     @property
     def config_hash(self) -> str:
-        """Short stable hash of :attr:`config`: the feature-cache and model-compatibility key."""
-        text = json.dumps(self.config, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        """Short stable hash of :attr:`config`: the feature cache's key (the features and the
+        label histograms, whose width is the label space's size)."""
+        return _short_hash(self.config)
+
+    @property
+    def feature_hash(self) -> str:
+        """Short stable hash of :attr:`config` without the label space's size: the key of the
+        models trained on these features, so that a class added to the label space leaves
+        every model of the other classes usable."""
+        return _short_hash({k: v for k, v in self.config.items() if k != "n_classes"})
 
     def superpixels(self, frame: RGBDFrame) -> tuple[Geometry, Superpixels]:
         """Geometry and superpixels of ``frame``."""
@@ -320,3 +327,8 @@ def make_extractor(
 def stable_int(text: str) -> int:
     """A process-independent integer from a string (Python's ``hash`` is salted)."""
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")
+
+
+def _short_hash(config: dict) -> str:
+    """The first 16 hex digits of the SHA-256 of ``config`` as sorted JSON."""
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]

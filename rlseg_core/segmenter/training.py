@@ -132,7 +132,7 @@ def train_categories(
             if is_current(
                 category_folder(models_dir, m.category.name),
                 m,
-                cache.extractor.config_hash,
+                cache.extractor.feature_hash,
                 fingerprint,
             )
         ]
@@ -152,7 +152,7 @@ def train_categories(
     # every job maps the same files instead of receiving a copy of the frames
     shared = shared_input_rows(models)
     with FrameStore.temporary(train_frames, cache.folder, shared, progress) as store:
-        job = _TrainOne(models_dir, store, cooc, cache.extractor.config_hash)
+        job = _TrainOne(models_dir, store, cooc, cache.extractor.feature_hash)
         rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
     return rows + [
         {
@@ -212,7 +212,7 @@ def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extrac
             f"{name}`)"
         )
     cls = registry.host.get("segmenters", category.segmenter)
-    return cls.load(folder, category, extractor.feature_names, extractor.config_hash)
+    return cls.load(folder, category, extractor.feature_names, extractor.feature_hash)
 
 
 def trained_categories(models_dir: str | Path, required: bool = False) -> list[str]:

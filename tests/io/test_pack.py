@@ -4,9 +4,11 @@ import json
 import shutil
 
 import pytest
+import yaml
 
-from rlseg_core import Segmenter
+from rlseg_core import Registry, Segmenter
 from rlseg_core.cli import main
+from rlseg_core.config.registry import default_registry_path
 from rlseg_core.errors import MissingModelError, ModelError
 from rlseg_core.io.model_store import category_folder
 from rlseg_core.io.pack import PACK_FILE, installed_pack_path, read_pack
@@ -34,14 +36,14 @@ def test_installed_pack_is_trained_with_the_registrys_settings(registry):
     """A category's settings changed in registry.yaml come with its model rebuilt."""
     extractor = make_extractor(registry)
     info = read_pack(installed_pack_path())
-    assert info.manifest["feature_hash"] == extractor.config_hash
+    assert info.manifest["feature_hash"] == extractor.feature_hash
     stale = [
         name
         for name in info.manifest["categories"]
         if not is_current(
             category_folder(installed_pack_path(), name),
             make_segmenter(registry, name, extractor.feature_names),
-            extractor.config_hash,
+            extractor.feature_hash,
             info.manifest["data_fingerprint"],
         )
     ]
@@ -83,6 +85,22 @@ def test_api_loads_the_pack_and_its_scene_policy(sample):
     named = Segmenter.load(scene="bedroom", policy="lspi")
     assert named.segment(frame.rgb, frame.depth).order == result.order
     assert Segmenter.load(scene="bedroom", policy="fixed").policy.name == "fixed"
+
+
+@installed
+def test_a_class_added_to_the_label_space_leaves_the_pack_usable(tmp_path, sample):
+    """A new class (and its category) appended to the registry changes the feature cache's key
+    (the label histograms widen) but not the features, so the pack's models still load."""
+    data = yaml.safe_load(default_registry_path().read_text())
+    data["dataset"]["classes"].append("mug")
+    data["categories"]["mug"] = {"class": "mug", "segmenter": "boosted_crf"}
+    path = tmp_path / "registry.yaml"
+    path.write_text(yaml.safe_dump(data))
+    wider = make_extractor(Registry(path))
+    assert wider.config_hash != make_extractor(Registry()).config_hash
+    seg = Segmenter.load(labels="wall,floor,chair", registry=Registry(path))
+    frame = sample.frame("0060")
+    assert seg.segment(frame.rgb, frame.depth).order == ["wall", "floor", "chair"]
 
 
 @installed

@@ -158,9 +158,9 @@ def test_context_segmenter_trains_saves_and_loads(
         == model.n_inputs
         == len(names) + 6 * model.context_columns_.sum() + 5
     )
-    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
     loaded = BoostedCRFSegmenter.load(
-        tmp_path / "floor", registry.category("floor"), names, cache.extractor.config_hash
+        tmp_path / "floor", registry.category("floor"), names, cache.extractor.feature_hash
     )
     for f in test_features[:3]:
         assert np.array_equal(loaded.unary(f), model.unary(f))
@@ -204,9 +204,9 @@ def test_auto_context_and_normal_term_segmenter_trains_saves_and_loads(
     rows = model.design(f)
     # the second stage reads the first stage's own decision values of this frame
     assert np.allclose(rows[:, len(names)], model.first_stage_.decision_function(f.X))
-    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
     loaded = BoostedCRFSegmenter.load(
-        tmp_path / "floor", category, names, cache.extractor.config_hash
+        tmp_path / "floor", category, names, cache.extractor.feature_hash
     )
     assert (
         model.crf_weights_.normal in (0.0, 1.0)
@@ -221,7 +221,7 @@ def test_auto_context_and_normal_term_segmenter_trains_saves_and_loads(
     del data["files"]["first_stage"]
     manifest.write_text(json.dumps(data))
     with pytest.raises(ModelError, match=r"expected \['first_stage', 'unary'\]"):
-        BoostedCRFSegmenter.load(tmp_path / "floor", category, names, cache.extractor.config_hash)
+        BoostedCRFSegmenter.load(tmp_path / "floor", category, names, cache.extractor.feature_hash)
 
 
 def test_ring_pairs_regions_two_steps_apart():

@@ -59,7 +59,7 @@ def test_adding_a_category_leaves_the_others_untouched(
 
 def test_manifest_records_provenance(models, cache):
     manifest = json.loads((models / "chair" / "manifest.json").read_text())
-    assert manifest["feature_hash"] == cache.extractor.config_hash
+    assert manifest["feature_hash"] == cache.extractor.feature_hash
     assert manifest["class_id"] == 5 and manifest["segmenter"] == "boosted_crf"
     assert set(manifest["versions"]) >= {"rlseg", "scikit-learn", "numpy"}
     metrics, weights = manifest["metrics"], manifest["crf_weights"]
@@ -363,12 +363,12 @@ def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
         n_estimators=30,
     )
     model.fit(train_features, cooccurrence(train_features, 40))
-    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
     loaded = BoostedCRFSegmenter.load(
         tmp_path / "floor",
         light_registry.category("floor"),
         cache.extractor.feature_names,
-        cache.extractor.config_hash,
+        cache.extractor.feature_hash,
     )
     f = test_features[0]
     assert np.allclose(loaded.unary(f), model.unary(f))
@@ -409,8 +409,9 @@ def test_cross_fitted_calibration_learns_from_every_frame_out_of_fold(
     assert model.metrics_["holdout_frames"] == len(train_features)
     # the unary kept is the mean of the two fold unaries
     assert model.unary_.feature.shape[0] == 2 * 10
-    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
-    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", floor, names, cache.extractor.config_hash)
+    model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
+    key = cache.extractor.feature_hash
+    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", floor, names, key)
     assert np.array_equal(loaded.segment(test_features[0])[0], model.segment(test_features[0])[0])
     refitted = BoostedCRFSegmenter(
         floor, names, n_estimators=10, calibration_folds=2, refit=True
@@ -621,17 +622,17 @@ def test_a_model_file_from_before_a_new_parameter_is_still_current(
     shutil.copytree(models / "floor", folder)
     fingerprint = training_fingerprint(train_features)
     model = make_segmenter(light_registry, "floor", cache.extractor.feature_names)
-    assert is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    assert is_current(folder, model, cache.extractor.feature_hash, fingerprint)
     manifest = json.loads((folder / "manifest.json").read_text())
     del manifest["params"]["early_stopping"]  # as written before the parameter existed
     (folder / "manifest.json").write_text(json.dumps(manifest))
-    assert is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    assert is_current(folder, model, cache.extractor.feature_hash, fingerprint)
     manifest["params"]["early_stopping"] = True  # another value is another model
     (folder / "manifest.json").write_text(json.dumps(manifest))
-    assert not is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    assert not is_current(folder, model, cache.extractor.feature_hash, fingerprint)
     manifest["params"]["no_such_parameter"] = 1
     (folder / "manifest.json").write_text(json.dumps(manifest))
-    assert not is_current(folder, model, cache.extractor.config_hash, fingerprint)
+    assert not is_current(folder, model, cache.extractor.feature_hash, fingerprint)
 
 
 def test_categories_without_a_positive_region_are_untrainable(
@@ -723,9 +724,9 @@ def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segmen
     w = model.crf_weights_
     assert w.colour_scale in grids["colour_scale_grid"]
     assert w.spatial_scale in grids["spatial_scale_grid"]
-    model.save(tmp_path / "floor", cache.extractor.config_hash, "x")
+    model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
     loaded = BoostedCRFSegmenter.load(
-        tmp_path / "floor", category, names, cache.extractor.config_hash
+        tmp_path / "floor", category, names, cache.extractor.feature_hash
     )
     assert loaded.crf_weights_ == w
     for f in test_features[:3]:
