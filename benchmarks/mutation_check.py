@@ -613,6 +613,24 @@ MUTANTS = [
         "{shares}",
         ["io/test_datasets.py::test_camera_folder_problems_and_segmentation"],
     ),
+    (
+        "rlseg_core/regions/features.py",
+        'return _short_hash({k: v for k, v in self.config.items() if k != "n_classes"})',
+        "return _short_hash(self.config)",
+        ["io/test_pack.py::test_a_class_added_to_the_label_space_leaves_the_pack_usable"],
+    ),
+    (
+        "rlseg_core/regions/features.py",
+        "if low < 0 or high > self.n_classes:",
+        "if False:",
+        ["io/test_datasets.py::test_camera_folder_with_labels_and_splits"],
+    ),
+    (
+        "rlseg_core/combine/plan.py",
+        'registry.host.get("policies", policy).needs_fitting',
+        'not registry.host.get("policies", policy).needs_fitting',
+        ["io/test_pack.py::test_api_loads_the_pack_and_its_scene_policy"],
+    ),
 ]
 
 
