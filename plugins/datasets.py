@@ -36,6 +36,17 @@ def _read_classes(path: Path) -> list[str]:
     return names
 
 
+def _check_registered(rgb_path: Path, rgb: np.ndarray, images: dict) -> None:
+    """Refuse a depth or label image (``{kind: (path, array or None)}``) whose size is not the
+    colour image's."""
+    for kind, (path, image) in images.items():
+        if image is not None and image.shape != rgb.shape[:2]:
+            raise FrameError(
+                f"{path}: {kind} is {image.shape[1]}x{image.shape[0]} but {rgb_path.name} is "
+                f"{rgb.shape[1]}x{rgb.shape[0]}; register it to the colour image"
+            )
+
+
 def _read_frame_table(path: Path, key: str, frame_id) -> list[FrameRecord]:
     """The frames listed in the CSV file ``path`` (columns ``key``, ``split``, optional
     ``scene``); ``frame_id(value)`` turns a ``key`` field into a frame id or raises
@@ -106,19 +117,14 @@ class NYUFolder(Dataset):
         fid = record.frame_id
         rgb_path = self.root / "rgb" / f"{fid}.jpg"
         rgb = read_rgb(rgb_path)
-        depth = read_depth(self.root / "depth" / f"{fid}.png", self.depth_scale)
-        if depth.shape != rgb.shape[:2]:
-            raise FrameError(
-                f"{self.root / 'depth' / f'{fid}.png'}: depth is {depth.shape[1]}x{depth.shape[0]} "
-                f"but {rgb_path.name} is {rgb.shape[1]}x{rgb.shape[0]}"
-            )
+        depth_path = self.root / "depth" / f"{fid}.png"
+        depth = read_depth(depth_path, self.depth_scale)
         label = self._load_label(record)
-        if label is not None and label.shape != rgb.shape[:2]:
-            raise FrameError(
-                f"{self.root / 'label40' / f'{fid}.png'}: label is "
-                f"{label.shape[1]}x{label.shape[0]} but {rgb_path.name} is "
-                f"{rgb.shape[1]}x{rgb.shape[0]}"
-            )
+        _check_registered(
+            rgb_path,
+            rgb,
+            {"depth": (depth_path, depth), "label": (self.root / "label40" / f"{fid}.png", label)},
+        )
         return RGBDFrame(
             rgb, depth, self.intrinsics, label, record.scene, fid, source=str(rgb_path)
         )
@@ -401,15 +407,9 @@ class RGBDFolder(Dataset):
             raise FrameError(f"{rgb_path}: no depth image depth/{fid} beside it")
         rgb, depth = read_rgb(rgb_path), read_depth(depth_path, self.depth_scale)
         label = self._load_label(record)
-        for kind, path, shape in (
-            ("depth", depth_path, depth.shape),
-            ("label", self._label_path(fid), None if label is None else label.shape),
-        ):
-            if shape is not None and shape != rgb.shape[:2]:
-                raise FrameError(
-                    f"{path}: {kind} is {shape[1]}x{shape[0]} but {rgb_path.name} is "
-                    f"{rgb.shape[1]}x{rgb.shape[0]}; register it to the colour image"
-                )
+        _check_registered(
+            rgb_path, rgb, {"depth": (depth_path, depth), "label": (self._label_path(fid), label)}
+        )
         rgb, small, intrinsics, _ = to_working_width(rgb, depth, self.intrinsics)
         if label is not None and small.shape != label.shape:
             label = cv2.resize(label, small.shape[::-1], interpolation=cv2.INTER_NEAREST)

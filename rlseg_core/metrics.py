@@ -179,3 +179,8 @@ def frequency_weighted_jaccard(features, label: np.ndarray, class_ids) -> float:
     ids = np.asarray([c for c in class_ids if c > 0], np.int64)
     jaccard = np.where(union[ids] > 0, inter[ids] / np.maximum(union[ids], 1), 0.0)
     return float(np.sum(weight[ids] * jaccard))
+
+
+def format_percent(value: float | None, signed: bool = False) -> str:
+    """A percentage to one decimal (with its sign if ``signed``), ``"-"`` for None (undefined)."""
+    return "-" if value is None else (f"{value:+.1f}" if signed else f"{value:.1f}")

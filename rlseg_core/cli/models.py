@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from rlseg_core.cli.common import backend, open_data, open_registry
+from rlseg_core.metrics import format_percent
 
 
 def cmd_models_list(args) -> int:
@@ -50,7 +51,7 @@ def cmd_models_list(args) -> int:
         print(f"{folder}:")
     print(f"{'category':>16} {'class':>5} {'segmenter':>17} {'held-out CRF Jaccard %':>22}")
     for r in rows:
-        score = "-" if r["holdout_jaccard_crf"] is None else f"{r['holdout_jaccard_crf']:.1f}"
+        score = format_percent(r["holdout_jaccard_crf"])
         print(f"{r['category']:>16} {r['class_id']:>5} {r['segmenter']:>17} {score:>22}")
     print(f"learned policies for scenes: {', '.join(scenes) or 'none'}")
     return 0

@@ -22,6 +22,7 @@ from rlseg_core.cli.common import (
     refuse_conflicting_choices,
 )
 from rlseg_core.errors import RlsegError
+from rlseg_core.metrics import format_percent
 
 
 def _plan(args, registry, extractor):
@@ -193,24 +194,20 @@ def _print_scores(result: dict, n_classes: int) -> None:
     print(f"{result['frames']} frames, {n_classes} classes, policy {result['policy']} (percent):")
     print(_score_line(result))
     for name, v in result["per_class_iou"].items():
-        print(f"{name:>16}: IoU {_percent(v)}")
+        print(f"{name:>16}: IoU {format_percent(v)}")
 
 
 def _score_line(m: dict) -> str:
     """Pixel accuracy, mean accuracy, mIoU and fwIoU of :func:`~rlseg_core.metrics.scores`; the
     means of classes none of which has a labelled pixel are said to be undefined."""
     line = (
-        f"pixel accuracy {_percent(m['pixel_accuracy'])}, mean accuracy "
-        f"{_percent(m['mean_accuracy'])}, mIoU {_percent(m['mean_iou'])}, fwIoU "
-        f"{_percent(m['fw_iou'])}"
+        f"pixel accuracy {format_percent(m['pixel_accuracy'])}, mean accuracy "
+        f"{format_percent(m['mean_accuracy'])}, mIoU {format_percent(m['mean_iou'])}, fwIoU "
+        f"{format_percent(m['fw_iou'])}"
     )
     if m["mean_iou"] is None:
         line += " (no labelled pixel of these classes in the frames: their means are undefined)"
     return line
-
-
-def _percent(v: float | None) -> str:
-    return "-" if v is None else f"{v:.1f}"
 
 
 def _add_choice_options(p) -> None:

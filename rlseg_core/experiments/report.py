@@ -16,6 +16,7 @@ from rlseg_core.experiments.figures import colour_labels, plot_policy_weights, p
 from rlseg_core.experiments.paper import paper_table
 from rlseg_core.io.atomic import write_json, write_text, write_with
 from rlseg_core.io.dataset import sample_dataset_path
+from rlseg_core.metrics import format_percent
 from rlseg_core.segmenter.training import training_fingerprint
 from rlseg_core.version import __version__
 
@@ -113,10 +114,6 @@ def jaccard_rows(reproduction, results: dict) -> list[dict]:
                 }
             )
     return rows
-
-
-def _cell(v, signed: bool = False) -> str:
-    return "-" if v is None else (f"{v:+.1f}" if signed else f"{v:.1f}")
 
 
 def write_report(reproduction, results: dict) -> None:
@@ -230,9 +227,12 @@ def _write_jaccard_tables(out: Path, rows: list[dict]) -> None:
         "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     md += [
-        f"| {r['scene']} | {r['class']} | {_cell(r['ours'])} | {_cell(r['paper'])} | "
-        f"{_cell(r['ours_minus_paper'], signed=True)} | {_cell(r['gupta_cvpr13'])} | "
-        f"{_cell(r['gupta_eccv14'])} |"
+        f"| {r['scene']} | {r['class']} | "
+        + " | ".join(
+            format_percent(r[k], signed=k == "ours_minus_paper")
+            for k in ("ours", "paper", "ours_minus_paper", "gupta_cvpr13", "gupta_eccv14")
+        )
+        + " |"
         for r in rows
     ]
     write_text(
