@@ -56,18 +56,18 @@ def laid_names(registry, feature_names, splits, names) -> list[str]:
     return sorted(usable, key=lambda n: -counts[registry.category(n).class_id])
 
 
-def score_combination(
+def combination_confusion(
     registry,
     observations,
     names,
-    overlap: str,
-    fill: bool,
+    overlap: str = DEFAULT_OVERLAP,
+    fill: bool = True,
     presence_threshold: float = 0.0,
     leftovers=Episode.fill_leftovers,
-) -> dict:
-    """Metrics of laying ``names`` in order on every observation (see the module docstring);
-    with ``fill``, ``leftovers(episode)`` labels the regions no mask covers (by default the
-    laid category of the largest expected share)."""
+) -> tuple[np.ndarray, list[float], list[float], list[float]]:
+    """The pooled ``(C + 1, C + 1)`` pixel confusion (rows: the observations' labels) of laying
+    ``names`` in order on every observation, and each frame's paper reward after the
+    background, after the first object and at the end (see :func:`score_combination`)."""
     scenario = scenario_for(registry, names, overlap, presence_threshold)
     n = len(registry.class_names)
     conf = np.zeros((n + 1, n + 1), np.int64)
@@ -85,6 +85,24 @@ def score_combination(
             frequency_weighted_jaccard(obs.features, episode.canvas.label, episode.class_ids)
         )
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
+    return conf, background, first, final
+
+
+def score_combination(
+    registry,
+    observations,
+    names,
+    overlap: str,
+    fill: bool,
+    presence_threshold: float = 0.0,
+    leftovers=Episode.fill_leftovers,
+) -> dict:
+    """Metrics of laying ``names`` in order on every observation (see the module docstring);
+    with ``fill``, ``leftovers(episode)`` labels the regions no mask covers (by default the
+    laid category of the largest expected share)."""
+    conf, background, first, final = combination_confusion(
+        registry, observations, names, overlap, fill, presence_threshold, leftovers
+    )
     measured = scores(conf, [registry.category(name).class_id for name in names])
     return {
         "overlap": overlap,
