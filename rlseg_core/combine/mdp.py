@@ -201,13 +201,3 @@ class Episode:
         )
         if self.obs.features.label_hist is not None:
             self.value = self._score()
-
-
-def play(obs: Observation, scenario: Scenario, order: Sequence[int]) -> np.ndarray:
-    """Scores of the map (frequency-weighted Jaccard) after each action of ``order``."""
-    episode = Episode(obs, scenario)
-    out = []
-    for a in order:
-        episode.step(a)
-        out.append(episode.value)
-    return np.asarray(out)

@@ -8,7 +8,7 @@ import pytest
 from helpers import chain_features, install_plugin, mask
 
 from rlseg_core.combine.canvas import Canvas
-from rlseg_core.combine.mdp import Episode, Observation, block_features, play, region_presence
+from rlseg_core.combine.mdp import Episode, Observation, block_features, region_presence
 from rlseg_core.combine.policy import (
     choose_policy,
     evaluate,
@@ -211,6 +211,16 @@ def synthetic_scenario(n_frames=30, seed=0):
             Observation(f, masks, {k: np.full(10, 0.5) for k in masks}, prior, present, ids)
         )
     return scenario, observations
+
+
+def play(obs, scenario, order) -> np.ndarray:
+    """Scores of the map (frequency-weighted Jaccard) after each action of ``order``."""
+    episode = Episode(obs, scenario)
+    out = []
+    for a in order:
+        episode.step(a)
+        out.append(episode.value)
+    return np.asarray(out)
 
 
 def test_optimal_equals_brute_force(registry):
