@@ -70,9 +70,11 @@ def observations_with_otherprop(args, registry, cache, splits, names):
             [with_ambiguous_as_class(f, masks / f"{f.frame_id}.png", class_id) for f in part]
             for part in (fit, held_out)
         )
-        folder = args.otherprop_root / f"fold{k}"
+        folder, others = args.otherprop_root / f"fold{k}", args.models_root / f"fold{k}"
+        # the other categories' fold models must be current for these fitting frames
+        train_categories(registry, cache, fit, names, others, reuse=True, read_only=True)
         train_categories(registry, cache, fit, [OTHERPROP], folder, jobs=args.jobs, reuse=True)
-        models = load_models(registry, args.models_root / f"fold{k}", names, cache.extractor)
+        models = load_models(registry, others, names, cache.extractor)
         models |= load_models(registry, folder, [OTHERPROP], cache.extractor)
         observations += observe_frames(held_out, models, jobs=args.jobs)
     return observations
