@@ -123,11 +123,26 @@ def score_combination(
 
 def fold_setup(args):
     """``(registry, cache, train frames, folds)`` of a fold-model benchmark's arguments."""
-    registry = Registry()
-    dataset = open_dataset(args.data, registry.host)
-    cache = FeatureCache(args.cache, make_extractor(registry))
-    frames = cache.load_all(dataset.subset("train"), progress=False)
+    registry, cache, dataset = _opened(args)
+    frames = cache.load_all(dataset, progress=False)
     return registry, cache, frames, validation_folds(frames, args.folds)
+
+
+def _opened(args):
+    """``(registry, cache, train split)`` of a fold-model benchmark's arguments."""
+    registry = Registry()
+    dataset = open_dataset(args.data, registry.host).subset("train")
+    return registry, FeatureCache(args.cache, make_extractor(registry)), dataset
+
+
+def train_mirrors(args) -> dict | None:
+    """With ``--flip-average``, the features of every train frame's left-right mirror by the
+    frame's content key (computed into the cache when missing); else None."""
+    if not getattr(args, "flip_average", False):
+        return None
+    _, cache, dataset = _opened(args)
+    keys, _ = cache.keys(dataset, jobs=args.jobs)
+    return dict(zip(keys, cache.load_all(dataset.mirrored(), jobs=args.jobs), strict=True))
 
 
 def add_fold_arguments(p) -> None:
@@ -137,6 +152,11 @@ def add_fold_arguments(p) -> None:
     p.add_argument("--categories", default="all", help="'all' or comma-separated categories")
     p.add_argument("--folds", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument(
+        "--flip-average",
+        action="store_true",
+        help="observe every frame flip-averaged with its left-right mirror",
+    )
 
 
 def fold_observations(args):
@@ -149,7 +169,13 @@ def fold_observations(args):
     )
     names = scenario_for(registry, chosen).names  # the background first
     observations = cross_fitted_observations(
-        registry, cache, splits, names, args.models_root, jobs=args.jobs
+        registry,
+        cache,
+        splits,
+        names,
+        args.models_root,
+        jobs=args.jobs,
+        mirrors=train_mirrors(args),
     )
     return registry, splits, names, observations
 
@@ -158,7 +184,8 @@ def save_rows(args, names, observations, rows, **extra) -> None:
     """Write a fold benchmark's ``rows`` to ``args.out`` with its split, laid categories and
     ``extra`` fields."""
     split = {"folds": args.folds, "validation_frames": len(observations), "seed": 0}
-    payload = {"split": split, "categories": names, **extra, "rows": rows}
+    payload = {"split": split, "flip_average": bool(getattr(args, "flip_average", False))}
+    payload |= {"categories": names, **extra, "rows": rows}
     save(args.out, payload, " ".join(["python"] + sys.argv))
 
 

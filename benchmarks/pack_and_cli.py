@@ -1,7 +1,8 @@
 """The installed model pack as a user meets it: its size, loading 12 bedroom models (in a fresh
-Python, imports included), segmenting frames through the Python API, and one ``rlseg segment``
-of a single frame from the shell, Python start included; beside them a bare ``slic`` call on
-the same frames, the machine's speed at the time of the run (timings vary with it).
+Python, imports included), segmenting frames through the Python API (as they are and
+flip-averaged), and one ``rlseg segment`` of a single frame from the shell, Python start
+included; beside them a bare ``slic`` call on the same frames, the machine's speed at the time
+of the run (timings vary with it).
 
 Run: ``python benchmarks/pack_and_cli.py [--frames 30] [--repeats 5]``; frames are bedroom test
 frames of the shared NYUv2 data (the bundled sample's when it is missing).
@@ -25,6 +26,16 @@ LOAD = "import time; t = time.perf_counter(); from rlseg_core import Segmenter; 
 s = Segmenter.load(scene='bedroom'); print(time.perf_counter() - t, len(s.models))"
 
 
+def api_ms(seg, frames) -> list[float]:
+    """Milliseconds of ``seg.segment`` on each of ``frames``."""
+    times = []
+    for f in frames:
+        t = time.perf_counter()
+        seg.segment(f.rgb, f.depth)
+        times.append(1000 * (time.perf_counter() - t))
+    return times
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0], "pack_and_cli.json")
     p.add_argument("--frames", type=int, default=30)
@@ -42,11 +53,8 @@ def main() -> None:
     seg = Segmenter.load(scene="bedroom")
     seg.segment(frames[0].rgb, frames[0].depth)  # warm caches (imports, allocators)
     slic_ms = slic_yardstick_ms(frames)
-    per_frame = []
-    for f in frames:
-        t = time.perf_counter()
-        seg.segment(f.rgb, f.depth)
-        per_frame.append(1000 * (time.perf_counter() - t))
+    per_frame = api_ms(seg, frames)
+    flipped = api_ms(Segmenter.load(scene="bedroom", flip_average=True), frames)
     rlseg = shutil.which("rlseg") or "rlseg"
     cli = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -84,6 +92,11 @@ def main() -> None:
             "target": None,
         },
         {
+            "measure": "the same, flip-averaged (ms)",
+            "value": stats(flipped)["median"],
+            "target": None,
+        },
+        {
             "measure": "bare slic(rgb, n_segments=400) per frame, the yardstick (ms)",
             "value": stats(slic_ms)["median"],
             "target": None,
@@ -101,6 +114,7 @@ def main() -> None:
             "pack_mb": size_mb,
             "load_s": stats(loads),
             "api_frame_ms": stats(per_frame),
+            "api_flip_average_frame_ms": stats(flipped),
             "slic_ms": stats(slic_ms),
             "api_to_slic": stats(per_frame)["median"] / stats(slic_ms)["median"],
             "cli_single_frame_s": stats(cli),

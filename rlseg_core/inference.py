@@ -63,7 +63,8 @@ class Segmenter:
 
     Use :meth:`load` to build one. ``complete`` says whether it lays every trained category
     (loaded without labels and scene, or with ``labels="all"``); its maps are then filled by
-    default (see :meth:`segment`).
+    default (see :meth:`segment`). With ``flip_average``, each frame is also segmented as its
+    left-right mirror and every unary averaged with the mirror's (twice the feature work).
     """
 
     def __init__(
@@ -75,10 +76,11 @@ class Segmenter:
         allowed,
         scenario: Scenario,
         complete: bool = False,
+        flip_average: bool = False,
     ):
         self.registry, self.extractor, self.models = registry, extractor, models
         self.policy, self.allowed, self.scenario = policy, allowed, scenario
-        self.complete = complete
+        self.complete, self.flip_average = complete, bool(flip_average)
 
     @classmethod
     def load(
@@ -91,6 +93,7 @@ class Segmenter:
         registry: Registry | str | Path | None = None,
         overlap: str = DEFAULT_OVERLAP,
         presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD,
+        flip_average: bool = False,
     ) -> Segmenter:
         """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
         trained one, and a policy by name or from a policy file.
@@ -120,6 +123,10 @@ class Segmenter:
         presence_threshold : float
             In ``[0, 1)``: a mask's connected components whose presence ``P(B | CC)`` (the
             category's presence classifier) is below it are not laid.
+        flip_average : bool
+            Also segment each frame's left-right mirror and average every category's unary
+            with the mirror's before its CRF (by validation on the train frames, a better
+            40-class map: see README, Measured choices), at twice the feature work.
         """
         if not isinstance(registry, Registry):
             registry = Registry(registry)
@@ -135,13 +142,22 @@ class Segmenter:
             overlap=overlap,
             presence_threshold=presence_threshold,
         )
-        return cls.from_plan(registry, extractor, plan)
+        return cls.from_plan(registry, extractor, plan, flip_average)
 
     @classmethod
-    def from_plan(cls, registry: Registry, extractor: FeatureExtractor, plan) -> Segmenter:
+    def from_plan(
+        cls, registry: Registry, extractor: FeatureExtractor, plan, flip_average: bool = False
+    ) -> Segmenter:
         """A segmenter of a resolved :class:`~rlseg_core.combine.plan.RunPlan`."""
         return cls(
-            registry, extractor, plan.models, plan.policy, plan.allowed, plan.played, plan.complete
+            registry,
+            extractor,
+            plan.models,
+            plan.policy,
+            plan.allowed,
+            plan.played,
+            plan.complete,
+            flip_average,
         )
 
     def segment(
@@ -187,8 +203,10 @@ class Segmenter:
             raise FrameError(f"steps must be a non-negative integer, got {steps!r}")
         h, w = depth.shape
         rgb, depth, k, scale = to_working_width(rgb, depth, _intrinsics(intrinsics, w))
-        features = self.extractor.extract(RGBDFrame(rgb, depth, k, source=source))
-        obs = observe(features, self.models)
+        frame = RGBDFrame(rgb, depth, k, source=source)
+        features = self.extractor.extract(frame)
+        mirror = self.extractor.extract(frame.mirrored()) if self.flip_average else None
+        obs = observe(features, self.models, mirror)
         label, order, maps = segment_observation(
             obs, self.policy, self.scenario, self.allowed, steps, chosen_fill(fill, self.complete)
         )

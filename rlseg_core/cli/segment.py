@@ -113,17 +113,19 @@ def cmd_segment(args) -> int:
     extractor = make_extractor(registry)
     plan = _plan(args, registry, extractor)
     if single:
-        _segment_file(args, Segmenter.from_plan(registry, extractor, plan))
+        _segment_file(args, Segmenter.from_plan(registry, extractor, plan, args.flip_average))
         return 0
     dataset = open_selection(args, registry, args.split, args.scene_filter, whole_if_unsplit=True)
     outputs = [Path(args.output) / f"{frame_id}.png" for frame_id in dataset.ids]
     check_overwritable(outputs)
-    features = open_cache(args, registry).load_all(dataset, jobs=args.jobs)
+    cache = open_cache(args, registry)
+    features = cache.load_all(dataset, jobs=args.jobs)
+    mirrors = _mirrors(args, cache, dataset) or [None] * len(features)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
         out = outputs[k]
-        obs = observe(f, {name: plan.models[name] for name in plan.played.names})
+        obs = observe(f, {name: plan.models[name] for name in plan.played.names}, mirrors[k])
         episode, order = play_policy(
             obs, plan.policy, plan.played, plan.allowed, args.steps, fill=fill
         )
@@ -154,7 +156,8 @@ def cmd_evaluate(args) -> int:
     scenario, policy = plan.scenario, plan.policy
     dataset = open_selection(args, registry, args.split, args.scene_filter)
     frames = cache.load_all(dataset, jobs=args.jobs)
-    observations = observe_frames(frames, plan.models, jobs=args.jobs)
+    mirrors = _mirrors(args, cache, dataset)
+    observations = observe_frames(frames, plan.models, jobs=args.jobs, mirrors=mirrors)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for obs in observations:
@@ -175,6 +178,7 @@ def cmd_evaluate(args) -> int:
         "fill": fill,
         "overlap": plan.played.overlap,
         "presence_threshold": plan.played.presence_threshold,
+        "flip_average": args.flip_average,
         "categories": scenario.names,
         **measured,
         "per_class_iou": per_class,
@@ -197,6 +201,14 @@ def _print_scores(result: dict, n_classes: int) -> None:
         print(f"{name:>16}: IoU {format_percent(v)}")
 
 
+def _mirrors(args, cache, dataset):
+    """With ``--flip-average``, the cached features of ``dataset``'s frames mirrored left-right
+    (computed when missing); else None."""
+    if not args.flip_average:
+        return None
+    return cache.load_all(dataset.mirrored(), jobs=args.jobs)
+
+
 def _score_line(m: dict) -> str:
     """Pixel accuracy, mean accuracy, mIoU and fwIoU of :func:`~rlseg_core.metrics.scores`; the
     means of classes none of which has a labelled pixel are said to be undefined."""
@@ -212,7 +224,7 @@ def _score_line(m: dict) -> str:
 
 def _add_choice_options(p) -> None:
     """``--labels``, ``--scene``, ``--policy``, ``--policy-file``, ``--overlap``,
-    ``--presence-threshold`` and ``--fill``."""
+    ``--presence-threshold``, ``--fill`` and ``--flip-average``."""
     p.add_argument(
         "--labels",
         help="categories to lay (comma-separated, or 'all': every trained one)",
@@ -231,6 +243,13 @@ def _add_choice_options(p) -> None:
         help="give pixels no laid mask covers the most probable laid category, for a complete "
         "map (default: on when every trained category is laid, i.e. without --labels and "
         "--scene or with --labels all; off for a subset or a scene, whose map leaves them 0)",
+    )
+    p.add_argument(
+        "--flip-average",
+        action="store_true",
+        help="also segment each frame mirrored left-right and average every category's unary "
+        "with the mirror's (a better 40-class map by validation on the train frames; twice the "
+        "feature work)",
     )
 
 

@@ -8,6 +8,7 @@ mask's components once ``i`` has been taken, and its prior ``P(B_i^prior)`` befo
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from rlseg_core.combine.canvas import Canvas
 from rlseg_core.combine.scenario import Scenario
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components
@@ -62,12 +63,24 @@ class Observation:
         return mask & (self.component_presence[name] >= presence_threshold)
 
 
-def observe(features: FrameFeatures, models: dict) -> Observation:
-    """Run every model (unary, CRF, presence) on one frame's features."""
+def observe(
+    features: FrameFeatures, models: dict, mirror: FrameFeatures | None = None
+) -> Observation:
+    """Run every model (unary, CRF, presence) on one frame's features; with ``mirror``, the
+    features of the frame's left-right mirror, each unary is averaged with the mirror's (flip
+    averaging)."""
     masks, probs, prior, present, ids, shifts, posteriors = {}, {}, {}, {}, {}, {}, {}
     component_presence = {}
     for name, model in models.items():
-        mask, prob = model.segment(features)
+        if mirror is None:
+            mask, prob = model.segment(features)
+        elif "mirror" in inspect.signature(model.segment).parameters:
+            mask, prob = model.segment(features, mirror=mirror)
+        else:
+            raise ParameterError(
+                f"category '{name}': its segmenter '{model.name}' cannot average a frame with "
+                "its mirror (its segment() takes no mirror=); segment without flip averaging"
+            )
         p = model.presence(features, mask, prob)
         masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
         component_presence[name] = region_presence(features, mask, p["components"])

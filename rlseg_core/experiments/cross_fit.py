@@ -52,12 +52,15 @@ def cross_fitted_observations(
     jobs: int = 1,
     progress: bool = True,
     read_only: bool = False,
+    mirrors: dict[str, FrameFeatures] | None = None,
 ) -> list[Observation]:
     """Observations of every held-out frame of ``splits`` (``[(fit, held_out)]``, e.g.
     :func:`kfold_frames`) under the models of ``names`` trained on its fitting frames.
 
     Split ``k``'s models live in ``root/fold<k>`` (up-to-date ones are reused; with
-    ``read_only`` a model that would be trained is an error). A category that a split's
+    ``read_only`` a model that would be trained is an error; with ``mirrors``, the features
+    of each frame's left-right mirror by the frame's content key, flip-averaged, see
+    :func:`~rlseg_core.combine.mdp.observe`). A category that a split's
     fitting frames cannot train (see :func:`trainable_categories`) is missing from that split's
     observations. Observations come split by split.
     """
@@ -77,7 +80,10 @@ def cross_fitted_observations(
             read_only=read_only,
         )
         models = load_models(registry, folder, trainable, cache.extractor)
-        observations += observe_frames(held_out, models, jobs=jobs, progress=progress)
+        paired = None if mirrors is None else [mirrors[f.content_key] for f in held_out]
+        observations += observe_frames(
+            held_out, models, jobs=jobs, progress=progress, mirrors=paired
+        )
     return observations
 
 

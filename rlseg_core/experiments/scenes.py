@@ -15,22 +15,29 @@ from rlseg_core.regions.features import FrameFeatures
 
 
 class _Observe:
-    """Picklable job: observations of a list of frames under the given models."""
+    """Picklable job: the observation of a frame (and its mirror, or None) under the models."""
 
     def __init__(self, models):
         self.models = models
 
-    def __call__(self, features: FrameFeatures) -> Observation:
-        return observe(features, self.models)
+    def __call__(self, pair: tuple[FrameFeatures, FrameFeatures | None]) -> Observation:
+        return observe(pair[0], self.models, pair[1])
 
 
 def observe_frames(
-    frames: Sequence[FrameFeatures], models: dict, jobs: int = 1, progress: bool = True
+    frames: Sequence[FrameFeatures],
+    models: dict,
+    jobs: int = 1,
+    progress: bool = True,
+    mirrors: Sequence[FrameFeatures] | None = None,
 ) -> list[Observation]:
-    """Run every model on every frame (in parallel through joblib)."""
-    return parallel_map(
-        _Observe(models), list(frames), jobs=jobs, desc="segmenting", progress=progress
-    )
+    """Run every model on every frame (in parallel through joblib); with ``mirrors`` (the
+    features of each frame's left-right mirror, in the same order), flip-averaged (see
+    :func:`~rlseg_core.combine.mdp.observe`)."""
+    if mirrors is not None and len(mirrors) != len(frames):
+        raise ParameterError(f"{len(mirrors)} mirrors for {len(frames)} frames")
+    pairs = list(zip(frames, mirrors or [None] * len(frames), strict=True))
+    return parallel_map(_Observe(models), pairs, jobs=jobs, desc="segmenting", progress=progress)
 
 
 def folds_of(n: int, folds: int, seed: int) -> list[np.ndarray]:

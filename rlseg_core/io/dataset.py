@@ -81,6 +81,10 @@ class Dataset:
                 return self._load(record)
         raise DatasetError(f"{self.source}: no frame with id '{frame_id}'")
 
+    def mirrored(self) -> Dataset:
+        """A view of the same frames flipped left-right (:meth:`RGBDFrame.mirrored`)."""
+        return MirroredDataset(self)
+
     def subset(
         self,
         split: str | None = None,
@@ -146,6 +150,22 @@ class Dataset:
             },
             "problems": problems,
         }
+
+
+class MirroredDataset(Dataset):
+    """The frames of ``base`` flipped left-right, under the same records."""
+
+    layout = "the left-right mirror of another dataset"
+
+    def __init__(self, base: Dataset):
+        self.base, self.records = base, base.records
+        self.class_names, self.source = base.class_names, f"{base.source} (mirrored)"
+
+    def _load(self, record: FrameRecord) -> RGBDFrame:
+        return self.base._load(record).mirrored()
+
+    def problems(self, record: FrameRecord) -> list[str]:
+        return self.base.problems(record)
 
 
 def open_dataset(path: str | Path, host, **options) -> Dataset:

@@ -181,6 +181,20 @@ class RGBDFrame:
         """``(H, W)`` of the frame."""
         return self.rgb.shape[:2]
 
+    def mirrored(self) -> RGBDFrame:
+        """The frame flipped left-right (colour, depth, labels, and the principal point
+        ``cx' = W - 1 - cx``), as a camera would see the mirrored scene."""
+        k = self.intrinsics
+        return RGBDFrame(
+            np.ascontiguousarray(self.rgb[:, ::-1]),
+            np.ascontiguousarray(self.depth[:, ::-1]),
+            Intrinsics(k.fx, k.fy, self.shape[1] - 1 - k.cx, k.cy),
+            None if self.label is None else np.ascontiguousarray(self.label[:, ::-1]),
+            self.scene,
+            self.frame_id,
+            f"{self.source} (mirrored)",
+        )
+
 
 def _hw(shape) -> str:
     return f"{shape[1]}x{shape[0]}" if len(shape) >= 2 else str(shape)

@@ -94,7 +94,9 @@ class CategorySegmenter(Protocol):
     computes from each training frame's features and the function ``rows(frame) -> (R, D)``
     computing them; training computes rows that several categories name alike once per frame
     and hands them to the models as the frames' ``design_rows[name]``
-    (:class:`~rlseg_core.io.frame_store.StoredFrame`).
+    (:class:`~rlseg_core.io.frame_store.StoredFrame`). Optionally, ``segment`` takes
+    ``mirror=``, the features of the frame's left-right mirror, and averages its unary with
+    the mirror's (flip averaging); a segmenter without it refuses a run that asks for that.
     """
 
     name: ClassVar[str]

@@ -218,3 +218,16 @@ def components(features, mask: np.ndarray) -> np.ndarray:
         _, dense = np.unique(group[mask], return_inverse=True)
         out[mask] = dense
     return out
+
+
+def from_mirror(features, mirror, values: np.ndarray) -> np.ndarray:
+    """``(R,)`` per-region values of a frame (its :class:`FrameFeatures` ``features``) read off
+    its left-right mirror's (``mirror``): the pixel mean, over each of the frame's regions, of
+    the mirror's per-region ``values`` flipped back."""
+    if mirror.regions.shape != features.regions.shape:
+        raise ParameterError(
+            f"the mirror of frame {features.frame_id} is {mirror.regions.shape[::-1]} but the "
+            f"frame is {features.regions.shape[::-1]}; a mirror has the frame's size"
+        )
+    back = np.asarray(values, np.float64)[mirror.regions[:, ::-1]]
+    return group_mean(features.regions.ravel(), back.ravel(), features.n_regions)[0]

@@ -29,7 +29,7 @@ from rlseg_core.regions.context import (
     design_matrix,
 )
 from rlseg_core.regions.features import FrameFeatures
-from rlseg_core.regions.reductions import components
+from rlseg_core.regions.reductions import components, from_mirror
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.examples import ExamplePairs, example_pairs, positive_regions
 from rlseg_core.segmenter.presence import (
@@ -375,9 +375,15 @@ class BoostedCRFSegmenter:
     def _decision(self, rows: np.ndarray) -> np.ndarray:
         return self.unary_.decision_function(rows)
 
-    def unary(self, features: FrameFeatures) -> np.ndarray:
-        """Object probability of each region: a sigmoid of the boosted decision value."""
-        return self._probability(self._decision(self.design(features)))
+    def unary(self, features: FrameFeatures, mirror: FrameFeatures | None = None) -> np.ndarray:
+        """Object probability of each region: a sigmoid of the boosted decision value (with
+        ``mirror``, the features of the frame's left-right mirror, of the mean of the region's
+        decision value and the mirror's read off at its pixels)."""
+        decision = self._decision(self.design(features))
+        if mirror is not None:
+            mirrored = from_mirror(features, mirror, self._decision(self.design(mirror)))
+            decision = 0.5 * (decision + mirrored)
+        return self._probability(decision)
 
     def _probability(self, decision: np.ndarray) -> np.ndarray:
         """The calibrated sigmoid of boosted decision values."""
@@ -397,15 +403,20 @@ class BoostedCRFSegmenter:
         return float(self.crf_weights_.bias)
 
     def segment(
-        self, features: FrameFeatures, use_crf: bool = True, gate: bool = True
+        self,
+        features: FrameFeatures,
+        use_crf: bool = True,
+        gate: bool = True,
+        mirror: FrameFeatures | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(mask, prob)``: region mask and unary probabilities.
+        """``(mask, prob)``: region mask and unary probabilities (averaged with the frame's
+        ``mirror``, see :meth:`unary`).
 
         The mask is the CRF's MAP labelling (``prob > 0.5`` without it) without the connected
         components whose presence ``P(B | CC)`` is below the learned ``presence_threshold_``
         (with ``gate``).
         """
-        return self._segment(features, self.unary(features), use_crf, gate)
+        return self._segment(features, self.unary(features, mirror), use_crf, gate)
 
     def _segment(
         self, features: FrameFeatures, prob: np.ndarray, use_crf: bool = True, gate: bool = True

@@ -1,0 +1,95 @@
+"""Flip averaging: each frame is also segmented as its left-right mirror, and every category's
+unary averaged with the mirror's before its CRF."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rlseg_core import Segmenter
+from rlseg_core.cli import main
+from rlseg_core.combine.mdp import observe
+from rlseg_core.errors import ParameterError
+from rlseg_core.regions.reductions import from_mirror
+from rlseg_core.segmenter.training import load_models
+
+
+def test_a_mirrored_frame_flips_every_array_and_the_principal_point(sample):
+    frame = sample[0]
+    mirror = frame.mirrored()
+    assert np.array_equal(mirror.rgb, frame.rgb[:, ::-1])
+    assert np.array_equal(mirror.depth, frame.depth[:, ::-1], equal_nan=True)
+    assert np.array_equal(mirror.label, frame.label[:, ::-1])
+    width = frame.shape[1]
+    assert mirror.intrinsics.cx == pytest.approx(width - 1 - frame.intrinsics.cx)
+    assert mirror.intrinsics.fx == frame.intrinsics.fx and mirror.frame_id == frame.frame_id
+    assert mirror.content_hash != frame.content_hash
+    assert mirror.mirrored().content_hash == frame.content_hash
+
+
+def test_values_read_off_a_mirror_map_back_region_by_region(test_features):
+    f = test_features[0]
+    values = np.random.default_rng(0).random(f.n_regions)
+    # a stand-in mirror whose regions are exactly the frame's flipped: every region reads its
+    # own value back
+    assert np.allclose(from_mirror(f, replace(f, regions=f.regions[:, ::-1]), values), values)
+    with pytest.raises(ParameterError, match="a mirror has the frame's size"):
+        from_mirror(f, replace(f, regions=f.regions[:, :-1]), values)
+
+
+def test_the_averaged_unary_lies_between_the_frames_and_its_mirrors(
+    registry, cache, sample, scene_models
+):
+    model = load_models(registry, scene_models, ["chair"], cache.extractor)["chair"]
+    frame = sample.subset("test")[0]
+    f, m = cache.get(frame), cache.get(frame.mirrored())
+    own = model.unary(f)
+    mirrored = model._probability(from_mirror(f, m, model._decision(model.design(m))))
+    both = model.unary(f, mirror=m)
+    assert both.shape == own.shape and not np.allclose(both, own)
+    low, high = np.minimum(own, mirrored), np.maximum(own, mirrored)
+    assert np.all(both >= low - 1e-12) and np.all(both <= high + 1e-12)
+    # averaging with a mirror that is the frame itself, flipped, changes nothing
+    same = replace(f, regions=f.regions[:, ::-1])
+    assert np.allclose(model.unary(f, mirror=same), own)
+    mask, prob = model.segment(f, mirror=m)
+    assert np.array_equal(prob, both) and mask.shape == own.shape
+
+
+def test_a_segmenter_without_mirror_support_is_refused_by_name(test_features, registry, cache):
+    class Plain:
+        name = "plain"
+
+        def segment(self, features):
+            raise AssertionError("not to be called with a mirror asked for")
+
+    f = test_features[0]
+    with pytest.raises(ParameterError, match="category 'chair': its segmenter 'plain'"):
+        observe(f, {"chair": Plain()}, mirror=f)
+
+
+def test_the_api_flip_averages_when_asked_and_is_deterministic(sample, scene_models):
+    frame = sample.subset("test")[0]
+    rgb, depth = frame.rgb, np.nan_to_num(frame.depth * 1000).astype(np.uint16)
+    plain = Segmenter.load(scene_models, labels="wall,floor,chair,sofa")
+    flipped = Segmenter.load(scene_models, labels="wall,floor,chair,sofa", flip_average=True)
+    a, b = flipped.segment(rgb, depth), flipped.segment(rgb, depth)
+    assert np.array_equal(a.label, b.label) and a.label.shape == rgb.shape[:2]
+    base = plain.segment(rgb, depth)
+    assert not all(
+        np.allclose(a.probabilities[n], base.probabilities[n]) for n in base.probabilities
+    )
+
+
+def test_evaluate_with_flip_averaging_reports_it(capsys, sample_path, scene_models, cache):
+    argv = ["evaluate", str(sample_path), "--models", str(scene_models)]
+    argv += ["--cache", str(cache.folder.parent), "--labels", "wall,floor,sofa,chair", "--json"]
+    assert main(argv) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--flip-average"]) == 0
+    flipped = json.loads(capsys.readouterr().out)
+    assert flipped["flip_average"] is True and plain["flip_average"] is False
+    assert flipped["frames"] == plain["frames"] == 16
+    assert flipped["per_class_iou"] != plain["per_class_iou"]
+    assert 0 < flipped["pixel_accuracy"] <= 100
