@@ -631,6 +631,30 @@ MUTANTS = [
         'not registry.host.get("policies", policy).needs_fitting',
         ["io/test_pack.py::test_api_loads_the_pack_and_its_scene_policy"],
     ),
+    (
+        "rlseg_core/regions/reductions.py",
+        "back = np.asarray(values, np.float64)[mirror.regions[:, ::-1]]",
+        "back = np.asarray(values, np.float64)[mirror.regions]",
+        ["combine/test_flip_average.py"],
+    ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        "decision = 0.5 * (decision + mirrored)",
+        "decision = mirrored",
+        ["combine/test_flip_average.py"],
+    ),
+    (
+        "rlseg_core/io/frame.py",
+        "Intrinsics(k.fx, k.fy, self.shape[1] - 1 - k.cx, k.cy)",
+        "Intrinsics(k.fx, k.fy, k.cx, k.cy)",
+        ["combine/test_flip_average.py"],
+    ),
+    (
+        "rlseg_core/combine/mdp.py",
+        "mask, prob = model.segment(features, mirror=mirror)",
+        "mask, prob = model.segment(features)",
+        ["combine/test_flip_average.py"],
+    ),
 ]
 
 

@@ -48,6 +48,7 @@ def test_the_averaged_unary_lies_between_the_frames_and_its_mirrors(
     mirrored = model._probability(from_mirror(f, m, model._decision(model.design(m))))
     both = model.unary(f, mirror=m)
     assert both.shape == own.shape and not np.allclose(both, own)
+    assert not np.allclose(both, mirrored)  # the mean of the two, not either one
     low, high = np.minimum(own, mirrored), np.maximum(own, mirrored)
     assert np.all(both >= low - 1e-12) and np.all(both <= high + 1e-12)
     # averaging with a mirror that is the frame itself, flipped, changes nothing
