@@ -135,14 +135,15 @@ def _opened(args):
     return registry, FeatureCache(args.cache, make_extractor(registry)), dataset
 
 
-def train_mirrors(args) -> dict | None:
-    """With ``--flip-average``, the features of every train frame's left-right mirror by the
-    frame's content key (computed into the cache when missing); else None."""
+def train_mirrors(args, cache, frames) -> dict | None:
+    """With ``--flip-average``, the features of the left-right mirror of every train frame of
+    ``frames`` (:func:`fold_setup`'s, in the split's order) by the frame's content key
+    (computed into the cache when missing); else None."""
     if not getattr(args, "flip_average", False):
         return None
-    _, cache, dataset = _opened(args)
-    keys, _ = cache.keys(dataset, jobs=args.jobs)
-    return dict(zip(keys, cache.load_all(dataset.mirrored(), jobs=args.jobs), strict=True))
+    dataset = _opened(args)[2]
+    mirrors = cache.load_all(dataset.mirrored(), jobs=args.jobs)
+    return {f.content_key: m for f, m in zip(frames, mirrors, strict=True)}
 
 
 def add_fold_arguments(p) -> None:
@@ -163,7 +164,7 @@ def fold_observations(args):
     """``(registry, splits, names, observations)`` of :func:`add_fold_arguments`' options: the
     laid categories (the background first) and every train frame's cross-fitted observation,
     split by split."""
-    registry, cache, _, splits = fold_setup(args)
+    registry, cache, frames, splits = fold_setup(args)
     chosen = laid_names(
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
     )
@@ -175,7 +176,7 @@ def fold_observations(args):
         names,
         args.models_root,
         jobs=args.jobs,
-        mirrors=train_mirrors(args),
+        mirrors=train_mirrors(args, cache, frames),
     )
     return registry, splits, names, observations
 

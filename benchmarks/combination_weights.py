@@ -25,7 +25,7 @@ from combination_validation import (
 from common import parser, print_table
 
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
-from rlseg_core.metrics import scores
+from rlseg_core.metrics import region_confusion, scores
 
 #: The values each category's weight is tried at.
 GRID = (0.5, 0.6, 0.7, 0.85, 1.0, 1.2, 1.4, 1.7, 2.0)
@@ -52,10 +52,7 @@ class RegionTable:
         weighted = self.shares * weights
         covered = np.where(self.masks, weighted, -np.inf)
         chosen = np.where(self.masks.any(1), covered.argmax(1), weighted.argmax(1))
-        conf = np.zeros((self.n_classes + 1, self.n_classes + 1), np.int64)
-        for k in np.unique(chosen):
-            conf[:, self.class_ids[k]] = self.hist[chosen == k].sum(0)
-        return conf
+        return region_confusion(self.hist, self.class_ids[chosen], self.n_classes)
 
     def score(self, weights: np.ndarray) -> tuple[float, float]:
         measured = scores(self.confusion(weights), self.class_ids)
