@@ -5,8 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from tqdm.auto import tqdm
-
 
 def parallel_map(
     function: Callable, items: Iterable[Any], jobs: int = 1, desc: str = "", progress: bool = True
@@ -17,7 +15,10 @@ def parallel_map(
     ``joblib.parallel_config(backend="dask")`` (or ``"ray"``) sends the work to a cluster.
     A progress bar counts finished items.
     """
-    from joblib import Parallel, delayed  # imported when first needed: it costs 70 ms
+    # imported when first needed: joblib costs 70 ms, tqdm.auto (with asyncio) 60 ms, and
+    # loading models to segment a frame needs neither
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
 
     items = list(items)
     if jobs == 1:

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from rlseg_core.errors import CacheError
 from rlseg_core.io.shared_path import check_reachable
@@ -156,6 +155,8 @@ def _store_rows(folder: Path, key: str, frames, offsets: np.ndarray, rows_of, pr
     """Write the rows ``key``, ``rows_of(frame)`` of every frame, stacked, as one float32
     ``.npy`` file in ``folder``, frame by frame (never held whole, nor mapped: the writing
     process keeps none of it resident)."""
+    from tqdm.auto import tqdm  # imported when first needed, as in rlseg_core.parallel
+
     width = None
     with open(folder / f"rows-{key}.npy", "wb") as out:
         for f, r0, r1 in tqdm(
