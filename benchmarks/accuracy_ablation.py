@@ -80,6 +80,16 @@ TWO_RINGS = {**CHOSEN, **ALL_BLOCKS, "context": ["vertical", "vertical_ring"]}
 #: The default since: both rings, at least 20000 negatives, positives more than half the class.
 HALF_POSITIVES = {**TWO_RINGS, "min_negatives": 20000, "positive_fraction": 0.5}
 
+#: AdaBoost given the default's capacity in trees: as many rounds as its gradient boosting has
+#: trees, each of depth 3 (8 leaves), grown on a tenth of the columns at each split (a depth-3
+#: tree on all 661 columns of chair's examples takes 4.9 s to grow, on a tenth 0.54 s).
+ADABOOST_CAPACITY = {
+    "classifier": "adaboost",
+    "n_estimators": 300,
+    "max_depth": 3,
+    "max_features": 0.1,
+}
+
 #: Cumulative levers, each a full parameter override of the measured categories.
 VARIANTS = {
     "paper: adaboost 100x2, 4000 positives, 1x negatives": BASE,
@@ -282,6 +292,8 @@ VARIANTS = {
     "place in the room": {**HALF_POSITIVES, "context": ["vertical", "vertical_ring", "room"]},
     "hgb, all data, bias up to +4, every feature block, two rings, positives above half, "
     "frame mean": {**HALF_POSITIVES, "context": ["vertical", "vertical_ring", "frame"]},
+    "adaboost 300x3, a tenth of the columns at each split, all data, bias up to +4, every "
+    "feature block, two rings, positives above half": {**HALF_POSITIVES, **ADABOOST_CAPACITY},
 }
 
 

@@ -77,9 +77,9 @@ class BoostedCRFSegmenter:
         Histogram gradient boosting only: bins each feature is cut into before boosting
         (2 to 255; scikit-learn's parameter). Fewer bins make each tree faster to grow.
     max_features : float
-        Histogram gradient boosting only: the share of the feature columns, drawn at random
-        (seeded) at every node, among which its split is chosen (in ``(0, 1]``;
-        scikit-learn's parameter). Below 1 each tree is weaker and the trees differ more.
+        The share of the feature columns, drawn at random (seeded) at every node, among which
+        its split is chosen (in ``(0, 1]``; scikit-learn's parameter, for both classifiers).
+        Below 1 each tree is weaker, the trees differ more and each grows faster.
     early_stopping : bool
         Histogram gradient boosting only: stop adding trees once the loss on a tenth of the
         examples, held out, has not improved for 10 rounds (``n_estimators`` is then a cap).
@@ -324,7 +324,9 @@ class BoostedCRFSegmenter:
                 random_state=p["seed"],
             )
         return AdaBoostClassifier(
-            DecisionTreeClassifier(max_depth=p["max_depth"] or None),
+            DecisionTreeClassifier(
+                max_depth=p["max_depth"] or None, max_features=p["max_features"]
+            ),
             n_estimators=p["n_estimators"],
             learning_rate=p["learning_rate"],
             random_state=p["seed"],

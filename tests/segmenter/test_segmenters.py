@@ -539,13 +539,21 @@ def test_fewer_bins_cut_each_feature_at_fewer_thresholds(light_registry, cache, 
     assert distinct[4] <= 3 < distinct[255]  # 4 bins leave 3 places to cut a feature
 
 
+@pytest.mark.parametrize("classifier", ["hgb", "adaboost"])
 def test_column_subsampling_spreads_the_splits_over_more_features_and_is_seeded(
-    light_registry, cache, train_features
+    light_registry, cache, train_features, classifier
 ):
     names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
 
     def unary(share, seed=0):
-        model = chair_hgb(light_registry, names, n_estimators=20, max_features=share, seed=seed)
+        model = BoostedCRFSegmenter(
+            light_registry.category("chair"),
+            names,
+            classifier=classifier,
+            n_estimators=20,
+            max_features=share,
+            seed=seed,
+        )
         return model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
 
     def used(trees):
