@@ -655,6 +655,15 @@ MUTANTS = [
         "mask, prob = model.segment(features)",
         ["combine/test_flip_average.py"],
     ),
+    (
+        "rlseg_core/segmenter/boosted_crf.py",
+        'max_depth=p["max_depth"] or None, max_features=p["max_features"]',
+        'max_depth=p["max_depth"] or None',
+        [
+            "segmenter/test_segmenters.py::test_column_subsampling_spreads_the_splits_over_more_"
+            "features_and_is_seeded"
+        ],
+    ),
 ]
 
 
