@@ -123,25 +123,20 @@ def score_combination(
 
 def fold_setup(args):
     """``(registry, cache, train frames, folds)`` of a fold-model benchmark's arguments."""
-    registry, cache, dataset = _opened(args)
-    frames = cache.load_all(dataset, progress=False)
+    registry = Registry()
+    dataset = open_dataset(args.data, registry.host)
+    cache = FeatureCache(args.cache, make_extractor(registry))
+    frames = cache.load_all(dataset.subset("train"), progress=False)
     return registry, cache, frames, validation_folds(frames, args.folds)
 
 
-def _opened(args):
-    """``(registry, cache, train split)`` of a fold-model benchmark's arguments."""
-    registry = Registry()
-    dataset = open_dataset(args.data, registry.host).subset("train")
-    return registry, FeatureCache(args.cache, make_extractor(registry)), dataset
-
-
-def train_mirrors(args, cache, frames) -> dict | None:
+def train_mirrors(args, registry, cache, frames) -> dict | None:
     """With ``--flip-average``, the features of the left-right mirror of every train frame of
     ``frames`` (:func:`fold_setup`'s, in the split's order) by the frame's content key
     (computed into the cache when missing); else None."""
     if not getattr(args, "flip_average", False):
         return None
-    dataset = _opened(args)[2]
+    dataset = open_dataset(args.data, registry.host).subset("train")
     mirrors = cache.load_all(dataset.mirrored(), jobs=args.jobs)
     return {f.content_key: m for f, m in zip(frames, mirrors, strict=True)}
 
@@ -176,7 +171,7 @@ def fold_observations(args):
         names,
         args.models_root,
         jobs=args.jobs,
-        mirrors=train_mirrors(args, cache, frames),
+        mirrors=train_mirrors(args, registry, cache, frames),
     )
     return registry, splits, names, observations
 
