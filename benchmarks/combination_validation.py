@@ -113,7 +113,7 @@ def score_combination(
         "mean_iou": measured["mean_iou"],
         "fw_iou": measured["fw_iou"],
         "reward_background": float(np.mean(background)),
-        "reward_first": float(np.mean(first)),
+        "reward_first": float(np.mean(first)) if first else None,  # None: no object laid
         "reward_final": float(np.mean(final)),
         "per_class_iou": {
             registry.class_names[c - 1]: v for c, v in measured["per_class_iou"].items()

@@ -23,6 +23,7 @@ import numpy as np
 from common import parser, print_table, save
 
 from rlseg_core.io.atomic import read_json
+from rlseg_core.io.dataset import nyu_frame_id
 
 #: What may differ between the two runs: how they were run, not what they found.
 RUN_KEYS = ("seconds_this_run", "steps_run", "steps_skipped")
@@ -45,7 +46,7 @@ def write_subset(data: Path, out: Path, n_train: int, n_test: int, scenes, seed:
     for folder in ("rgb", "depth", "label40", "label40_ambiguous"):
         (out / folder).mkdir()
         for r in keep:
-            for src in (data / folder).glob(f"{int(r['index']):04d}.*"):
+            for src in (data / folder).glob(f"{nyu_frame_id(r['index'])}.*"):
                 shutil.copy(src, out / folder / src.name)
     with open(out / "frames.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))

@@ -13,7 +13,7 @@ import numpy as np
 
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.atomic import read_json
-from rlseg_core.io.dataset import Dataset, FrameRecord
+from rlseg_core.io.dataset import Dataset, FrameRecord, nyu_frame_id
 from rlseg_core.io.frame import (
     DEPTH_SUFFIXES,
     NYUV2_INTRINSICS_640,
@@ -81,7 +81,7 @@ def _read_frame_table(path: Path, key: str, frame_id) -> list[FrameRecord]:
 def _nyu_index(value) -> str:
     """The frame id (``NNNN``) of a 1-based NYUv2 index."""
     try:
-        return f"{int(value):04d}"
+        return nyu_frame_id(value)
     except (TypeError, ValueError):
         raise ValueError("an integer") from None
 
@@ -224,7 +224,9 @@ class NYUMat(Dataset):
         ]
         splits = self._standard_split() if n == 1449 else {}
         scenes = self._scene_types(n)
-        self.records = [FrameRecord(f"{i + 1:04d}", splits.get(i + 1), scenes[i]) for i in range(n)]
+        self.records = [
+            FrameRecord(nyu_frame_id(i + 1), splits.get(i + 1), scenes[i]) for i in range(n)
+        ]
         s = self.scale
         k = NYUV2_INTRINSICS_640
         self.intrinsics = Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rlseg_core.errors import RlsegError
-from rlseg_core.io.dataset import sample_dataset_path
+from rlseg_core.io.dataset import nyu_frame_id, sample_dataset_path
 
 
 @dataclass(frozen=True)
@@ -149,7 +149,7 @@ def backend(args):
 
 def frame_by_index(dataset, index):
     """The frame of a 1-based NYUv2 index, or an error naming the ids there are."""
-    fid = f"{int(index):04d}"
+    fid = nyu_frame_id(index)
     if fid in dataset.ids:
         return dataset.frame(fid)
     ids = dataset.ids

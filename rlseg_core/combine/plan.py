@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP
-from rlseg_core.combine.policy import Policy, choose_policy, load_policy
+from rlseg_core.combine.policy import Policy, choose_policy, load_policy, play_learned
 from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario, scenario_for
 from rlseg_core.config.registry import asks_for_every
 from rlseg_core.errors import ParameterError
@@ -83,20 +83,28 @@ def plan_run(
         names = [n for n in names if n in background] + objects
     scenario = scenario_for(registry, names, overlap, presence_threshold)
     loaded = load_models(registry, folder, scenario.names, extractor)
-    learned = scene_policy_file(folder, scene) if policy_file is None else None
-    if learned is not None and (
-        policy is None
-        or (
-            registry.host.get("policies", policy).needs_fitting
-            and load_policy(learned, registry)[1]["policy"] == policy
-        )
-    ):
-        policy, policy_file = None, learned
-    elif policy is None and policy_file is None:
-        policy = "fixed"
-    chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
+    stored = _scene_policy(registry, folder, scene, policy) if policy_file is None else None
+    if stored is not None:
+        chosen, allowed, played = play_learned(stored[0], scenario, stored[1])
+    else:
+        if policy is None and policy_file is None:
+            policy = "fixed"
+        chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
     complete = scene is None and (labels is None or asks_for_every(labels))
     return RunPlan(folder, scenario, loaded, chosen, allowed, played, complete)
+
+
+def _scene_policy(registry, folder: Path, scene: str | None, policy: str | None):
+    """``(policy, file)`` of the policy the models folder learned for ``scene`` when the run
+    asks for no policy or for that file's learned policy by name, else None (the file is read
+    once)."""
+    learned = scene_policy_file(folder, scene)
+    if learned is None or (
+        policy is not None and not registry.host.get("policies", policy).needs_fitting
+    ):
+        return None
+    stored, data = load_policy(learned, registry)
+    return (stored, learned) if policy is None or data["policy"] == policy else None
 
 
 def chosen_fill(fill: bool | None, complete: bool) -> bool:

@@ -104,19 +104,7 @@ def choose_policy(
     those are played. A policy given by name (default: the registry's) must not need fitting.
     """
     if policy_file is not None:
-        learned, _ = load_policy(policy_file, registry)
-        known = learned.scenario.actions
-        unknown = [a for a in scenario.actions if a not in known]
-        if unknown:
-            raise RlsegError(
-                f"{policy_file}: policy was learned for actions {known}; it cannot order {unknown}"
-            )
-        allowed = [known.index(a) for a in scenario.actions]
-        return (
-            learned,
-            allowed,
-            replace(scenario, actions=known, reward=learned.scenario.reward),
-        )
+        return play_learned(load_policy(policy_file, registry)[0], scenario, policy_file)
     chosen = make_policy(registry, policy or registry.config.defaults["policy"], scenario)
     if chosen.needs_fitting:
         raise RlsegError(
@@ -126,6 +114,21 @@ def choose_policy(
             "(fixed, random, max-confidence)"
         )
     return chosen, None, scenario
+
+
+def play_learned(
+    learned: Policy, scenario: Scenario, source: str | Path
+) -> tuple[Policy, list[int], Scenario]:
+    """A policy read from ``source`` made to order ``scenario``'s actions, which must be among
+    its own: the policy, the allowed actions (indices) and the scenario it plays."""
+    known = learned.scenario.actions
+    unknown = [a for a in scenario.actions if a not in known]
+    if unknown:
+        raise RlsegError(
+            f"{source}: policy was learned for actions {known}; it cannot order {unknown}"
+        )
+    allowed = [known.index(a) for a in scenario.actions]
+    return learned, allowed, replace(scenario, actions=known, reward=learned.scenario.reward)
 
 
 def allowed_actions(scenario: Scenario, allowed) -> list[int]:

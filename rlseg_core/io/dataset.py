@@ -20,6 +20,11 @@ def sample_dataset_path() -> Path:
     return Path(str(resources.files("rlseg_core").joinpath("sample_data/nyuv2")))
 
 
+def nyu_frame_id(index: int) -> str:
+    """The frame id (``NNNN``) of NYUv2's 1-based frame ``index``."""
+    return f"{int(index):04d}"
+
+
 @dataclass(frozen=True)
 class FrameRecord:
     """Index entry of one frame: its id, split (``train``/``test``/None) and scene (or None)."""

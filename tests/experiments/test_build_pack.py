@@ -57,6 +57,31 @@ def test_a_scene_plays_the_packs_learned_policy_and_labels_the_frequency_order(
     assert subset.scenario.background == ["wall"] and subset.scenario.actions == expected
 
 
+def test_a_scenes_policy_file_is_read_once_and_only_when_it_is_asked_for(
+    pack, small_registry, monkeypatch
+):
+    from rlseg_core.combine import plan, policy
+
+    out, _ = pack
+    registry = Registry(small_registry)
+    extractor = make_extractor(registry)
+    reads, original = [], policy.load_policy
+
+    def counted(path, *args, **kwargs):
+        reads.append(path)
+        return original(path, *args, **kwargs)
+
+    monkeypatch.setattr(plan, "load_policy", counted)
+    monkeypatch.setattr(policy, "load_policy", counted)
+    assert plan_run(registry, extractor, out, scene="bedroom", policy="lspi").policy.name == "lspi"
+    assert reads == [out / "policies" / "bedroom.json"]
+    reads.clear()
+    assert (
+        plan_run(registry, extractor, out, scene="bedroom", policy="fixed").policy.name == "fixed"
+    )
+    assert reads == []
+
+
 def test_models_list_shows_each_category_with_its_held_out_score(pack, small_registry, capsys):
     out, _ = pack
     assert main(["models", "list", "--models", str(out), "--registry", str(small_registry)]) == 0
