@@ -232,3 +232,22 @@ positive_int = number(int, lambda v: v >= 1, "an integer of at least 1")
 at_least_two = number(int, lambda v: v >= 2, "an integer of at least 2")
 non_negative_int = number(int, lambda v: v >= 0, "an integer of at least 0")
 positive_float = number(float, lambda v: math.isfinite(v) and v > 0, "a finite number above 0")
+
+
+def add_flip_average_option(p, why: str) -> None:
+    """The ``--flip-average`` option of a command that runs category models, ``why`` ending its
+    help."""
+    p.add_argument(
+        "--flip-average",
+        action="store_true",
+        help="also segment each frame mirrored left-right and average every category's unary "
+        f"with the mirror's {why}",
+    )
+
+
+def mirror_features(args, cache, dataset):
+    """With ``--flip-average``, the cached features of ``dataset``'s frames mirrored left-right
+    (computed when missing); else None."""
+    if not args.flip_average:
+        return None
+    return cache.load_all(dataset.mirrored(), jobs=args.jobs)

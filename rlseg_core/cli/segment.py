@@ -12,8 +12,10 @@ from tqdm.auto import tqdm
 
 from rlseg_core.cli.common import (
     add_combination_options,
+    add_flip_average_option,
     add_models_option,
     add_split_option,
+    mirror_features,
     non_negative_int,
     open_cache,
     open_registry,
@@ -120,7 +122,7 @@ def cmd_segment(args) -> int:
     check_overwritable(outputs)
     cache = open_cache(args, registry)
     features = cache.load_all(dataset, jobs=args.jobs)
-    mirrors = _mirrors(args, cache, dataset) or [None] * len(features)
+    mirrors = mirror_features(args, cache, dataset) or [None] * len(features)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
@@ -156,7 +158,7 @@ def cmd_evaluate(args) -> int:
     scenario, policy = plan.scenario, plan.policy
     dataset = open_selection(args, registry, args.split, args.scene_filter)
     frames = cache.load_all(dataset, jobs=args.jobs)
-    mirrors = _mirrors(args, cache, dataset)
+    mirrors = mirror_features(args, cache, dataset)
     observations = observe_frames(frames, plan.models, jobs=args.jobs, mirrors=mirrors)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
@@ -201,14 +203,6 @@ def _print_scores(result: dict, n_classes: int) -> None:
         print(f"{name:>16}: IoU {format_percent(v)}")
 
 
-def _mirrors(args, cache, dataset):
-    """With ``--flip-average``, the cached features of ``dataset``'s frames mirrored left-right
-    (computed when missing); else None."""
-    if not args.flip_average:
-        return None
-    return cache.load_all(dataset.mirrored(), jobs=args.jobs)
-
-
 def _score_line(m: dict) -> str:
     """Pixel accuracy, mean accuracy, mIoU and fwIoU of :func:`~rlseg_core.metrics.scores`; the
     means of classes none of which has a labelled pixel are said to be undefined."""
@@ -244,12 +238,8 @@ def _add_choice_options(p) -> None:
         "map (default: on when every trained category is laid, i.e. without --labels and "
         "--scene or with --labels all; off for a subset or a scene, whose map leaves them 0)",
     )
-    p.add_argument(
-        "--flip-average",
-        action="store_true",
-        help="also segment each frame mirrored left-right and average every category's unary "
-        "with the mirror's (a better 40-class map by validation on the train frames; twice the "
-        "feature work)",
+    add_flip_average_option(
+        p, "(a better 40-class map by validation on the train frames; twice the feature work)"
     )
 
 

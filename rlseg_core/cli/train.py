@@ -7,9 +7,11 @@ import json
 from pathlib import Path
 
 from rlseg_core.cli.common import (
+    add_flip_average_option,
     add_models_option,
     add_split_option,
     backend,
+    mirror_features,
     open_cache,
     open_registry,
     open_selection,
@@ -77,10 +79,11 @@ def cmd_eval_binary(args) -> int:
     names = registry.choose(labels=args.categories, trained=trained_categories(folder))
     models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
-    rows = evaluate_binary(models, frames)
+    rows = evaluate_binary(models, frames, mirrors=mirror_features(args, cache, dataset))
     summary = mean_row(rows)
     if args.json:
-        result = {"split": args.split, "frames": len(frames), "categories": rows, "mean": summary}
+        result = {"split": args.split, "frames": len(frames), "flip_average": args.flip_average}
+        result |= {"categories": rows, "mean": summary}
         print(json.dumps(result, indent=2))
         return 0
     print(f"{'category':>16} {'frames':>6} {'unary':>7} {'crf':>7}")
@@ -154,6 +157,7 @@ def add_commands(sub, parents) -> None:
     add_split_option(p, "test")
     p.add_argument("--categories", help="comma-separated (default: every trained category)")
     p.add_argument("--json", action="store_true")
+    add_flip_average_option(p, "(as segment and evaluate do)")
     p.set_defaults(func=cmd_eval_binary)
 
     p = sub.add_parser(

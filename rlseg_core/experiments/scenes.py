@@ -11,7 +11,7 @@ from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import ParameterError
 from rlseg_core.parallel import parallel_map
-from rlseg_core.regions.features import FrameFeatures
+from rlseg_core.regions.features import FrameFeatures, with_mirrors
 
 
 class _Observe:
@@ -34,9 +34,7 @@ def observe_frames(
     """Run every model on every frame (in parallel through joblib); with ``mirrors`` (the
     features of each frame's left-right mirror, in the same order), flip-averaged (see
     :func:`~rlseg_core.combine.mdp.observe`)."""
-    if mirrors is not None and len(mirrors) != len(frames):
-        raise ParameterError(f"{len(mirrors)} mirrors for {len(frames)} frames")
-    pairs = list(zip(frames, mirrors or [None] * len(frames), strict=True))
+    pairs = with_mirrors(frames, mirrors)
     return parallel_map(_Observe(models), pairs, jobs=jobs, desc="segmenting", progress=progress)
 
 

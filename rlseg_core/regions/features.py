@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -284,6 +285,16 @@ class FeatureExtractor:
             scene=frame.scene,
             content_key=frame.content_hash,
         )
+
+
+def with_mirrors(
+    frames: Sequence[FrameFeatures], mirrors: Sequence[FrameFeatures] | None
+) -> list[tuple[FrameFeatures, FrameFeatures | None]]:
+    """Each of ``frames`` paired with its left-right mirror's features in ``mirrors`` (in the
+    same order), or with None when there are no mirrors."""
+    if mirrors is not None and len(mirrors) != len(frames):
+        raise ParameterError(f"{len(mirrors)} mirrors for {len(frames)} frames")
+    return list(zip(frames, mirrors or [None] * len(frames), strict=True))
 
 
 def make_extractor(

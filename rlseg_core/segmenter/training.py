@@ -18,7 +18,7 @@ from rlseg_core.io.pack import read_pack
 from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.parallel import parallel_map
-from rlseg_core.regions.features import FrameFeatures
+from rlseg_core.regions.features import FrameFeatures, with_mirrors
 from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
 
 
@@ -241,22 +241,32 @@ def load_models(
     return {n: load_segmenter(registry, models_dir, n, extractor) for n in names}
 
 
-def binary_masks(models: dict, frames: Sequence[FrameFeatures]) -> dict:
+def binary_masks(
+    models: dict,
+    frames: Sequence[FrameFeatures],
+    mirrors: Sequence[FrameFeatures] | None = None,
+) -> dict:
     """``{name: (unary_masks, crf_masks)}``: each category's region masks of ``frames``, the
-    unary's (``p > 0.5``) and the CRF's."""
+    unary's (``p > 0.5``) and the CRF's; with ``mirrors`` (the features of each frame's
+    left-right mirror, in the same order), of flip-averaged unaries."""
+    paired = with_mirrors(frames, mirrors)
     out = {}
     for name, model in models.items():
-        cut = [model.segment(f) for f in frames]
+        cut = [model.segment(f, mirror=m) for f, m in paired]
         out[name] = ([prob > 0.5 for _, prob in cut], [mask for mask, _ in cut])
     return out
 
 
 def evaluate_binary(
-    models: dict, frames: Sequence[FrameFeatures], masks: dict | None = None
+    models: dict,
+    frames: Sequence[FrameFeatures],
+    masks: dict | None = None,
+    mirrors: Sequence[FrameFeatures] | None = None,
 ) -> list[dict]:
     """Pooled Jaccard of each category, unary only (``p > 0.5``) and with the CRF, on ``frames``
-    (of ``masks`` from :func:`binary_masks` if given, else of the models' masks)."""
-    masks = binary_masks(models, frames) if masks is None else masks
+    (of ``masks`` from :func:`binary_masks` if given, else of the models' masks, flip-averaged
+    with ``mirrors``)."""
+    masks = binary_masks(models, frames, mirrors) if masks is None else masks
     rows = []
     for name, (unary, crf_masks) in masks.items():
         cid = models[name].category.class_id

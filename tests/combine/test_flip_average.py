@@ -94,3 +94,28 @@ def test_evaluate_with_flip_averaging_reports_it(capsys, sample_path, scene_mode
     assert flipped["frames"] == plain["frames"] == 16
     assert flipped["per_class_iou"] != plain["per_class_iou"]
     assert 0 < flipped["pixel_accuracy"] <= 100
+
+
+def test_eval_binary_with_flip_averaging_scores_the_averaged_masks(
+    capsys, sample_path, sample, scene_models, cache, registry
+):
+    from rlseg_core.metrics import pooled_jaccard
+
+    argv = ["eval-binary", str(sample_path), "--models", str(scene_models)]
+    argv += ["--cache", str(cache.folder.parent), "--categories", "chair,sofa", "--json"]
+    assert main([*argv, "--flip-average"]) == 0
+    flipped = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert flipped["flip_average"] is True and plain["flip_average"] is False
+    test = sample.subset("test")
+    frames = [cache.get(frame) for frame in test]
+    mirrors = [cache.get(frame.mirrored()) for frame in test]
+    models = load_models(registry, scene_models, ["chair", "sofa"], cache.extractor)
+    for row, plain_row in zip(flipped["categories"], plain["categories"], strict=True):
+        model, cid = models[row["category"]], row["class_id"]
+        crf = [model.segment(f, mirror=m)[0] for f, m in zip(frames, mirrors, strict=True)]
+        assert row["jaccard_crf"] == pytest.approx(pooled_jaccard(frames, crf, cid))
+        plain_crf = [model.segment(f)[0] for f in frames]
+        assert plain_row["jaccard_crf"] == pytest.approx(pooled_jaccard(frames, plain_crf, cid))
+    assert flipped["categories"] != plain["categories"]
