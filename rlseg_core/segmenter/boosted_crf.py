@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import platform
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, fields, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,13 @@ from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components, from_mirror
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.examples import ExamplePairs, example_pairs, positive_regions
+from rlseg_core.segmenter.manifest_fields import (
+    check_identity,
+    crf_weights,
+    finite_numbers,
+    is_finite_number,
+    unit_number,
+)
 from rlseg_core.segmenter.presence import (
     component_features,
     component_targets,
@@ -827,24 +834,7 @@ class BoostedCRFSegmenter:
         folder = Path(folder)
         manifest = read_manifest(folder)
         where = folder / "manifest.json"
-        if (
-            manifest.get("category") != category.name
-            or manifest.get("class_id") != category.class_id
-        ):
-            raise ModelError(
-                f"{where}: model of category '{manifest.get('category')}' (class "
-                f"{manifest.get('class_id')}), expected '{category.name}' (class "
-                f"{category.class_id})"
-            )
-        if manifest.get("segmenter") != cls.name:
-            raise ModelError(
-                f"{where}: model of segmenter '{manifest.get('segmenter')}', expected '{cls.name}'"
-            )
-        if manifest.get("feature_hash") != feature_hash:
-            raise ModelError(
-                f"{where}: trained on feature config {manifest.get('feature_hash')}, but the "
-                f"current config is {feature_hash}; retrain or use the matching feature settings"
-            )
+        check_identity(manifest, where, category, cls.name, feature_hash)
         params = manifest.get("params")
         if not isinstance(params, dict):
             raise ModelError(f"{where}: key 'params' must be an object of segmenter parameters")
@@ -854,16 +844,10 @@ class BoostedCRFSegmenter:
             raise ModelError(
                 f"{where}: key 'params' does not fit segmenter '{cls.name}' ({exc})"
             ) from None
-        model.sigmoid_ = _finite_numbers(manifest.get("sigmoid"), 2, where, "sigmoid")
-        model.posterior_ = _finite_numbers(manifest.get("posterior"), 2, where, "posterior")
-        model.crf_weights_ = _crf_weights(manifest.get("crf_weights"), where)
-        threshold = manifest.get("presence_threshold")
-        if not _is_finite_number(threshold) or not 0 <= threshold <= 1:
-            raise ModelError(
-                f"{where}: key 'presence_threshold' must be a number in [0, 1], got "
-                f"{threshold!r:.40}"
-            )
-        model.presence_threshold_ = float(threshold)
+        model.sigmoid_ = finite_numbers(manifest, "sigmoid", 2, where)
+        model.posterior_ = finite_numbers(manifest, "posterior", 2, where)
+        model.crf_weights_ = crf_weights(manifest, where)
+        model.presence_threshold_ = unit_number(manifest, "presence_threshold", where)
         parts = load_ensembles(folder, manifest)
         expected = {"unary"} | ({"first_stage"} if params.get("auto_context_folds") else set())
         if set(parts) - {"presence"} != expected:
@@ -918,45 +902,6 @@ def _check_choice(where: str, name: str, value, allowed: Sequence[str]) -> None:
         raise ParameterError(f"{where}: unknown {name} '{value}'; expected " + " or ".join(allowed))
 
 
-def _finite_numbers(value, n: int, where, key: str) -> tuple[float, ...]:
-    """``value`` as ``n`` finite floats, or a :class:`ModelError` naming ``key``."""
-    if (
-        not isinstance(value, list)
-        or len(value) != n
-        or not all(_is_finite_number(v) for v in value)
-    ):
-        raise ModelError(
-            f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}"
-        )
-    return tuple(float(v) for v in value)
-
-
 def _positive_grid(grid: Sequence[float]) -> bool:
     """Whether ``grid`` holds at least one candidate and every one is finite and positive."""
-    return len(grid) > 0 and all(_is_finite_number(g) and g > 0 for g in grid)
-
-
-def _is_finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
-
-
-def _crf_weights(value, where) -> crf.CRFWeights:
-    """The manifest's CRF weights: known keys, finite numbers, non-negative terms, positive
-    scales."""
-    known = {f.name for f in fields(crf.CRFWeights)}
-    if not isinstance(value, dict) or set(value) - known:
-        raise ModelError(
-            f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}"
-        )
-    if not all(_is_finite_number(v) for v in value.values()):
-        raise ModelError(f"{where}: key 'crf_weights' must hold finite numbers")
-    weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
-    if (
-        min(weights.unary, weights.colour, weights.spatial, weights.normal) < 0
-        or min(weights.colour_scale, weights.spatial_scale, weights.normal_scale) <= 0
-    ):
-        raise ModelError(
-            f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got "
-            f"{value}"
-        )
-    return weights
+    return len(grid) > 0 and all(is_finite_number(g) and g > 0 for g in grid)

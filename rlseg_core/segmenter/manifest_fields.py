@@ -1,0 +1,85 @@
+"""Fields of a stored category model's manifest, each read and checked before use, so that a
+malformed or foreign model folder is refused with a :class:`~rlseg_core.errors.ModelError`
+naming its file and key."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from rlseg_core.config.registry import Category
+from rlseg_core.errors import ModelError
+from rlseg_core.segmenter import crf
+
+
+def check_identity(
+    manifest: dict, where: Path, category: Category, segmenter: str, feature_hash: str
+) -> None:
+    """Refuse a model of another category, segmenter kind or feature configuration."""
+    if manifest.get("category") != category.name or manifest.get("class_id") != category.class_id:
+        raise ModelError(
+            f"{where}: model of category '{manifest.get('category')}' (class "
+            f"{manifest.get('class_id')}), expected '{category.name}' (class "
+            f"{category.class_id})"
+        )
+    if manifest.get("segmenter") != segmenter:
+        raise ModelError(
+            f"{where}: model of segmenter '{manifest.get('segmenter')}', expected '{segmenter}'"
+        )
+    if manifest.get("feature_hash") != feature_hash:
+        raise ModelError(
+            f"{where}: trained on feature config {manifest.get('feature_hash')}, but the "
+            f"current config is {feature_hash}; retrain or use the matching feature settings"
+        )
+
+
+def is_finite_number(v) -> bool:
+    """Whether ``v`` is an int or float (not a bool) and finite."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
+def finite_numbers(manifest: dict, key: str, n: int, where: Path) -> tuple[float, ...]:
+    """``manifest[key]`` as ``n`` finite floats."""
+    value = manifest.get(key)
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(is_finite_number(v) for v in value)
+    ):
+        raise ModelError(
+            f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}"
+        )
+    return tuple(float(v) for v in value)
+
+
+def unit_number(manifest: dict, key: str, where: Path) -> float:
+    """``manifest[key]`` as a float in [0, 1]."""
+    value = manifest.get(key)
+    if not is_finite_number(value) or not 0 <= value <= 1:
+        raise ModelError(f"{where}: key '{key}' must be a number in [0, 1], got {value!r:.40}")
+    return float(value)
+
+
+def crf_weights(manifest: dict, where: Path) -> crf.CRFWeights:
+    """``manifest["crf_weights"]``: known keys, finite numbers, non-negative terms, positive
+    scales."""
+    value = manifest.get("crf_weights")
+    known = {f.name for f in fields(crf.CRFWeights)}
+    if not isinstance(value, dict) or set(value) - known:
+        raise ModelError(
+            f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}"
+        )
+    if not all(is_finite_number(v) for v in value.values()):
+        raise ModelError(f"{where}: key 'crf_weights' must hold finite numbers")
+    weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
+    if (
+        min(weights.unary, weights.colour, weights.spatial, weights.normal) < 0
+        or min(weights.colour_scale, weights.spatial_scale, weights.normal_scale) <= 0
+    ):
+        raise ModelError(
+            f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got "
+            f"{value}"
+        )
+    return weights
