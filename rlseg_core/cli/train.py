@@ -18,6 +18,7 @@ from rlseg_core.cli.common import (
     positive_int,
 )
 from rlseg_core.errors import RlsegError
+from rlseg_core.metrics import format_percent
 
 #: Policies cross-validated beside the one ``train-policy`` learns.
 SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
@@ -59,8 +60,15 @@ def _trained_line(row: dict) -> str:
     unary, crf = row.get("holdout_jaccard_unary", 0), row.get("holdout_jaccard_crf", 0)
     return (
         f"{row['positives']} positive / {row['negatives']} negative regions, "
-        f"held-out Jaccard unary {unary:.3f} -> CRF {crf:.3f}"
+        f"held-out Jaccard unary {format_percent(100 * unary)} -> CRF "
+        f"{format_percent(100 * crf)} percent"
     )
+
+
+def _in_percent(row: dict) -> dict:
+    """An :func:`~rlseg_core.segmenter.training.evaluate_binary` row with its Jaccards (fractions)
+    in percent."""
+    return {k: 100 * v if k.startswith("jaccard_") else v for k, v in row.items()}
 
 
 def cmd_eval_binary(args) -> int:
@@ -80,18 +88,19 @@ def cmd_eval_binary(args) -> int:
     models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
     rows = evaluate_binary(models, frames, mirrors=mirror_features(args, cache, dataset))
-    summary = mean_row(rows)
+    rows, summary = [_in_percent(r) for r in rows], _in_percent(mean_row(rows))
     if args.json:
         result = {"split": args.split, "frames": len(frames), "flip_average": args.flip_average}
-        result |= {"categories": rows, "mean": summary}
+        result |= {"units": "percent", "categories": rows, "mean": summary}
         print(json.dumps(result, indent=2))
         return 0
+    print(f"pooled Jaccard on {len(frames)} frames (percent):")
     print(f"{'category':>16} {'frames':>6} {'unary':>7} {'crf':>7}")
     for r in rows + [summary]:
         frames_with = r.get("frames_with_class", "")
         print(
-            f"{r['category']:>16} {frames_with:>6} {r['jaccard_unary']:7.3f} "
-            f"{r['jaccard_crf']:7.3f}"
+            f"{r['category']:>16} {frames_with:>6} {format_percent(r['jaccard_unary']):>7} "
+            f"{format_percent(r['jaccard_crf']):>7}"
         )
     return 0
 

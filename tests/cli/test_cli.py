@@ -86,5 +86,7 @@ def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache, light_regis
     assert code == 0 and result["frames"] == 16
     assert (
         result["categories"][0]["category"] == "floor"
-        and result["categories"][0]["jaccard_crf"] > 0.4  # trained on the small sample
+        and 40 < result["categories"][0]["jaccard_crf"] <= 100  # percent, trained on the sample
     )
+    assert result["units"] == "percent"
+    assert abs(result["mean"]["jaccard_crf"] - result["categories"][0]["jaccard_crf"]) < 1e-9

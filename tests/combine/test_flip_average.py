@@ -115,7 +115,9 @@ def test_eval_binary_with_flip_averaging_scores_the_averaged_masks(
     for row, plain_row in zip(flipped["categories"], plain["categories"], strict=True):
         model, cid = models[row["category"]], row["class_id"]
         crf = [model.segment(f, mirror=m)[0] for f, m in zip(frames, mirrors, strict=True)]
-        assert row["jaccard_crf"] == pytest.approx(pooled_jaccard(frames, crf, cid))
+        assert row["jaccard_crf"] == pytest.approx(100 * pooled_jaccard(frames, crf, cid))
         plain_crf = [model.segment(f)[0] for f in frames]
-        assert plain_row["jaccard_crf"] == pytest.approx(pooled_jaccard(frames, plain_crf, cid))
+        assert plain_row["jaccard_crf"] == pytest.approx(
+            100 * pooled_jaccard(frames, plain_crf, cid)
+        )
     assert flipped["categories"] != plain["categories"]
