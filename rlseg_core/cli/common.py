@@ -69,7 +69,12 @@ def work_options(
         default=default_jobs,
         help=f"parallel workers (default: {said})",
     )
-    work.add_argument("--backend", choices=["loky", "dask"], default="loky", help="joblib backend")
+    work.add_argument(
+        "--backend",
+        choices=["loky", "dask"],
+        default="loky",
+        help="joblib backend (default: %(default)s)",
+    )
     work.add_argument("--scheduler", help="Dask scheduler address for --backend dask")
     return work
 
@@ -210,7 +215,12 @@ def add_combination_options(parser) -> None:
 
 def add_split_option(parser, default: str, help: str = "frames of this split") -> None:
     """``--split``: train, test or all frames."""
-    parser.add_argument("--split", choices=["train", "test", "all"], default=default, help=help)
+    parser.add_argument(
+        "--split",
+        choices=["train", "test", "all"],
+        default=default,
+        help=f"{help} (default: %(default)s)",
+    )
 
 
 def number(kind, check, expected):

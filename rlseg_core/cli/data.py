@@ -192,11 +192,19 @@ def add_commands(sub, parents) -> None:
     )
     add_split_option(p, "train", "frames to learn from")
     p.add_argument(
-        "--source", choices=["colour", "geometry"], default="colour", help="image the bank filters"
+        "--source",
+        choices=["colour", "geometry"],
+        default="colour",
+        help="image the bank filters (default: %(default)s)",
     )
-    p.add_argument("--k", type=positive_int, default=64, help="number of textons")
     p.add_argument(
-        "--pixels", type=positive_int, default=2000, help="random pixels sampled per frame"
+        "--k", type=positive_int, default=64, help="number of textons (default: %(default)s)"
+    )
+    p.add_argument(
+        "--pixels",
+        type=positive_int,
+        default=2000,
+        help="random pixels sampled per frame (default: %(default)s)",
     )
     p.add_argument("-o", "--output", required=True, type=Path, help="codebook file (.npz)")
     p.set_defaults(func=cmd_textons)

@@ -125,6 +125,8 @@ def add_commands(sub, parents) -> None:
         ],
         help="train, learn a policy and report on the bundled sample (a few minutes)",
     )
-    p.add_argument("--out", type=Path, default=Path("rlseg-demo"), help="output folder")
+    p.add_argument(
+        "--out", type=Path, default=Path("rlseg-demo"), help="output folder (default: %(default)s)"
+    )
     p.add_argument("--models", type=Path, help="models folder (default OUT/models)")
     p.set_defaults(func=cmd_demo, cache=None, fold_models=None)

@@ -191,7 +191,8 @@ def add_commands(sub, parents) -> None:
         "--reward",
         choices=["total", "improvement"],
         default="improvement",
-        help="reward per learning step: the score's improvement, or the score (the paper's)",
+        help="reward per learning step: the score's improvement, or the score (the paper's; "
+        "default: %(default)s)",
     )
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_train_policy)

@@ -1,6 +1,8 @@
+import argparse
 import json
 
 import cv2
+import pytest
 
 from rlseg_core.cli import build_parser, main
 from rlseg_core.cli import reproduce as reproduce_cli
@@ -19,6 +21,35 @@ def test_the_demo_runs_on_every_available_core_and_other_commands_on_one(monkeyp
     assert reproduce_cli.demo_config(parser.parse_args(["demo", "--jobs", "1"])).jobs == 1
     assert parser.parse_args(["train", "--models", "M"]).jobs == 1
     assert parser.parse_args(["features"]).jobs == 1
+
+
+def _options(parser, command=("rlseg",)):
+    """``(command, action)`` of every option of ``parser`` and of its sub-commands."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _options(sub, (*command, name))
+        else:
+            yield command, action
+
+
+def test_help_states_every_option_default_and_version_is_the_packages(capsys):
+    from rlseg_core import __version__
+
+    unstated = [
+        (" ".join(command), action.option_strings)
+        for command, action in _options(build_parser())
+        if action.default not in (None, False, argparse.SUPPRESS)
+        and "default" not in (action.help or "")
+    ]
+    assert unstated == []
+    for argv, shown in (
+        (["--version"], f"rlseg {__version__}"),
+        (["train", "--help"], "(default: loky)"),
+    ):
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        assert stop.value.code == 0 and shown in capsys.readouterr().out
 
 
 def test_plugins_json(capsys):
