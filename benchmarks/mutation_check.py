@@ -1,15 +1,19 @@
 """Mutation check: plausible one-line bugs put into the code one at a time; the tests must fail.
 
-Each mutant replaces one exact snippet of one file (it must occur exactly once), runs the
-test modules that should notice, and restores the file. A mutant is *killed* when pytest
-fails. Prints a table and writes JSON; it is developer tooling, not part of CI.
+The mutants are put into a temporary copy of the project's tracked files (and its compiled
+tree walk), never into the working tree: each replaces one exact snippet of one file of the
+copy (it must occur exactly once), runs the test modules that should notice, there, and
+restores the file. A mutant is *killed* when pytest fails. Prints a table and writes JSON; it
+is developer tooling, not part of CI.
 Run: ``python benchmarks/mutation_check.py [--only N,M]`` from the project root.
 """
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -664,11 +668,51 @@ MUTANTS = [
             "features_and_is_seeded"
         ],
     ),
+    (
+        "rlseg_core/segmenter/training.py",
+        "cut = [model.segment(f, mirror=m) for f, m in paired]",
+        "cut = [model.segment(f) for f, m in paired]",
+        [
+            "combine/test_flip_average.py::test_eval_binary_with_flip_averaging_scores_the_averaged_masks"
+        ],
+    ),
+    (
+        "rlseg_core/cli/train.py",
+        'return {k: 100 * v if k.startswith("jaccard_") else v for k, v in row.items()}',
+        'return {k: v if k.startswith("jaccard_") else v for k, v in row.items()}',
+        ["cli/test_cli.py::test_train_and_eval_binary"],
+    ),
+    (
+        "rlseg_core/combine/plan.py",
+        'policy is not None and not registry.host.get("policies", policy).needs_fitting',
+        'policy is not None and registry.host.get("policies", policy).needs_fitting',
+        [
+            "experiments/test_build_pack.py::test_a_scenes_policy_file_is_read_once_and_only_when_"
+            "it_is_asked_for"
+        ],
+    ),
 ]
 
 
-def run_mutant(index: int, file: str, old: str, new: str, tests: list[str], timeout: float) -> dict:
-    path = ROOT / file
+def tree_copy(into: Path) -> Path:
+    """Copy the files git tracks under :data:`ROOT` (as they are in the working tree) and the
+    compiled tree walk into ``into``; the copy's root."""
+    listed = subprocess.run(
+        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split("\0")
+    built = [p.relative_to(ROOT) for p in (ROOT / "rlseg_core" / "segmenter").glob("_treewalk*.so")]
+    for name in [Path(n) for n in listed if n] + built:
+        if (ROOT / name).is_file():
+            (into / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, into / name)
+    return into
+
+
+def run_mutant(
+    index: int, file: str, old: str, new: str, tests: list[str], timeout: float, root: Path
+) -> dict:
+    """Put one mutant into the copy at ``root``, run its ``tests`` there and restore the file."""
+    path = root / file
     original = path.read_text()
     if original.count(old) != 1:
         return {
@@ -692,7 +736,7 @@ def run_mutant(index: int, file: str, old: str, new: str, tests: list[str], time
             *[f"tests/{t}" for t in tests],
         ]
         try:
-            done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+            done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=timeout)
             killed = done.returncode != 0
             status = "killed" if killed else "survived"
         except subprocess.TimeoutExpired:
@@ -710,6 +754,30 @@ def run_mutant(index: int, file: str, old: str, new: str, tests: list[str], time
     }
 
 
+def _run(chosen, modules: list[str], root: Path, timeout: float) -> list[dict]:
+    """Run the unmutated ``modules`` in the copy at ``root`` (they must pass), then each chosen
+    mutant."""
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+    baseline = subprocess.run(
+        [*cmd, *[f"tests/{t}" for t in modules]],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    if baseline.returncode != 0:
+        sys.exit(
+            f"the unmutated code fails {', '.join(modules)}; fix that "
+            f"first:\n{baseline.stdout[-2000:]}"
+        )
+    rows = []
+    for i in chosen:
+        row = run_mutant(i, *MUTANTS[i], timeout=timeout, root=root)
+        rows.append(row)
+        print(f"mutant {i} ({row['file']}): {row['status']} in {row['seconds']} s", flush=True)
+    return rows
+
+
 def main():
     import argparse
 
@@ -722,31 +790,8 @@ def main():
     args = p.parse_args()
     chosen = [int(i) for i in args.only.split(",")] if args.only else range(len(MUTANTS))
     modules = sorted({t for i in chosen for t in MUTANTS[i][3]})
-    baseline = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pytest",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-            *[f"tests/{t}" for t in modules],
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=args.timeout,
-    )
-    if baseline.returncode != 0:
-        sys.exit(
-            f"the unmutated code fails {', '.join(modules)}; fix that "
-            f"first:\n{baseline.stdout[-2000:]}"
-        )
-    rows = []
-    for i in chosen:
-        row = run_mutant(i, *MUTANTS[i], timeout=args.timeout)
-        rows.append(row)
-        print(f"mutant {i} ({row['file']}): {row['status']} in {row['seconds']} s", flush=True)
+    with tempfile.TemporaryDirectory(prefix="rlseg-mutants-") as folder:
+        rows = _run(chosen, modules, tree_copy(Path(folder)), args.timeout)
     killed = sum(r["killed"] for r in rows)
     print_table(rows, ["mutant", "file", "status", "seconds"])
     print(f"killed {killed} of {len(rows)} ({100 * killed / max(len(rows), 1):.0f}%)")
