@@ -2,8 +2,22 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
+
+
+class _Recorded:
+    """Picklable job: ``function(item)`` and the warnings it raised (in a worker, where they
+    would otherwise be printed in the worker's own form)."""
+
+    def __init__(self, function: Callable):
+        self.function = function
+
+    def __call__(self, item) -> tuple[Any, list[warnings.WarningMessage]]:
+        with warnings.catch_warnings(record=True) as caught:
+            result = self.function(item)
+        return result, caught
 
 
 def parallel_map(
@@ -13,7 +27,8 @@ def parallel_map(
 
     Runs through :class:`joblib.Parallel`, so wrapping the call in
     ``joblib.parallel_config(backend="dask")`` (or ``"ray"``) sends the work to a cluster.
-    A progress bar counts finished items.
+    A progress bar counts finished items. Warnings raised in a worker are raised again in the
+    caller's process, as each item finishes, so its filters and display apply to them.
     """
     # imported when first needed: joblib costs 70 ms, tqdm.auto (with asyncio) 60 ms, and
     # loading models to segment a frame needs neither
@@ -24,6 +39,11 @@ def parallel_map(
     if jobs == 1:
         return [function(item) for item in tqdm(items, desc=desc, disable=not progress)]
     results = Parallel(n_jobs=jobs, return_as="generator")(
-        delayed(function)(item) for item in items
+        delayed(_Recorded(function))(item) for item in items
     )
-    return list(tqdm(results, total=len(items), desc=desc, disable=not progress))
+    out = []
+    for result, caught in tqdm(results, total=len(items), desc=desc, disable=not progress):
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        out.append(result)
+    return out

@@ -67,9 +67,11 @@ def main(argv=None) -> int:
 
 
 def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """Print a warning as one line, ``rlseg: warning: MESSAGE`` (the signature of
-    :func:`warnings.showwarning`)."""
-    print(f"rlseg: warning: {message}", file=file or sys.stderr)
+    """Print a warning as one line, ``rlseg: warning: MESSAGE``, on a line of its own above any
+    progress bar (the signature of :func:`warnings.showwarning`)."""
+    from tqdm import tqdm  # imported when a warning is shown
+
+    tqdm.write(f"rlseg: warning: {message}", file=file or sys.stderr)
 
 
 def describe_error(exc: Exception) -> tuple[str, int]:

@@ -229,6 +229,22 @@ def test_a_frame_without_depth_warns_in_one_line_naming_its_file(
     assert "rlseg: warning" not in capsys.readouterr().err
 
 
+def test_frames_without_depth_warn_in_one_line_from_parallel_workers_too(
+    capsys, tmp_path, sample_path
+):
+    folder = copy_sample(sample_path, tmp_path, frames=("0003", "0060"))
+    for fid in ("0003", "0060"):
+        cv2.imwrite(str(folder / "depth" / f"{fid}.png"), np.zeros((240, 320), np.uint16))
+    argv = ["features", folder, "--cache", tmp_path / "cache", "--jobs", "2"]
+    code, _, err = run(capsys, *argv)
+    warned = [line for line in err.splitlines() if "warning" in line]
+    assert code == 0 and len(warned) == 4  # two warnings for each frame
+    for fid in ("0003", "0060"):
+        assert f"rlseg: warning: {folder / 'rgb' / fid}.jpg: too little valid depth" in err
+    assert all(line.startswith("rlseg: warning: ") for line in warned)
+    assert "RuntimeWarning" not in err
+
+
 def test_data_info_reports_missing_and_mis_sized_files(capsys, tmp_path, sample_path):
     root = copy_sample(sample_path, tmp_path)
     (root / "depth" / "0003.png").unlink()

@@ -1,0 +1,29 @@
+"""The parallel map: results in order, and warnings raised in workers raised again in the
+caller."""
+
+import warnings
+
+import pytest
+
+from rlseg_core.parallel import parallel_map
+
+
+def _square_warning_on_odd(i: int) -> int:
+    if i % 2:
+        warnings.warn(f"item {i}: odd", RuntimeWarning, stacklevel=1)
+    return i * i
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_results_keep_their_order_and_workers_warnings_reach_the_caller(jobs):
+    with pytest.warns(RuntimeWarning) as caught:
+        out = parallel_map(_square_warning_on_odd, range(7), jobs=jobs, progress=False)
+    assert out == [0, 1, 4, 9, 16, 25, 36]
+    assert [str(w.message) for w in caught] == ["item 1: odd", "item 3: odd", "item 5: odd"]
+
+
+def test_the_callers_filters_apply_to_workers_warnings():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("ignore", RuntimeWarning)
+        assert parallel_map(_square_warning_on_odd, [1, 2], jobs=2, progress=False) == [1, 4]
+    assert caught == []
