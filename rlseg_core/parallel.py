@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
+import threading
 import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
 
 
 class _Recorded:
-    """Picklable job: ``function(item)`` and the warnings it raised (in a worker, where they
-    would otherwise be printed in the worker's own form)."""
+    """Picklable job: ``function(item)`` and the warnings it raised in a worker process, where
+    they would otherwise be printed in the worker's own form. Run in a thread (a threading
+    backend, or a cluster's worker threads) it records none, as recording swaps the process's
+    warning state, which is not safe while other threads run."""
 
     def __init__(self, function: Callable):
         self.function = function
 
     def __call__(self, item) -> tuple[Any, list[warnings.WarningMessage]]:
+        if threading.current_thread() is not threading.main_thread():
+            return self.function(item), []
         with warnings.catch_warnings(record=True) as caught:
             result = self.function(item)
         return result, caught

@@ -1,14 +1,17 @@
 """The parallel map: results in order, and warnings raised in workers raised again in the
 caller."""
 
+import time
 import warnings
+from functools import partial
 
 import pytest
 
 from rlseg_core.parallel import parallel_map
 
 
-def _square_warning_on_odd(i: int) -> int:
+def _square_warning_on_odd(i: int, pause: float = 0.0) -> int:
+    time.sleep(pause)  # lets threads overlap
     if i % 2:
         warnings.warn(f"item {i}: odd", RuntimeWarning, stacklevel=1)
     return i * i
@@ -27,3 +30,15 @@ def test_the_callers_filters_apply_to_workers_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         assert parallel_map(_square_warning_on_odd, [1, 2], jobs=2, progress=False) == [1, 4]
     assert caught == []
+
+
+def test_a_threading_backend_leaves_the_callers_warning_state_alone():
+    from joblib import parallel_config
+
+    before = warnings.showwarning
+    with pytest.warns(RuntimeWarning) as caught, parallel_config(backend="threading"):
+        slow = partial(_square_warning_on_odd, pause=0.02)
+        out = parallel_map(slow, range(40), jobs=4, progress=False)
+    assert out == [i * i for i in range(40)] and warnings.showwarning is before
+    expected = sorted(f"item {i}: odd" for i in range(1, 40, 2))
+    assert sorted(str(w.message) for w in caught) == expected
