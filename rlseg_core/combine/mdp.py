@@ -8,7 +8,6 @@ mask's components once ``i`` has been taken, and its prior ``P(B_i^prior)`` befo
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -16,11 +15,12 @@ import numpy as np
 
 from rlseg_core.combine.canvas import Canvas
 from rlseg_core.combine.scenario import Scenario
-from rlseg_core.errors import ParameterError, RlsegError
+from rlseg_core.errors import RlsegError
 from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components
 from rlseg_core.segmenter.crf import shift_probability
+from rlseg_core.segmenter.training import segment_frame
 
 
 @dataclass
@@ -72,15 +72,7 @@ def observe(
     masks, probs, prior, present, ids, shifts, posteriors = {}, {}, {}, {}, {}, {}, {}
     component_presence = {}
     for name, model in models.items():
-        if mirror is None:
-            mask, prob = model.segment(features)
-        elif "mirror" in inspect.signature(model.segment).parameters:
-            mask, prob = model.segment(features, mirror=mirror)
-        else:
-            raise ParameterError(
-                f"category '{name}': its segmenter '{model.name}' cannot average a frame with "
-                "its mirror (its segment() takes no mirror=); segment without flip averaging"
-            )
+        mask, prob = segment_frame(name, model, features, mirror)
         p = model.presence(features, mask, prob)
         masks[name], probs[name], prior[name], present[name] = mask, prob, p["prior"], p["present"]
         component_presence[name] = region_presence(features, mask, p["components"])

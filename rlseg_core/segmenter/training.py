@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import inspect
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
@@ -241,6 +242,22 @@ def load_models(
     return {n: load_segmenter(registry, models_dir, n, extractor) for n in names}
 
 
+def segment_frame(
+    name: str, model, features: FrameFeatures, mirror: FrameFeatures | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(mask, prob)`` of category ``name``'s ``model`` on a frame, flip-averaged with the
+    frame's ``mirror`` if given (refused for a segmenter whose ``segment()`` takes no
+    ``mirror=``)."""
+    if mirror is None:
+        return model.segment(features)
+    if "mirror" not in inspect.signature(model.segment).parameters:
+        raise ParameterError(
+            f"category '{name}': its segmenter '{model.name}' cannot average a frame with "
+            "its mirror (its segment() takes no mirror=); segment without flip averaging"
+        )
+    return model.segment(features, mirror=mirror)
+
+
 def binary_masks(
     models: dict,
     frames: Sequence[FrameFeatures],
@@ -252,7 +269,7 @@ def binary_masks(
     paired = with_mirrors(frames, mirrors)
     out = {}
     for name, model in models.items():
-        cut = [model.segment(f, mirror=m) for f, m in paired]
+        cut = [segment_frame(name, model, f, m) for f, m in paired]
         out[name] = ([prob > 0.5 for _, prob in cut], [mask for mask, _ in cut])
     return out
 

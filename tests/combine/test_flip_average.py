@@ -12,7 +12,7 @@ from rlseg_core.cli import main
 from rlseg_core.combine.mdp import observe
 from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import from_mirror
-from rlseg_core.segmenter.training import load_models
+from rlseg_core.segmenter.training import evaluate_binary, load_models
 
 
 def test_a_mirrored_frame_flips_every_array_and_the_principal_point(sample):
@@ -61,13 +61,20 @@ def test_the_averaged_unary_lies_between_the_frames_and_its_mirrors(
 def test_a_segmenter_without_mirror_support_is_refused_by_name(test_features, registry, cache):
     class Plain:
         name = "plain"
+        category = registry.category("chair")
 
         def segment(self, features):
-            raise AssertionError("not to be called with a mirror asked for")
+            mask = np.zeros(features.n_regions, bool)
+            return mask, np.zeros(features.n_regions)
 
     f = test_features[0]
     with pytest.raises(ParameterError, match="category 'chair': its segmenter 'plain'"):
         observe(f, {"chair": Plain()}, mirror=f)
+    with pytest.raises(ParameterError, match="category 'chair': its segmenter 'plain'"):
+        evaluate_binary({"chair": Plain()}, [f], mirrors=[f])
+    # without flip averaging it is scored as any segmenter
+    (row,) = evaluate_binary({"chair": Plain()}, [f])
+    assert row["category"] == "chair" and row["jaccard_crf"] == 0.0
 
 
 def test_the_api_flip_averages_when_asked_and_is_deterministic(sample, scene_models):
