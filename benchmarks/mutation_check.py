@@ -654,9 +654,9 @@ MUTANTS = [
         ["combine/test_flip_average.py"],
     ),
     (
-        "rlseg_core/combine/mdp.py",
-        "mask, prob = model.segment(features, mirror=mirror)",
-        "mask, prob = model.segment(features)",
+        "rlseg_core/segmenter/training.py",
+        "return model.segment(features, mirror=mirror)",
+        "return model.segment(features)",
         ["combine/test_flip_average.py"],
     ),
     (
@@ -670,8 +670,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/segmenter/training.py",
-        "cut = [model.segment(f, mirror=m) for f, m in paired]",
-        "cut = [model.segment(f) for f, m in paired]",
+        "cut = [segment_frame(name, model, f, m) for f, m in paired]",
+        "cut = [segment_frame(name, model, f, None) for f, m in paired]",
         [
             "combine/test_flip_average.py::test_eval_binary_with_flip_averaging_scores_the_averaged_masks"
         ],
