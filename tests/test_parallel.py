@@ -26,10 +26,12 @@ def test_results_keep_their_order_and_workers_warnings_reach_the_caller(jobs):
 
 
 def test_the_callers_filters_apply_to_workers_warnings():
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(RuntimeWarning, match="item 1: odd"):
+            parallel_map(_square_warning_on_odd, [1, 2], jobs=2, progress=False)
         warnings.simplefilter("ignore", RuntimeWarning)
         assert parallel_map(_square_warning_on_odd, [1, 2], jobs=2, progress=False) == [1, 4]
-    assert caught == []
 
 
 def test_a_threading_backend_leaves_the_callers_warning_state_alone():
