@@ -21,6 +21,9 @@ from common import print_table, save
 
 ROOT = Path(__file__).resolve().parent.parent
 
+#: How the tests are run, in the copy of the tree.
+PYTEST = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+
 SCALE_TEST = (
     "segmenter/test_segmenters.py::"
     "test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segments_with"
@@ -725,16 +728,7 @@ def run_mutant(
     start = time.perf_counter()
     try:
         path.write_text(original.replace(old, new))
-        cmd = [
-            sys.executable,
-            "-m",
-            "pytest",
-            "-x",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-            *[f"tests/{t}" for t in tests],
-        ]
+        cmd = [*PYTEST, "-x", *[f"tests/{t}" for t in tests]]
         try:
             done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=timeout)
             killed = done.returncode != 0
@@ -757,9 +751,8 @@ def run_mutant(
 def _run(chosen, modules: list[str], root: Path, timeout: float) -> list[dict]:
     """Run the unmutated ``modules`` in the copy at ``root`` (they must pass), then each chosen
     mutant."""
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
     baseline = subprocess.run(
-        [*cmd, *[f"tests/{t}" for t in modules]],
+        [*PYTEST, *[f"tests/{t}" for t in modules]],
         cwd=root,
         capture_output=True,
         text=True,
