@@ -694,6 +694,18 @@ MUTANTS = [
             "it_is_asked_for"
         ],
     ),
+    (
+        "rlseg_core/segmenter/presence.py",
+        'return fit(0.5 / counts[y]), "balanced"',
+        "raise",
+        ["segmenter/test_presence.py"],
+    ),
+    (
+        "rlseg_core/segmenter/presence.py",
+        'return fit(None), "uniform"',
+        'return fit(0.5 / np.bincount(y, minlength=2)[y]), "uniform"',
+        ["segmenter/test_presence.py"],
+    ),
 ]
 
 

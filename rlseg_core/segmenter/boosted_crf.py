@@ -42,6 +42,7 @@ from rlseg_core.segmenter.manifest_fields import (
 from rlseg_core.segmenter.presence import (
     component_features,
     component_targets,
+    fit_presence_classifier,
     prior_probability,
 )
 from rlseg_core.segmenter.trees import TreeEnsemble
@@ -761,10 +762,7 @@ class BoostedCRFSegmenter:
 
     def _fit_presence(self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]):
         """RUSBoost on the connected components of the held-out CRF masks, given the held-out
-        frames' unary ``probs`` (None if one class only)."""
-        from imblearn.ensemble import RUSBoostClassifier
-        from sklearn.tree import DecisionTreeClassifier
-
+        frames' unary ``probs`` (None if one class only or no fit is better than chance)."""
         cid = self.category.class_id
         feats, targets = [], []
         for f, unary in zip(hold, probs, strict=True):
@@ -782,16 +780,16 @@ class BoostedCRFSegmenter:
         )
         if len(np.unique(y)) < 2 or min(y.sum(), len(y) - y.sum()) < 2:
             return None
-        model = RUSBoostClassifier(
-            DecisionTreeClassifier(max_depth=2),
-            n_estimators=self.params["presence_estimators"],
-            random_state=self.params["seed"],
-        )
         try:
-            return TreeEnsemble.from_estimator(model.fit(X, y))
-        except ValueError as exc:  # a first round no better than chance: no usable classifier
+            model, weights = fit_presence_classifier(
+                X, y, self.params["presence_estimators"], self.params["seed"]
+            )
+        except ValueError as exc:  # no fit better than chance: no usable classifier
             self.metrics_["presence_fallback"] = str(exc)
             return None
+        if weights != "uniform":
+            self.metrics_["presence_weights"] = weights
+        return TreeEnsemble.from_estimator(model)
 
     # -- storage ----------------------------------------------------------------------------
     def save(self, folder: str | Path, feature_hash: str, fingerprint: str) -> None:

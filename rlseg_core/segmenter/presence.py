@@ -1,6 +1,7 @@
 """Object presence from the connected components of a predicted region mask.
 
-``P(B | CC_j)`` comes from a RUSBoost classifier (imbalanced-learn) on component features;
+``P(B | CC_j)`` comes from a RUSBoost classifier (imbalanced-learn) on component features
+(:func:`fit_presence_classifier`);
 ``P(B | O)`` is the maximum over components, and the prior ``P(B_prior)`` the mean unary
 probability of the components over ``min_prior_px`` pixels.
 """
@@ -54,3 +55,29 @@ def prior_probability(
     mean_p, size = group_mean(comp[inside], prob[inside], k, w)
     big = size > min_prior_px
     return float(mean_p[big].mean()) if big.any() else 0.0
+
+
+def fit_presence_classifier(X: np.ndarray, y: np.ndarray, n_estimators: int, seed: int):
+    """``(model, weights)``: RUSBoost with depth-2 trees fitted to components ``X`` with
+    targets ``y``, and the initial sample weights it took.
+
+    RUSBoost fits each tree on a balanced under-sample but scores it, as AdaBoost does, on
+    every component. With uniform weights and few positives, a first tree that finds the
+    positives errs on more than half of the weight and is refused; the fit is then made
+    again with each class's initial weights summing to one half (``weights`` is
+    ``"balanced"``, else ``"uniform"``). Raises ValueError if that fails too.
+    """
+    from imblearn.ensemble import RUSBoostClassifier
+    from sklearn.tree import DecisionTreeClassifier
+
+    def fit(sample_weight):
+        model = RUSBoostClassifier(
+            DecisionTreeClassifier(max_depth=2), n_estimators=n_estimators, random_state=seed
+        )
+        return model.fit(X, y, sample_weight=sample_weight)
+
+    try:
+        return fit(None), "uniform"
+    except ValueError:
+        counts = np.bincount(y, minlength=2).astype(np.float64)
+        return fit(0.5 / counts[y]), "balanced"
