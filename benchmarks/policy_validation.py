@@ -51,6 +51,10 @@ VARIANTS = {
     "lspi, scene-like frames (share 0.5)": ({"scene_share": 0.5}, None),
     "lspi, scene-like frames (share 0.3)": ({"scene_share": 0.3}, None),
     "lspi, scene-like frames (share 0.7)": ({"scene_share": 0.7}, None),
+    "lspi, ridge 0.01": ({"ridge": 0.01}, None),
+    "lspi, ridge 0.1": ({"ridge": 0.1}, None),
+    "lspi, ridge 1": ({"ridge": 1.0}, None),
+    "lspi, ridge 10": ({"ridge": 10.0}, None),
 }
 
 #: The fewest scene-like frames :func:`scene_like` keeps.

@@ -462,9 +462,7 @@ class BoostedCRFSegmenter:
     ) -> np.ndarray:
         """``P(B | CC_j)`` of each component (at least one)."""
         cf = component_features(features, comp, prob)
-        if (
-            self.presence_ is None
-        ):  # too few or inseparable held-out components: mean probability instead
+        if self.presence_ is None:  # too few or inseparable components: their mean probability
             return cf[:, -3].astype(np.float64)
         return self.presence_.predict_proba(cf)
 
