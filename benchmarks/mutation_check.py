@@ -706,6 +706,15 @@ MUTANTS = [
         'return fit(0.5 / np.bincount(y, minlength=2)[y]), "uniform"',
         ["segmenter/test_presence.py"],
     ),
+    (
+        "rlseg_core/cli/train.py",
+        "mirrors = mirror_features(args, cache, dataset)",
+        "mirrors = None",
+        [
+            "combine/test_flip_average.py::test_train_policy_learns_from_the_scenes_frames_flip_"
+            "averaged_when_asked"
+        ],
+    ),
 ]
 
 

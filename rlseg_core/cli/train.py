@@ -119,7 +119,9 @@ def cmd_train_policy(args) -> int:
     dataset = open_selection(args, registry, args.split, args.scene)
     cache = open_cache(args, registry)
     models = load_models(registry, models_folder(args.models), scenario.names, cache.extractor)
-    observations = observe_frames(cache.load_all(dataset, jobs=args.jobs), models, jobs=args.jobs)
+    frames = cache.load_all(dataset, jobs=args.jobs)
+    mirrors = mirror_features(args, cache, dataset)
+    observations = observe_frames(frames, models, jobs=args.jobs, mirrors=mirrors)
     summary = {}
     if args.folds > 1:
         others = [p for p in SCENE_POLICIES if p != args.policy]
@@ -135,7 +137,7 @@ def cmd_train_policy(args) -> int:
             summary[name] = result[name]["curve"]
     policy = make_policy(registry, args.policy, scenario).fit(observations)
     frame_ids = [o.features.frame_id for o in observations]
-    extra = {"cross_validation": summary, "frames": frame_ids}
+    extra = {"cross_validation": summary, "frames": frame_ids, "flip_average": args.flip_average}
     save_policy(args.output, policy, scene=args.scene, extra=extra)
     if policy.weights is not None:
         plot_policy_weights(Path(args.output).with_suffix(".png"), policy.weights, scenario.actions)
@@ -194,5 +196,6 @@ def add_commands(sub, parents) -> None:
         help="reward per learning step: the score's improvement, or the score (the paper's; "
         "default: %(default)s)",
     )
+    add_flip_average_option(p, "(learn from the masks segment --flip-average lays)")
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_train_policy)

@@ -128,3 +128,41 @@ def test_eval_binary_with_flip_averaging_scores_the_averaged_masks(
             100 * pooled_jaccard(frames, plain_crf, cid)
         )
     assert flipped["categories"] != plain["categories"]
+
+
+def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
+    capsys, tmp_path, sample_path, sample, scene_models, cache, registry
+):
+    from rlseg_core.combine.policy import load_policy
+    from rlseg_core.combine.scenario import scenario_for
+    from rlseg_core.experiments.scenes import cross_validate, observe_frames
+
+    actions = ["sofa", "table", "chair", "pillow"]
+    argv = ["train-policy", str(sample_path), "--models", str(scene_models)]
+    argv += ["--cache", str(cache.folder.parent), "--scene", "living_room"]
+    argv += ["--labels", ",".join(actions), "--folds", "2"]
+    files = {}
+    for flip in (False, True):
+        files[flip] = tmp_path / f"policy_{flip}.json"
+        assert main([*argv, "-o", str(files[flip])] + ["--flip-average"] * flip) == 0
+        assert f"written to {files[flip]}" in capsys.readouterr().out
+    scene = [f for f in sample.subset("test") if f.scene == "living_room"]
+    frames = [cache.get(f) for f in scene]
+    models = load_models(
+        registry, scene_models, ["wall", "floor", "ceiling", *actions], cache.extractor
+    )
+    scenario = scenario_for(
+        registry, registry.choose(labels=",".join(actions), scene="living_room")
+    )
+    for flip, path in files.items():
+        policy, data = load_policy(path, registry, scenario.actions)
+        assert policy.name == "lspi" and policy.weights is not None
+        assert data["flip_average"] is flip
+        assert data["frames"] == [f.frame_id for f in frames] and len(frames) == 8
+        mirrors = [cache.get(f.mirrored()) for f in scene] if flip else None
+        observed = observe_frames(frames, models, progress=False, mirrors=mirrors)
+        expected = cross_validate(registry, scenario, observed, list(data["cross_validation"]), 2)
+        for name, curve in data["cross_validation"].items():
+            assert curve == pytest.approx(expected[name]["curve"])
+    plain, flipped = (load_policy(files[f], registry)[1] for f in (False, True))
+    assert plain["cross_validation"] != flipped["cross_validation"]
