@@ -122,22 +122,22 @@ def score_combination(
 
 
 def fold_setup(args):
-    """``(registry, cache, train frames, folds)`` of a fold-model benchmark's arguments."""
+    """``(registry, cache, train split, its frames' features, folds)`` of a fold-model
+    benchmark's arguments."""
     registry = Registry()
-    dataset = open_dataset(args.data, registry.host)
+    train = open_dataset(args.data, registry.host).subset("train")
     cache = FeatureCache(args.cache, make_extractor(registry))
-    frames = cache.load_all(dataset.subset("train"), progress=False)
-    return registry, cache, frames, validation_folds(frames, args.folds)
+    frames = cache.load_all(train, progress=False)
+    return registry, cache, train, frames, validation_folds(frames, args.folds)
 
 
-def train_mirrors(args, registry, cache, frames) -> dict | None:
-    """With ``--flip-average``, the features of the left-right mirror of every train frame of
-    ``frames`` (:func:`fold_setup`'s, in the split's order) by the frame's content key
+def train_mirrors(args, cache, train, frames) -> dict | None:
+    """With ``--flip-average``, the features of the left-right mirror of every frame of the
+    ``train`` split (whose features are ``frames``, in its order) by the frame's content key
     (computed into the cache when missing); else None."""
     if not getattr(args, "flip_average", False):
         return None
-    dataset = open_dataset(args.data, registry.host).subset("train")
-    mirrors = cache.load_all(dataset.mirrored(), jobs=args.jobs)
+    mirrors = cache.load_all(train.mirrored(), jobs=args.jobs)
     return {f.content_key: m for f, m in zip(frames, mirrors, strict=True)}
 
 
@@ -159,7 +159,7 @@ def fold_observations(args):
     """``(registry, splits, names, observations)`` of :func:`add_fold_arguments`' options: the
     laid categories (the background first) and every train frame's cross-fitted observation,
     split by split."""
-    registry, cache, frames, splits = fold_setup(args)
+    registry, cache, train, frames, splits = fold_setup(args)
     chosen = laid_names(
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
     )
@@ -171,7 +171,7 @@ def fold_observations(args):
         names,
         args.models_root,
         jobs=args.jobs,
-        mirrors=train_mirrors(args, registry, cache, frames),
+        mirrors=train_mirrors(args, cache, train, frames),
     )
     return registry, splits, names, observations
 

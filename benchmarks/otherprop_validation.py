@@ -107,7 +107,7 @@ def main():
         "--otherprop-root", type=Path, required=True, help="otherprop's fold models (reused)"
     )
     args = p.parse_args()
-    registry, cache, frames, splits = fold_setup(args)
+    registry, cache, _, frames, splits = fold_setup(args)
     trained = laid_names(
         registry, cache.extractor.feature_names, splits, registry.choose(args.categories)
     )

@@ -147,7 +147,7 @@ def main():
     )
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
-    registry, cache, frames, splits = fold_setup(args)
+    registry, cache, _, frames, splits = fold_setup(args)
     scenes = args.scenes.split(",") if args.scenes else list(registry.config.scenes)
     names = scenario_for(registry, registry.select(registry.scene_categories())).names
     observations = cross_fitted_observations(

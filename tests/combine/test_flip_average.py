@@ -148,12 +148,10 @@ def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
         assert f"written to {files[flip]}" in capsys.readouterr().out
     scene = [f for f in sample.subset("test") if f.scene == "living_room"]
     frames = [cache.get(f) for f in scene]
-    models = load_models(
-        registry, scene_models, ["wall", "floor", "ceiling", *actions], cache.extractor
-    )
     scenario = scenario_for(
         registry, registry.choose(labels=",".join(actions), scene="living_room")
     )
+    models = load_models(registry, scene_models, scenario.names, cache.extractor)
     for flip, path in files.items():
         policy, data = load_policy(path, registry, scenario.actions)
         assert policy.name == "lspi" and policy.weights is not None
