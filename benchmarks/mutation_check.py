@@ -715,6 +715,30 @@ MUTANTS = [
             "averaged_when_asked"
         ],
     ),
+    (
+        "rlseg_core/config/parameters.py",
+        "above = low is None or (value > low if low_open else value >= low)",
+        "above = low is None or (value >= low if low_open else value > low)",
+        ["config/test_parameters.py"],
+    ),
+    (
+        "rlseg_core/config/parameters.py",
+        "if not _is_integer(value) or",
+        "if not isinstance(value, numbers.Integral) or",
+        ["config/test_parameters.py"],
+    ),
+    (
+        "rlseg_core/config/registry.py",
+        "if key in out:",
+        "if False:",
+        ["config/test_parameters.py"],
+    ),
+    (
+        "rlseg_core/segmenter/training.py",
+        "own = exc.parameter in category.params",
+        "own = False",
+        ["config/test_parameters.py"],
+    ),
 ]
 
 

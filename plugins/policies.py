@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
 
 import numpy as np
 
-from rlseg_core.combine.lspi import LSPIParams, greedy, lspi
+from rlseg_core.combine.lspi import SETTINGS, LSPIParams, greedy, lspi
 from rlseg_core.combine.mdp import Episode, Observation, block_size
 from rlseg_core.combine.policy import Policy, allowed_actions, evaluate
+from rlseg_core.config.parameters import checked_parameters, flag, number
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.plugin.spec import hookimpl
 
@@ -159,26 +159,17 @@ class LSPIPolicy(Policy):
     name = "lspi"
     needs_fitting = True
 
-    def __init__(
-        self,
-        scenario,
-        seed: int = 0,
-        *,
-        test_epsilon: float = 0.0,
-        select_bias: bool = False,
-        **lspi_params,
-    ):
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        **SETTINGS,
+        "test_epsilon": (0.0, number(0, 1)),
+        "select_bias": (False, flag()),
+    }
+
+    def __init__(self, scenario, seed: int = 0, **params):
         super().__init__(scenario, seed)
-        learning = LSPIParams.checked(**lspi_params)
-        self.params = {
-            **asdict(learning),
-            "test_epsilon": float(test_epsilon),
-            "select_bias": bool(select_bias),
-        }
-        if not 0 <= self.params["test_epsilon"] <= 1:
-            raise ParameterError("lspi policy: test_epsilon must lie in [0, 1]")
-        bias = learning.bias
-        self.weights = np.zeros(scenario.k * block_size(scenario.k, bias))
+        self.params = checked_parameters("lspi policy", params, self.PARAMETERS)
+        self.weights = np.zeros(scenario.k * block_size(scenario.k, self.params["bias"]))
         self.history: list[dict] = []
 
     def fit(self, observations):

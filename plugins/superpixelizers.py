@@ -7,9 +7,10 @@ from dataclasses import asdict
 
 import numpy as np
 
+from rlseg_core.config.parameters import checked_parameters, integer, number
 from rlseg_core.errors import FrameError
 from rlseg_core.geometry.gravity import Geometry
-from rlseg_core.geometry.planes import PlaneParams, find_planes
+from rlseg_core.geometry.planes import PLANE_SETTINGS, PlaneParams, find_planes
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.regions.features import RegionContext
@@ -53,9 +54,17 @@ class SlicSuperpixels:
         SLIC's k-means iterations.
     """
 
-    def __init__(self, n_segments: int = 400, compactness: float = 10.0, slic_iterations: int = 5):
-        self.n_segments, self.compactness = int(n_segments), float(compactness)
-        self.slic_iterations = int(slic_iterations)
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "n_segments": (400, integer(1)),
+        "compactness": (10.0, number(0, low_open=True)),
+        "slic_iterations": (5, integer(1)),
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("superpixelizer 'slic'", params, self.PARAMETERS)
+        self.n_segments, self.compactness = p["n_segments"], p["compactness"]
+        self.slic_iterations = p["slic_iterations"]
 
     @property
     def config(self) -> dict:
@@ -104,21 +113,19 @@ class VariegatedSuperpixels(SlicSuperpixels):
     warning.
     """
 
-    def __init__(
-        self,
-        n_segments: int = 400,
-        compactness: float = 10.0,
-        slic_iterations: int = 5,
-        merge_colour: float = 3.5,
-        min_region_px: int = 20,
-        **plane_params,
-    ):
-        super().__init__(n_segments, compactness, slic_iterations)
-        self.merge_colour, self.min_region_px = float(merge_colour), int(min_region_px)
-        try:
-            self.plane_params = PlaneParams(**plane_params)
-        except TypeError as exc:
-            raise FrameError(f"variegated superpixelizer: bad plane parameter ({exc})") from None
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        **SlicSuperpixels.PARAMETERS,
+        "merge_colour": (3.5, number(0)),
+        "min_region_px": (20, integer(0)),
+        **PLANE_SETTINGS,
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("superpixelizer 'variegated'", params, self.PARAMETERS)
+        super().__init__(**{k: p[k] for k in SlicSuperpixels.PARAMETERS})
+        self.merge_colour, self.min_region_px = p["merge_colour"], p["min_region_px"]
+        self.plane_params = PlaneParams(**{k: p[k] for k in PLANE_SETTINGS})
 
     @property
     def config(self) -> dict:

@@ -45,7 +45,12 @@ class ModelError(RlsegError, ValueError):
 
 class ParameterError(RlsegError, ValueError):
     """An option or a plugin parameter is invalid: an unknown choice, out of range, or in
-    conflict with another."""
+    conflict with another. ``parameter`` names the one parameter at fault, where there is
+    one."""
+
+    def __init__(self, message: str, parameter: str | None = None):
+        super().__init__(message)
+        self.parameter = parameter
 
 
 class CacheError(RlsegError, ValueError):

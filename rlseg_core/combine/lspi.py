@@ -13,7 +13,7 @@ and stops after ``iterations`` or when the weights change by less than ``tol`` (
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -25,7 +25,7 @@ from rlseg_core.combine.mdp import (
     block_features,
     block_size,
 )
-from rlseg_core.errors import ParameterError
+from rlseg_core.config.parameters import dataclass_table, flag, integer, number
 
 
 @dataclass
@@ -162,17 +162,21 @@ class LSPIParams:
     bias: bool = False
     keep_best: bool = False
 
-    @classmethod
-    def checked(cls, **values) -> LSPIParams:
-        """Settings from plain values (each cast to its field's type), refused out of range."""
-        known = {f.name: type(f.default) for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ParameterError(f"lspi: unknown setting(s) {', '.join(unknown)}")
-        params = cls(**{k: known[k](v) for k, v in values.items()})
-        if not 0 <= params.gamma <= 1 or params.iterations < 1:
-            raise ParameterError("lspi: gamma must lie in [0, 1] and iterations be at least 1")
-        return params
+
+#: What each :class:`LSPIParams` setting accepts.
+SETTING_RULES = {
+    "gamma": number(0, 1),
+    "iterations": integer(1),
+    "epsilon": number(0, 1),
+    "epsilon_decay": number(0, 1),
+    "ridge": number(0),
+    "tol": number(0),
+    "bias": flag(),
+    "keep_best": flag(),
+}
+
+#: Every :class:`LSPIParams` setting with its default and what it accepts.
+SETTINGS = dataclass_table(LSPIParams, SETTING_RULES)
 
 
 def lspi(

@@ -88,9 +88,14 @@ def make_policy(
     registry's)."""
     cls = registry.host.get("policies", name)
     seed = registry.config.defaults["seed"] if seed is None else seed
-    params = {**registry.config.defaults["policy_params"].get(name, {}), **(params or {})}
+    given = params or {}
+    params = {**registry.config.defaults["policy_params"].get(name, {}), **given}
     try:
         return cls(scenario, seed=seed, **params)
+    except ParameterError as exc:
+        if exc.parameter in given:
+            raise
+        raise registry.config.locate(exc, "defaults", "policy_params", name) from None
     except TypeError as exc:
         raise ParameterError(f"policy '{name}': bad parameters {params}: {exc}") from None
 

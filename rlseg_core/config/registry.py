@@ -18,6 +18,7 @@ import yaml
 
 from rlseg_core.errors import (
     MissingRegistryError,
+    ParameterError,
     PluginError,
     RegistryError,
     UnknownNameError,
@@ -99,6 +100,15 @@ class RegistryConfig:
         dotted = ".".join(str(k) for k in key)
         return f"{self.path}, key '{dotted}'" + (f" (line {line})" if line else "")
 
+    def locate(self, error: ParameterError, *prefix) -> ParameterError:
+        """``error`` prefixed with the key under ``prefix`` that gave its parameter (or
+        ``prefix`` itself when it names none), where this file holds that key; else
+        ``error`` as it is (a value set in code or by a plugin)."""
+        key = prefix + ((error.parameter,) if error.parameter else ())
+        if key not in self.lines:
+            return error
+        return ParameterError(f"{self.where(*key)}: {error}", error.parameter)
+
     def class_id(self, name: str) -> int:
         """Id of the class called ``name`` (1-based); an unknown name is a
         :class:`RegistryError`."""
@@ -141,7 +151,7 @@ def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
         data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise RegistryError(f"{path}: not valid YAML: {exc}") from None
-    lines = _key_lines(node)
+    lines = _key_lines(node, path)
     return _parse(data, str(path), lines)
 
 
@@ -150,18 +160,24 @@ def config_from_dict(data: dict, name: str = "<dict>") -> RegistryConfig:
     return _parse(data, name, {})
 
 
-def _key_lines(node, prefix=()) -> dict[tuple, int]:
-    """Map each key path of a composed YAML document to its 1-based line number."""
+def _key_lines(node, path: Path, prefix=()) -> dict[tuple, int]:
+    """Map each key path of a composed YAML document to its 1-based line number, refusing a
+    key given twice in one mapping (YAML would keep the last silently)."""
     out: dict[tuple, int] = {}
     if isinstance(node, yaml.MappingNode):
         for key_node, value_node in node.value:
             key = prefix + (key_node.value,)
-            out[key] = key_node.start_mark.line + 1
-            out.update(_key_lines(value_node, key))
+            line = key_node.start_mark.line + 1
+            if key in out:
+                dotted = ".".join(str(k) for k in key)
+                first = "on the same line" if out[key] == line else f"first at line {out[key]}"
+                raise RegistryError(f"{path}, key '{dotted}' (line {line}): given twice ({first})")
+            out[key] = line
+            out.update(_key_lines(value_node, path, key))
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
             out[prefix + (i,)] = item.start_mark.line + 1
-            out.update(_key_lines(item, prefix + (i,)))
+            out.update(_key_lines(item, path, prefix + (i,)))
     return out
 
 

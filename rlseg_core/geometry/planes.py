@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from rlseg_core.config.parameters import dataclass_table, integer, number
 from rlseg_core.geometry.gravity import Geometry
 
 
@@ -39,6 +40,23 @@ class PlaneParams:
     """A plane's connected part must cover this fraction of the frame."""
     max_failures: int = 2
     """Rounds that find no large part before the search stops."""
+
+
+#: What each :class:`PlaneParams` setting accepts.
+PLANE_RULES = {
+    "max_planes": integer(0),
+    "hypotheses": integer(1),
+    "sample_step": integer(1),
+    "neighbourhood": integer(1),
+    "threshold": number(0, low_open=True),
+    "threshold_z2": number(0),
+    "max_normal_angle": number(0, 90, low_open=True),
+    "min_area": number(0, 1),
+    "max_failures": integer(1),
+}
+
+#: Every :class:`PlaneParams` setting with its default and what it accepts.
+PLANE_SETTINGS = dataclass_table(PlaneParams, PLANE_RULES)
 
 
 def _inliers(points, normals, tolerance, plane, params: PlaneParams):

@@ -313,26 +313,41 @@ def make_extractor(
         if superpixelizer_params is None
         else superpixelizer_params
     )
-    sp_cls = registry.host.get("superpixelizers", sp_name)
-    try:
-        sp = sp_cls(**params)
-    except TypeError as exc:
-        raise ParameterError(
-            f"superpixelizer '{sp_name}': bad parameters {params}: {exc}"
-        ) from None
-    names = blocks or defaults["feature_blocks"]
+    sp = _configured(
+        registry,
+        f"superpixelizer '{sp_name}'",
+        registry.host.get("superpixelizers", sp_name),
+        params,
+        ("defaults", "superpixelizer_params") if superpixelizer_params is None else None,
+    )
     made = []
-    for name in names:
-        block_params = defaults["feature_block_params"].get(name, {})
-        try:
-            made.append((name, registry.host.get("feature_blocks", name)(**block_params)))
-        except TypeError as exc:
-            raise ParameterError(
-                f"feature block '{name}': bad parameters {block_params}: {exc}"
-            ) from None
+    for name in blocks or defaults["feature_blocks"]:
+        given = defaults["feature_block_params"]
+        block = _configured(
+            registry,
+            f"feature block '{name}'",
+            registry.host.get("feature_blocks", name),
+            given.get(name, {}),
+            ("defaults", "feature_block_params", name) if name in given else None,
+        )
+        made.append((name, block))
     return FeatureExtractor(
         sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed
     )
+
+
+def _configured(registry, what: str, cls, params: dict, key: tuple | None):
+    """``cls(**params)``. A refusal is a :class:`ParameterError` naming ``what`` and, where the
+    registry file gave ``params`` (``key``: where), the key and line."""
+    try:
+        return cls(**params)
+    except ParameterError as exc:
+        error = exc
+    except RlsegError:
+        raise
+    except (TypeError, ValueError) as exc:
+        error = ParameterError(f"{what}: bad parameters {params}: {exc}")
+    raise (error if key is None else registry.config.locate(error, *key)) from None
 
 
 def stable_int(text: str) -> int:

@@ -15,6 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
+from rlseg_core.config.parameters import (
+    checked_parameters,
+    choice,
+    flag,
+    grid,
+    integer,
+    names,
+    number,
+    optional,
+)
 from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.frame_store import release_pages
@@ -31,12 +41,17 @@ from rlseg_core.regions.context import (
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components, from_mirror
 from rlseg_core.segmenter import crf
-from rlseg_core.segmenter.examples import ExamplePairs, example_pairs, positive_regions
+from rlseg_core.segmenter.examples import (
+    MINING,
+    NEGATIVE_FRAMES,
+    ExamplePairs,
+    example_pairs,
+    positive_regions,
+)
 from rlseg_core.segmenter.manifest_fields import (
     check_identity,
     crf_weights,
     finite_numbers,
-    is_finite_number,
     unit_number,
 )
 from rlseg_core.segmenter.presence import (
@@ -59,6 +74,45 @@ CLASS_WEIGHTS = ("none", "balanced")
 
 #: Feature columns holding a region's mean surface normal (for the CRF's normal term).
 NORMAL_FEATURES = ("geometry.normal_up", "geometry.normal_fwd", "geometry.normal_lat")
+
+#: Every parameter (see :class:`BoostedCRFSegmenter`) with its default and what it accepts.
+PARAMETERS = {
+    "classifier": ("adaboost", choice(CLASSIFIERS)),
+    "n_estimators": (100, integer(1)),
+    "max_depth": (2, integer(0)),
+    "learning_rate": (0.5, number(0, low_open=True)),
+    "hgb_learning_rate": (0.1, number(0, low_open=True)),
+    "max_leaf_nodes": (31, integer(2)),
+    "min_samples_leaf": (20, integer(1)),
+    "l2_regularization": (0.0, number(0)),
+    "max_bins": (255, integer(2, 255)),
+    "max_features": (1.0, number(0, 1, low_open=True)),
+    "early_stopping": (False, flag()),
+    "feature_blocks": (None, optional(names())),
+    "context": ((), names()),
+    "context_blocks": (("colour", "geometry", "perspective"), names()),
+    "auto_context_folds": (0, integer(0, never=(1,))),
+    "mining": ("cooccurrence", choice(MINING)),
+    "negative_frames": ("with_class", choice(NEGATIVE_FRAMES)),
+    "positive_fraction": (0.8, number(0.5, 1)),
+    "negative_ratio": (1.0, number(0, low_open=True)),
+    "example_weight": ("none", choice(EXAMPLE_WEIGHTS)),
+    "class_weight": ("none", choice(CLASS_WEIGHTS)),
+    "min_negatives": (0, integer(0)),
+    "hard_negatives": (0.0, number(0)),
+    "max_positives": (4000, optional(integer(1))),
+    "holdout": (0.25, number(0, 1, low_open=True, high_open=True)),
+    "calibration_folds": (0, integer(0, never=(1,))),
+    "refit": (False, flag()),
+    "crf_grid": ((0.0, 0.25, 0.5, 1.0, 2.0, 4.0), grid(number(0))),
+    "normal_grid": ((0.0,), grid(number(0))),
+    "bias_grid": ((-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0), grid(number())),
+    "colour_scale_grid": ((10.0,), grid(number(0, low_open=True))),
+    "spatial_scale_grid": ((0.3,), grid(number(0, low_open=True))),
+    "presence_estimators": (50, integer(1)),
+    "gate_grid": ((0.0,), grid(number(0, 1))),
+    "seed": (0, integer(0)),
+}
 
 
 class BoostedCRFSegmenter:
@@ -173,118 +227,17 @@ class BoostedCRFSegmenter:
 
     name = "boosted_crf"
 
-    def __init__(
-        self,
-        category: Category,
-        feature_names: Sequence[str],
-        *,
-        classifier: str = "adaboost",
-        n_estimators: int = 100,
-        max_depth: int = 2,
-        learning_rate: float = 0.5,
-        hgb_learning_rate: float = 0.1,
-        max_leaf_nodes: int = 31,
-        min_samples_leaf: int = 20,
-        l2_regularization: float = 0.0,
-        max_bins: int = 255,
-        max_features: float = 1.0,
-        early_stopping: bool = False,
-        feature_blocks: Sequence[str] | None = None,
-        context: Sequence[str] = (),
-        context_blocks: Sequence[str] = ("colour", "geometry", "perspective"),
-        auto_context_folds: int = 0,
-        mining: str = "cooccurrence",
-        negative_frames: str = "with_class",
-        positive_fraction: float = 0.8,
-        negative_ratio: float = 1.0,
-        example_weight: str = "none",
-        class_weight: str = "none",
-        min_negatives: int = 0,
-        hard_negatives: float = 0.0,
-        max_positives: int | None = 4000,
-        holdout: float = 0.25,
-        calibration_folds: int = 0,
-        refit: bool = False,
-        crf_grid: Sequence[float] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
-        normal_grid: Sequence[float] = (0.0,),
-        bias_grid: Sequence[float] = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0),
-        colour_scale_grid: Sequence[float] = (10.0,),
-        spatial_scale_grid: Sequence[float] = (0.3,),
-        presence_estimators: int = 50,
-        gate_grid: Sequence[float] = (0.0,),
-        seed: int = 0,
-    ):
+    def __init__(self, category: Category, feature_names: Sequence[str], **params):
         where = f"category '{category.name}'"
-        _check_choice(where, "classifier", classifier, CLASSIFIERS)
-        _check_choice(where, "example_weight", example_weight, EXAMPLE_WEIGHTS)
-        _check_choice(where, "class_weight", class_weight, CLASS_WEIGHTS)
         self.category, self.feature_names = category, list(feature_names)
-        self.params = dict(
-            classifier=classifier,
-            n_estimators=int(n_estimators),
-            max_depth=int(max_depth),
-            learning_rate=float(learning_rate),
-            hgb_learning_rate=float(hgb_learning_rate),
-            max_leaf_nodes=int(max_leaf_nodes),
-            min_samples_leaf=int(min_samples_leaf),
-            l2_regularization=float(l2_regularization),
-            max_bins=int(max_bins),
-            max_features=float(max_features),
-            early_stopping=bool(early_stopping),
-            feature_blocks=list(feature_blocks) if feature_blocks else None,
-            context=check_context(context, where),
-            context_blocks=list(context_blocks),
-            auto_context_folds=int(auto_context_folds),
-            mining=mining,
-            negative_frames=negative_frames,
-            positive_fraction=float(positive_fraction),
-            negative_ratio=float(negative_ratio),
-            example_weight=example_weight,
-            class_weight=class_weight,
-            min_negatives=int(min_negatives),
-            hard_negatives=float(hard_negatives),
-            max_positives=None if max_positives is None else int(max_positives),
-            holdout=float(holdout),
-            calibration_folds=int(calibration_folds),
-            refit=bool(refit),
-            crf_grid=[float(g) for g in crf_grid],
-            normal_grid=[float(g) for g in normal_grid],
-            bias_grid=[float(g) for g in bias_grid],
-            colour_scale_grid=[float(g) for g in colour_scale_grid],
-            spatial_scale_grid=[float(g) for g in spatial_scale_grid],
-            presence_estimators=int(presence_estimators),
-            gate_grid=[float(g) for g in gate_grid],
-            seed=int(seed),
-        )
+        self.params = checked_parameters(where, params, PARAMETERS)
+        self.params["feature_blocks"] = self.params["feature_blocks"] or None
+        self.params["context"] = check_context(self.params["context"], where)
         if (
-            self.params["n_estimators"] < 1
-            or self.params["max_depth"] < 0
-            or not 0 < self.params["learning_rate"] < np.inf
-            or not 0 < self.params["hgb_learning_rate"] < np.inf
-            or not 0 < self.params["holdout"] < 1
-            or self.params["auto_context_folds"] == 1
-            or self.params["auto_context_folds"] < 0
-            or self.params["calibration_folds"] == 1
-            or self.params["calibration_folds"] < 0
-            or self.params["min_samples_leaf"] < 1
-            or self.params["l2_regularization"] < 0
-            or not 2 <= self.params["max_bins"] <= 255
-            or not 0 < self.params["max_features"] <= 1
-            or not 0.5 <= self.params["positive_fraction"] <= 1
-            or not np.isfinite(self.params["hard_negatives"])
-            or self.params["hard_negatives"] < 0
-            or not _positive_grid(self.params["colour_scale_grid"])
-            or not _positive_grid(self.params["spatial_scale_grid"])
+            self.params["calibration_folds"]
+            and self.params["auto_context_folds"]
+            and not self.params["refit"]
         ):
-            raise ParameterError(
-                f"{where}: n_estimators must be >= 1, max_depth >= 0, learning_rate and "
-                "hgb_learning_rate > 0, min_samples_leaf >= 1, l2_regularization >= 0, "
-                "max_bins in [2, 255], max_features in (0, 1], hard_negatives >= 0, "
-                "holdout in (0, 1), positive_fraction in [0.5, 1], colour_scale_grid and "
-                "spatial_scale_grid non-empty and positive, and auto_context_folds and "
-                "calibration_folds 0 or at least 2"
-            )
-        if self.params["calibration_folds"] and self.params["auto_context_folds"] and not refit:
             raise ParameterError(
                 f"{where}: auto-context with calibration_folds needs refit (fold unaries with "
                 "different first stages cannot be averaged)"
@@ -890,14 +843,3 @@ def _gated(
     """``mask`` without the components (ids ``comp``, -1 outside) whose presence is below
     ``threshold``."""
     return mask & (presence >= threshold)[np.maximum(comp, 0)]
-
-
-def _check_choice(where: str, name: str, value, allowed: Sequence[str]) -> None:
-    """A :class:`ParameterError` unless ``value`` is one of ``allowed``."""
-    if value not in allowed:
-        raise ParameterError(f"{where}: unknown {name} '{value}'; expected " + " or ".join(allowed))
-
-
-def _positive_grid(grid: Sequence[float]) -> bool:
-    """Whether ``grid`` holds at least one candidate and every one is finite and positive."""
-    return len(grid) > 0 and all(is_finite_number(g) and g > 0 for g in grid)

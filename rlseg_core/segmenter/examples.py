@@ -109,6 +109,13 @@ class ExamplePairs:
         return replace(self, negatives=np.concatenate([self.negatives, rest[hardest]]))
 
 
+#: Ways to draw negative examples (see :func:`example_pairs`' ``mining``).
+MINING = ("cooccurrence", "random")
+
+#: Frames negative examples come from (see :func:`example_pairs`' ``negative_frames``).
+NEGATIVE_FRAMES = ("with_class", "all")
+
+
 def example_pairs(
     frames: Sequence[FrameFeatures],
     class_id: int,
@@ -138,9 +145,9 @@ def example_pairs(
     frame (``"all"``: also scenes the class never appears in). Only pairs are made here; the
     frames' rows are copied only for the pairs a classifier is given.
     """
-    if mining not in ("cooccurrence", "random"):
+    if mining not in MINING:
         raise ParameterError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
-    if negative_frames not in ("with_class", "all"):
+    if negative_frames not in NEGATIVE_FRAMES:
         raise ParameterError(
             f"unknown negative_frames '{negative_frames}'; expected with_class or all"
         )

@@ -45,9 +45,14 @@ def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
     }
     try:
         return cls(category, feature_names, **params)
+    except ParameterError as exc:
+        own = exc.parameter in category.params
+        prefix = ("categories", name, "params") if own else ("defaults", "segmenter_params")
+        raise registry.config.locate(exc, *prefix) from None
     except TypeError as exc:
         raise ParameterError(
-            f"category '{name}': bad segmenter parameters {category.params}: {exc}"
+            f"category '{name}': segmenter '{category.segmenter}' refused its parameters "
+            f"(defaults.segmenter_params with the category's params): {exc}"
         ) from None
 
 

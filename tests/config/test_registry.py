@@ -151,7 +151,11 @@ def test_policy_params_reach_the_policy_and_are_checked(tmp_path):
     assert make_policy(registry, "lspi", scenario, {"gamma": 0.2}).params["gamma"] == 0.2
     assert make_policy(registry, "fixed", scenario).params == {"by_frequency": False}
     bad = Registry(write(tmp_path, MINIMAL + "defaults:\n  policy_params: {lspi: {gama: 1}}\n"))
-    with pytest.raises(ParameterError, match="lspi: unknown setting.*gama"):
+    with pytest.raises(
+        ParameterError,
+        match=r"key 'defaults\.policy_params\.lspi\.gama' \(line \d+\): lspi policy: unknown "
+        r"parameter 'gama'",
+    ):
         make_policy(bad, "lspi", scenario_for(bad, ["wall", "floor", "ceiling", "chair"]))
     path = write(tmp_path, MINIMAL + "defaults:\n  policy_params: {lspi: 0.9}\n")
     with pytest.raises(RegistryError, match=r"defaults\.policy_params\.lspi.*must map a policy"):
@@ -171,7 +175,11 @@ def test_feature_block_params_reach_the_block_and_are_checked(tmp_path):
         != make_extractor(Registry(write(tmp_path, MINIMAL + blocks + "{}\n"))).config_hash
     )
     bad = Registry(write(tmp_path, MINIMAL + blocks + "{colour: {hue: 4}}\n"))
-    with pytest.raises(ParameterError, match="feature block 'colour': bad parameters"):
+    with pytest.raises(
+        ParameterError,
+        match=r"key 'defaults\.feature_block_params\.colour' \(line \d+\): feature block "
+        r"'colour': bad parameters",
+    ):
         make_extractor(bad)
     missing = Registry(write(tmp_path, MINIMAL + blocks + "{texton: {codebook: nope.npz}}\n"))
     with pytest.raises(ModelError, match="nope.npz"):

@@ -177,7 +177,9 @@ def test_auto_context_gives_own_neighbour_and_frame_decisions():
 
 
 def test_auto_context_folds_are_checked(registry, cache):
-    with pytest.raises(RlsegError, match="calibration_folds 0 or at least 2"):
+    with pytest.raises(
+        RlsegError, match="'auto_context_folds' must be an integer >= 0, not 1, got 1"
+    ):
         BoostedCRFSegmenter(
             registry.category("chair"), cache.extractor.feature_names, auto_context_folds=1
         )

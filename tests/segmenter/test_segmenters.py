@@ -476,6 +476,22 @@ def test_balanced_class_weights_raise_the_rare_positives_decision(
         {"colour_scale_grid": []},
         {"colour_scale_grid": [10.0, 0.0]},
         {"spatial_scale_grid": [float("inf")]},
+        {"crf_grid": [1.0, -1.0]},  # a negative pairwise weight: the graph cut is not exact
+        {"gate_grid": [2.0]},
+        {"bias_grid": 1.0},
+        {"n_estimators": 2.5},
+        {"n_estimators": True},
+        {"max_depth": "6"},
+        {"early_stopping": "yes"},
+        {"max_positives": 0},
+        {"negative_ratio": 0.0},
+        {"min_negatives": -1},
+        {"presence_estimators": 0},
+        {"mining": "nearest"},
+        {"negative_frames": "some"},
+        {"context": "vertical"},  # a name, not a list of names
+        {"seed": -1},
+        {"n_trees": 300},  # not a parameter
     ],
 )
 def test_bad_segmenter_settings_are_refused(light_registry, cache, params):
@@ -505,7 +521,7 @@ def test_pixel_weighted_examples_fit_the_pixel_loss_better(light_registry, cache
         p = 1 / (1 + np.exp(-unary.decision_function(X[:, model.columns_])))
         losses[weight] = log_loss(y, p, sample_weight=pixels)
     assert losses["pixels"] < losses["none"]
-    with pytest.raises(ParameterError, match="example_weight 'area'"):
+    with pytest.raises(ParameterError, match="'example_weight' must be one of 'none', 'pixels'"):
         BoostedCRFSegmenter(light_registry.category("chair"), names, example_weight="area")
 
 
