@@ -9,7 +9,7 @@ import numpy as np
 from rlseg_core.combine.lspi import SETTINGS, LSPIParams, greedy, lspi
 from rlseg_core.combine.mdp import Episode, Observation, block_size
 from rlseg_core.combine.policy import Policy, allowed_actions, evaluate
-from rlseg_core.config.parameters import checked_parameters, flag, number
+from rlseg_core.config.parameters import checked_parameters, choice, flag, integer, number
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.plugin.spec import hookimpl
 
@@ -25,9 +25,12 @@ class FixedPolicy(Policy):
 
     name = "fixed"
 
-    def __init__(self, scenario, seed: int = 0, by_frequency: bool = False):
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {"by_frequency": (False, flag())}
+
+    def __init__(self, scenario, seed: int = 0, **params):
         super().__init__(scenario, seed)
-        self.params = {"by_frequency": bool(by_frequency)}
+        self.params = checked_parameters("fixed policy", params, self.PARAMETERS)
         self.ranking = list(range(scenario.k))
 
     def fit(self, observations):
@@ -101,25 +104,18 @@ class OptimalPolicy(Policy):
     name = "optimal"
     needs_ground_truth = True
 
-    def __init__(
-        self,
-        scenario,
-        seed: int = 0,
-        objective: str = "sum",
-        max_actions: int = 7,
-        force: bool = False,
-    ):
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "objective": ("sum", choice(("sum", "final"))),
+        "max_actions": (7, integer(1)),
+        "force": (False, flag()),
+    }
+
+    def __init__(self, scenario, seed: int = 0, **params):
         super().__init__(scenario, seed)
-        if objective not in ("sum", "final"):
-            raise ParameterError(
-                f"optimal policy: unknown objective '{objective}'; expected sum or final"
-            )
-        self.params = {
-            "objective": objective,
-            "max_actions": int(max_actions),
-            "force": bool(force),
-        }
-        if scenario.k > max_actions and not force:
+        self.params = checked_parameters("optimal policy", params, self.PARAMETERS)
+        max_actions = self.params["max_actions"]
+        if scenario.k > max_actions and not self.params["force"]:
             raise ParameterError(
                 f"optimal policy: {scenario.k} actions means {math.factorial(scenario.k)} orders "
                 f"per image; refusing more than {max_actions} actions (choose fewer with --labels, "

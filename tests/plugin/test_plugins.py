@@ -257,7 +257,7 @@ def test_errors_are_also_the_matching_builtin_exceptions(tmp_path, registry):
     from rlseg_core.combine.policy import make_policy
     from rlseg_core.combine.scenario import Scenario
 
-    with pytest.raises(ValueError, match="optimal policy: unknown objective"):
+    with pytest.raises(ValueError, match="optimal policy: parameter .objective. must be one of"):
         make_policy(registry, "optimal", Scenario([], ["sofa"]), {"objective": "best"})
     try:
         registry.category("no-such-category")
