@@ -27,7 +27,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from combination_validation import fold_setup
+from combination_validation import fold_setup, laid_names
 from common import parser, print_table, save
 
 from rlseg_core.combine.policy import evaluate, make_policy
@@ -149,7 +149,10 @@ def main():
     args = p.parse_args()
     registry, cache, _, frames, splits = fold_setup(args)
     scenes = args.scenes.split(",") if args.scenes else list(registry.config.scenes)
-    names = scenario_for(registry, registry.select(registry.scene_categories())).names
+    scene_objects = registry.select(registry.scene_categories())
+    names = scenario_for(
+        registry, laid_names(registry, cache.extractor.feature_names, splits, scene_objects)
+    ).names  # the categories every fold can train, the background first
     observations = cross_fitted_observations(
         registry, cache, splits, names, args.models_root, jobs=args.jobs
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from rlseg_core.config.parameters import checked_parameters, grid, integer, number
 from rlseg_core.errors import ParameterError
 from rlseg_core.geometry.gravity import gravity_basis
 from rlseg_core.geometry.vectors import dot
@@ -55,8 +56,16 @@ def _unit_steps(counts: np.ndarray) -> np.ndarray:
 class ColourBlock:
     """HSV histograms (hue, saturation, value separately) and Lab mean and spread."""
 
-    def __init__(self, hue_bins: int = 12, sat_bins: int = 6, val_bins: int = 6):
-        self.bins = (int(hue_bins), int(sat_bins), int(val_bins))
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "hue_bins": (12, integer(1)),
+        "sat_bins": (6, integer(1)),
+        "val_bins": (6, integer(1)),
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("feature block 'colour'", params, self.PARAMETERS)
+        self.bins = (p["hue_bins"], p["sat_bins"], p["val_bins"])
 
     @property
     def config(self) -> dict:
@@ -96,15 +105,18 @@ class TextureBlock:
     full resolution).
     """
 
-    def __init__(
-        self, n_orientations: int = 8, n_bins: int = 10, sigma: float = 1.0, stride: int = 2
-    ):
-        self.n_orientations, self.n_bins, self.sigma, self.stride = (
-            int(n_orientations),
-            int(n_bins),
-            float(sigma),
-            int(stride),
-        )
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "n_orientations": (8, integer(1)),
+        "n_bins": (10, integer(1)),
+        "sigma": (1.0, number(0, low_open=True)),
+        "stride": (2, integer(1)),
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("feature block 'texture'", params, self.PARAMETERS)
+        self.n_orientations, self.n_bins = p["n_orientations"], p["n_bins"]
+        self.sigma, self.stride = p["sigma"], p["stride"]
 
     @property
     def config(self) -> dict:
@@ -160,14 +172,15 @@ class TextonBlock:
 
     source = "colour"
 
-    def __init__(self, codebook: str | None = None, stride: int = 2):
+    def __init__(self, codebook: str | None = None, **params):
+        where = f"feature block '{block_name(self.source)}'"
+        self.stride = checked_parameters(where, params, {"stride": (2, integer(1))})["stride"]
         self.codebook = TextonCodebook.load(codebook or DEFAULT_CODEBOOKS[self.source])
         if self.codebook.source != self.source:
             raise ParameterError(
                 f"{codebook}: a codebook of {self.codebook.source} textons, but this block "
                 f"needs {self.source} textons"
             )
-        self.stride = int(stride)
 
     @property
     def config(self) -> dict:
@@ -215,11 +228,16 @@ class LocalPatternBlock:
 
     _OFFSETS = ((-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1))
 
-    def __init__(self, radii=(1, 3), sigma: float = 0.8, tolerance: float = 1.0):
-        self.radii = tuple(int(r) for r in radii)
-        self.sigma, self.tolerance = float(sigma), float(tolerance)
-        if not self.radii or min(self.radii) < 1:
-            raise ValueError(f"local pattern radii must be positive integers, got {list(radii)}")
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "radii": ((1, 3), grid(integer(1))),
+        "sigma": (0.8, number(0)),
+        "tolerance": (1.0, number(0)),
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("feature block 'local_pattern'", params, self.PARAMETERS)
+        self.radii, self.sigma, self.tolerance = tuple(p["radii"]), p["sigma"], p["tolerance"]
         self._table = _uniform_pattern_table(len(self._OFFSETS))
 
     @property
@@ -406,19 +424,18 @@ class SurfaceShapeBlock:
     every ``stride``-th pixel.
     """
 
-    def __init__(
-        self,
-        orientation_bins: int = 6,
-        height_edges=(0.1, 0.3, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0),
-        bend_edges=(0.002, 0.01, 0.03, 0.1, 0.3),
-        stride: int = 2,
-    ):
-        self.orientation_bins, self.stride = int(orientation_bins), int(stride)
-        self.height_edges = tuple(float(e) for e in height_edges)
-        self.bend_edges = tuple(float(e) for e in bend_edges)
-        for name, edges in (("height_edges", self.height_edges), ("bend_edges", self.bend_edges)):
-            if not edges or np.any(np.diff(edges) <= 0):
-                raise ValueError(f"surface shape {name} must increase strictly, got {list(edges)}")
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "orientation_bins": (6, integer(1)),
+        "height_edges": ((0.1, 0.3, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0), grid(number(), True)),
+        "bend_edges": ((0.002, 0.01, 0.03, 0.1, 0.3), grid(number(), True)),
+        "stride": (2, integer(1)),
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("feature block 'surface_shape'", params, self.PARAMETERS)
+        self.orientation_bins, self.stride = p["orientation_bins"], p["stride"]
+        self.height_edges, self.bend_edges = tuple(p["height_edges"]), tuple(p["bend_edges"])
 
     @property
     def config(self) -> dict:
@@ -607,8 +624,15 @@ class PerspectiveBlock:
         "orient135",
     ]
 
-    def __init__(self, max_angle: float = 4.0, min_length: float = 8.0):
-        self.max_angle, self.min_length = float(max_angle), float(min_length)
+    #: Every parameter with its default and what it accepts.
+    PARAMETERS = {
+        "max_angle": (4.0, number(0, 90, low_open=True)),
+        "min_length": (8.0, number(0)),
+    }
+
+    def __init__(self, **params):
+        p = checked_parameters("feature block 'perspective'", params, self.PARAMETERS)
+        self.max_angle, self.min_length = p["max_angle"], p["min_length"]
 
     @property
     def config(self) -> dict:

@@ -9,6 +9,7 @@ call's keyword arguments against it.
 
 from __future__ import annotations
 
+import itertools
 import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import MISSING, dataclass, fields
@@ -128,15 +129,20 @@ def names() -> Rule:
     return Rule("a list of names", convert)
 
 
-def grid(element: Rule) -> Rule:
-    """A non-empty list of candidates, each accepted by ``element`` (a :func:`number` rule)."""
+def grid(element: Rule, increasing: bool = False) -> Rule:
+    """A non-empty list of values, each accepted by ``element`` (a :func:`number` or
+    :func:`integer` rule), and with ``increasing`` each larger than the one before."""
 
     def convert(value):
         if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
             raise _Refused
-        return [element.convert(v) for v in value]
+        out = [element.convert(v) for v in value]
+        if increasing and any(b <= a for a, b in itertools.pairwise(out)):
+            raise _Refused
+        return out
 
-    return Rule(f"a non-empty list, each {element.expected}", convert)
+    order = ", strictly increasing" if increasing else ""
+    return Rule(f"a non-empty list{order}, each {element.expected}", convert)
 
 
 def optional(rule: Rule) -> Rule:

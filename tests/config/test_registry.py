@@ -177,8 +177,8 @@ def test_feature_block_params_reach_the_block_and_are_checked(tmp_path):
     bad = Registry(write(tmp_path, MINIMAL + blocks + "{colour: {hue: 4}}\n"))
     with pytest.raises(
         ParameterError,
-        match=r"key 'defaults\.feature_block_params\.colour' \(line \d+\): feature block "
-        r"'colour': bad parameters",
+        match=r"key 'defaults\.feature_block_params\.colour\.hue' \(line \d+\): feature block "
+        r"'colour': unknown parameter 'hue'; known: hue_bins, sat_bins, val_bins",
     ):
         make_extractor(bad)
     missing = Registry(write(tmp_path, MINIMAL + blocks + "{texton: {codebook: nope.npz}}\n"))

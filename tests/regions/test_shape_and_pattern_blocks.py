@@ -1,5 +1,5 @@
 """The local-pattern, surface-shape and region-shape feature blocks on real frames and on images
-made to test them."""
+made to test them; every block's parameter checks."""
 
 from dataclasses import replace
 
@@ -7,15 +7,20 @@ import cv2
 import numpy as np
 import pytest
 from rlseg_plugins.feature_blocks import (
+    ColourBlock,
     LocalPatternBlock,
+    PerspectiveBlock,
     RegionShapeBlock,
     SurfaceShapeBlock,
+    TextonBlock,
+    TextureBlock,
     _bin_index,
     _lattice_hull_pixels,
     _uniform_pattern_table,
     _unit_steps,
 )
 
+from rlseg_core.errors import ParameterError
 from rlseg_core.regions.features import RegionContext, make_extractor
 from rlseg_core.regions.superpixels import Superpixels
 
@@ -113,16 +118,23 @@ def test_surface_shape_without_depth_is_zero(context):
 
 
 @pytest.mark.parametrize(
-    "make",
+    "make, parameter",
     [
-        lambda: LocalPatternBlock(radii=(0,)),
-        lambda: LocalPatternBlock(radii=()),
-        lambda: SurfaceShapeBlock(height_edges=(0.5, 0.2)),
-        lambda: SurfaceShapeBlock(bend_edges=()),
+        (lambda: LocalPatternBlock(radii=(0,)), "radii"),
+        (lambda: LocalPatternBlock(radii=()), "radii"),
+        (lambda: LocalPatternBlock(radii=(1.5,)), "radii"),
+        (lambda: SurfaceShapeBlock(height_edges=(0.5, 0.2)), "height_edges"),
+        (lambda: SurfaceShapeBlock(bend_edges=()), "bend_edges"),
+        (lambda: ColourBlock(hue_bins=0), "hue_bins"),
+        (lambda: ColourBlock(hue=4), "hue"),
+        (lambda: TextureBlock(sigma=0.0), "sigma"),
+        (lambda: TextureBlock(n_orientations="8"), "n_orientations"),
+        (lambda: PerspectiveBlock(max_angle=120.0), "max_angle"),
+        (lambda: TextonBlock(stride=0), "stride"),
     ],
 )
-def test_bad_block_parameters_are_refused(make):
-    with pytest.raises(ValueError, match="radii|edges"):
+def test_bad_block_parameters_are_refused(make, parameter):
+    with pytest.raises(ParameterError, match=f"feature block '.*': .*parameter '{parameter}'"):
         make()
 
 
