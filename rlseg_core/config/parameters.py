@@ -1,8 +1,9 @@
-"""Checked segmenter parameters: each value given (in the registry, a manifest or a call) is
-converted to its type and range, or refused with a :class:`~rlseg_core.errors.ParameterError`
-that names the parameter, what it must be and what was given.
+"""Checked plugin parameters: each value given (in the registry, a manifest, a policy file
+or a call) is converted to its type and range, or refused with a
+:class:`~rlseg_core.errors.ParameterError` that names the parameter, what it must be and what
+was given.
 
-A segmenter declares its parameters as a table of :class:`Rule` by name, each with its default
+A plugin declares its parameters as a table of :class:`Rule` by name, each with its default
 (e.g. :data:`~rlseg_core.segmenter.boosted_crf.PARAMETERS`); :func:`checked_parameters` reads a
 call's keyword arguments against it.
 """

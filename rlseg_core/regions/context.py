@@ -61,7 +61,8 @@ def check_context(kinds: Sequence[str], where: str) -> list[str]:
     unknown = [k for k in kinds if k not in CONTEXT_KINDS]
     if unknown:
         raise ParameterError(
-            f"{where}: unknown context {unknown}; expected a subset of {list(CONTEXT_KINDS)}"
+            f"{where}: unknown context {unknown}; expected a subset of {list(CONTEXT_KINDS)}",
+            "context",
         )
     return kinds
 

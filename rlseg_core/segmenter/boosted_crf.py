@@ -240,7 +240,8 @@ class BoostedCRFSegmenter:
         ):
             raise ParameterError(
                 f"{where}: auto-context with calibration_folds needs refit (fold unaries with "
-                "different first stages cannot be averaged)"
+                "different first stages cannot be averaged)",
+                "calibration_folds",
             )
         self.first_stage_: TreeEnsemble | None = None
         self.normal_columns_ = [
@@ -249,18 +250,22 @@ class BoostedCRFSegmenter:
         if "room" in self.params["context"] and len(self.normal_columns_) != 3:
             raise ParameterError(
                 f"{where}: the room context needs the geometry feature block's normals "
-                f"({', '.join(NORMAL_FEATURES)})"
+                f"({', '.join(NORMAL_FEATURES)})",
+                "context",
             )
-        self.columns_ = self._block_mask(self.params["feature_blocks"], where)
-        self.context_columns_ = self._block_mask(self.params["context_blocks"], where)
+        self.columns_ = self._block_mask("feature_blocks", where)
+        self.context_columns_ = self._block_mask("context_blocks", where)
 
-    def _block_mask(self, blocks, where) -> np.ndarray:
-        """Feature columns of ``blocks`` (all for None)."""
+    def _block_mask(self, parameter: str, where: str) -> np.ndarray:
+        """Feature columns of the blocks the parameter ``parameter`` names (all for None)."""
+        blocks = self.params[parameter]
         mask = np.array(
             [blocks is None or n.split(".", 1)[0] in blocks for n in self.feature_names], bool
         )
         if not mask.any():
-            raise ParameterError(f"{where}: feature blocks {blocks} select no feature column")
+            raise ParameterError(
+                f"{where}: {parameter} {blocks} select no feature column", parameter
+            )
         return mask
 
     # -- model parts ------------------------------------------------------------------------
