@@ -200,8 +200,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/combine/policy.py",
-        'params = {**registry.config.defaults["policy_params"].get(name, {}), **(params or {})}',
-        "params = dict(params or {})",
+        'params = {**registry.config.defaults["policy_params"].get(name, {}), **given}',
+        "params = dict(given)",
         ["config/test_registry.py"],
     ),
     (
@@ -753,7 +753,29 @@ def tree_copy(into: Path) -> Path:
         if (ROOT / name).is_file():
             (into / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, into / name)
+    # the built-in plugins install as ``rlseg_plugins`` from ``plugins/``; without this name in
+    # the copy, an editable install would import them from the working tree, unmutated
+    (into / "rlseg_plugins").symlink_to("plugins", target_is_directory=True)
     return into
+
+
+def check_imports(root: Path) -> None:
+    """Stop unless the tests run in ``root`` import rlseg's packages from ``root`` itself."""
+    shown = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import rlseg_core, rlseg_plugins; print(rlseg_core.__file__); "
+            "print(rlseg_plugins.__file__)",
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    outside = [f for f in shown if not Path(f).is_relative_to(root)]
+    if outside:
+        sys.exit(f"the copy's tests would import {', '.join(outside)}, not the copy's files")
 
 
 def run_mutant(
@@ -796,6 +818,7 @@ def run_mutant(
 def _run(chosen, modules: list[str], root: Path, timeout: float) -> list[dict]:
     """Run the unmutated ``modules`` in the copy at ``root`` (they must pass), then each chosen
     mutant."""
+    check_imports(root)
     baseline = subprocess.run(
         [*PYTEST, *[f"tests/{t}" for t in modules]],
         cwd=root,
