@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rlseg_core.combine.mdp import Episode, Observation, observe
+from rlseg_core.combine.mdp import Episode, Observation
 from rlseg_core.combine.policy import Policy
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
@@ -64,11 +64,3 @@ def segment_observation(
 
     episode, order = play_policy(obs, policy, scenario, allowed, steps, keep_map, fill)
     return episode.canvas.pixels(), order, maps
-
-
-def segment_features(
-    features, models: dict, policy: Policy, scenario: Scenario, allowed=None, steps=None
-):
-    """:func:`segment_observation` of a frame's features under ``models``."""
-    obs = observe(features, {n: models[n] for n in scenario.names})
-    return segment_observation(obs, policy, scenario, allowed, steps)

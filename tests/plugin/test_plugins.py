@@ -7,7 +7,8 @@ import types
 import pytest
 from helpers import install_plugin, registry_file
 
-from rlseg_core.combine.play import segment_features
+from rlseg_core.combine.mdp import observe
+from rlseg_core.combine.play import segment_observation
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
@@ -93,9 +94,9 @@ def test_third_party_category_is_trained_and_segmented(tmp_path, train_features,
     masks = [model.segment(f)[0] for f in with_board]
     assert pooled_jaccard(with_board, masks, 30) > 0.2
     scenario = scenario_for(registry, registry.choose(labels="wall,whiteboard"))
-    label, order, _ = segment_features(
-        with_board[0],
-        {"wall": load_segmenter(registry, models, "wall", cache.extractor), "whiteboard": model},
+    wall = load_segmenter(registry, models, "wall", cache.extractor)
+    label, order, _ = segment_observation(
+        observe(with_board[0], {"wall": wall, "whiteboard": model}),
         make_policy(registry, "fixed", scenario),
         scenario,
     )
