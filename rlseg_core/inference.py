@@ -20,6 +20,7 @@ from rlseg_core.combine.mdp import observe
 from rlseg_core.combine.plan import chosen_fill, plan_run
 from rlseg_core.combine.play import segment_observation
 from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario
+from rlseg_core.config.parameters import checked_parameters, flag, integer, optional
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import FrameError
 from rlseg_core.io.frame import (
@@ -31,6 +32,9 @@ from rlseg_core.io.frame import (
     to_working_width,
 )
 from rlseg_core.regions.features import FeatureExtractor, make_extractor
+
+#: What :meth:`Segmenter.segment`'s ``steps`` and ``fill`` accept (None: the default).
+_SEGMENT_OPTIONS = {"steps": (None, optional(integer(0))), "fill": (None, optional(flag()))}
 
 
 @dataclass
@@ -197,10 +201,8 @@ class Segmenter:
             raise FrameError(f"rgb must be an HxWx3 uint8 array, got {rgb.dtype} {rgb.shape}")
         if depth.shape != rgb.shape[:2]:
             raise FrameError(f"depth is {depth.shape} but rgb is {rgb.shape[:2]}; they must match")
-        if steps is not None and (
-            isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0
-        ):
-            raise FrameError(f"steps must be a non-negative integer, got {steps!r}")
+        checked = checked_parameters("segment", {"steps": steps, "fill": fill}, _SEGMENT_OPTIONS)
+        steps, fill = checked["steps"], checked["fill"]
         h, w = depth.shape
         rgb, depth, k, scale = to_working_width(rgb, depth, _intrinsics(intrinsics, w))
         frame = RGBDFrame(rgb, depth, k, source=source)

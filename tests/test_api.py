@@ -139,8 +139,10 @@ def test_frames_of_another_size_come_back_at_their_size(scene_models, frame):
 def test_steps_and_bad_arrays(scene_models, frame):
     seg = Segmenter.load(scene_models, labels="wall,floor,sofa,chair")
     assert seg.segment(frame.rgb, frame.depth, steps=0).order == ["wall", "floor"]
-    with pytest.raises(FrameError, match="steps must be a non-negative integer"):
+    with pytest.raises(ParameterError, match="parameter 'steps' must be an integer >= 0, or null"):
         seg.segment(frame.rgb, frame.depth, steps=-1)
+    with pytest.raises(ParameterError, match="parameter 'fill' must be true or false, or null"):
+        seg.segment(frame.rgb, frame.depth, fill="yes")
     with pytest.raises(FrameError, match="rgb must be an HxWx3 uint8 array"):
         seg.segment(frame.rgb.astype(np.float32), frame.depth)
     with pytest.raises(

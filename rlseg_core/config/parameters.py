@@ -152,7 +152,7 @@ def optional(rule: Rule) -> Rule:
     def convert(value):
         return None if value is None else rule.convert(value)
 
-    return Rule(f"null or {rule.expected}", convert)
+    return Rule(f"{rule.expected}, or null", convert)
 
 
 def dataclass_table(cls, rules: Mapping[str, Rule]) -> dict[str, tuple[Any, Rule]]:
