@@ -739,6 +739,15 @@ MUTANTS = [
         "own = False",
         ["config/test_parameters.py"],
     ),
+    (
+        "rlseg_core/combine/plan.py",
+        "if learned is not None and learned != bool(flip_average):",
+        "if False:",
+        [
+            "combine/test_flip_average.py::test_train_policy_learns_from_the_scenes_frames_flip_"
+            "averaged_when_asked"
+        ],
+    ),
 ]
 
 

@@ -145,6 +145,7 @@ class Segmenter:
             policy_file,
             overlap=overlap,
             presence_threshold=presence_threshold,
+            flip_average=flip_average,
         )
         return cls.from_plan(registry, extractor, plan, flip_average)
 

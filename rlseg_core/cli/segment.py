@@ -43,6 +43,7 @@ def _plan(args, registry, extractor):
         args.policy_file,
         overlap=args.overlap,
         presence_threshold=args.presence_threshold,
+        flip_average=args.flip_average,
     )
 
 

@@ -10,6 +10,7 @@ folder is a pack that records it) and otherwise in the order given.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,11 +65,13 @@ def plan_run(
     policy_file: str | Path | None = None,
     overlap: str = DEFAULT_OVERLAP,
     presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD,
+    flip_average: bool = False,
 ) -> RunPlan:
     """Resolve the categories, models and policy of a run (see the module docstring); masks'
     overlaps are resolved by ``overlap`` (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`),
     and their components whose presence ``P(B | CC)`` is below ``presence_threshold`` are not
-    laid."""
+    laid. A learned policy whose file records masks flip-averaged otherwise than the run's
+    (``flip_average``) is used with a warning."""
     if labels is not None and scene is not None:
         raise ParameterError("give labels or a scene, not both")
     if policy is not None and policy_file is not None:
@@ -90,6 +93,14 @@ def plan_run(
         if policy is None and policy_file is None:
             policy = "fixed"
         chosen, allowed, played = choose_policy(registry, scenario, policy, policy_file)
+    learned = chosen.learned_flip_averaged
+    if learned is not None and learned != bool(flip_average):
+        warnings.warn(
+            f"policy '{chosen.name}' learned from {'flip-averaged' if learned else 'plain'} "
+            f"masks, but this run segments {'flip-averaged' if flip_average else 'plain'} ones "
+            "(--flip-average, flip_average=)",
+            stacklevel=2,
+        )
     complete = scene is None and (labels is None or asks_for_every(labels))
     return RunPlan(folder, scenario, loaded, chosen, allowed, played, complete)
 

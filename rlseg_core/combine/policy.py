@@ -45,12 +45,16 @@ class Policy:
         The constructor's keyword parameters; a policy file stores them and passes them back.
     weights : ndarray or None
         Linear ``Q`` weights of a policy that learns them (None for the others).
+    learned_flip_averaged : bool or None
+        Whether the masks a loaded policy learned from were flip-averaged, as its file records
+        it (None: not recorded, or not loaded from a file).
     """
 
     name = "base"
     needs_fitting = False
     needs_ground_truth = False
     weights: np.ndarray | None = None
+    learned_flip_averaged: bool | None = None
 
     def __init__(self, scenario: Scenario, seed: int = 0, **params):
         if params:
@@ -196,6 +200,9 @@ def load_policy(
         raise ModelError(
             f"{path}: policy was learned for actions {data['actions']}, not {list(actions)}"
         )
+    recorded = data.get("flip_average")
+    if recorded is not None and not isinstance(recorded, bool):
+        raise ModelError(f"{path}: key 'flip_average' must be true or false, got {recorded!r:.40}")
     # an unknown policy is a plugin error, not a malformed file
     registry.host.get("policies", data["policy"])
     try:
@@ -212,6 +219,7 @@ def load_policy(
         policy.load_state(data.get("state", {}))
     except (RlsegError, KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"{path}: malformed policy file ({type(exc).__name__}: {exc})") from None
+    policy.learned_flip_averaged = recorded
     return policy, data
 
 

@@ -297,6 +297,12 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
     save_policy(tmp_path / "p.json", lspi, scene="living_room")
     loaded, data = load_policy(tmp_path / "p.json", registry, actions=["sofa", "table", "chair"])
     assert np.array_equal(loaded.weights, lspi.weights) and data["scene"] == "living_room"
+    assert loaded.learned_flip_averaged is None  # the file does not say
+    save_policy(tmp_path / "flip.json", lspi, extra={"flip_average": True})
+    assert load_policy(tmp_path / "flip.json", registry)[0].learned_flip_averaged is True
+    save_policy(tmp_path / "bad_flip.json", lspi, extra={"flip_average": "yes"})
+    with pytest.raises(ModelError, match=r"bad_flip\.json: key 'flip_average' must be true or"):
+        load_policy(tmp_path / "bad_flip.json", registry)
     # the file records the overlap rule the policy learned with (synthetic_scenario's)
     assert data["overlap"] == "size_ratio" and loaded.scenario.overlap == "size_ratio"
     del data["overlap"]  # a file from before the rule was recorded: the paper's rule

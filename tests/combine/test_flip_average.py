@@ -2,6 +2,7 @@
 unary averaged with the mirror's before its CRF."""
 
 import json
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -164,3 +165,10 @@ def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
             assert curve == pytest.approx(expected[name]["curve"])
     plain, flipped = (load_policy(files[f], registry)[1] for f in (False, True))
     assert plain["cross_validation"] != flipped["cross_validation"]
+    labels = ",".join(actions)
+    with pytest.warns(UserWarning, match="learned from flip-averaged masks, but this run segments"):
+        Segmenter.load(scene_models, labels=labels, policy_file=files[True])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Segmenter.load(scene_models, labels=labels, policy_file=files[True], flip_average=True)
+        Segmenter.load(scene_models, labels=labels, policy_file=files[False])
