@@ -23,6 +23,7 @@ import numpy as np
 from accuracy_ablation import validation_folds
 from common import parser, print_table, save
 
+from rlseg_core.cli.common import mirror_features
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
 from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.scenario import scenario_for
@@ -135,9 +136,9 @@ def train_mirrors(args, cache, train, frames) -> dict | None:
     """With ``--flip-average``, the features of the left-right mirror of every frame of the
     ``train`` split (whose features are ``frames``, in its order) by the frame's content key
     (computed into the cache when missing); else None."""
-    if not getattr(args, "flip_average", False):
+    mirrors = mirror_features(args, cache, train)
+    if mirrors is None:
         return None
-    mirrors = cache.load_all(train.mirrored(), jobs=args.jobs)
     return {f.content_key: m for f, m in zip(frames, mirrors, strict=True)}
 
 

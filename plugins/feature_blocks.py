@@ -427,8 +427,8 @@ class SurfaceShapeBlock:
     #: Every parameter with its default and what it accepts.
     PARAMETERS = {
         "orientation_bins": (6, integer(1)),
-        "height_edges": ((0.1, 0.3, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0), grid(number(), True)),
-        "bend_edges": ((0.002, 0.01, 0.03, 0.1, 0.3), grid(number(), True)),
+        "height_edges": ((0.1, 0.3, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0), grid(number(), increasing=True)),
+        "bend_edges": ((0.002, 0.01, 0.03, 0.1, 0.3), grid(number(), increasing=True)),
         "stride": (2, integer(1)),
     }
 

@@ -173,10 +173,8 @@ class LSPIPolicy(Policy):
             raise RlsegError("lspi policy: no training frames")
         if self.params["select_bias"] and len(observations) >= 4:
             self.params["bias"] = self._select_bias(observations)
-        p = {k: v for k, v in self.params.items() if k not in ("test_epsilon", "select_bias")}
-        result = lspi(
-            observations, self.scenario, np.random.default_rng(self.seed), LSPIParams(**p)
-        )
+        settings = LSPIParams(**{k: self.params[k] for k in SETTINGS})
+        result = lspi(observations, self.scenario, np.random.default_rng(self.seed), settings)
         self.weights, self.history, self.converged = (
             result.weights,
             result.history,
