@@ -82,8 +82,14 @@ def cmd_models_build(args) -> int:
 
 def add_commands(sub, parents) -> None:
     """Register this module's sub-commands on ``sub``."""
-    models = sub.add_parser("models", help="list trained models, or build a model pack")
-    models_sub = models.add_subparsers(dest="models_command", required=True)
+    models = sub.add_parser(
+        "models",
+        parents=[parents.common],
+        help="list trained models (alone: the installed pack, as `models list`), or build a "
+        "model pack",
+    )
+    models.set_defaults(func=cmd_models_list, models=None, json=False)
+    models_sub = models.add_subparsers(dest="models_command")
     p = models_sub.add_parser(
         "list", parents=[parents.common], help="categories of a models folder (default: the pack)"
     )

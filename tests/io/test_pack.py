@@ -75,6 +75,16 @@ def test_segment_works_out_of_the_box(tmp_path, sample_path, capsys):
 
 
 @installed
+def test_models_alone_lists_the_installed_pack(capsys):
+    assert main(["models"]) == 0
+    listed = capsys.readouterr().out
+    assert main(["models", "list"]) == 0
+    assert capsys.readouterr().out == listed
+    assert listed.startswith(f"{installed_pack_path()}: pack trained on 795 frames")
+    assert "scenes: bathroom, bedroom" in listed
+
+
+@installed
 def test_api_loads_the_pack_and_its_scene_policy(sample):
     seg = Segmenter.load(scene="bedroom")
     assert seg.policy.name == "lspi" and len(seg.models) == 12
