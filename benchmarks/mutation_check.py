@@ -748,6 +748,12 @@ MUTANTS = [
             "averaged_when_asked"
         ],
     ),
+    (
+        "rlseg_core/io/frame.py",
+        "if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):",
+        "if False:",
+        ["test_api.py::test_bad_intrinsics_name_the_field"],
+    ),
 ]
 
 

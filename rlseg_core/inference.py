@@ -250,10 +250,7 @@ def _intrinsics(intrinsics, width: int) -> Intrinsics:
     if isinstance(intrinsics, Intrinsics):
         return intrinsics
     if isinstance(intrinsics, dict):
-        missing = [f for f in ("fx", "fy", "cx", "cy") if f not in intrinsics]
-        if missing:
-            raise FrameError(f"intrinsics miss field(s) {', '.join(missing)}")
-        return Intrinsics(*(float(intrinsics[f]) for f in ("fx", "fy", "cx", "cy")))
+        return Intrinsics.from_mapping(intrinsics, "intrinsics")
     raise FrameError(
         f"intrinsics must be an Intrinsics, a dict with fx, fy, cx, cy, or None; got "
         f"{type(intrinsics).__name__}"

@@ -1,5 +1,8 @@
 """The Python API: load once, segment numpy frames of any size."""
 
+import json
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -8,6 +11,7 @@ from helpers import frame_args
 import rlseg_core
 from rlseg_core import FrameError, ParameterError, Segmenter
 from rlseg_core.errors import MissingModelError
+from rlseg_core.io.frame import Intrinsics
 
 
 @pytest.fixture(scope="module")
@@ -156,6 +160,29 @@ def test_steps_and_bad_arrays(scene_models, frame):
         Segmenter.load(scene_models, labels="wall", scene="bedroom")
     with pytest.raises(ParameterError, match="give a policy or a policy file, not both"):
         Segmenter.load(scene_models, policy="fixed", policy_file="p.json")
+
+
+@pytest.mark.parametrize(
+    "given, message",
+    [
+        ({"fx": 500, "fy": 500, "cx": 160}, "intrinsics: missing intrinsics field(s) cy"),
+        ({"fx": "500", "fy": 500, "cx": 160, "cy": 120}, "field 'fx' must be a number of pixels"),
+        ({"fx": 500, "fy": True, "cx": 160, "cy": 120}, "field 'fy' must be a number of pixels"),
+        ({"fx": 500, "fy": 500, "cx": np.nan, "cy": 120}, "field 'cx' must be finite"),
+        ({"fx": -5, "fy": 500, "cx": 160, "cy": 120}, "field 'fx' must be a positive number"),
+    ],
+)
+def test_bad_intrinsics_name_the_field(scene_models, frame, tmp_path, given, message):
+    seg = Segmenter.load(scene_models, labels="wall,floor")
+    with pytest.raises(FrameError, match=re.escape(message)):
+        seg.segment(frame.rgb, frame.depth, intrinsics=given)
+    path = tmp_path / "k.json"
+    path.write_text(json.dumps({k: v for k, v in given.items() if v == v}))  # NaN: left out
+    with pytest.raises(FrameError, match=f"{path}: "):
+        Intrinsics.from_json(path)
+    path.write_text("[500, 500, 160, 120]")
+    with pytest.raises(FrameError, match="holds a JSON object with fx, fy, cx, cy"):
+        Intrinsics.from_json(path)
 
 
 def test_a_models_folder_without_models_says_so(tmp_path):

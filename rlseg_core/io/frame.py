@@ -29,9 +29,11 @@ class Intrinsics:
     cy: float
 
     def __post_init__(self):
-        for name in ("fx", "fy"):
+        for name in ("fx", "fy", "cx", "cy"):
             value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
+            if not np.isfinite(value):
+                raise FrameError(f"intrinsics field '{name}' must be finite, got {value!r}")
+            if name in ("fx", "fy") and value <= 0:
                 raise FrameError(
                     f"intrinsics field '{name}' must be a positive number, got {value!r}"
                 )
@@ -41,17 +43,33 @@ class Intrinsics:
         return Intrinsics(self.fx * factor, self.fy * factor, self.cx * factor, self.cy * factor)
 
     @classmethod
+    def from_mapping(cls, data, where: str) -> Intrinsics:
+        """``fx, fy, cx, cy`` of a mapping (other keys are ignored); ``where`` names it in the
+        error of a missing or non-numeric field."""
+        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
+        if missing:
+            raise FrameError(f"{where}: missing intrinsics field(s) {', '.join(missing)}")
+        values = []
+        for k in ("fx", "fy", "cx", "cy"):
+            value = data[k]
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise FrameError(
+                    f"{where}: intrinsics field '{k}' must be a number of pixels, got {value!r}"
+                )
+            values.append(float(value))
+        try:
+            return cls(*values)
+        except FrameError as exc:
+            raise FrameError(f"{where}: {exc}") from None
+
+    @classmethod
     def from_json(cls, path: str | Path) -> Intrinsics:
         """Read ``fx, fy, cx, cy`` from a JSON file such as NYUv2's ``intrinsics.json``."""
         path = Path(path)
         data = read_json(path, "intrinsics file", FrameError)
-        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
-        if missing:
-            raise FrameError(f"{path}: missing intrinsics field(s) {', '.join(missing)}")
-        try:
-            return cls(*(float(data[k]) for k in ("fx", "fy", "cx", "cy")))
-        except (TypeError, ValueError):
-            raise FrameError(f"{path}: intrinsics fields fx, fy, cx, cy must be numbers") from None
+        if not isinstance(data, dict):
+            raise FrameError(f"{path}: an intrinsics file holds a JSON object with fx, fy, cx, cy")
+        return cls.from_mapping(data, str(path))
 
 
 #: NYUv2 colour-camera intrinsics at the native 640x480 (scale them for other sizes).
