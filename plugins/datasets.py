@@ -47,6 +47,36 @@ def _check_registered(rgb_path: Path, rgb: np.ndarray, images: dict) -> None:
             )
 
 
+def _size_problems(paths: dict[str, Path]) -> list[str]:
+    """What is wrong with the images of one frame (``{kind: path}``, ``"rgb"`` among them; a
+    missing file is skipped): files that cannot be read, sizes that are not the colour image's.
+    Only the files' headers are read."""
+    from PIL import Image
+
+    found, sizes = [], {}
+    for kind, path in paths.items():
+        if not path.is_file():
+            continue
+        try:
+            if path.suffix.lower() == ".npy":
+                shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
+                if len(shape) != 2:
+                    found.append(f"{path}: {kind} must be an HxW array, got shape {shape}")
+                    continue
+                sizes[kind] = shape[::-1]
+            else:
+                with Image.open(path) as image:
+                    sizes[kind] = image.size
+        except (OSError, ValueError) as exc:
+            found.append(f"{path}: not a readable image ({exc})")
+    found += [
+        f"{kind} is {w}x{h} but rgb is {sizes['rgb'][0]}x{sizes['rgb'][1]}"
+        for kind, (w, h) in sizes.items()
+        if "rgb" in sizes and kind != "rgb" and (w, h) != sizes["rgb"]
+    ]
+    return found
+
+
 def _read_frame_table(path: Path, key: str, frame_id) -> list[FrameRecord]:
     """The frames listed in the CSV file ``path`` (columns ``key``, ``split``, optional
     ``scene``); ``frame_id(value)`` turns a ``key`` field into a frame id or raises
@@ -130,8 +160,6 @@ class NYUFolder(Dataset):
         )
 
     def problems(self, record: FrameRecord) -> list[str]:
-        from PIL import Image
-
         fid = record.frame_id
         paths = {
             "rgb": self.root / "rgb" / f"{fid}.jpg",
@@ -143,22 +171,7 @@ class NYUFolder(Dataset):
             for kind, path in paths.items()
             if kind != "label" and not path.is_file()
         ]
-        if found:
-            return found
-        sizes = {}
-        for kind, path in paths.items():
-            if path.is_file():
-                try:
-                    with Image.open(path) as image:
-                        sizes[kind] = image.size
-                except OSError as exc:
-                    found.append(f"{path}: not a readable image ({exc})")
-        found += [
-            f"{kind} is {w}x{h} but rgb is {sizes['rgb'][0]}x{sizes['rgb'][1]}"
-            for kind, (w, h) in sizes.items()
-            if "rgb" in sizes and kind != "rgb" and (w, h) != sizes["rgb"]
-        ]
-        return found
+        return found or _size_problems(paths)
 
     def _load_label(self, record: FrameRecord) -> np.ndarray | None:
         path = self.root / "label40" / f"{record.frame_id}.png"
@@ -354,7 +367,18 @@ class RGBDFolder(Dataset):
         self.source = str(self.root)
         self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
         info = read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError)
-        self.depth_scale = float(info.get("depth_scale", 1000))
+        self.depth_scale = info.get("depth_scale", 1000)
+        if (
+            isinstance(self.depth_scale, bool)
+            or not isinstance(self.depth_scale, (int, float))
+            or not np.isfinite(self.depth_scale)
+            or self.depth_scale <= 0
+        ):
+            raise DatasetError(
+                f"{self.root / 'intrinsics.json'}: field 'depth_scale' must be a positive number "
+                f"of depth units per metre, got {self.depth_scale!r}"
+            )
+        self.depth_scale = float(self.depth_scale)
         self.class_names = []
         self.colour_dir = next(self.root / d for d in self.COLOUR if (self.root / d).is_dir())
         images = sorted(
@@ -390,10 +414,14 @@ class RGBDFolder(Dataset):
         return next((p for p in found if p.is_file()), None)
 
     def problems(self, record: FrameRecord) -> list[str]:
-        if self._depth_path(record.frame_id) is None:
+        fid = record.frame_id
+        depth = self._depth_path(fid)
+        if depth is None:
             kinds = ", ".join(DEPTH_SUFFIXES)
-            return [f"no depth image depth/{record.frame_id} ({kinds}) for its colour image"]
-        return []
+            return [f"no depth image depth/{fid} ({kinds}) for its colour image"]
+        return _size_problems(
+            {"rgb": self._colour[fid], "depth": depth, "label": self._label_path(fid)}
+        )
 
     def _label_path(self, frame_id: str) -> Path:
         return self.root / "label" / f"{frame_id}.png"

@@ -1,4 +1,5 @@
 import json
+import re
 
 import cv2
 import numpy as np
@@ -169,6 +170,19 @@ def _camera_folder(sample_path, tmp_path, frames=("0060", "0154"), splits=None):
     return root
 
 
+@pytest.mark.parametrize("scale", ["mm", -1, True, 0])
+def test_camera_folder_depth_scale_is_checked(sample_path, tmp_path, registry, scale):
+    root = _camera_folder(sample_path, tmp_path)
+    k = json.loads((root / "intrinsics.json").read_text())
+    (root / "intrinsics.json").write_text(json.dumps({**k, "depth_scale": scale}))
+    message = (
+        f"intrinsics.json: field 'depth_scale' must be a positive number of depth units per "
+        f"metre, got {scale!r}"
+    )
+    with pytest.raises(DatasetError, match=re.escape(message)):
+        open_dataset(root, registry.host)
+
+
 def test_camera_folder_is_read_at_the_working_width(sample_path, tmp_path, registry):
     root = _camera_folder(sample_path, tmp_path)
     dataset = open_dataset(root, registry.host)
@@ -203,6 +217,13 @@ def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry):
     wrong_size = r"frame0\.png: label is 100x100 but frame0\.png is 640x480"
     with pytest.raises(FrameError, match=wrong_size):
         dataset.frame("frame0")
+    info = dataset.info(registry.class_names)  # found from the files' headers, before loading
+    assert info["problems"] == ["frame frame0: label is 100x100 but rgb is 640x480"]
+    assert info["labelled_frames"] == 1
+    np.save(root / "depth" / "frame1.npy", np.zeros((480, 640, 3), np.uint16))
+    assert dataset.info()["problems"][1].endswith(
+        "depth must be an HxW array, got shape (480, 640, 3)"
+    )
     (root / "splits.csv").write_text("frame,split\nframe0,validation\n")
     bad_split = r"splits\.csv, line 2: field 'split' must be train or test"
     with pytest.raises(DatasetError, match=bad_split):
