@@ -754,6 +754,14 @@ MUTANTS = [
         "if False:",
         ["test_api.py::test_bad_intrinsics_name_the_field"],
     ),
+    (
+        "rlseg_core/regions/context.py",
+        "MEMO_FRAMES = 2",
+        "MEMO_FRAMES = 1",
+        [
+            "regions/test_context.py::test_design_rows_are_shared_by_requests_of_the_last_two_frames_only"
+        ],
+    ),
 ]
 
 

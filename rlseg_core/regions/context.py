@@ -136,19 +136,23 @@ def design_key(
     return digest.hexdigest()[:16]
 
 
-#: ``(frame, its features X, {key: value})`` of the frame last seen by :func:`_frame_memo`, the
-#: frame and X by weak reference.
-_last_frame: tuple = (lambda: None, lambda: None, {})
+#: How many frames :func:`_frame_memo` keeps values of: two, so that a frame and its mirror
+#: (flip averaging reads both for every category in turn) do not push each other out.
+MEMO_FRAMES = 2
+#: ``(frame, its features X, {key: value})`` of the frames last seen by :func:`_frame_memo`,
+#: newest last, the frame and X by weak reference.
+_recent_frames: list[tuple] = []
 
 
 def _frame_memo(features) -> dict:
-    """The store of values computed from the frame ``features``; emptied when another frame,
-    or new features of the frame (a new ``X``), comes."""
-    global _last_frame
-    frame, X, values = _last_frame
-    if frame() is not features or X() is not features.X:
-        values = {}
-        _last_frame = (weakref.ref(features), weakref.ref(features.X), values)
+    """The store of values computed from the frame ``features``; a frame that is not among the
+    last :data:`MEMO_FRAMES` seen, or that has new features (a new ``X``), starts empty."""
+    for frame, X, values in _recent_frames:
+        if frame() is features and X() is features.X:
+            return values
+    values: dict = {}
+    _recent_frames.append((weakref.ref(features), weakref.ref(features.X), values))
+    del _recent_frames[:-MEMO_FRAMES]
     return values
 
 

@@ -96,15 +96,23 @@ def test_design_matrix_appends_neighbour_and_frame_context():
     assert np.array_equal(design_matrix(f, own, ctx, []), f.X)
 
 
-def test_design_rows_are_shared_by_consecutive_requests_of_one_frame_only():
-    f = chain_features([1, 1, 2], sizes=[10, 10, 20])
-    g = chain_features([1, 1, 2], sizes=[10, 10, 20])
+def test_design_rows_are_shared_by_requests_of_the_last_two_frames_only():
+    """A frame and its mirror, read in turn by every category, keep their rows; a third frame
+    pushes out the oldest."""
+    f, g, h = (chain_features([1, 1, 2], sizes=[10, 10, 20]) for _ in range(3))
     f.X = np.array([[1.0, 5.0], [3.0, 6.0], [5.0, 7.0]], np.float32)
-    g.X = f.X * 10
+    g.X, h.X = f.X * 10, f.X * 100
     own, ctx = np.array([True, True]), np.array([True, False])
     first = design_matrix(f, own, ctx, ["neighbours"])
     assert design_matrix(f, own, ctx, ["neighbours"]) is first and not first.flags.writeable
-    assert np.allclose(design_matrix(g, own, ctx, ["neighbours"])[:, 2], 10 * first[:, 2])
+    of_g = design_matrix(g, own, ctx, ["neighbours"])
+    assert np.allclose(of_g[:, 2], 10 * first[:, 2])
+    assert design_matrix(f, own, ctx, ["neighbours"]) is first
+    assert design_matrix(g, own, ctx, ["neighbours"]) is of_g
+    assert np.allclose(design_matrix(h, own, ctx, ["neighbours"])[:, 2], 100 * first[:, 2])
+    assert design_matrix(g, own, ctx, ["neighbours"]) is of_g  # h pushed f out, not g
+    again = design_matrix(f, own, ctx, ["neighbours"])
+    assert again is not first and np.array_equal(again, first)
     assert np.allclose(design_matrix(f, own, ~ctx, ["neighbours"])[:, 2], [6.0, 6.0, 6.0])
     assert np.array_equal(design_matrix(f, own, ctx, ["neighbours"]), first)
     bare = design_matrix(f, own, ctx, [])
