@@ -397,8 +397,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/regions/context.py",
-        "if frame() is not features or X() is not features.X:",
-        "if frame() is not features:",
+        "if frame() is features and X() is features.X:",
+        "if frame() is features:",
         ["regions/test_context.py"],
     ),
     (
@@ -750,7 +750,7 @@ MUTANTS = [
     ),
     (
         "rlseg_core/io/frame.py",
-        "if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):",
+        "if isinstance(value, bool) or not isinstance(value, numbers.Real):",
         "if False:",
         ["test_api.py::test_bad_intrinsics_name_the_field"],
     ),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import numbers
 from dataclasses import astuple, dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -52,7 +53,7 @@ class Intrinsics:
         values = []
         for k in ("fx", "fy", "cx", "cy"):
             value = data[k]
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise FrameError(
                     f"{where}: intrinsics field '{k}' must be a number of pixels, got {value!r}"
                 )
