@@ -87,6 +87,7 @@ def add_commands(sub, parents) -> None:
         parents=[parents.common],
         help="list trained models (alone: the installed pack, as `models list`), or build a "
         "model pack",
+        description="Without a sub-command, list the installed pack as `rlseg models list` does.",
     )
     models.set_defaults(func=cmd_models_list, models=None, json=False)
     models_sub = models.add_subparsers(dest="models_command")
