@@ -177,8 +177,12 @@ def test_bad_intrinsics_name_the_field(scene_models, frame, tmp_path, given, mes
     with pytest.raises(FrameError, match=re.escape(message)):
         seg.segment(frame.rgb, frame.depth, intrinsics=given)
     path = tmp_path / "k.json"
-    path.write_text(json.dumps({k: v for k, v in given.items() if v == v}))  # NaN: left out
-    with pytest.raises(FrameError, match=f"{path}: "):
+    in_file = {k: v for k, v in given.items() if v == v}  # JSON has no NaN: left out
+    path.write_text(json.dumps(in_file))
+    if in_file != given:
+        message = "missing intrinsics field(s) cx"
+    expected = re.escape(f"{path}: ") + ".*" + re.escape(message.removeprefix("intrinsics: "))
+    with pytest.raises(FrameError, match=expected):
         Intrinsics.from_json(path)
     path.write_text("[500, 500, 160, 120]")
     with pytest.raises(FrameError, match="holds a JSON object with fx, fy, cx, cy"):
