@@ -160,8 +160,14 @@ def add_commands(sub, parents) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_plugins)
 
-    data = sub.add_parser("data", help="inspect a dataset")
-    data_sub = data.add_subparsers(dest="data_command", required=True)
+    data = sub.add_parser(
+        "data",
+        parents=[parents.common],
+        help="inspect a dataset (alone: `data info` of the bundled sample)",
+        description="Without a sub-command, `rlseg data info` of the bundled NYUv2 sample.",
+    )
+    data.set_defaults(func=cmd_data_info, data=None, class_mapping=None, json=False)
+    data_sub = data.add_subparsers(dest="data_command")
     on_data = [parents.common, parents.data]
     p = data_sub.add_parser(
         "info", parents=on_data, help="frame counts per split and scene, pixels per class"

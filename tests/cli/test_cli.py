@@ -64,6 +64,9 @@ def test_data_info_json(capsys, sample_path):
     code, out, _ = run(capsys, "data", "info", sample_path, "--json")
     info = json.loads(out)
     assert code == 0 and info["frames"] == 40 and info["splits"] == {"test": 16, "train": 24}
+    code, alone, _ = run(capsys, "data")  # alone: `data info` of the bundled sample
+    assert code == 0 and alone == run(capsys, "data", "info")[1]
+    assert alone.startswith(f"{sample_path}: 40 frames (40 labelled)")
 
 
 def test_data_show_and_superpixels_write_pictures(capsys, sample_path, tmp_path):
