@@ -762,6 +762,12 @@ MUTANTS = [
             "regions/test_context.py::test_design_rows_are_shared_by_requests_of_the_last_two_frames_only"
         ],
     ),
+    (
+        "rlseg_core/inference.py",
+        "if rgb.shape != (*self.label.shape, 3) or rgb.dtype != np.uint8:",
+        "if rgb.dtype != np.uint8:",
+        ["test_api.py::test_cli_label_png_comes_with_a_legend"],
+    ),
 ]
 
 

@@ -61,6 +61,24 @@ class Segmentation:
     class_names: list[str]
     probabilities: dict[str, np.ndarray] = field(repr=False)
 
+    def save(self, path: str | Path, rgb: np.ndarray) -> tuple[Path, Path, Path]:
+        """Write the label map as ``rlseg segment`` does: ``path`` (a palette PNG of class
+        ids), ``*_overlay.png`` (the map over ``rgb``, the frame segmented, with a legend) and
+        ``*_legend.json`` (each id's class name and colour), each atomically. A file there
+        that is not an earlier label map is never overwritten. Returns the three paths."""
+        from rlseg_core.io.label_images import check_overwritable, label_files, write_label_png
+
+        rgb = np.asarray(rgb)
+        if rgb.shape != (*self.label.shape, 3) or rgb.dtype != np.uint8:
+            raise FrameError(
+                f"rgb must be the segmented frame's {self.label.shape[0]}x{self.label.shape[1]}"
+                f"x3 uint8 image, got {rgb.dtype} {rgb.shape}"
+            )
+        path = Path(path)
+        check_overwritable([path])
+        write_label_png(path, self.label, rgb, self.class_names)
+        return label_files(path)
+
 
 class Segmenter:
     """Trained category segmenters and a combination policy, ready for frame after frame.

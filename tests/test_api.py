@@ -9,8 +9,9 @@ import pytest
 from helpers import frame_args
 
 import rlseg_core
-from rlseg_core import FrameError, ParameterError, Segmenter
-from rlseg_core.errors import MissingModelError
+from rlseg_core import FrameError, ParameterError, Registry, Segmenter
+from rlseg_core.errors import MissingModelError, RlsegError
+from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import Intrinsics
 
 
@@ -222,6 +223,19 @@ def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
     label = np.array(Image.open(out))
     assert code == 0 and {int(k) for k in legend} == set(np.unique(label).tolist())
     assert legend["1"]["name"] == "wall" and len(legend["1"]["rgb"]) == 3
+    frame = open_dataset(sample_path, Registry().host).frame("0060")
+    seg = Segmenter.load(scene_models, labels="wall,floor,chair", policy="fixed")
+    result = seg.segment(frame.rgb, frame.depth)
+    written = result.save(tmp_path / "api.png", frame.rgb)  # the same files as the command's
+    assert [p.name for p in written] == ["api.png", "api_overlay.png", "api_legend.json"]
+    assert np.array_equal(np.array(Image.open(written[0])), label)
+    assert json.loads(written[2].read_text()) == legend
+    assert Image.open(written[1]).size[1] == 240
+    assert result.save(tmp_path / "api.png", frame.rgb) == written  # an earlier map: replaced
+    with pytest.raises(FrameError, match="rgb must be the segmented frame's 240x320x3 uint8"):
+        result.save(tmp_path / "other.png", frame.rgb[:100])
+    with pytest.raises(RlsegError, match="exists and is no label map"):
+        result.save(sample_path / "rgb" / "0060.jpg", frame.rgb)
 
 
 @pytest.mark.parametrize("suffix", [".png", ".tiff", ".npy", "-metres.tiff", "-metres.npy"])
