@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import numbers
 from importlib import resources
 from pathlib import Path
 
@@ -45,6 +46,25 @@ def _check_registered(rgb_path: Path, rgb: np.ndarray, images: dict) -> None:
                 f"{path}: {kind} is {image.shape[1]}x{image.shape[0]} but {rgb_path.name} is "
                 f"{rgb.shape[1]}x{rgb.shape[0]}; register it to the colour image"
             )
+
+
+def _camera_file(path: Path) -> tuple[Intrinsics, float]:
+    """The colour camera's intrinsics and the depth scale (depth units per metre, default 1000)
+    of a dataset's ``intrinsics.json``, read once."""
+    info = read_json(path, "intrinsics file", FrameError)
+    intrinsics = Intrinsics.from_mapping(info, str(path))
+    scale = info.get("depth_scale", 1000)
+    if (
+        isinstance(scale, bool)
+        or not isinstance(scale, numbers.Real)
+        or not np.isfinite(scale)
+        or scale <= 0
+    ):
+        raise DatasetError(
+            f"{path}: field 'depth_scale' must be a positive number of depth units per metre, "
+            f"got {scale!r}"
+        )
+    return intrinsics, float(scale)
 
 
 def _size_problems(paths: dict[str, Path]) -> list[str]:
@@ -129,12 +149,7 @@ class NYUFolder(Dataset):
     def __init__(self, path: str | Path):
         self.root = Path(path)
         self.source = str(self.root)
-        self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
-        self.depth_scale = float(
-            read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError).get(
-                "depth_scale", 1000
-            )
-        )
+        self.intrinsics, self.depth_scale = _camera_file(self.root / "intrinsics.json")
         classes = self.root / "classes40.txt"
         self.class_names = _read_classes(classes) if classes.is_file() else []
         self.records = _read_frame_table(self.root / "frames.csv", "index", _nyu_index)
@@ -240,9 +255,7 @@ class NYUMat(Dataset):
         self.records = [
             FrameRecord(nyu_frame_id(i + 1), splits.get(i + 1), scenes[i]) for i in range(n)
         ]
-        s = self.scale
-        k = NYUV2_INTRINSICS_640
-        self.intrinsics = Intrinsics(k.fx * s, k.fy * s, k.cx * s, k.cy * s)
+        self.intrinsics = NYUV2_INTRINSICS_640.scaled(self.scale)
 
     @classmethod
     def can_open(cls, path: Path) -> bool:
@@ -365,20 +378,7 @@ class RGBDFolder(Dataset):
     def __init__(self, path: str | Path):
         self.root = Path(path)
         self.source = str(self.root)
-        self.intrinsics = Intrinsics.from_json(self.root / "intrinsics.json")
-        info = read_json(self.root / "intrinsics.json", "intrinsics file", DatasetError)
-        self.depth_scale = info.get("depth_scale", 1000)
-        if (
-            isinstance(self.depth_scale, bool)
-            or not isinstance(self.depth_scale, (int, float))
-            or not np.isfinite(self.depth_scale)
-            or self.depth_scale <= 0
-        ):
-            raise DatasetError(
-                f"{self.root / 'intrinsics.json'}: field 'depth_scale' must be a positive number "
-                f"of depth units per metre, got {self.depth_scale!r}"
-            )
-        self.depth_scale = float(self.depth_scale)
+        self.intrinsics, self.depth_scale = _camera_file(self.root / "intrinsics.json")
         self.class_names = []
         self.colour_dir = next(self.root / d for d in self.COLOUR if (self.root / d).is_dir())
         images = sorted(

@@ -87,7 +87,6 @@ def _camera(args):
 def _segment_file(args, segmenter) -> None:
     """Segment the frame of ``--rgb``/``--depth`` at any size and write its label PNGs."""
     from rlseg_core.io.frame import read_depth, read_rgb
-    from rlseg_core.io.label_images import write_label_png
 
     rgb, depth = read_rgb(args.rgb), read_depth(args.depth, args.depth_scale)
     if depth.shape != rgb.shape[:2]:
@@ -98,7 +97,7 @@ def _segment_file(args, segmenter) -> None:
     result = segmenter.segment(
         rgb, depth, _camera(args), steps=args.steps, fill=args.fill, source=str(args.depth)
     )
-    write_label_png(args.output, result.label, rgb, segmenter.registry.class_names)
+    result.save(args.output, rgb)
     print(f"{args.output}: {' > '.join(result.order)}")
 
 

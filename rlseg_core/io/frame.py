@@ -47,6 +47,11 @@ class Intrinsics:
     def from_mapping(cls, data, where: str) -> Intrinsics:
         """``fx, fy, cx, cy`` of a mapping (other keys are ignored); ``where`` names it in the
         error of a missing or non-numeric field."""
+        if not isinstance(data, dict):
+            raise FrameError(
+                f"{where}: an intrinsics file holds a JSON object with fx, fy, cx, cy, not a "
+                f"{type(data).__name__}"
+            )
         missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
         if missing:
             raise FrameError(f"{where}: missing intrinsics field(s) {', '.join(missing)}")
@@ -67,10 +72,7 @@ class Intrinsics:
     def from_json(cls, path: str | Path) -> Intrinsics:
         """Read ``fx, fy, cx, cy`` from a JSON file such as NYUv2's ``intrinsics.json``."""
         path = Path(path)
-        data = read_json(path, "intrinsics file", FrameError)
-        if not isinstance(data, dict):
-            raise FrameError(f"{path}: an intrinsics file holds a JSON object with fx, fy, cx, cy")
-        return cls.from_mapping(data, str(path))
+        return cls.from_mapping(read_json(path, "intrinsics file", FrameError), str(path))
 
 
 #: NYUv2 colour-camera intrinsics at the native 640x480 (scale them for other sizes).
