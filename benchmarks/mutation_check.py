@@ -768,6 +768,12 @@ MUTANTS = [
         "if rgb.dtype != np.uint8:",
         ["test_api.py::test_cli_label_png_comes_with_a_legend"],
     ),
+    (
+        "rlseg_core/parallel.py",
+        'warnings.filterwarnings("ignore", _JOBLIB_EXIT_EARLY, UserWarning)',
+        "pass",
+        ["test_parallel.py"],
+    ),
 ]
 
 

@@ -33,7 +33,9 @@ def parallel_map(
     Runs through :class:`joblib.Parallel`, so wrapping the call in
     ``joblib.parallel_config(backend="dask")`` (or ``"ray"``) sends the work to a cluster.
     A progress bar counts finished items. Warnings raised in a worker are raised again in the
-    caller's process, as each item finishes, so its filters and display apply to them.
+    caller's process, as each item finishes, so its filters and display apply to them. If the
+    caller stops early (a warning its filters turn into an error, an item's error, Ctrl-C),
+    the remaining items are cancelled.
     """
     # imported when first needed: joblib costs 70 ms, tqdm.auto (with asyncio) 60 ms, and
     # loading models to segment a frame needs neither
@@ -47,8 +49,22 @@ def parallel_map(
         delayed(_Recorded(function))(item) for item in items
     )
     out = []
-    for result, caught in tqdm(results, total=len(items), desc=desc, disable=not progress):
-        for w in caught:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        out.append(result)
+    with tqdm(total=len(items), desc=desc, disable=not progress) as bar:
+        try:
+            for result, caught in results:
+                for w in caught:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+                out.append(result)
+                bar.update()
+        except BaseException:
+            # the caller stops (an error, a warning its filters raise, Ctrl-C): cancel the
+            # remaining items without joblib's advice on tuning the item iterator
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", _JOBLIB_EXIT_EARLY, UserWarning)
+                results.close()
+            raise
     return out
+
+
+#: What joblib warns when its result generator is closed before the last item.
+_JOBLIB_EXIT_EARLY = r".*(have been successfully executed|have been cancelled)"

@@ -17,6 +17,11 @@ def _square_warning_on_odd(i: int, pause: float = 0.0) -> int:
     return i * i
 
 
+def _slow_on_even(i: int) -> int:
+    """Item 1 warns at once, while the even items still run."""
+    return _square_warning_on_odd(i, pause=0.5 * (i % 2 == 0))
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_results_keep_their_order_and_workers_warnings_reach_the_caller(jobs):
     with pytest.warns(RuntimeWarning) as caught:
@@ -26,10 +31,12 @@ def test_results_keep_their_order_and_workers_warnings_reach_the_caller(jobs):
 
 
 def test_the_callers_filters_apply_to_workers_warnings():
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(record=True) as shown:
         warnings.simplefilter("error", RuntimeWarning)
         with pytest.raises(RuntimeWarning, match="item 1: odd"):
-            parallel_map(_square_warning_on_odd, [1, 2], jobs=2, progress=False)
+            parallel_map(_slow_on_even, range(1, 6), jobs=2, progress=False)
+        # the items still running when the caller stopped are cancelled without a word
+        assert [str(w.message) for w in shown] == []
         warnings.simplefilter("ignore", RuntimeWarning)
         assert parallel_map(_square_warning_on_odd, [1, 2], jobs=2, progress=False) == [1, 4]
 
