@@ -148,6 +148,7 @@ def backend(args):
         ) from None
     if not args.scheduler:
         raise RlsegError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    # kept alive for the whole command: joblib's dask backend sends work to the default client
     args._client = Client(args.scheduler)
     return parallel_config(backend="dask")
 
