@@ -774,6 +774,18 @@ MUTANTS = [
         "pass",
         ["test_parallel.py"],
     ),
+    (
+        "rlseg_core/inference.py",
+        "if not rgb.size:",
+        "if False:",
+        ["test_api.py::test_steps_and_bad_arrays"],
+    ),
+    (
+        "rlseg_core/io/frame.py",
+        "if not rgb.size:",
+        "if False:",
+        ["io/test_datasets.py::test_frame_validation_messages"],
+    ),
 ]
 
 

@@ -215,9 +215,12 @@ class Segmenter:
             Names the frame (e.g. its depth file) in the warnings of feature extraction (too
             little valid depth, no floor or wall to find gravity).
         """
-        rgb, depth = np.asarray(rgb), _metres(np.asarray(depth), depth_scale)
+        rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise FrameError(f"rgb must be an HxWx3 uint8 array, got {rgb.dtype} {rgb.shape}")
+        if not rgb.size:
+            raise FrameError(f"rgb holds no pixels (shape {rgb.shape})")
+        depth = _metres(np.asarray(depth), depth_scale)
         if depth.shape != rgb.shape[:2]:
             raise FrameError(f"depth is {depth.shape} but rgb is {rgb.shape[:2]}; they must match")
         checked = checked_parameters("segment", {"steps": steps, "fill": fill}, _SEGMENT_OPTIONS)

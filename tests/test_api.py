@@ -2,6 +2,7 @@
 
 import json
 import re
+import warnings
 
 import cv2
 import numpy as np
@@ -150,6 +151,10 @@ def test_steps_and_bad_arrays(scene_models, frame):
         seg.segment(frame.rgb, frame.depth, fill="yes")
     with pytest.raises(FrameError, match="rgb must be an HxWx3 uint8 array"):
         seg.segment(frame.rgb.astype(np.float32), frame.depth)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # refused before any numpy warning on empty arrays
+        with pytest.raises(FrameError, match=r"rgb holds no pixels \(shape \(0, 5, 3\)\)"):
+            seg.segment(np.zeros((0, 5, 3), np.uint8), np.zeros((0, 5), np.uint16))
     with pytest.raises(
         FrameError, match="median depth .* outside the plausible .*: divide millimetres by 1000"
     ):

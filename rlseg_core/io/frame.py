@@ -147,6 +147,8 @@ class RGBDFrame:
             raise FrameError(f"{where}: rgb must be an HxWx3 array, got shape {rgb.shape}")
         if rgb.dtype != np.uint8:
             raise FrameError(f"{where}: rgb must be uint8, got {rgb.dtype}")
+        if not rgb.size:
+            raise FrameError(f"{where}: rgb holds no pixels ({_hw(rgb.shape)})")
         if depth.ndim != 2:
             raise FrameError(f"{where}: depth must be an HxW array, got shape {depth.shape}")
         if depth.shape != rgb.shape[:2]:
