@@ -29,6 +29,7 @@ from rlseg_core.io.frame import (
     depth_to_metres,
     float_depth_to_metres,
     nyuv2_intrinsics,
+    rgb_dtype_hint,
     to_working_width,
 )
 from rlseg_core.regions.features import FeatureExtractor, make_extractor
@@ -217,7 +218,10 @@ class Segmenter:
         """
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-            raise FrameError(f"rgb must be an HxWx3 uint8 array, got {rgb.dtype} {rgb.shape}")
+            raise FrameError(
+                f"rgb must be an HxWx3 uint8 array, got {rgb.dtype} {rgb.shape}"
+                + rgb_dtype_hint(rgb)
+            )
         if not rgb.size:
             raise FrameError(f"rgb holds no pixels (shape {rgb.shape})")
         depth = _metres(np.asarray(depth), depth_scale)

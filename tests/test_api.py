@@ -149,8 +149,10 @@ def test_steps_and_bad_arrays(scene_models, frame):
         seg.segment(frame.rgb, frame.depth, steps=-1)
     with pytest.raises(ParameterError, match="parameter 'fill' must be true or false, or null"):
         seg.segment(frame.rgb, frame.depth, fill="yes")
-    with pytest.raises(FrameError, match="rgb must be an HxWx3 uint8 array"):
+    with pytest.raises(FrameError, match="rgb must be an HxWx3 uint8 array, got float32"):
         seg.segment(frame.rgb.astype(np.float32), frame.depth)
+    with pytest.raises(FrameError, match=r"floats in \[0, 1\]\? use \(rgb \* 255\)"):
+        seg.segment(frame.rgb / 255.0, frame.depth)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # refused before any numpy warning on empty arrays
         with pytest.raises(FrameError, match=r"rgb holds no pixels \(shape \(0, 5, 3\)\)"):

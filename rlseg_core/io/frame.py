@@ -146,7 +146,7 @@ class RGBDFrame:
         if rgb.ndim != 3:
             raise FrameError(f"{where}: rgb must be an HxWx3 array, got shape {rgb.shape}")
         if rgb.dtype != np.uint8:
-            raise FrameError(f"{where}: rgb must be uint8, got {rgb.dtype}")
+            raise FrameError(f"{where}: rgb must be uint8, got {rgb.dtype}{rgb_dtype_hint(rgb)}")
         if not rgb.size:
             raise FrameError(f"{where}: rgb holds no pixels ({_hw(rgb.shape)})")
         if depth.ndim != 2:
@@ -217,6 +217,17 @@ class RGBDFrame:
             self.frame_id,
             f"{self.source} (mirrored)",
         )
+
+
+def rgb_dtype_hint(rgb: np.ndarray) -> str:
+    """How to turn a colour image of another type into 8-bit (empty if none applies)."""
+    if np.issubdtype(rgb.dtype, np.floating):
+        finite = rgb[np.isfinite(rgb)]
+        if finite.size and finite.min() >= 0 and finite.max() <= 1:
+            return " (floats in [0, 1]? use (rgb * 255).round().astype(np.uint8))"
+    if rgb.dtype == np.uint16:
+        return " (16-bit colour? use (rgb >> 8).astype(np.uint8))"
+    return ""
 
 
 def _hw(shape) -> str:

@@ -80,6 +80,8 @@ def test_frame_validation_messages():
         RGBDFrame(np.zeros((10, 12, 4), np.uint8), depth, K)
     with pytest.raises(FrameError, match=r"rgb has 1 channel\(s\); expected 3 \(grayscale\?"):
         RGBDFrame(np.zeros((10, 12), np.uint8), depth, K)
+    with pytest.raises(FrameError, match=r"uint8, got uint16 \(16-bit colour\? use \(rgb >> 8\)"):
+        RGBDFrame(np.zeros((10, 12, 3), np.uint16), depth, K)
     with pytest.raises(FrameError, match=r"rgb holds no pixels \(12x0\)"):
         RGBDFrame(np.zeros((0, 12, 3), np.uint8), np.ones((0, 12), np.float32), K)
     with pytest.raises(FrameError, match="depth is 11x10 but rgb is 12x10"):
