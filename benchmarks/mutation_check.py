@@ -786,6 +786,12 @@ MUTANTS = [
         "if False:",
         ["io/test_datasets.py::test_frame_validation_messages"],
     ),
+    (
+        "rlseg_core/io/frame.py",
+        "if path.is_dir():",
+        "if False:",
+        ["io/test_datasets.py::test_missing_rgb_file_is_named"],
+    ),
 ]
 
 

@@ -234,10 +234,17 @@ def _hw(shape) -> str:
     return f"{shape[1]}x{shape[0]}" if len(shape) >= 2 else str(shape)
 
 
-def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
-    """Decode an image file; a missing or undecodable file is a :class:`FrameError` naming it."""
+def _require_file(path: Path, kind: str) -> None:
+    """Refuse a ``kind`` file (``"rgb"``, ``"depth"``, ...) that is missing or a folder."""
+    if path.is_dir():
+        raise FrameError(f"{path}: is a folder, not a {kind} file")
     if not path.is_file():
         raise MissingFrameFileError(f"{path}: {kind} file not found")
+
+
+def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
+    """Decode an image file; a missing or undecodable file is a :class:`FrameError` naming it."""
+    _require_file(path, kind)
     data = path.read_bytes()
     if not data:
         raise FrameError(f"{path}: {kind} file is empty (0 bytes)")
@@ -300,8 +307,7 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
 
 def _read_npy(path: Path) -> np.ndarray:
     """A plain ``.npy`` array (no pickled objects)."""
-    if not path.is_file():
-        raise MissingFrameFileError(f"{path}: depth file not found")
+    _require_file(path, "depth")
     try:
         return np.load(path, allow_pickle=False)
     except (ValueError, OSError) as exc:

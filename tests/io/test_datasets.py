@@ -10,7 +10,7 @@ from scipy.io import savemat
 
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.io.frame import Intrinsics, RGBDFrame
+from rlseg_core.io.frame import Intrinsics, RGBDFrame, read_depth, read_rgb
 from rlseg_core.regions.features import make_extractor
 
 K = Intrinsics(259.4, 259.7, 162.8, 126.9)
@@ -35,6 +35,12 @@ def test_missing_rgb_file_is_named(sample_path, tmp_path):
     (root / "rgb" / "0060.jpg").unlink()
     with pytest.raises(FrameError, match=r"rgb/0060\.jpg: rgb file not found"):
         NYUFolder(root).frame("0060")
+    with pytest.raises(FrameError, match=r"rgb: is a folder, not a rgb file"):
+        read_rgb(root / "rgb")
+    for name in ("depth.png", "depth.npy"):
+        (root / name).mkdir()
+        with pytest.raises(FrameError, match=rf"{name}: is a folder, not a depth file"):
+            read_depth(root / name)
 
 
 def test_size_mismatch_is_named(sample_path, tmp_path):
