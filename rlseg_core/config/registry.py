@@ -155,6 +155,11 @@ def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
     return _parse(data, str(path), lines)
 
 
+def config_from_dict(data: dict, name: str = "<dict>") -> RegistryConfig:
+    """Check a registry given as a dict (same schema as the file)."""
+    return _parse(data, name, {})
+
+
 def _key_lines(node, path: Path, prefix=()) -> dict[tuple, int]:
     """Map each key path of a composed YAML document to its 1-based line number, refusing a
     key given twice in one mapping (YAML would keep the last silently)."""
