@@ -792,6 +792,12 @@ MUTANTS = [
         "if False:",
         ["io/test_datasets.py::test_missing_rgb_file_is_named"],
     ),
+    (
+        "rlseg_core/metrics.py",
+        "100 * float(hit.sum() / gt.sum())",
+        "100 * float(np.trace(conf[1:, 1:]) / conf[1:].sum())",
+        ["test_metrics.py::test_a_label_subset_is_scored_on_its_own_classes_pixels"],
+    ),
 ]
 
 

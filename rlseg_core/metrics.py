@@ -61,21 +61,23 @@ def class_iou(conf: np.ndarray, class_ids: Sequence[int]) -> dict[int, float | N
 
 
 def scores(conf: np.ndarray, class_ids: Sequence[int]) -> dict:
-    """Metrics (percent) of a confusion matrix over ``class_ids`` (classes absent from the ground
-    truth of every frame are left out of the means, as is customary; the means are None when
-    none of ``class_ids`` has a labelled pixel)."""
+    """Metrics (percent) of a confusion matrix over ``class_ids``: pixel accuracy over the pixels
+    labelled with one of them (every labelled pixel when they are all the classes; a label
+    subset's map is scored on its own classes' pixels, as the other metrics are), means over
+    them (classes absent from the ground truth of every frame are left out, as is customary).
+    Each is None when none of ``class_ids`` has a labelled pixel."""
     ids = np.asarray(list(class_ids), np.int64)
-    labelled = conf[1:, :]
     gt, hit, union = _class_counts(conf, ids)
     present = gt > 0
     iou = np.where(union > 0, hit / np.maximum(union, 1), np.nan)
     acc = np.where(present, hit / np.maximum(gt, 1), np.nan)
-    total = float(labelled.sum())
     return {
-        "pixel_accuracy": 100 * float(np.trace(conf[1:, 1:]) / max(total, 1)),
+        "pixel_accuracy": 100 * float(hit.sum() / gt.sum()) if present.any() else None,
         "mean_accuracy": 100 * float(np.nanmean(acc[present])) if present.any() else None,
         "mean_iou": 100 * float(np.nanmean(iou[present])) if present.any() else None,
-        "fw_iou": 100 * float(np.nansum(gt[present] / max(gt.sum(), 1) * iou[present])),
+        "fw_iou": (
+            100 * float(np.nansum(gt[present] / gt.sum() * iou[present])) if present.any() else None
+        ),
         "per_class_iou": {
             int(c): (100 * float(v) if np.isfinite(v) else None)
             for c, v in zip(ids, iou, strict=True)

@@ -38,7 +38,27 @@ def test_means_over_classes_without_a_labelled_pixel_are_undefined():
     hist[:, 1] = 5  # every labelled pixel is class 1
     got = scores(region_confusion(hist, np.array([0, 0, 3]), 3), [2, 3])
     assert got["mean_iou"] is None and got["mean_accuracy"] is None
-    assert got["pixel_accuracy"] == 0.0 and got["per_class_iou"] == {2: None, 3: 0.0}
+    assert got["pixel_accuracy"] is None and got["fw_iou"] is None
+    assert got["per_class_iou"] == {2: None, 3: 0.0}
+
+
+def test_a_label_subset_is_scored_on_its_own_classes_pixels():
+    rng = np.random.default_rng(1)
+    n, subset = 6, [2, 5]
+    gt = rng.integers(0, n + 1, 600)
+    pred = np.where(rng.random(600) < 0.5, gt, rng.integers(0, n + 1, 600))
+    pred = np.where(np.isin(pred, subset), pred, 0)  # a subset's map lays its classes only
+    hist = np.zeros((600, n + 1), np.int64)
+    hist[np.arange(600), gt] = 1
+    got = scores(region_confusion(hist, pred, n), subset)
+    mine = np.isin(gt, subset)
+    assert got["pixel_accuracy"] == pytest.approx(100 * accuracy_score(gt[mine], pred[mine]))
+    # the subset's classes laid on other classes' pixels still cost their IoU
+    m = gt > 0
+    iou = jaccard_score(gt[m], pred[m], labels=subset, average=None)
+    assert got["mean_iou"] == pytest.approx(100 * iou.mean())
+    freq = np.array([(gt == c).sum() for c in subset]) / mine.sum()
+    assert got["fw_iou"] == pytest.approx(100 * (freq * iou).sum())
 
 
 def test_class_iou_of_a_class_neither_labelled_nor_laid_is_null():
