@@ -798,6 +798,15 @@ MUTANTS = [
         "100 * float(np.trace(conf[1:, 1:]) / conf[1:].sum())",
         ["test_metrics.py::test_a_label_subset_is_scored_on_its_own_classes_pixels"],
     ),
+    (
+        "rlseg_core/combine/plan.py",
+        "        if self.complete:",
+        "        if False:",
+        [
+            "combine/test_combine_policies.py::"
+            "test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores"
+        ],
+    ),
 ]
 
 

@@ -136,7 +136,7 @@ def cmd_segment(args) -> int:
         if f.label_hist is not None:
             conf += region_confusion(f.label_hist, episode.canvas.label, n)
     if conf.sum():
-        ids = [registry.category(name).class_id for name in plan.scenario.names]
+        ids = plan.scored_class_ids(registry)
         print(
             f"{len(features)} frames against their labels, {len(ids)} classes (percent): "
             + _score_line(scores(conf, ids))
@@ -148,7 +148,6 @@ def cmd_evaluate(args) -> int:
 
     from rlseg_core.combine.plan import chosen_fill
     from rlseg_core.combine.play import play_policy
-    from rlseg_core.config.registry import asks_for_every
     from rlseg_core.experiments.scenes import observe_frames
     from rlseg_core.metrics import region_confusion, scores
 
@@ -167,10 +166,7 @@ def cmd_evaluate(args) -> int:
             raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
         episode, _ = play_policy(obs, policy, plan.played, plan.allowed, fill=fill)
         conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
-    if asks_for_every(args.labels):
-        ids = list(range(1, n + 1))
-    else:
-        ids = [registry.category(name).class_id for name in scenario.names]
+    ids = plan.scored_class_ids(registry)
     measured = scores(conf, ids)
     per_class = {registry.class_names[c - 1]: v for c, v in measured["per_class_iou"].items()}
     result = {

@@ -54,6 +54,14 @@ class RunPlan:
     played: Scenario
     complete: bool
 
+    def scored_class_ids(self, registry) -> list[int]:
+        """The classes its map is scored on: every class of the label space for a run laying
+        every trained category (a class without a model scores 0, as in a 40-class table),
+        else the chosen categories' classes."""
+        if self.complete:
+            return list(range(1, len(registry.class_names) + 1))
+        return [registry.category(name).class_id for name in self.scenario.names]
+
 
 def plan_run(
     registry,

@@ -493,7 +493,7 @@ def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
 
 
 def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
-    tmp_path, sample_path, scene_models, cache, capsys
+    tmp_path, sample_path, scene_models, cache, capsys, registry
 ):
     from rlseg_core.cli import main
 
@@ -544,6 +544,13 @@ def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
     holes = json.loads(capsys.readouterr().out)
     assert complete["fill"] is True and holes["fill"] is False and len(holes["categories"]) == 7
     assert complete["pixel_accuracy"] > holes["pixel_accuracy"]
+    # ... scored on every class of the label space, as without --labels
+    assert len(complete["per_class_iou"]) == len(registry.class_names)
+    i = every.index("--labels")
+    assert main(["evaluate", *every[:i], *every[i + 2 :], "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert sorted(default.pop("categories")) == sorted(complete.pop("categories"))
+    assert default == complete
 
 
 def test_lspi_orders_all_37_objects_of_the_40_class_map(registry):
