@@ -807,6 +807,12 @@ MUTANTS = [
             "test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores"
         ],
     ),
+    (
+        "rlseg_core/cli/segment.py",
+        "    if any(r.scene and r.scene != scene for r in dataset.records):",
+        "    if False:",
+        ["test_metrics.py::test_evaluate_says_when_a_scene_is_scored_on_other_scenes_frames"],
+    ),
 ]
 
 

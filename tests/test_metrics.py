@@ -137,3 +137,15 @@ def test_evaluate_command_reports_the_standard_metrics(
     assert set(out["per_class_iou"]) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
     assert out["per_class_iou"]["floor"] > 30
     assert (tmp_path / "conf.png").stat().st_size > 1000
+
+
+def test_evaluate_says_when_a_scene_is_scored_on_other_scenes_frames(capsys, sample_path, cache):
+    argv = ["evaluate", str(sample_path), "--cache", str(cache.folder.parent)]  # the pack
+    argv += ["--scene", "living_room", "--policy", "fixed"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("16 frames, 12 classes")
+    assert "8 of the 16 of scene living_room; --scene-filter living_room scores those" in out
+    assert main([*argv, "--scene-filter", "living_room"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("8 frames, 12 classes") and "--scene-filter" not in out

@@ -189,7 +189,20 @@ def cmd_evaluate(args) -> int:
         print(json.dumps(result, indent=2))
         return 0
     _print_scores(result, len(ids))
+    _say_other_scenes(args.scene, args.scene_filter, dataset)
     return 0
+
+
+def _say_other_scenes(scene: str | None, scene_filter: str | None, dataset) -> None:
+    """Say so when a scene's categories were scored on frames of other scenes too."""
+    if not scene or scene_filter:
+        return
+    own = sum(r.scene == scene for r in dataset.records)
+    if any(r.scene and r.scene != scene for r in dataset.records):
+        print(
+            f"(every frame of the selection scored, {own} of the {len(dataset)} of scene "
+            f"{scene}; --scene-filter {scene} scores those alone)"
+        )
 
 
 def _print_scores(result: dict, n_classes: int) -> None:
