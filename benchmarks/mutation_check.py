@@ -813,6 +813,12 @@ MUTANTS = [
         "    if False:",
         ["test_metrics.py::test_evaluate_says_when_a_scene_is_scored_on_other_scenes_frames"],
     ),
+    (
+        "rlseg_core/errors.py",
+        "n=1, cutoff=0.7)",
+        "n=1, cutoff=1.0)",
+        ["config/test_registry.py::test_label_subset_unknown_name"],
+    ),
 ]
 
 

@@ -6,6 +6,9 @@ folders :class:`FileNotFoundError`, so ``except ValueError`` works as well as
 ``except RlsegError``.
 """
 
+import difflib
+from collections.abc import Iterable
+
 
 class RlsegError(Exception):
     """Base class of every error rlseg raises on bad input or bad configuration."""
@@ -86,3 +89,13 @@ def missing_error(family: type[RlsegError]) -> type[RlsegError]:
         DatasetError: MissingDatasetError,
         ModelError: MissingModelError,
     }.get(family, MissingFileError)
+
+
+def did_you_mean(names: Iterable[str], known: Iterable[str]) -> str:
+    """`` (did you mean 'chair'?)`` naming the known names closest to mistyped ``names``
+    (empty when none is close), for the messages of unknown names."""
+    known = list(known)
+    close = [m[0] for n in names if (m := difflib.get_close_matches(n, known, n=1, cutoff=0.7))]
+    if not close:
+        return ""
+    return f" (did you mean {', '.join(repr(c) for c in dict.fromkeys(close))}?)"

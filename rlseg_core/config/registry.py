@@ -22,6 +22,7 @@ from rlseg_core.errors import (
     PluginError,
     RegistryError,
     UnknownNameError,
+    did_you_mean,
 )
 from rlseg_core.plugin.manager import PluginHost
 
@@ -114,7 +115,8 @@ class RegistryConfig:
         :class:`RegistryError`."""
         if name not in self.classes:
             raise UnknownNameError(
-                f"{self.path}: unknown class {name!r}; classes are {', '.join(self.classes)}"
+                f"{self.path}: unknown class {name!r}{did_you_mean([name], self.classes)}; "
+                f"classes are {', '.join(self.classes)}"
             )
         return self.classes.index(name) + 1
 
@@ -433,7 +435,8 @@ class Registry:
         """The category called ``name``."""
         if name not in self.categories:
             raise UnknownNameError(
-                f"unknown category '{name}'; known: {', '.join(sorted(self.categories))}"
+                f"unknown category '{name}'{did_you_mean([name], self.categories)}; known: "
+                f"{', '.join(sorted(self.categories))}"
             )
         return self.categories[name]
 
@@ -441,7 +444,8 @@ class Registry:
         """The object categories of ``scene``, in the registry's order."""
         if scene not in self.config.scenes:
             raise UnknownNameError(
-                f"unknown scene '{scene}'; known: {', '.join(sorted(self.config.scenes))}"
+                f"unknown scene '{scene}'{did_you_mean([scene], self.config.scenes)}; known: "
+                f"{', '.join(sorted(self.config.scenes))}"
             )
         return list(self.config.scenes[scene])
 
@@ -473,7 +477,8 @@ class Registry:
         if unknown:
             raise UnknownNameError(
                 f"unknown categor{'y' if len(unknown) == 1 else 'ies'} "
-                f"{', '.join(repr(u) for u in unknown)} in the label subset; known: "
+                f"{', '.join(repr(u) for u in unknown)} in the label subset"
+                f"{did_you_mean(unknown, self.categories)}; known: "
                 f"{', '.join(sorted(self.categories))}"
             )
         return list(dict.fromkeys(names))

@@ -12,7 +12,7 @@ from typing import Any
 
 import pluggy
 
-from rlseg_core.errors import PluginError, UnknownPluginError
+from rlseg_core.errors import PluginError, UnknownPluginError, did_you_mean
 from rlseg_core.plugin import spec as hookspecs
 
 #: Environment variable holding comma-separated plugin names that must not be loaded.
@@ -157,7 +157,10 @@ class PluginHost:
         found = self.tables[table]
         if name not in found:
             known = ", ".join(sorted(found)) or "none"
-            raise UnknownPluginError(f"unknown {TABLES[table][1]} '{name}'; installed: {known}")
+            raise UnknownPluginError(
+                f"unknown {TABLES[table][1]} '{name}'{did_you_mean([name], found)}; "
+                f"installed: {known}"
+            )
         return found[name].obj
 
     def plugins(self) -> list[dict]:

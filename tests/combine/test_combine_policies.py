@@ -332,6 +332,8 @@ def test_unknown_policy_name(registry):
         "oracle, random",
     ):
         choose_policy(registry, Scenario([], ["sofa"]), policy="greedy-ish")
+    with pytest.raises(PluginError, match=r"unknown policy 'lsp' \(did you mean 'lspi'\?\)"):
+        choose_policy(registry, Scenario([], ["sofa"]), policy="lsp")
 
 
 def test_cross_validation_on_real_frames(registry, cache, scene_models, test_features):

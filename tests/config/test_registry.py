@@ -64,8 +64,18 @@ def test_label_subset_keeps_only_selected_classes(registry):
 
 
 def test_label_subset_unknown_name(registry):
-    with pytest.raises(RegistryError, match="unknown category 'chiar' in the label subset"):
+    with pytest.raises(
+        RegistryError, match=r"unknown category 'chiar' in the label subset \(did you mean 'chair'"
+    ):
         registry.select("chair,chiar")
+    with pytest.raises(
+        RegistryError,
+        match=r"categories 'tabel', 'unicorn' in the label subset \(did you mean "
+        r"'table'\?\); known: bag,",
+    ):
+        registry.select("tabel,unicorn")
+    with pytest.raises(RegistryError, match=r"scene 'living room' \(did you mean 'living_room'"):
+        registry.scene_objects("living room")
 
 
 def test_minimal_registry_loads(tmp_path):
