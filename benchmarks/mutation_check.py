@@ -819,6 +819,12 @@ MUTANTS = [
         "n=1, cutoff=1.0)",
         ["config/test_registry.py::test_label_subset_unknown_name"],
     ),
+    (
+        "rlseg_core/cli/common.py",
+        "if labels_for and chosen.label_of(chosen.records[0]) is None:",
+        "if False:",
+        ["io/test_datasets.py::test_work_that_needs_labels_refuses_an_unlabelled_folder_first"],
+    ),
 ]
 
 

@@ -103,10 +103,13 @@ def open_data(args, registry):
     return open_dataset(args.data or sample_dataset_path(), registry.host, **options)
 
 
-def open_selection(args, registry, split: str | None, scenes=None, whole_if_unsplit=False):
+def open_selection(
+    args, registry, split: str | None, scenes=None, whole_if_unsplit=False, labels_for=None
+):
     """The frames of ``split`` (and ``scenes``) of the ``data`` argument (with
     ``whole_if_unsplit``, every split of a dataset without splits); an empty selection is an
-    error saying which frames the dataset holds."""
+    error saying which frames the dataset holds, and so is, with ``labels_for`` (what needs
+    them, e.g. ``"training"``), a first frame without a label map, before any feature work."""
     dataset = open_data(args, registry)
     if whole_if_unsplit and not any(r.split for r in dataset.records):
         split = "all"
@@ -122,6 +125,11 @@ def open_selection(args, registry, split: str | None, scenes=None, whole_if_unsp
         splits = Counter(r.split or "no split" for r in dataset.records)
         held = ", ".join(f"{n} {s}" for s, n in sorted(splits.items())) or "none"
         raise RlsegError(f"{dataset.source}: no {split} frames (its frames: {held}); see --split")
+    if labels_for and chosen.label_of(chosen.records[0]) is None:
+        raise RlsegError(
+            f"{dataset.source}: frame {chosen.records[0].frame_id} has no label map, and "
+            f"{labels_for} needs labelled frames"
+        )
     return chosen
 
 

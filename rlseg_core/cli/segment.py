@@ -155,7 +155,7 @@ def cmd_evaluate(args) -> int:
     cache = open_cache(args, registry)
     plan = _plan(args, registry, cache.extractor)
     scenario, policy = plan.scenario, plan.policy
-    dataset = open_selection(args, registry, args.split, args.scene_filter)
+    dataset = open_selection(args, registry, args.split, args.scene_filter, labels_for="scoring")
     frames = cache.load_all(dataset, jobs=args.jobs)
     mirrors = mirror_features(args, cache, dataset)
     observations = observe_frames(frames, plan.models, jobs=args.jobs, mirrors=mirrors)

@@ -33,7 +33,7 @@ def cmd_train(args) -> int:
         raise RlsegError("choose what to train: --categories a,b,... | --scene S | --all")
     check_models_destination(args.models)  # before the features are made
     names = registry.choose(labels="all" if args.all else args.categories, scene=args.scene)
-    dataset = open_selection(args, registry, "train")
+    dataset = open_selection(args, registry, "train", labels_for="training")
     cache = open_cache(args, registry)
     with backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs, region_maps=False)
@@ -81,7 +81,7 @@ def cmd_eval_binary(args) -> int:
     )
 
     registry = open_registry(args)
-    dataset = open_selection(args, registry, args.split)
+    dataset = open_selection(args, registry, args.split, labels_for="scoring")
     cache = open_cache(args, registry)
     folder = models_folder(args.models)
     names = registry.choose(labels=args.categories, trained=trained_categories(folder))
@@ -116,7 +116,7 @@ def cmd_train_policy(args) -> int:
     registry = open_registry(args)
     scenario = scenario_for(registry, registry.choose(labels=args.labels, scene=args.scene))
     scenario.reward = args.reward
-    dataset = open_selection(args, registry, args.split, args.scene)
+    dataset = open_selection(args, registry, args.split, args.scene, labels_for="learning a policy")
     cache = open_cache(args, registry)
     models = load_models(registry, models_folder(args.models), scenario.names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)

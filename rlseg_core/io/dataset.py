@@ -59,6 +59,11 @@ class Dataset:
         """The label map of ``record`` alone; readers that can skip rgb and depth override this."""
         return self._load(record).label
 
+    def label_of(self, record: FrameRecord) -> np.ndarray | None:
+        """The label map of ``record``'s frame (None: the frame is unlabelled), read without its
+        colour and depth where the reader can."""
+        return self._load_label(record)
+
     def problems(self, record: FrameRecord) -> list[str]:
         """What is wrong with ``record``'s files without decoding them (missing, mis-sized); readers
         with files per frame override this."""

@@ -1,5 +1,6 @@
 import json
 import re
+import shutil
 
 import cv2
 import numpy as np
@@ -241,6 +242,34 @@ def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry):
     (root / "splits.csv").write_text("frame,split\nframe7,train\n")
     with pytest.raises(DatasetError, match=r"splits\.csv: frame\(s\) frame7 have no colour image"):
         open_dataset(root, registry.host)
+
+
+def test_work_that_needs_labels_refuses_an_unlabelled_folder_first(sample_path, tmp_path, capsys):
+    from rlseg_core.cli import main
+
+    root = _camera_folder(sample_path, tmp_path, splits=["test", "train"])
+    shutil.rmtree(root / "label")
+    (root / "splits.csv").write_text("frame,split,scene\nframe0,test,bedroom\nframe1,train,\n")
+    cache = tmp_path / "cache"
+    common = [str(root), "--cache", str(cache)]
+    for argv, split, purpose in [
+        (
+            ["train", *common, "--categories", "wall", "--models", str(tmp_path / "m")],
+            "1",
+            "training",
+        ),
+        (["evaluate", *common, "--labels", "wall"], "0", "scoring"),
+        (["eval-binary", *common], "0", "scoring"),
+        (
+            ["train-policy", *common, "--scene", "bedroom", "-o", str(tmp_path / "p.json")],
+            "0",
+            "learning a policy",
+        ),
+    ]:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"frame frame{split} has no label map, and {purpose} needs labelled frames" in err
+    assert not list(cache.rglob("*.npz"))  # refused before any frame's features were made
 
 
 @pytest.mark.slow
