@@ -127,8 +127,13 @@ def train_categories(
     """
     if not train_frames:
         raise RlsegError("no training frames: the dataset selection is empty")
-    if any(f.label_hist is None for f in train_frames):
-        raise RlsegError("training frames must carry labels")
+    unlabelled = [f.frame_id for f in train_frames if f.label_hist is None]
+    if unlabelled:
+        shown = ", ".join(unlabelled[:5]) + (", ..." if len(unlabelled) > 5 else "")
+        raise RlsegError(
+            f"{len(unlabelled)} of the {len(train_frames)} training frames have no labels "
+            f"({shown}); every training frame needs a label map"
+        )
     models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
     fingerprint = training_fingerprint(train_frames)
     if reuse:

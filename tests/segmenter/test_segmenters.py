@@ -154,6 +154,19 @@ def test_empty_frame_list(tmp_path, light_registry, cache):
         train_categories(light_registry, cache, [], ["chair"], tmp_path, progress=False)
 
 
+def test_unlabelled_training_frames_are_named(tmp_path, light_registry, cache, train_features):
+    from dataclasses import replace
+
+    frames = [
+        replace(f, label_hist=None) if i in (2, 5) else f for i, f in enumerate(train_features)
+    ]
+    names = f"{frames[2].frame_id}, {frames[5].frame_id}"
+    with pytest.raises(
+        RlsegError, match=rf"2 of the {len(frames)} training frames have no labels \({names}\)"
+    ):
+        train_categories(light_registry, cache, frames, ["chair"], tmp_path, progress=False)
+
+
 def test_cooccurrence_mining_prefers_classes_seen_together(train_features, light_registry):
     cooc = cooccurrence(train_features, 40)
     assert cooc[4, 18] > 0 and cooc[4, 4] == sum(
