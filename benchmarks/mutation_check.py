@@ -627,8 +627,8 @@ MUTANTS = [
         ["io/test_pack.py::test_a_class_added_to_the_label_space_leaves_the_pack_usable"],
     ),
     (
-        "rlseg_core/regions/features.py",
-        "if low < 0 or high > self.n_classes:",
+        "rlseg_core/io/frame.py",
+        "if low < 0 or high > n_classes:",
         "if False:",
         ["io/test_datasets.py::test_camera_folder_with_labels_and_splits"],
     ),

@@ -161,16 +161,25 @@ def backend(args):
     return parallel_config(backend="dask")
 
 
-def frame_by_index(dataset, index):
-    """The frame of a 1-based NYUv2 index, or an error naming the ids there are."""
-    fid = nyu_frame_id(index)
+def chosen_frame(dataset, args):
+    """The frame of ``--frame ID`` or of ``--index N`` (1-based, as in NYUv2's .mat), or an error
+    naming the ids there are."""
+    fid = args.frame if args.frame is not None else nyu_frame_id(args.index)
     if fid in dataset.ids:
         return dataset.frame(fid)
     ids = dataset.ids
     shown = ", ".join(ids) if len(ids) <= 8 else f"{', '.join(ids[:6])}, ..., {ids[-1]}"
-    raise RlsegError(
-        f"{dataset.source}: no frame with index {index} (its {len(ids)} frames: {shown})"
+    which = f"'{fid}'" if args.frame is not None else f"with index {args.index}"
+    raise RlsegError(f"{dataset.source}: no frame {which} (its {len(ids)} frames: {shown})")
+
+
+def add_frame_choice(parser) -> None:
+    """``--index N | --frame ID``, one of them required: which frame of a dataset to draw."""
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument(
+        "--index", type=positive_int, help="frame index (1-based, as in NYUv2's .mat)"
     )
+    group.add_argument("--frame", help="frame id (a camera folder's file stem, e.g. frame0)")
 
 
 def refuse_conflicting_choices(args) -> None:

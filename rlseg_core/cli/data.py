@@ -8,9 +8,10 @@ import json
 from pathlib import Path
 
 from rlseg_core.cli.common import (
+    add_frame_choice,
     add_split_option,
     backend,
-    frame_by_index,
+    chosen_frame,
     open_cache,
     open_data,
     open_registry,
@@ -69,8 +70,9 @@ def cmd_data_show(args) -> int:
     )
 
     registry = open_registry(args)
-    frame = frame_by_index(open_data(args, registry), args.index)
+    frame = chosen_frame(open_data(args, registry), args)
     n = len(registry.class_names)
+    frame.check_label_space(n)
     panels, titles = [frame.rgb, colour_depth(frame.depth)], [f"rgb {frame.frame_id}", "depth (m)"]
     legend = None
     if frame.label is not None:
@@ -92,7 +94,7 @@ def cmd_superpixels(args) -> int:
     from rlseg_core.regions.superpixels import PLANE
 
     registry = open_registry(args)
-    frame = frame_by_index(open_data(args, registry), args.index)
+    frame = chosen_frame(open_data(args, registry), args)
     extractor = make_extractor(registry, superpixelizer=args.superpixelizer)
     _, sp = extractor.superpixels(frame)
     planar = sp.kinds == PLANE
@@ -175,14 +177,12 @@ def add_commands(sub, parents) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_data_info)
     p = data_sub.add_parser("show", parents=on_data, help="draw rgb | depth | labels of one frame")
-    p.add_argument(
-        "--index", required=True, type=positive_int, help="frame index (1-based, as in the .mat)"
-    )
+    add_frame_choice(p)
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_data_show)
 
     p = sub.add_parser("superpixels", parents=on_data, help="draw the superpixels of one frame")
-    p.add_argument("--index", required=True, type=positive_int)
+    add_frame_choice(p)
     p.add_argument("--superpixelizer", help="superpixelizer plugin (default: the registry's)")
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_superpixels)

@@ -185,6 +185,18 @@ class RGBDFrame:
             self.label = label
         self.rgb, self.depth = rgb, depth
 
+    def check_label_space(self, n_classes: int) -> None:
+        """Refuse labels outside a label space of ``n_classes`` classes (0 is unlabelled)."""
+        if self.label is None or not self.label.size:
+            return
+        low, high = int(self.label.min()), int(self.label.max())
+        if low < 0 or high > n_classes:
+            raise FrameError(
+                f"{self.source}: label {low if low < 0 else high} is outside the label "
+                f"space's {n_classes} classes (0 unlabelled, 1 to {n_classes}); "
+                "add the class to the registry's dataset.classes, or relabel"
+            )
+
     @cached_property
     def content_hash(self) -> str:
         """Hex digest of the pixels, depth, labels and intrinsics: the frame's identity for caching

@@ -10,7 +10,7 @@ from functools import cached_property
 
 import numpy as np
 
-from rlseg_core.errors import FrameError, ParameterError, RlsegError
+from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.geometry.gravity import Geometry, compute_geometry
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.regions.colour import to_hsv, to_lab
@@ -241,14 +241,7 @@ class FeatureExtractor:
 
     def extract(self, frame: RGBDFrame) -> FrameFeatures:
         """Compute the :class:`FrameFeatures` of ``frame``."""
-        if frame.label is not None and frame.label.size:
-            low, high = int(frame.label.min()), int(frame.label.max())
-            if low < 0 or high > self.n_classes:
-                raise FrameError(
-                    f"{frame.source}: label {low if low < 0 else high} is outside the label "
-                    f"space's {self.n_classes} classes (0 unlabelled, 1 to {self.n_classes}); "
-                    "add the class to the registry's dataset.classes, or relabel"
-                )
+        frame.check_label_space(self.n_classes)
         geometry, sp = self.superpixels(frame)
         ctx = RegionContext(frame, geometry, sp)
         columns = []

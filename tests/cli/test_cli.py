@@ -2,6 +2,7 @@ import argparse
 import json
 
 import cv2
+import numpy as np
 import pytest
 
 from rlseg_core.cli import build_parser, main
@@ -76,6 +77,10 @@ def test_data_show_and_superpixels_write_pictures(capsys, sample_path, tmp_path)
         assert code == 0 and out.strip() == str(out_png)
         image = cv2.imread(str(out_png))
         assert image is not None and image.shape[1] > 300
+        # by id, as a camera folder's frames (file stems) are named
+        by_id = tmp_path / "by_id.png"
+        code, _, _ = run(capsys, *command.split(), sample_path, "--frame", "0060", "-o", by_id)
+        assert code == 0 and np.array_equal(cv2.imread(str(by_id)), image)
 
 
 def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
@@ -85,6 +90,8 @@ def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
         capsys, "data", "show", sample_path, "--index", 9999, "-o", tmp_path / "x.png"
     )
     assert code == 2 and "no frame with index 9999 (its 40 frames: 0003, 0004, " in err
+    code, _, err = run(capsys, "superpixels", sample_path, "--frame", "60", "-o", tmp_path / "x")
+    assert code == 2 and "no frame '60' (its 40 frames: 0003, 0004, " in err
     code, _, err = run(
         capsys, "train", sample_path, "--models", tmp_path, "--categories", "chair,unicorn"
     )

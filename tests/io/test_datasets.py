@@ -207,7 +207,9 @@ def test_camera_folder_is_read_at_the_working_width(sample_path, tmp_path, regis
     assert both.mean() > 0.9 and np.allclose(frame.depth[both], reference.depth[both], atol=0.05)
 
 
-def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry):
+def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry, capsys):
+    from rlseg_core.cli import main
+
     root = _camera_folder(sample_path, tmp_path, splits=["test", "train"])
     dataset = open_dataset(root, registry.host)
     assert dataset.subset("train").ids == ["frame1"] and dataset.subset("test").ids == ["frame0"]
@@ -220,6 +222,10 @@ def test_camera_folder_with_labels_and_splits(sample_path, tmp_path, registry):
     cv2.imwrite(str(label), np.full((480, 640), 41, np.uint8))  # a class of another label space
     with pytest.raises(FrameError, match=r"frame0\.png: label 41 is outside the label space's 40"):
         make_extractor(registry).extract(dataset.frame("frame0"))
+    assert (
+        main(["data", "show", str(root), "--frame", "frame0", "-o", str(tmp_path / "s.png")]) == 2
+    )
+    assert "frame0.png: label 41 is outside the label space's 40" in capsys.readouterr().err
     f = dataset.frame("frame1")
     negative = RGBDFrame(f.rgb, f.depth, f.intrinsics, f.label.astype(np.int16) - 1, source="neg")
     with pytest.raises(FrameError, match="neg: label -1 is outside the label space's 40 classes"):
