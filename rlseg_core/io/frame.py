@@ -249,7 +249,7 @@ def _hw(shape) -> str:
 def _require_file(path: Path, kind: str) -> None:
     """Refuse a ``kind`` file (``"rgb"``, ``"depth"``, ...) that is missing or a folder."""
     if path.is_dir():
-        raise FrameError(f"{path}: is a folder, not a {kind} file")
+        raise FrameError(f"{path}: is a folder; expected the {kind} file")
     if not path.is_file():
         raise MissingFrameFileError(f"{path}: {kind} file not found")
 

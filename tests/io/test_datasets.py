@@ -36,11 +36,11 @@ def test_missing_rgb_file_is_named(sample_path, tmp_path):
     (root / "rgb" / "0060.jpg").unlink()
     with pytest.raises(FrameError, match=r"rgb/0060\.jpg: rgb file not found"):
         NYUFolder(root).frame("0060")
-    with pytest.raises(FrameError, match=r"rgb: is a folder, not a rgb file"):
+    with pytest.raises(FrameError, match=r"rgb: is a folder; expected the rgb file"):
         read_rgb(root / "rgb")
     for name in ("depth.png", "depth.npy"):
         (root / name).mkdir()
-        with pytest.raises(FrameError, match=rf"{name}: is a folder, not a depth file"):
+        with pytest.raises(FrameError, match=rf"{name}: is a folder; expected the depth file"):
             read_depth(root / name)
 
 
