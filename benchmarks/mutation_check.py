@@ -825,6 +825,15 @@ MUTANTS = [
         "if False:",
         ["io/test_datasets.py::test_work_that_needs_labels_refuses_an_unlabelled_folder_first"],
     ),
+    (
+        "rlseg_core/combine/plan.py",
+        "loaded = load_models(registry, folder, played.names, extractor)",
+        "loaded = load_models(registry, folder, scenario.names, extractor)",
+        [
+            "combine/test_flip_average.py::"
+            "test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked"
+        ],
+    ),
 ]
 
 

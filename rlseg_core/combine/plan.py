@@ -34,6 +34,8 @@ class RunPlan:
     scenario : Scenario
         The background and the objects chosen.
     models : dict of str to segmenter
+        The models of the scenario the policy plays (a learned policy's whole action set,
+        whose masks its state holds, also of the actions the run may not lay).
     policy : Policy
     allowed : list of int or None
         Indices of the played actions a learned policy may take (None: all).
@@ -93,7 +95,6 @@ def plan_run(
         objects = sorted((n for n in names if n not in background), key=lambda n: -frames.get(n, 0))
         names = [n for n in names if n in background] + objects
     scenario = scenario_for(registry, names, overlap, presence_threshold)
-    loaded = load_models(registry, folder, scenario.names, extractor)
     stored = _scene_policy(registry, folder, scene, policy) if policy_file is None else None
     if stored is not None:
         chosen, allowed, played = play_learned(stored[0], scenario, stored[1])
@@ -109,6 +110,8 @@ def plan_run(
             "(--flip-average, flip_average=)",
             stacklevel=2,
         )
+    # a learned policy's state holds the masks of all its actions, also those it may not lay
+    loaded = load_models(registry, folder, played.names, extractor)
     complete = scene is None and (labels is None or asks_for_every(labels))
     return RunPlan(folder, scenario, loaded, chosen, allowed, played, complete)
 

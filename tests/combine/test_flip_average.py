@@ -172,3 +172,13 @@ def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
         warnings.simplefilter("error")
         Segmenter.load(scene_models, labels=labels, policy_file=files[True], flip_average=True)
         Segmenter.load(scene_models, labels=labels, policy_file=files[False])
+    # a subset of the policy's actions: its state still holds the masks of all four
+    seg = Segmenter.load(scene_models, labels="wall,floor,sofa,chair", policy_file=files[False])
+    policy = load_policy(files[False], registry)[0]
+    allowed = [actions.index("sofa"), actions.index("chair")]
+    for frame in scene[:3]:
+        result = seg.segment(frame.rgb, frame.depth, frame.intrinsics)
+        # the frame as the API sees it: without labels (they take part in its seeds)
+        features = cache.extractor.extract(replace(frame, label=None))
+        expected = [actions[a] for a in policy.order(observe(features, models), allowed)]
+        assert result.order == ["wall", "floor", *expected]
