@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import csv
 import logging
-import numbers
 from importlib import resources
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from rlseg_core.config.parameters import is_finite_number
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.atomic import read_json
 from rlseg_core.io.dataset import Dataset, FrameRecord, nyu_frame_id
@@ -54,12 +54,7 @@ def _camera_file(path: Path) -> tuple[Intrinsics, float]:
     info = read_json(path, "intrinsics file", FrameError)
     intrinsics = Intrinsics.from_mapping(info, str(path))
     scale = info.get("depth_scale", 1000)
-    if (
-        isinstance(scale, bool)
-        or not isinstance(scale, numbers.Real)
-        or not np.isfinite(scale)
-        or scale <= 0
-    ):
+    if not is_finite_number(scale) or scale <= 0:
         raise DatasetError(
             f"{path}: field 'depth_scale' must be a positive number of depth units per metre, "
             f"got {scale!r}"

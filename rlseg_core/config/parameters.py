@@ -38,7 +38,8 @@ def _is_integer(value) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
-def _is_number(value) -> bool:
+def is_finite_number(value) -> bool:
+    """Whether ``value`` is a finite real number (not a bool), as JSON and YAML give them."""
     return (
         isinstance(value, numbers.Real)
         and not isinstance(value, bool)
@@ -88,7 +89,7 @@ def number(
     text = " ".join(filter(None, ["a number", _range_text(low, high, low_open, high_open)]))
 
     def convert(value):
-        if not _is_number(value) or not _in_range(value, low, high, low_open, high_open):
+        if not is_finite_number(value) or not _in_range(value, low, high, low_open, high_open):
             raise _Refused
         return float(value)
 

@@ -7,8 +7,7 @@ from __future__ import annotations
 from dataclasses import fields
 from pathlib import Path
 
-import numpy as np
-
+from rlseg_core.config.parameters import is_finite_number
 from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError
 from rlseg_core.segmenter import crf
@@ -33,11 +32,6 @@ def check_identity(
             f"{where}: trained on feature config {manifest.get('feature_hash')}, but the "
             f"current config is {feature_hash}; retrain or use the matching feature settings"
         )
-
-
-def is_finite_number(v) -> bool:
-    """Whether ``v`` is an int or float (not a bool) and finite."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
 
 
 def finite_numbers(manifest: dict, key: str, n: int, where: Path) -> tuple[float, ...]:
