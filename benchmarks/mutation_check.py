@@ -834,6 +834,12 @@ MUTANTS = [
             "test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked"
         ],
     ),
+    (
+        "rlseg_core/errors.py",
+        '    return " ".join(name.lower().replace("_", " ").replace("-", " ").split())',
+        "    return name",
+        ["config/test_registry.py::test_label_subset_unknown_name"],
+    ),
 ]
 
 

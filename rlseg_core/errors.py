@@ -93,9 +93,22 @@ def missing_error(family: type[RlsegError]) -> type[RlsegError]:
 
 def did_you_mean(names: Iterable[str], known: Iterable[str]) -> str:
     """`` (did you mean 'chair'?)`` naming the known names closest to mistyped ``names``
-    (empty when none is close), for the messages of unknown names."""
-    known = list(known)
-    close = [m[0] for n in names if (m := difflib.get_close_matches(n, known, n=1, cutoff=0.7))]
+    (empty when none is close), for the messages of unknown names; case and the choice of
+    space, ``_`` or ``-`` between words do not count as differences ('TABLE' -> 'table',
+    'night_stand' -> 'night stand')."""
+    folded = {}
+    for name in known:
+        folded.setdefault(_folded(name), name)
+    close = [
+        folded[m[0]]
+        for n in names
+        if (m := difflib.get_close_matches(_folded(n), list(folded), n=1, cutoff=0.7))
+    ]
     if not close:
         return ""
     return f" (did you mean {', '.join(repr(c) for c in dict.fromkeys(close))}?)"
+
+
+def _folded(name: str) -> str:
+    """``name`` in lower case, its words separated by single spaces."""
+    return " ".join(name.lower().replace("_", " ").replace("-", " ").split())

@@ -76,6 +76,12 @@ def test_label_subset_unknown_name(registry):
         registry.select("tabel,unicorn")
     with pytest.raises(RegistryError, match=r"scene 'living room' \(did you mean 'living_room'"):
         registry.scene_objects("living room")
+    with pytest.raises(
+        RegistryError,
+        match=r"categories 'Chair', 'TABLE', 'night_stand' in the label subset \(did you mean "
+        r"'chair', 'table', 'night stand'\?\)",
+    ):
+        registry.select("Chair,TABLE,night_stand")
 
 
 def test_minimal_registry_loads(tmp_path):
