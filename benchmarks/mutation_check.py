@@ -840,6 +840,12 @@ MUTANTS = [
         "    return name",
         ["config/test_registry.py::test_label_subset_unknown_name"],
     ),
+    (
+        "rlseg_core/inference.py",
+        "        if policy.needs_ground_truth:",
+        "        if False:",
+        ["test_api.py::test_a_policy_that_needs_ground_truth_is_refused_before_any_frame"],
+    ),
 ]
 
 

@@ -22,7 +22,7 @@ from rlseg_core.combine.play import segment_observation
 from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario
 from rlseg_core.config.parameters import checked_parameters, flag, integer, optional
 from rlseg_core.config.registry import Registry
-from rlseg_core.errors import FrameError
+from rlseg_core.errors import FrameError, ParameterError
 from rlseg_core.io.frame import (
     Intrinsics,
     RGBDFrame,
@@ -101,6 +101,12 @@ class Segmenter:
         complete: bool = False,
         flip_average: bool = False,
     ):
+        if policy.needs_ground_truth:
+            raise ParameterError(
+                f"policy '{policy.name}' needs each frame's ground-truth labels, which the frames "
+                "a Segmenter segments do not carry; play it on a labelled dataset instead: "
+                f"rlseg evaluate DATA --policy {policy.name} (or rlseg segment DATA -o DIR)"
+            )
         self.registry, self.extractor, self.models = registry, extractor, models
         self.policy, self.allowed, self.scenario = policy, allowed, scenario
         self.complete, self.flip_average = complete, bool(flip_average)
@@ -131,7 +137,8 @@ class Segmenter:
         scene : str, optional
             Segment the background and this scene's objects.
         policy : str, optional
-            A registered policy that needs no training.
+            A registered policy that needs neither training nor ground truth (``oracle`` and
+            ``optimal`` read each frame's labels: play them with ``rlseg evaluate``).
         policy_file : path-like, optional
             A policy learned by ``rlseg train-policy``. Without either, the models folder's
             policy for ``scene`` (``policies/<scene>.json``, as in the pack) or else ``fixed``

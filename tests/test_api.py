@@ -312,3 +312,23 @@ def test_camera_options_must_come_together(tmp_path, sample_path, scene_models, 
     assert "give all of --fx --fy --cx --cy" in capsys.readouterr().err
     assert main(argv + ["--fx", "500", "--intrinsics", "k.json"]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("policy", ["oracle", "optimal"])
+def test_a_policy_that_needs_ground_truth_is_refused_before_any_frame(
+    tmp_path, sample_path, scene_models, capsys, policy
+):
+    from rlseg_core.cli import main
+
+    with pytest.raises(ParameterError, match=f"policy '{policy}' needs each frame's ground-truth"):
+        Segmenter.load(scene_models, labels="wall,floor,chair", policy=policy)
+    out = tmp_path / "o.png"
+    argv = ["segment", *frame_args(sample_path), "--models", str(scene_models)]
+    assert main(argv + ["--labels", "chair", "--policy", policy, "-o", str(out)]) == 2
+    assert f"rlseg evaluate DATA --policy {policy}" in capsys.readouterr().err
+    assert not out.exists()
+    # on a labelled dataset the policy plays
+    maps = tmp_path / "maps"
+    argv = ["segment", str(sample_path), "--models", str(scene_models), "--split", "test"]
+    assert main(argv + ["--labels", "chair", "--policy", policy, "-o", str(maps)]) == 0
+    assert len(list(maps.glob("*_legend.json"))) == len(list(maps.glob("*_overlay.png"))) > 0
