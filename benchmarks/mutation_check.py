@@ -846,6 +846,12 @@ MUTANTS = [
         "        if False:",
         ["test_api.py::test_a_policy_that_needs_ground_truth_is_refused_before_any_frame"],
     ),
+    (
+        "rlseg_core/io/frame.py",
+        "        if not (finite > 0).any():",
+        "        if False:",
+        ["io/test_datasets.py::test_a_frame_without_valid_depth_is_warned_of"],
+    ),
 ]
 
 

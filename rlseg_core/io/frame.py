@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import numbers
+import warnings
 from dataclasses import astuple, dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -166,6 +167,14 @@ class RGBDFrame:
                 f"{where}: depth contains infinite values; use NaN to mark missing depth"
             )
         finite = depth[np.isfinite(depth)]
+        if not (finite > 0).any():
+            warnings.warn(
+                f"{where}: depth holds no valid value (every pixel is 0 or NaN, missing): the "
+                "geometry features describe nothing and the map cannot be trusted; is this the "
+                "frame's depth image?",
+                RuntimeWarning,
+                stacklevel=3,
+            )
         if finite.size and finite.min() < 0:
             raise FrameError(f"{where}: depth contains negative values (min {finite.min():.3f})")
         if finite.size and np.median(finite) > MAX_PLAUSIBLE_DEPTH_M:

@@ -207,9 +207,9 @@ def test_a_folder_given_for_a_file_is_one_line(capsys, tmp_path, sample_path, sc
 def test_a_frame_without_depth_warns_in_one_line_naming_its_file(
     capsys, tmp_path, sample_path, scene_models
 ):
-    """No valid depth: the frame is still segmented (SLIC only, the camera's up axis), and each
-    warning is one ``rlseg: warning:`` line naming the depth file; ``--debug`` keeps Python's
-    warnings with their origin."""
+    """No valid depth: the frame is still segmented (SLIC only, the camera's up axis), the
+    user is told that the depth holds nothing, and each warning is one ``rlseg: warning:`` line
+    naming the depth file; ``--debug`` keeps Python's warnings with their origin."""
     depth = tmp_path / "empty.png"
     cv2.imwrite(str(depth), np.zeros((240, 320), np.uint16))
     argv = ["segment", "--rgb", sample_path / "rgb" / "0060.jpg", "--depth", depth]
@@ -217,12 +217,14 @@ def test_a_frame_without_depth_warns_in_one_line_naming_its_file(
     code, _, err = run(capsys, *argv)
     lines = err.splitlines()
     assert code == 0 and (tmp_path / "o.png").exists()
+    assert any(f"rlseg: warning: {depth}: depth holds no valid value" in line for line in lines)
     assert f"rlseg: warning: {depth}: too little valid depth for planes; using SLIC only" in lines
     assert any(f"rlseg: warning: {depth}: no floor or wall surfaces" in line for line in lines)
     assert all(line.startswith("rlseg: warning: ") for line in lines)
     with pytest.warns(RuntimeWarning) as caught:
         assert main([str(a) for a in [*argv, "--debug"]]) == 0
     assert {str(w.message).split(": ")[1] for w in caught} == {
+        "depth holds no valid value (every pixel is 0 or NaN, missing)",
         "too little valid depth for planes; using SLIC only",
         "no floor or wall surfaces found to estimate gravity; using the camera's up axis",
     }
@@ -238,7 +240,7 @@ def test_frames_without_depth_warn_in_one_line_from_parallel_workers_too(
     argv = ["features", folder, "--cache", tmp_path / "cache", "--jobs", "2"]
     code, _, err = run(capsys, *argv)
     warned = [line for line in err.splitlines() if "warning" in line]
-    assert code == 0 and len(warned) == 4  # two warnings for each frame
+    assert code == 0 and len(warned) == 6  # three warnings for each frame
     for fid in ("0003", "0060"):
         assert f"rlseg: warning: {folder / 'rgb' / fid}.jpg: too little valid depth" in err
     assert all(line.startswith("rlseg: warning: ") for line in warned)

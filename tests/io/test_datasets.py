@@ -1,6 +1,7 @@
 import json
 import re
 import shutil
+import warnings
 
 import cv2
 import numpy as np
@@ -9,6 +10,7 @@ from helpers import copy_sample, write_official_mat
 from rlseg_plugins.datasets import NYUFolder, NYUMat
 from scipy.io import savemat
 
+from rlseg_core import Segmenter
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import Intrinsics, RGBDFrame, read_depth, read_rgb
@@ -97,6 +99,23 @@ def test_frame_validation_messages():
         RGBDFrame(rgb, np.where(np.eye(10, 12) > 0, np.inf, 1.0).astype(np.float32), K)
     with pytest.raises(FrameError, match="float metres, got uint16"):
         RGBDFrame(rgb, np.ones((10, 12), np.uint16), K)
+
+
+def test_a_frame_without_valid_depth_is_warned_of():
+    rgb = np.zeros((10, 12, 3), np.uint8)
+    for missing in (np.full((10, 12), np.nan, np.float32), np.zeros((10, 12), np.float32)):
+        with pytest.warns(RuntimeWarning, match=r"<arrays>: depth holds no valid value"):
+            RGBDFrame(rgb, missing, K)
+    some = np.zeros((10, 12), np.float32)
+    some[4, 5] = 1.5
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        RGBDFrame(rgb, some, K)
+    seg = Segmenter.load(labels="chair")
+    with warnings.catch_warnings(record=True) as caught:  # besides gravity's and the planes'
+        warnings.simplefilter("always")
+        seg.segment(rgb, np.zeros((10, 12), np.uint16))
+    assert any("is this the frame's depth image" in str(w.message) for w in caught)
 
 
 def test_official_mat_file(tmp_path):

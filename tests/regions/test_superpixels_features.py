@@ -113,10 +113,11 @@ def frame_with(sample, **changes):
 
 
 def test_all_missing_depth_falls_back_to_slic_with_warning(registry, sample):
-    frame = frame_with(sample, depth=np.full((240, 320), np.nan, np.float32))
     with pytest.warns(RuntimeWarning) as caught:
+        frame = frame_with(sample, depth=np.full((240, 320), np.nan, np.float32))
         features = make_extractor(registry).extract(frame)
     messages = [str(w.message) for w in caught]
+    assert any("depth holds no valid value" in m for m in messages)
     assert any("too little valid depth for planes; using SLIC only" in m for m in messages)
     assert any("no floor or wall surfaces found to estimate gravity" in m for m in messages)
     assert (features.kinds != PLANE).all() and np.isfinite(features.X).all()
