@@ -852,6 +852,15 @@ MUTANTS = [
         "        if False:",
         ["io/test_datasets.py::test_a_frame_without_valid_depth_is_warned_of"],
     ),
+    (
+        "rlseg_core/config/registry.py",
+        "        known = [n for n in self.categories if n in set(trained)]",
+        "        known = [n for n in trained if n in self.categories]",
+        [
+            "config/test_registry.py::test_every_trained_category_comes_in_the_registry_order",
+            "test_api.py::test_every_trained_category_is_laid_in_the_order_labels_all_lays_them",
+        ],
+    ),
 ]
 
 

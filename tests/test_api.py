@@ -87,6 +87,16 @@ def test_every_trained_category_gives_a_complete_map_by_default(scene_models, fr
     assert not Segmenter.load(scene_models, labels="wall,floor,sofa").complete
 
 
+def test_every_trained_category_is_laid_in_the_order_labels_all_lays_them(frame):
+    # the installed pack: objects by training frequency, ties in the registry's order either way
+    default, every = Segmenter.load(), Segmenter.load(labels="all")
+    assert default.scenario.names == every.scenario.names
+    assert len(default.scenario.names) == 39
+    assert (
+        default.segment(frame.rgb, frame.depth).order == every.segment(frame.rgb, frame.depth).order
+    )
+
+
 def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, sample):
     labels = "wall,floor,ceiling,sofa,table,chair"
     size_ratio = Segmenter.load(scene_models, labels=labels, overlap="size_ratio")

@@ -493,7 +493,9 @@ class Registry:
 
         ``labels`` (a label subset; ``"all"``: every category, or every trained one), else
         ``scene`` (the background and the scene's objects), else every ``trained`` category.
-        With ``trained`` (the categories that have a model), ``"all"`` keeps only those.
+        With ``trained`` (the categories that have a model), ``"all"`` keeps only those. Every
+        trained category comes in the registry's order, as with ``"all"`` (trained names the
+        registry does not know last, for the error that loading them gives).
         """
         if asks_for_every(labels):
             return [n for n in self.categories if trained is None or n in set(trained)]
@@ -505,7 +507,8 @@ class Registry:
             raise RegistryError(
                 "no categories to work on: give a label subset or a scene, or train some models"
             )
-        return list(trained)
+        known = [n for n in self.categories if n in set(trained)]
+        return known + [n for n in trained if n not in self.categories]
 
     def label_map(self, categories: Iterable[str]) -> np.ndarray:
         """Lookup table ``lut`` such that ``lut[label]`` keeps the selected classes and sets the

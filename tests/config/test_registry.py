@@ -84,6 +84,12 @@ def test_label_subset_unknown_name(registry):
         registry.select("Chair,TABLE,night_stand")
 
 
+def test_every_trained_category_comes_in_the_registry_order(registry):
+    trained = ["sofa", "floor", "mug", "wall"]  # as a models folder lists them, and one unknown
+    assert registry.choose(trained=trained) == ["wall", "floor", "sofa", "mug"]
+    assert registry.choose(labels="all", trained=trained) == ["wall", "floor", "sofa"]
+
+
 def test_minimal_registry_loads(tmp_path):
     reg = Registry(write(tmp_path, MINIMAL))
     assert sorted(reg.categories) == ["ceiling", "chair", "floor", "wall"]
