@@ -861,6 +861,18 @@ MUTANTS = [
             "test_api.py::test_every_trained_category_is_laid_in_the_order_labels_all_lays_them",
         ],
     ),
+    (
+        "rlseg_core/cli/train.py",
+        "    every = args.all or asks_for_every(args.labels)",
+        "    every = args.all",
+        ["cli/test_cli.py::test_train_and_eval_binary_choose_categories_as_segment_does"],
+    ),
+    (
+        "rlseg_core/cli/train.py",
+        "names = registry.choose(args.labels, args.scene, trained=trained_categories(folder))",
+        "names = registry.choose(args.labels, None, trained=trained_categories(folder))",
+        ["cli/test_cli.py::test_train_and_eval_binary_choose_categories_as_segment_does"],
+    ),
 ]
 
 

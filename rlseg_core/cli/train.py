@@ -25,19 +25,21 @@ SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
 
 
 def cmd_train(args) -> int:
+    from rlseg_core.config.registry import asks_for_every
     from rlseg_core.io.model_store import check_models_destination
     from rlseg_core.segmenter.training import train_categories, trainable_categories
 
     registry = open_registry(args)
-    if not (args.all or args.scene or args.categories):
-        raise RlsegError("choose what to train: --categories a,b,... | --scene S | --all")
+    if not (args.all or args.scene or args.labels):
+        raise RlsegError("choose what to train: --labels a,b,... | --scene S | --all")
     check_models_destination(args.models)  # before the features are made
-    names = registry.choose(labels="all" if args.all else args.categories, scene=args.scene)
+    every = args.all or asks_for_every(args.labels)
+    names = registry.choose(labels="all" if every else args.labels, scene=args.scene)
     dataset = open_selection(args, registry, "train", labels_for="training")
     cache = open_cache(args, registry)
     with backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs, region_maps=False)
-        if args.all:
+        if every:
             names, untrainable = trainable_categories(
                 registry, frames, names, cache.extractor.feature_names
             )
@@ -84,7 +86,7 @@ def cmd_eval_binary(args) -> int:
     dataset = open_selection(args, registry, args.split, labels_for="scoring")
     cache = open_cache(args, registry)
     folder = models_folder(args.models)
-    names = registry.choose(labels=args.categories, trained=trained_categories(folder))
+    names = registry.choose(args.labels, args.scene, trained=trained_categories(folder))
     models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
     rows = evaluate_binary(models, frames, mirrors=mirror_features(args, cache, dataset))
@@ -153,7 +155,12 @@ def add_commands(sub, parents) -> None:
     )
     add_models_option(p)
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--categories", help="comma-separated category names")
+    which.add_argument(
+        "--labels",
+        "--categories",
+        dest="labels",
+        help="comma-separated category names ('all': every registered one, as --all)",
+    )
     which.add_argument("--scene", help="the background classes and the scene's objects")
     which.add_argument("--all", action="store_true", help="every registered category")
     p.add_argument(
@@ -166,7 +173,14 @@ def add_commands(sub, parents) -> None:
     )
     add_models_option(p, required=False)
     add_split_option(p, "test")
-    p.add_argument("--categories", help="comma-separated (default: every trained category)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
+        "--labels",
+        "--categories",
+        dest="labels",
+        help="comma-separated categories (default or 'all': every trained one)",
+    )
+    which.add_argument("--scene", help="the background and this scene's objects")
     p.add_argument("--json", action="store_true")
     add_flip_average_option(p, "(as segment and evaluate do)")
     p.set_defaults(func=cmd_eval_binary)

@@ -219,7 +219,7 @@ def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extrac
                 "have no labelled pixel of the class; leave it out of the labels"
             )
         raise MissingModelError(
-            f"{folder}: category '{name}' has no trained model (run `rlseg train ... --categories "
+            f"{folder}: category '{name}' has no trained model (run `rlseg train ... --labels "
             f"{name}`)"
         )
     cls = registry.host.get("segmenters", category.segmenter)

@@ -98,6 +98,36 @@ def test_bad_input_exits_2_with_a_message(capsys, tmp_path, sample_path):
     assert code == 2 and "unknown category 'unicorn'" in err
 
 
+def test_train_and_eval_binary_choose_categories_as_segment_does(
+    capsys, sample_path, tmp_path, cache
+):
+    """--labels (or its other name --categories), 'all' or --scene, on every command."""
+    from helpers import registry_file
+
+    keep = ["wall", "floor", "ceiling", "chair", "otherprop"]  # otherprop: no train pixel
+    registry = registry_file(tmp_path, keep=keep, scenes={"office": ["chair"]})
+    train = ["train", sample_path, "--registry", registry, "--models", tmp_path / "m"]
+    train += ["--cache", cache.folder.parent]
+    code, every, _ = run(capsys, *train, "--all")
+    assert code == 0 and "otherprop: skipped, no training region" in every
+    code, out, _ = run(capsys, *train, "--labels", "all")  # the same categories, all kept
+    assert code == 0 and "otherprop: skipped, no training region" in out
+    assert out.count("up to date") == every.count("negative regions") == 4
+    evaluate = ["eval-binary", sample_path, "--json"]  # the installed pack
+    evaluate += ["--cache", cache.folder.parent]
+    living_room = ["sofa", "table", "chair", "cabinet", "pillow", "lamp", "bag", "television"]
+    for choice, names in (
+        (["--labels", "chair,wall"], ["chair", "wall"]),
+        (["--categories", "sofa"], ["sofa"]),
+        (["--scene", "living_room"], ["wall", "floor", "ceiling", *living_room, "books"]),
+    ):
+        code, out, _ = run(capsys, *evaluate, *choice)
+        assert code == 0 and [r["category"] for r in json.loads(out)["categories"]] == names
+    with pytest.raises(SystemExit):
+        run(capsys, *evaluate, "--labels", "chair", "--scene", "living_room")
+    assert "argument --scene: not allowed with argument --labels" in capsys.readouterr().err
+
+
 def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache, light_registry_path):
     code, out, _ = run(
         capsys,
