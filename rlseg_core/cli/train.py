@@ -147,6 +147,17 @@ def cmd_train_policy(args) -> int:
     return 0
 
 
+def _add_category_choice(p, every: str):
+    """``--labels`` (also named ``--categories``; ``every`` says what 'all' means) or
+    ``--scene``, as segment and evaluate choose categories; returns their exclusive group."""
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
+        "--labels", "--categories", dest="labels", help=f"comma-separated categories ({every})"
+    )
+    which.add_argument("--scene", help="the background and this scene's objects")
+    return which
+
+
 def add_commands(sub, parents) -> None:
     """Register this module's sub-commands on ``sub``."""
     on_work = [parents.common, parents.data, parents.work]
@@ -154,14 +165,7 @@ def add_commands(sub, parents) -> None:
         "train", parents=on_work, help="train category segmenters on the train split"
     )
     add_models_option(p)
-    which = p.add_mutually_exclusive_group()
-    which.add_argument(
-        "--labels",
-        "--categories",
-        dest="labels",
-        help="comma-separated category names ('all': every registered one, as --all)",
-    )
-    which.add_argument("--scene", help="the background classes and the scene's objects")
+    which = _add_category_choice(p, "'all': every registered one, as --all")
     which.add_argument("--all", action="store_true", help="every registered category")
     p.add_argument(
         "--retrain", action="store_true", help="retrain categories whose model is up to date"
@@ -173,14 +177,7 @@ def add_commands(sub, parents) -> None:
     )
     add_models_option(p, required=False)
     add_split_option(p, "test")
-    which = p.add_mutually_exclusive_group()
-    which.add_argument(
-        "--labels",
-        "--categories",
-        dest="labels",
-        help="comma-separated categories (default or 'all': every trained one)",
-    )
-    which.add_argument("--scene", help="the background and this scene's objects")
+    _add_category_choice(p, "default or 'all': every trained one")
     p.add_argument("--json", action="store_true")
     add_flip_average_option(p, "(as segment and evaluate do)")
     p.set_defaults(func=cmd_eval_binary)
