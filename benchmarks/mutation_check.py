@@ -873,6 +873,24 @@ MUTANTS = [
         "names = registry.choose(args.labels, None, trained=trained_categories(folder))",
         ["cli/test_cli.py::test_train_and_eval_binary_choose_categories_as_segment_does"],
     ),
+    (
+        "rlseg_core/experiments/build_pack.py",
+        '"train_frame_keys": sorted(f.content_key for f in frames),',
+        '"train_frame_keys": [],',
+        ["experiments/test_build_pack.py::test_pack_manifest_records_data_features_and_scores"],
+    ),
+    (
+        "rlseg_core/cli/common.py",
+        "    seen = pack.trained_on(frames) if pack is not None else []",
+        "    seen = []",
+        ["io/test_pack.py::test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample"],
+    ),
+    (
+        "rlseg_core/cli/train.py",
+        "    warn_in_sample(folder, frames)",
+        "    pass",
+        ["io/test_pack.py::test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample"],
+    ),
 ]
 
 

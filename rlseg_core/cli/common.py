@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import warnings
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -279,3 +280,20 @@ def mirror_features(args, cache, dataset):
     if not args.flip_average:
         return None
     return cache.load_all(dataset.mirrored(), jobs=args.jobs)
+
+
+def warn_in_sample(models_dir, frames) -> None:
+    """Warn when frames about to be scored are among the training frames of the pack in
+    ``models_dir`` (its ``train_frame_keys``): their scores are not held out."""
+    from rlseg_core.io.pack import read_pack
+
+    pack = read_pack(models_dir)
+    seen = pack.trained_on(frames) if pack is not None else []
+    if seen:
+        shown = ", ".join(seen[:5]) + (", ..." if len(seen) > 5 else "")
+        warnings.warn(
+            f"{len(seen)} of the {len(frames)} frames scored ({shown}) are among the frames the "
+            f"models of {models_dir} were trained on: their scores are in-sample, not held out",
+            RuntimeWarning,
+            stacklevel=2,
+        )

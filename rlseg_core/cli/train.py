@@ -16,6 +16,7 @@ from rlseg_core.cli.common import (
     open_registry,
     open_selection,
     positive_int,
+    warn_in_sample,
 )
 from rlseg_core.errors import RlsegError
 from rlseg_core.metrics import format_percent
@@ -89,6 +90,7 @@ def cmd_eval_binary(args) -> int:
     names = registry.choose(args.labels, args.scene, trained=trained_categories(folder))
     models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
+    warn_in_sample(folder, frames)
     rows = evaluate_binary(models, frames, mirrors=mirror_features(args, cache, dataset))
     rows, summary = [_in_percent(r) for r in rows], _in_percent(mean_row(rows))
     if args.json:

@@ -97,6 +97,7 @@ def build_pack(
         "data": _data_name(dataset.source),
         "data_fingerprint": training_fingerprint(frames),
         "train_frames": len(frames),
+        "train_frame_keys": sorted(f.content_key for f in frames),
         "feature_hash": cache.extractor.feature_hash,
         "feature_config": cache.extractor.config,
         "categories": {

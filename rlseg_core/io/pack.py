@@ -2,14 +2,16 @@
 
 A pack is a models folder (one subfolder per category, see :mod:`rlseg_core.io.model_store`)
 with ``policies/<scene>.json`` (a learned policy per scene) and ``pack.json``: what the pack
-was trained on (the training frames' fingerprint, the data's name, the feature configuration)
-and, per category, its class, how many training frames contain it and its held-out scores.
+was trained on (the training frames' fingerprint and content keys, the data's name, the
+feature configuration) and, per category, its class, how many training frames contain it and
+its held-out scores.
 rlseg installs a pack trained on NYUv2's 795 train frames; commands and the Python API use it
 when no models folder is given. ``rlseg models build`` makes one from a dataset.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -21,6 +23,9 @@ from rlseg_core.io.atomic import read_json
 PACK_FILE = "pack.json"
 PACK_FORMAT = "rlseg-pack/1"
 POLICY_FOLDER = "policies"
+
+#: A frame's content key (:attr:`~rlseg_core.io.frame.RGBDFrame.content_hash`).
+CONTENT_KEY = re.compile(r"[0-9a-f]{32}")
 
 
 def installed_pack_path() -> Path:
@@ -68,6 +73,13 @@ class PackInfo:
         """Per category, the number of training frames that contain its class."""
         return {n: c["frames_with_class"] for n, c in self.manifest["categories"].items()}
 
+    def trained_on(self, frames) -> list[str]:
+        """The ids of those of ``frames`` (:class:`~rlseg_core.regions.features.FrameFeatures`)
+        that are among the pack's training frames (``train_frame_keys``; none for a pack that
+        does not list them)."""
+        keys = set(self.manifest.get("train_frame_keys", []))
+        return [f.frame_id for f in frames if f.content_key in keys]
+
     @property
     def untrainable(self) -> list[str]:
         """Categories the pack's training frames could not train (no labelled pixel)."""
@@ -95,6 +107,14 @@ def read_pack(folder: str | Path) -> PackInfo | None:
             raise ModelError(
                 f"{path}: categories.{name}.frames_with_class must be a non-negative integer"
             )
+    keys = data.get("train_frame_keys", [])
+    if not isinstance(keys, list) or not all(
+        isinstance(k, str) and CONTENT_KEY.fullmatch(k) for k in keys
+    ):
+        raise ModelError(
+            f"{path}: key 'train_frame_keys' must be a list of frame content keys (32 "
+            "lowercase hexadecimal digits each)"
+        )
     untrainable = data.get("untrainable", [])
     if not isinstance(untrainable, list) or not all(isinstance(n, str) for n in untrainable):
         raise ModelError(f"{path}: key 'untrainable' must be a list of category names")

@@ -25,11 +25,14 @@ from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
 
 def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
     """Hash of the training frames' contents and feature config: what a model was trained on."""
-    text = (
-        ",".join(sorted(f.content_key for f in frames))
-        + "|"
-        + (frames[0].config_hash if frames else "")
+    return keys_fingerprint(
+        [f.content_key for f in frames], frames[0].config_hash if frames else ""
     )
+
+
+def keys_fingerprint(content_keys: Sequence[str], config_hash: str) -> str:
+    """:func:`training_fingerprint` of the frames with these content keys and feature config."""
+    text = ",".join(sorted(content_keys)) + "|" + config_hash
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

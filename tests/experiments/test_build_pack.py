@@ -9,6 +9,7 @@ from rlseg_core.cli import main
 from rlseg_core.combine.plan import plan_run
 from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.build_pack import build_pack
+from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.pack import read_pack
 from rlseg_core.regions.features import make_extractor
 
@@ -23,12 +24,17 @@ def pack(tmp_path_factory, small_registry, sample):
     return out, manifest
 
 
-def test_pack_manifest_records_data_features_and_scores(pack, sample):
+def test_pack_manifest_records_data_features_and_scores(pack, sample, small_registry, tmp_path):
     out, manifest = pack
     info = read_pack(out)
     assert info.manifest == manifest
     assert manifest["train_frames"] == len(sample.subset("train"))
     assert manifest["data"] == "<bundled NYUv2 sample>" and len(manifest["data_fingerprint"]) == 16
+    train = sample.subset("train")
+    assert manifest["train_frame_keys"] == sorted(f.content_hash for f in train)
+    both = sample.subset(ids=["0003", "0060"])  # a train frame and a test frame
+    cache = FeatureCache(tmp_path, make_extractor(Registry(small_registry)))
+    assert info.trained_on(cache.load_all(both, progress=False)) == ["0003"]
     assert set(manifest["categories"]) == {"wall", "floor", "ceiling", "bed", "pillow", "chair"}
     assert manifest["policies"] == {"bedroom": "policies/bedroom.json"}
     # the policies learn from each train frame as the models of the other fold see it

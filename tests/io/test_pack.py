@@ -13,7 +13,7 @@ from rlseg_core.errors import MissingModelError, ModelError
 from rlseg_core.io.model_store import category_folder
 from rlseg_core.io.pack import PACK_FILE, installed_pack_path, read_pack
 from rlseg_core.regions.features import make_extractor
-from rlseg_core.segmenter.training import is_current, make_segmenter
+from rlseg_core.segmenter.training import is_current, keys_fingerprint, make_segmenter
 
 installed = pytest.mark.skipif(
     not (installed_pack_path() / PACK_FILE).is_file(), reason="no pack installed"
@@ -29,6 +29,43 @@ def test_installed_pack_covers_every_trainable_class_and_scene(registry):
     assert info.manifest["policy_frames"] == "cross-fitted"
     size = sum(p.stat().st_size for p in installed_pack_path().rglob("*") if p.is_file())
     assert size <= 15 * 2**20
+
+
+@installed
+def test_installed_pack_lists_the_frames_it_was_trained_on(registry, sample, cache):
+    info = read_pack(installed_pack_path())
+    keys = info.manifest["train_frame_keys"]
+    assert len(keys) == info.manifest["train_frames"]
+    # the list is what the fingerprint its models record was made of
+    assert (
+        keys_fingerprint(keys, make_extractor(registry).config_hash)
+        == (info.manifest["data_fingerprint"])
+    )
+    train, test = sample.subset("train"), sample.subset("test")
+    assert info.trained_on(cache.load_all(train, progress=False)) == train.ids
+    assert info.trained_on(cache.load_all(test, progress=False)) == []
+
+
+@installed
+def test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample(
+    sample_path, tmp_path, capsys
+):
+    for argv in (
+        ["evaluate", sample_path, "--labels", "chair"],
+        ["eval-binary", sample_path, "--labels", "chair"],
+        ["segment", sample_path, "--labels", "chair", "-o", tmp_path / "maps"],
+    ):
+        argv = [str(a) for a in argv] + ["--cache", str(tmp_path / "cache")]
+        assert main(argv + ["--split", "train"]) == 0
+        err = capsys.readouterr().err
+        said = (
+            "rlseg: warning: 24 of the 24 frames scored (0003, 0004, 0005, 0006, 0007, ...) are "
+            f"among the frames the models of {installed_pack_path()} were trained on: their "
+            "scores are in-sample, not held out"
+        )
+        assert said in err
+        assert main(argv + ["--split", "test"]) == 0
+        assert "in-sample" not in capsys.readouterr().err
 
 
 @installed
@@ -129,6 +166,7 @@ def test_a_class_the_pack_could_not_train_says_why():
         (lambda m: m["categories"]["wall"].update(frames_with_class=-1), "frames_with_class"),
         (lambda m: m.update(policies={"bedroom": "../x.json"}), "key 'policies'"),
         (lambda m: m.update(untrainable="otherprop"), "key 'untrainable' must be a list"),
+        (lambda m: m.update(train_frame_keys=["../x"]), "key 'train_frame_keys' must be a list"),
     ],
 )
 def test_tampered_pack_manifest_is_refused(tmp_path, change, message):
