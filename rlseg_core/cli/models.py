@@ -34,7 +34,10 @@ def cmd_models_list(args) -> int:
     scenes = [s for s in registry.config.scenes if scene_policy_file(folder, s)]
     summary = {
         "models": str(folder),
-        "pack": pack.manifest if pack else None,
+        # the training frames' content keys are for checks, not for reading (795 for NYUv2)
+        "pack": {k: v for k, v in pack.manifest.items() if k != "train_frame_keys"}
+        if pack
+        else None,
         "categories": rows,
         "scene_policies": scenes,
     }

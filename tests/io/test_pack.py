@@ -119,6 +119,9 @@ def test_models_alone_lists_the_installed_pack(capsys):
     assert capsys.readouterr().out == listed
     assert listed.startswith(f"{installed_pack_path()}: pack trained on 795 frames")
     assert "scenes: bathroom, bedroom" in listed
+    assert main(["models", "list", "--json"]) == 0
+    pack = json.loads(capsys.readouterr().out)["pack"]
+    assert pack["train_frames"] == 795 and "train_frame_keys" not in pack
 
 
 @installed
