@@ -282,18 +282,26 @@ def mirror_features(args, cache, dataset):
     return cache.load_all(dataset.mirrored(), jobs=args.jobs)
 
 
-def warn_in_sample(models_dir, frames) -> None:
+def warn_in_sample(models_dir, frames, policy=None) -> None:
     """Warn when frames about to be scored are among the training frames of the pack in
-    ``models_dir`` (its ``train_frame_keys``): their scores are not held out."""
+    ``models_dir`` (its ``train_frame_keys``) or the frames ``policy`` learned from (its
+    file's ``frame_keys``): their scores are not held out."""
     from rlseg_core.io.pack import read_pack
 
     pack = read_pack(models_dir)
-    seen = pack.trained_on(frames) if pack is not None else []
-    if seen:
-        shown = ", ".join(seen[:5]) + (", ..." if len(seen) > 5 else "")
-        warnings.warn(
-            f"{len(seen)} of the {len(frames)} frames scored ({shown}) are among the frames the "
-            f"models of {models_dir} were trained on: their scores are in-sample, not held out",
-            RuntimeWarning,
-            stacklevel=2,
-        )
+    learned = policy.learned_from if policy is not None else frozenset()
+    for seen, what in (
+        (
+            pack.trained_on(frames) if pack is not None else [],
+            f"the models of {models_dir} were trained on",
+        ),
+        ([f.frame_id for f in frames if f.content_key in learned], "the policy learned from"),
+    ):
+        if seen:
+            shown = ", ".join(seen[:5]) + (", ..." if len(seen) > 5 else "")
+            warnings.warn(
+                f"{len(seen)} of the {len(frames)} frames scored ({shown}) are among the frames "
+                f"{what}: their scores are in-sample, not held out",
+                RuntimeWarning,
+                stacklevel=2,
+            )

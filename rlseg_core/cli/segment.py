@@ -123,7 +123,8 @@ def cmd_segment(args) -> int:
     check_overwritable(outputs)
     cache = open_cache(args, registry)
     features = cache.load_all(dataset, jobs=args.jobs)
-    warn_in_sample(plan.models_dir, [f for f in features if f.label_hist is not None])
+    labelled = [f for f in features if f.label_hist is not None]
+    warn_in_sample(plan.models_dir, labelled, plan.policy)
     mirrors = mirror_features(args, cache, dataset) or [None] * len(features)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
     conf = np.zeros((n + 1, n + 1), np.int64)
@@ -159,7 +160,7 @@ def cmd_evaluate(args) -> int:
     scenario, policy = plan.scenario, plan.policy
     dataset = open_selection(args, registry, args.split, args.scene_filter, labels_for="scoring")
     frames = cache.load_all(dataset, jobs=args.jobs)
-    warn_in_sample(plan.models_dir, frames)
+    warn_in_sample(plan.models_dir, frames, policy)
     mirrors = mirror_features(args, cache, dataset)
     observations = observe_frames(frames, plan.models, jobs=args.jobs, mirrors=mirrors)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)

@@ -140,8 +140,12 @@ def cmd_train_policy(args) -> int:
             print(f"{name:>15}: " + " ".join(f"{v:.3f}" for v in result[name]["curve"]))
             summary[name] = result[name]["curve"]
     policy = make_policy(registry, args.policy, scenario).fit(observations)
-    frame_ids = [o.features.frame_id for o in observations]
-    extra = {"cross_validation": summary, "frames": frame_ids, "flip_average": args.flip_average}
+    extra = {
+        "cross_validation": summary,
+        "frames": [o.features.frame_id for o in observations],
+        "frame_keys": sorted(o.features.content_key for o in observations),
+        "flip_average": args.flip_average,
+    }
     save_policy(args.output, policy, scene=args.scene, extra=extra)
     if policy.weights is not None:
         plot_policy_weights(Path(args.output).with_suffix(".png"), policy.weights, scenario.actions)

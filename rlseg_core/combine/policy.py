@@ -18,6 +18,7 @@ from rlseg_core.combine.mdp import Episode, Observation
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.atomic import read_json, write_json
+from rlseg_core.io.frame import content_keys
 from rlseg_core.regions.features import stable_int
 
 POLICY_FORMAT = "rlseg-policy/1"
@@ -48,6 +49,9 @@ class Policy:
     learned_flip_averaged : bool or None
         Whether the masks a loaded policy learned from were flip-averaged, as its file records
         it (None: not recorded, or not loaded from a file).
+    learned_from : frozenset of str
+        The content keys of the frames a loaded policy learned from, as its file records them
+        (``frame_keys``; empty when it does not).
     """
 
     name = "base"
@@ -55,6 +59,7 @@ class Policy:
     needs_ground_truth = False
     weights: np.ndarray | None = None
     learned_flip_averaged: bool | None = None
+    learned_from: frozenset[str] = frozenset()
 
     def __init__(self, scenario: Scenario, seed: int = 0, **params):
         if params:
@@ -203,6 +208,7 @@ def load_policy(
     recorded = data.get("flip_average")
     if recorded is not None and not isinstance(recorded, bool):
         raise ModelError(f"{path}: key 'flip_average' must be true or false, got {recorded!r:.40}")
+    keys = content_keys(data, "frame_keys", path)
     # an unknown policy is a plugin error, not a malformed file
     registry.host.get("policies", data["policy"])
     try:
@@ -219,7 +225,7 @@ def load_policy(
         policy.load_state(data.get("state", {}))
     except (RlsegError, KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"{path}: malformed policy file ({type(exc).__name__}: {exc})") from None
-    policy.learned_flip_averaged = recorded
+    policy.learned_flip_averaged, policy.learned_from = recorded, frozenset(keys)
     return policy, data
 
 

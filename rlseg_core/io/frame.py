@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import numbers
+import re
 import warnings
 from dataclasses import astuple, dataclass, field
 from functools import cached_property
@@ -12,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rlseg_core.errors import FrameError, MissingFrameFileError
+from rlseg_core.errors import FrameError, MissingFrameFileError, ModelError
 from rlseg_core.io.atomic import read_json
 
 #: Depth values above this many metres are taken for millimetres passed as metres.
@@ -102,6 +103,24 @@ def to_working_width(
     rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
     depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
     return rgb, depth, intrinsics.scaled(factor), factor
+
+
+#: How a frame's :attr:`RGBDFrame.content_hash` (a content key) is written.
+CONTENT_KEY = re.compile(r"[0-9a-f]{32}")
+
+
+def content_keys(data: dict, key: str, where) -> list[str]:
+    """``data[key]`` of a model or policy file ``where``: a list of frame content keys (empty
+    when absent); anything else is a :class:`~rlseg_core.errors.ModelError` naming the key."""
+    keys = data.get(key, [])
+    if not isinstance(keys, list) or not all(
+        isinstance(k, str) and CONTENT_KEY.fullmatch(k) for k in keys
+    ):
+        raise ModelError(
+            f"{where}: key '{key}' must be a list of frame content keys (32 lowercase "
+            "hexadecimal digits each)"
+        )
+    return keys
 
 
 @dataclass

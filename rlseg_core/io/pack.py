@@ -11,7 +11,6 @@ when no models folder is given. ``rlseg models build`` makes one from a dataset.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -19,13 +18,11 @@ from pathlib import Path
 from rlseg_core.config.registry import name_problem
 from rlseg_core.errors import MissingModelError, ModelError
 from rlseg_core.io.atomic import read_json
+from rlseg_core.io.frame import content_keys
 
 PACK_FILE = "pack.json"
 PACK_FORMAT = "rlseg-pack/1"
 POLICY_FOLDER = "policies"
-
-#: A frame's content key (:attr:`~rlseg_core.io.frame.RGBDFrame.content_hash`).
-CONTENT_KEY = re.compile(r"[0-9a-f]{32}")
 
 
 def installed_pack_path() -> Path:
@@ -107,14 +104,7 @@ def read_pack(folder: str | Path) -> PackInfo | None:
             raise ModelError(
                 f"{path}: categories.{name}.frames_with_class must be a non-negative integer"
             )
-    keys = data.get("train_frame_keys", [])
-    if not isinstance(keys, list) or not all(
-        isinstance(k, str) and CONTENT_KEY.fullmatch(k) for k in keys
-    ):
-        raise ModelError(
-            f"{path}: key 'train_frame_keys' must be a list of frame content keys (32 "
-            "lowercase hexadecimal digits each)"
-        )
+    content_keys(data, "train_frame_keys", path)
     untrainable = data.get("untrainable", [])
     if not isinstance(untrainable, list) or not all(isinstance(n, str) for n in untrainable):
         raise ModelError(f"{path}: key 'untrainable' must be a list of category names")

@@ -303,6 +303,13 @@ def test_policy_file_round_trip_and_action_set_check(registry, tmp_path):
     save_policy(tmp_path / "bad_flip.json", lspi, extra={"flip_average": "yes"})
     with pytest.raises(ModelError, match=r"bad_flip\.json: key 'flip_average' must be true or"):
         load_policy(tmp_path / "bad_flip.json", registry)
+    assert loaded.learned_from == frozenset()  # nor which frames it learned from
+    keys = ["0" * 32, "a" * 32]
+    save_policy(tmp_path / "keys.json", lspi, extra={"frame_keys": keys})
+    assert load_policy(tmp_path / "keys.json", registry)[0].learned_from == set(keys)
+    save_policy(tmp_path / "bad_keys.json", lspi, extra={"frame_keys": ["../x"]})
+    with pytest.raises(ModelError, match=r"bad_keys\.json: key 'frame_keys' must be a list of"):
+        load_policy(tmp_path / "bad_keys.json", registry)
     # the file records the overlap rule the policy learned with (synthetic_scenario's)
     assert data["overlap"] == "size_ratio" and loaded.scenario.overlap == "size_ratio"
     del data["overlap"]  # a file from before the rule was recorded: the paper's rule

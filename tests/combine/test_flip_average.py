@@ -182,3 +182,14 @@ def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
         features = cache.extractor.extract(replace(frame, label=None))
         expected = [actions[a] for a in policy.order(observe(features, models), allowed)]
         assert result.order == ["wall", "floor", *expected]
+    # scored on the frames it learned from, the policy's scores are said to be in-sample
+    assert sorted(f.content_key for f in frames) == plain["frame_keys"]
+    argv = ["evaluate", str(sample_path), "--models", str(scene_models), "--labels", labels]
+    argv += ["--cache", str(cache.folder.parent), "--policy-file", str(files[False])]
+    assert main(argv) == 0
+    said = f"rlseg: warning: 8 of the 16 frames scored ({', '.join(data['frames'][:5])}, ...) are "
+    assert said + "among the frames the policy learned from: their scores are in-sample" in (
+        capsys.readouterr().err
+    )
+    assert main([*argv, "--split", "train"]) == 0
+    assert "in-sample" not in capsys.readouterr().err
