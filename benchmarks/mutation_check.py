@@ -909,6 +909,12 @@ MUTANTS = [
             "test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked"
         ],
     ),
+    (
+        "rlseg_core/cli/common.py",
+        "    return [f.frame_id for f in frames if f.frame_id in in_sample]",
+        "    return []",
+        ["io/test_pack.py::test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample"],
+    ),
 ]
 
 

@@ -282,14 +282,15 @@ def mirror_features(args, cache, dataset):
     return cache.load_all(dataset.mirrored(), jobs=args.jobs)
 
 
-def warn_in_sample(models_dir, frames, policy=None) -> None:
+def warn_in_sample(models_dir, frames, policy=None) -> list[str]:
     """Warn when frames about to be scored are among the training frames of the pack in
     ``models_dir`` (its ``train_frame_keys``) or the frames ``policy`` learned from (its
-    file's ``frame_keys``): their scores are not held out."""
+    file's ``frame_keys``): their scores are not held out. Returns the ids of those frames."""
     from rlseg_core.io.pack import read_pack
 
     pack = read_pack(models_dir)
     learned = policy.learned_from if policy is not None else frozenset()
+    in_sample = set()
     for seen, what in (
         (
             pack.trained_on(frames) if pack is not None else [],
@@ -297,6 +298,7 @@ def warn_in_sample(models_dir, frames, policy=None) -> None:
         ),
         ([f.frame_id for f in frames if f.content_key in learned], "the policy learned from"),
     ):
+        in_sample.update(seen)
         if seen:
             shown = ", ".join(seen[:5]) + (", ..." if len(seen) > 5 else "")
             warnings.warn(
@@ -305,3 +307,4 @@ def warn_in_sample(models_dir, frames, policy=None) -> None:
                 RuntimeWarning,
                 stacklevel=2,
             )
+    return [f.frame_id for f in frames if f.frame_id in in_sample]

@@ -160,7 +160,7 @@ def cmd_evaluate(args) -> int:
     scenario, policy = plan.scenario, plan.policy
     dataset = open_selection(args, registry, args.split, args.scene_filter, labels_for="scoring")
     frames = cache.load_all(dataset, jobs=args.jobs)
-    warn_in_sample(plan.models_dir, frames, policy)
+    in_sample = warn_in_sample(plan.models_dir, frames, policy)
     mirrors = mirror_features(args, cache, dataset)
     observations = observe_frames(frames, plan.models, jobs=args.jobs, mirrors=mirrors)
     n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
@@ -182,6 +182,7 @@ def cmd_evaluate(args) -> int:
         "presence_threshold": plan.played.presence_threshold,
         "flip_average": args.flip_average,
         "categories": scenario.names,
+        "in_sample_frames": in_sample,
         **measured,
         "per_class_iou": per_class,
     }

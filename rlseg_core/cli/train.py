@@ -90,11 +90,12 @@ def cmd_eval_binary(args) -> int:
     names = registry.choose(args.labels, args.scene, trained=trained_categories(folder))
     models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
-    warn_in_sample(folder, frames)
+    in_sample = warn_in_sample(folder, frames)
     rows = evaluate_binary(models, frames, mirrors=mirror_features(args, cache, dataset))
     rows, summary = [_in_percent(r) for r in rows], _in_percent(mean_row(rows))
     if args.json:
         result = {"split": args.split, "frames": len(frames), "flip_average": args.flip_average}
+        result["in_sample_frames"] = in_sample
         result |= {"units": "percent", "categories": rows, "mean": summary}
         print(json.dumps(result, indent=2))
         return 0

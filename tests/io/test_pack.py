@@ -48,7 +48,7 @@ def test_installed_pack_lists_the_frames_it_was_trained_on(registry, sample, cac
 
 @installed
 def test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample(
-    sample_path, tmp_path, capsys
+    sample_path, sample, tmp_path, capsys
 ):
     for argv in (
         ["evaluate", sample_path, "--labels", "chair"],
@@ -66,6 +66,10 @@ def test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample(
         assert said in err
         assert main(argv + ["--split", "test"]) == 0
         assert "in-sample" not in capsys.readouterr().err
+        if argv[0] != "segment":  # the JSON of the scores says which frames, too
+            for split, expected in (("train", sample.subset("train").ids), ("test", [])):
+                assert main(argv + ["--split", split, "--json"]) == 0
+                assert json.loads(capsys.readouterr().out)["in_sample_frames"] == expected
 
 
 @installed
