@@ -887,8 +887,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/cli/train.py",
-        "    warn_in_sample(folder, frames)",
-        "    pass",
+        "    in_sample = warn_in_sample(folder, frames)",
+        "    in_sample = []",
         ["io/test_pack.py::test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample"],
     ),
     (
