@@ -881,8 +881,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/cli/common.py",
-        "            pack.trained_on(frames) if pack is not None else [],",
-        "            [],",
+        "            pack.trained_on(frames) if pack is not None else []",
+        "            []",
         ["io/test_pack.py::test_scores_of_the_packs_own_training_frames_are_said_to_be_in_sample"],
     ),
     (
@@ -893,8 +893,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/cli/common.py",
-        '([f.frame_id for f in frames if f.content_key in learned], "the policy learned from"),',
-        '([], "the policy learned from"),',
+        '"the policy learned from": [f.frame_id for f in frames if f.content_key in learned],',
+        '"the policy learned from": [],',
         [
             "combine/test_flip_average.py::"
             "test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked"

@@ -290,15 +290,13 @@ def warn_in_sample(models_dir, frames, policy=None) -> list[str]:
 
     pack = read_pack(models_dir)
     learned = policy.learned_from if policy is not None else frozenset()
-    in_sample = set()
-    for seen, what in (
-        (
-            pack.trained_on(frames) if pack is not None else [],
-            f"the models of {models_dir} were trained on",
+    found = {
+        f"the models of {models_dir} were trained on": (
+            pack.trained_on(frames) if pack is not None else []
         ),
-        ([f.frame_id for f in frames if f.content_key in learned], "the policy learned from"),
-    ):
-        in_sample.update(seen)
+        "the policy learned from": [f.frame_id for f in frames if f.content_key in learned],
+    }
+    for what, seen in found.items():
         if seen:
             shown = ", ".join(seen[:5]) + (", ..." if len(seen) > 5 else "")
             warnings.warn(
@@ -307,4 +305,5 @@ def warn_in_sample(models_dir, frames, policy=None) -> list[str]:
                 RuntimeWarning,
                 stacklevel=2,
             )
+    in_sample = set().union(*found.values())
     return [f.frame_id for f in frames if f.frame_id in in_sample]

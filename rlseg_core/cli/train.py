@@ -95,8 +95,8 @@ def cmd_eval_binary(args) -> int:
     rows, summary = [_in_percent(r) for r in rows], _in_percent(mean_row(rows))
     if args.json:
         result = {"split": args.split, "frames": len(frames), "flip_average": args.flip_average}
-        result["in_sample_frames"] = in_sample
-        result |= {"units": "percent", "categories": rows, "mean": summary}
+        result |= {"in_sample_frames": in_sample, "units": "percent"}
+        result |= {"categories": rows, "mean": summary}
         print(json.dumps(result, indent=2))
         return 0
     print(f"pooled Jaccard on {len(frames)} frames (percent):")
