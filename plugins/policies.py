@@ -9,7 +9,14 @@ import numpy as np
 from rlseg_core.combine.lspi import SETTINGS, LSPIParams, greedy, lspi
 from rlseg_core.combine.mdp import Episode, Observation, block_size
 from rlseg_core.combine.policy import Policy, allowed_actions, evaluate
-from rlseg_core.config.parameters import checked_parameters, choice, flag, integer, number
+from rlseg_core.config.parameters import (
+    MAX_MAGNITUDE,
+    checked_parameters,
+    choice,
+    flag,
+    integer,
+    number,
+)
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.plugin.spec import hookimpl
 
@@ -227,8 +234,8 @@ class LSPIPolicy(Policy):
                 f"state 'weights' has {weights.size} numbers, expected {self.weights.size} for "
                 f"{self.scenario.k} actions"
             )
-        if not np.isfinite(weights).all():
-            raise ModelError("state 'weights' must be finite numbers")
+        if not (np.abs(weights) <= MAX_MAGNITUDE).all():
+            raise ModelError(f"state 'weights' must be numbers within +-{MAX_MAGNITUDE:g}")
         history = state.get("history", [])
         self.weights, self.history = weights, history if isinstance(history, list) else []
 

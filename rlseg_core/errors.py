@@ -91,6 +91,21 @@ def missing_error(family: type[RlsegError]) -> type[RlsegError]:
     }.get(family, MissingFileError)
 
 
+#: Most characters of one message printed.
+MAX_PRINTED = 2000
+
+
+def printable(text: str, limit: int = MAX_PRINTED) -> str:
+    """``text`` safe to print on a terminal: control characters (escape sequences, newlines)
+    written as escapes (``\\x1b``, ``\\n``), and cut after ``limit`` characters with a note of
+    how many were left out."""
+    text = str(text)
+    safe = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text[: limit + 1])
+    if len(text) > limit or len(safe) > limit:
+        return f"{safe[:limit]}... ({len(text)} characters in all)"
+    return safe
+
+
 def did_you_mean(names: Iterable[str], known: Iterable[str]) -> str:
     """`` (did you mean 'chair'?)`` naming the known names closest to mistyped ``names``
     (empty when none is close), for the messages of unknown names; case and the choice of

@@ -1,5 +1,6 @@
 """Shared fixtures: the bundled real NYUv2 sample, its registry, cached features, trained models."""
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -32,6 +33,27 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if TRAINING_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+
+
+def _tree_digest(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="session", autouse=True)
+def inputs_stay_unchanged():
+    """No test may change the bundled sample or the installed pack (their files are what
+    every other test reads): each worker compares their content before and after its tests."""
+    from rlseg_core.io.pack import installed_pack_path
+
+    folders = (sample_dataset_path(), installed_pack_path())
+    before = [_tree_digest(f) for f in folders]
+    yield
+    for folder, digest in zip(folders, before, strict=True):
+        assert _tree_digest(folder) == digest, f"{folder}: changed by the tests"
 
 
 @pytest.fixture(scope="session")

@@ -251,8 +251,11 @@ def test_cli_label_png_comes_with_a_legend(tmp_path, sample_path, scene_models):
     assert result.save(tmp_path / "api.png", frame.rgb) == written  # an earlier map: replaced
     with pytest.raises(FrameError, match="rgb must be the segmented frame's 240x320x3 uint8"):
         result.save(tmp_path / "other.png", frame.rgb[:100])
+    own = tmp_path / "0060.jpg"  # a copy: a failing guard must not replace the sample's file
+    own.write_bytes((sample_path / "rgb" / "0060.jpg").read_bytes())
     with pytest.raises(RlsegError, match="exists and is no label map"):
-        result.save(sample_path / "rgb" / "0060.jpg", frame.rgb)
+        result.save(own, frame.rgb)
+    assert own.read_bytes() == (sample_path / "rgb" / "0060.jpg").read_bytes()
 
 
 @pytest.mark.parametrize("suffix", [".png", ".tiff", ".npy", "-metres.tiff", "-metres.npy"])

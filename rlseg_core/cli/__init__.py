@@ -17,7 +17,7 @@ import warnings
 
 from rlseg_core.cli import data, models, reproduce, segment, train
 from rlseg_core.cli.common import make_parents
-from rlseg_core.errors import RlsegError
+from rlseg_core.errors import RlsegError, printable
 from rlseg_core.version import __version__
 
 
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
         if getattr(args, "debug", False):
             raise
         message, code = describe_error(exc)
-        print(f"rlseg: {message}", file=sys.stderr)
+        print(f"rlseg: {printable(message)}", file=sys.stderr)
         return code
 
 
@@ -71,7 +71,7 @@ def show_warning(message, category, filename, lineno, file=None, line=None) -> N
     progress bar (the signature of :func:`warnings.showwarning`)."""
     from tqdm import tqdm  # imported when a warning is shown
 
-    tqdm.write(f"rlseg: warning: {message}", file=file or sys.stderr)
+    tqdm.write(f"rlseg: warning: {printable(message)}", file=file or sys.stderr)
 
 
 def describe_error(exc: Exception) -> tuple[str, int]:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from rlseg_core.cli.common import backend, open_data, open_registry
+from rlseg_core.errors import printable
 from rlseg_core.metrics import format_percent
 
 
@@ -21,13 +22,11 @@ def cmd_models_list(args) -> int:
     rows = []
     for name in trained_categories(folder, required=True):
         manifest = read_manifest(folder / name)
-        metrics = manifest.get("metrics", {})
+        listed = _listed_fields(manifest, folder / name / "manifest.json")
         rows.append(
             {
                 "category": name,
-                "class_id": manifest.get("class_id"),
-                "segmenter": manifest.get("segmenter"),
-                "holdout_jaccard_crf": _percent(metrics.get("holdout_jaccard_crf")),
+                **listed,
                 "frames_with_class": pack.class_frames.get(name) if pack else None,
             }
         )
@@ -47,21 +46,47 @@ def cmd_models_list(args) -> int:
     if pack:
         m = pack.manifest
         print(
-            f"{folder}: pack trained on {m['train_frames']} frames of {m['data']} "
-            f"(fingerprint {m['data_fingerprint']}, features {m['feature_hash']})"
+            printable(
+                f"{folder}: pack trained on {m['train_frames']} frames of {m['data']} "
+                f"(fingerprint {m['data_fingerprint']}, features {m['feature_hash']})"
+            )
         )
     else:
         print(f"{folder}:")
     print(f"{'category':>16} {'class':>5} {'segmenter':>17} {'held-out CRF Jaccard %':>22}")
     for r in rows:
         score = format_percent(r["holdout_jaccard_crf"])
-        print(f"{r['category']:>16} {r['class_id']:>5} {r['segmenter']:>17} {score:>22}")
+        name, segmenter = printable(r["category"], 40), printable(r["segmenter"], 40)
+        print(f"{name:>16} {r['class_id']:>5} {segmenter:>17} {score:>22}")
     print(f"learned policies for scenes: {', '.join(scenes) or 'none'}")
     return 0
 
 
-def _percent(value) -> float | None:
-    return None if value is None else round(100 * float(value), 1)
+def _listed_fields(manifest: dict, where: Path) -> dict:
+    """The fields ``models list`` shows of a category's manifest, each checked: an integer
+    class, a segmenter name and a held-out score in [0, 1] or null."""
+    from rlseg_core.config.parameters import is_finite_number
+    from rlseg_core.errors import ModelError
+
+    class_id, segmenter = manifest.get("class_id"), manifest.get("segmenter")
+    metrics = manifest.get("metrics", {})
+    if isinstance(class_id, bool) or not isinstance(class_id, int):
+        raise ModelError(f"{where}: key 'class_id' must be an integer, got {class_id!r:.40}")
+    if not isinstance(segmenter, str):
+        raise ModelError(f"{where}: key 'segmenter' must be a name, got {segmenter!r:.40}")
+    if not isinstance(metrics, dict):
+        raise ModelError(f"{where}: key 'metrics' must be an object, got {metrics!r:.40}")
+    score = metrics.get("holdout_jaccard_crf")
+    if score is not None and not (is_finite_number(score) and 0 <= score <= 1):
+        raise ModelError(
+            f"{where}: key 'metrics.holdout_jaccard_crf' must be a number in [0, 1] or null, "
+            f"got {score!r:.40}"
+        )
+    return {
+        "class_id": class_id,
+        "segmenter": segmenter,
+        "holdout_jaccard_crf": None if score is None else round(100 * float(score), 1),
+    }
 
 
 def cmd_models_build(args) -> int:

@@ -5,7 +5,8 @@ Masks are sets of regions of one superpixel map, so the combination works on reg
 first, then objects in a policy's order. A new segment ``B`` (a connected component of the
 new mask) takes the free regions it covers. Where it overlaps laid regions, one of
 :data:`OVERLAP_RULES` decides: ``"probability"`` gives each overlapped region to the category
-whose unary probability there is the larger, so the final map does not depend on the order;
+whose unary probability there is the larger (an exact tie to the lower class id), so the final
+map does not depend on the order;
 ``"margin"`` does the same with each category's probability shifted by its own learned
 decision threshold (the CRF's bias), so a rare object whose mask needs a low probability is
 compared at the confidence its own mask was cut at; ``"posterior"`` (:data:`DEFAULT_OVERLAP`)
@@ -84,7 +85,9 @@ class Canvas:
         free = inside & (self.segment < 0)
         clash = inside & (self.segment >= 0)
         if clash.any() and self.overlap in SCORED_RULES:
-            free |= clash & (prob > self.prob)
+            # an exact tie goes to the lower class id, whichever was laid first
+            tie = (prob == self.prob) & (class_id < self.label)
+            free |= clash & ((prob > self.prob) | tie)
         elif clash.any():
             old, new = self.segment[clash], new_ids[clash]
             seg_size = np.bincount(

@@ -38,13 +38,25 @@ def _is_integer(value) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
+#: Largest magnitude of a number a model or policy file feeds into arithmetic (sigmoid and
+#: posterior coefficients, CRF weights and scales, policy weights): far beyond any learned
+#: value, and small enough that no sum or product of them overflows.
+MAX_MAGNITUDE = 1e6
+
+
+def is_bounded_number(value) -> bool:
+    """Whether ``value`` is a finite real number of magnitude at most :data:`MAX_MAGNITUDE`."""
+    return is_finite_number(value) and abs(value) <= MAX_MAGNITUDE
+
+
 def is_finite_number(value) -> bool:
     """Whether ``value`` is a finite real number (not a bool), as JSON and YAML give them."""
-    return (
-        isinstance(value, numbers.Real)
-        and not isinstance(value, bool)
-        and bool(np.isfinite(float(value)))
-    )
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
+        return False
+    try:
+        return bool(np.isfinite(float(value)))
+    except OverflowError:  # an integer too large for a float
+        return False
 
 
 def _range_text(low, high, low_open: bool, high_open: bool) -> str:

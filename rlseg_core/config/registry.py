@@ -7,6 +7,7 @@ the loaded plugins (which may add categories) and checks every cross-reference.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -17,13 +18,13 @@ import numpy as np
 import yaml
 
 from rlseg_core.errors import (
-    MissingRegistryError,
     ParameterError,
     PluginError,
     RegistryError,
     UnknownNameError,
     did_you_mean,
 )
+from rlseg_core.io.bounded import MAX_INTEGER_DIGITS, MAX_TEXT_BYTES, read_regular_bytes
 from rlseg_core.plugin.manager import PluginHost
 
 #: Environment variable naming the registry file to use when none is given.
@@ -144,17 +145,47 @@ def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
         names the file, the key and its line.
     """
     path = Path(path) if path is not None else default_registry_path()
+    raw = read_regular_bytes(path, "registry file", RegistryError, MAX_TEXT_BYTES)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissingRegistryError(f"{path}: registry file not found") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RegistryError(f"{path}: not UTF-8 text ({exc})") from None
     try:
+        _refuse_costly_nodes(text, path)
         node = yaml.compose(text, Loader=_SAFE_LOADER)
         data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise RegistryError(f"{path}: not valid YAML: {exc}") from None
+    except (ValueError, RecursionError) as exc:  # e.g. a number the constructor cannot build
+        raise RegistryError(f"{path}: unreadable value ({exc})") from None
     lines = _key_lines(node, path)
     return _parse(data, str(path), lines)
+
+
+#: A plain YAML integer (decimal, with optional sign and ``_`` separators).
+_PLAIN_INTEGER = re.compile(r"[-+]?[0-9][0-9_]*")
+
+
+def _refuse_costly_nodes(text: str, path: Path) -> None:
+    """Refuse, from the YAML events alone (linear in the text), what would cost more than the
+    file's size to build: aliases (a few kilobytes of nested aliases expand to gigabytes) and
+    integers longer than :data:`~rlseg_core.io.bounded.MAX_INTEGER_DIGITS` digits."""
+    for event in yaml.parse(text, Loader=_SAFE_LOADER):
+        line = event.start_mark.line + 1
+        if isinstance(event, yaml.AliasEvent):
+            raise RegistryError(
+                f"{path}, line {line}: YAML alias *{event.anchor:.40}; a registry spells every "
+                "value out (aliases are not read)"
+            )
+        if (
+            isinstance(event, yaml.ScalarEvent)
+            and not event.style  # plain: None in PyYAML, "" in libyaml
+            and _PLAIN_INTEGER.fullmatch(event.value)
+            and len(event.value.lstrip("+-").replace("_", "")) > MAX_INTEGER_DIGITS
+        ):
+            raise RegistryError(
+                f"{path}, line {line}: integer of more than {MAX_INTEGER_DIGITS} digits"
+            )
 
 
 def config_from_dict(data: dict, name: str = "<dict>") -> RegistryConfig:

@@ -12,7 +12,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from rlseg_core.errors import RlsegError, missing_error
+from rlseg_core.errors import RlsegError
+from rlseg_core.io.bounded import MAX_INTEGER_DIGITS, MAX_TEXT_BYTES, read_regular_bytes
 
 
 def foreign_entries(
@@ -84,10 +85,12 @@ def write_text(target: str | os.PathLike, text: str) -> None:
 
 def write_json(target: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as indented JSON to ``target`` atomically (non-finite numbers are refused)."""
-    write_text(
-        target,
-        json.dumps(obj, indent=2, sort_keys=True, default=_json_default, allow_nan=False) + "\n",
-    )
+    write_text(target, json_text(obj))
+
+
+def json_text(obj: Any) -> str:
+    """``obj`` as the indented JSON text :func:`write_json` writes."""
+    return json.dumps(obj, indent=2, sort_keys=True, default=_json_default, allow_nan=False) + "\n"
 
 
 def write_with(target: str | os.PathLike, writer: Callable[[Path], Any]) -> None:
@@ -104,23 +107,42 @@ def _json_default(obj: Any) -> Any:
 
 
 def read_json(path: str | os.PathLike, what: str, error: type[Exception]):
-    """Parse the JSON file ``path`` (a ``what``, e.g. "policy file"); a missing or malformed
-    file raises ``error`` naming it."""
+    """Parse the JSON file ``path`` (a ``what``, e.g. "policy file"); a missing, oversized or
+    malformed file, or one that is not a regular file, raises ``error`` naming it. Every number
+    must be finite (``NaN``, ``Infinity`` and ``1e400`` are refused) and every integer at most
+    :data:`MAX_INTEGER_DIGITS` digits long."""
     path = Path(path)
-    if path.is_dir():
-        raise error(f"{path}: is a folder, expected a {what} (a JSON file)")
+    data = read_regular_bytes(path, what, error, MAX_TEXT_BYTES)
     try:
-        return json.loads(path.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
-    except FileNotFoundError:
-        raise missing_error(error)(f"{path}: {what} not found") from None
+        return json.loads(
+            data.decode("utf-8"),
+            parse_constant=_refuse_constant,
+            parse_float=_finite_float,
+            parse_int=_bounded_int,
+        )
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: not a valid {what} ({exc})") from None
     except (ValueError, RecursionError) as exc:
         raise error(f"{path}: not a valid {what} ({exc})") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
 
 
 def _refuse_constant(name: str):
     """JSON's non-standard NaN and Infinity are refused: every stored number must be finite."""
     raise ValueError(f"non-finite number {name}; every number must be finite")
+
+
+def _finite_float(text: str) -> float:
+    """A JSON number with a fraction or exponent, refused when it overflows to infinity."""
+    value = float(text)
+    if value in (float("inf"), float("-inf")):
+        raise ValueError(f"number {text:.40} overflows; every number must be finite")
+    return value
+
+
+def _bounded_int(text: str) -> int:
+    """A JSON integer of at most :data:`MAX_INTEGER_DIGITS` digits."""
+    if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
+        raise ValueError(
+            f"integer of {len(text.lstrip('-'))} digits; at most {MAX_INTEGER_DIGITS} are read"
+        )
+    return int(text)

@@ -10,7 +10,7 @@ and written atomically.
 
 from __future__ import annotations
 
-import zipfile
+import warnings
 from dataclasses import fields, replace
 from pathlib import Path
 
@@ -18,6 +18,7 @@ import numpy as np
 
 from rlseg_core.errors import CacheError
 from rlseg_core.io.atomic import write_json, write_with
+from rlseg_core.io.bounded import load_npz
 from rlseg_core.io.dataset import Dataset
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.io.shared_path import check_reachable
@@ -63,13 +64,28 @@ class FeatureCache:
         return self.path(key).is_file()
 
     def get(self, frame: RGBDFrame) -> FrameFeatures:
-        """Cached features of ``frame``, computed and stored when missing."""
+        """Cached features of ``frame``, computed and stored when missing or unreadable."""
         key = frame.content_hash
         if self.has(key):
-            return self.load(key, frame.frame_id, frame.scene)
+            try:
+                return self.load(key, frame.frame_id, frame.scene)
+            except CacheError as exc:
+                _warn_recomputed(exc)
         features = self.extractor.extract(frame)
         self.save(features)
         return features
+
+    def verified(self, key: str) -> bool:
+        """Whether the entry ``key`` is cached and reads back whole; an unreadable one is
+        warned of (it is recomputed)."""
+        if not self.has(key):
+            return False
+        try:
+            self.load(key, region_map=True)
+        except CacheError as exc:
+            _warn_recomputed(exc)
+            return False
+        return True
 
     def save(self, features: FrameFeatures) -> None:
         arrays = {k: getattr(features, k) for k in _ARRAYS if getattr(features, k) is not None}
@@ -91,16 +107,16 @@ class FeatureCache:
         training needs only the per-region arrays, and the maps are a third of a frame's size)."""
         path = self.path(key)
         wanted = [k for k in _ARRAYS if region_map or k != "regions"]
+        if not path.exists():
+            raise CacheError(f"{path}: not in the feature cache")
         try:
-            with np.load(path, allow_pickle=False) as data:
-                meta = [str(m) for m in data["meta"]]
-                values = {k: data[k] for k in wanted if k in data.files}
-        except FileNotFoundError:
-            raise CacheError(f"{path}: not in the feature cache") from None
-        except (ValueError, KeyError, OSError, zipfile.BadZipFile) as exc:
-            raise CacheError(
-                f"{path}: corrupt feature-cache entry ({exc}); delete it to recompute"
-            ) from None
+            data = load_npz(path, "feature-cache entry", CacheError, names=wanted + ["meta"])
+        except CacheError as exc:
+            raise _corrupt(path, str(exc).removeprefix(f"{path}: ")) from None
+        if "meta" not in data or data["meta"].dtype.kind != "U":
+            raise _corrupt(path, "no meta data")
+        meta = [str(m) for m in data.pop("meta")]
+        values = data
         if len(meta) != len(_META) or meta[3] != key:
             raise CacheError(
                 f"{path}: feature-cache entry of another frame or an older format; delete it to "
@@ -152,6 +168,18 @@ class FeatureCache:
         ]
 
 
+def _corrupt(path: Path, reason: str) -> CacheError:
+    """The error of an unreadable cache entry (``reason`` says why)."""
+    error = CacheError(f"{path}: corrupt feature-cache entry ({reason}); delete it to recompute")
+    error.reason = f"{path}: corrupt feature-cache entry ({reason})"
+    return error
+
+
+def _warn_recomputed(exc: CacheError) -> None:
+    """Warn that an unreadable entry is computed anew."""
+    warnings.warn(f"{getattr(exc, 'reason', exc)}; recomputed", RuntimeWarning, stacklevel=3)
+
+
 class _ExtractInto:
     """Picklable job: make sure frame ``i`` of a dataset is cached; returns its key and whether
     it was computed."""
@@ -163,7 +191,7 @@ class _ExtractInto:
         check_reachable(self.cache.folder, "feature cache", writable=True)
         frame = self.dataset[i]
         key = frame.content_hash
-        if self.cache.has(key):
+        if self.cache.verified(key):
             return key, False
         self.cache.save(self.cache.extractor.extract(frame))
         return key, True

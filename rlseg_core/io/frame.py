@@ -15,11 +15,17 @@ import numpy as np
 
 from rlseg_core.errors import FrameError, MissingFrameFileError, ModelError
 from rlseg_core.io.atomic import read_json
+from rlseg_core.io.bounded import load_npy
+from rlseg_core.io.images import check_image_shape, decode_image
 
 #: Depth values above this many metres are taken for millimetres passed as metres.
 MAX_PLAUSIBLE_DEPTH_M = 50.0
 #: Range of a plausible median depth of an indoor depth image, in metres.
 PLAUSIBLE_MEDIAN_DEPTH_M = (0.1, 20.0)
+#: Least plausible far range (99th percentile of the valid depth) of a room seen by an RGB-D
+#: camera, in metres: centimetres read as millimetres fall below it. The NYUv2 train frames'
+#: lowest lies well above it (``docs/measured_choices.md``).
+MIN_FAR_DEPTH_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -169,6 +175,7 @@ class RGBDFrame:
             raise FrameError(f"{where}: rgb must be uint8, got {rgb.dtype}{rgb_dtype_hint(rgb)}")
         if not rgb.size:
             raise FrameError(f"{where}: rgb holds no pixels ({_hw(rgb.shape)})")
+        check_image_shape(*rgb.shape[:2], where)
         if depth.ndim != 2:
             raise FrameError(f"{where}: depth must be an HxW array, got shape {depth.shape}")
         if depth.shape != rgb.shape[:2]:
@@ -283,19 +290,10 @@ def _require_file(path: Path, kind: str) -> None:
 
 
 def _imread(path: Path, kind: str, flags: int) -> np.ndarray:
-    """Decode an image file; a missing or undecodable file is a :class:`FrameError` naming it."""
+    """Decode an image file (:func:`~rlseg_core.io.images.decode_image`); a missing or
+    undecodable file is a :class:`FrameError` naming it."""
     _require_file(path, kind)
-    data = path.read_bytes()
-    if not data:
-        raise FrameError(f"{path}: {kind} file is empty (0 bytes)")
-    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
-        raise FrameError(f"{path}: truncated JPEG (no end-of-image marker); the file is incomplete")
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
-        raise FrameError(f"{path}: truncated PNG (no IEND chunk); the file is incomplete")
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
-    if image is None:
-        raise FrameError(f"{path}: cannot decode as an image")
-    return image
+    return decode_image(path, kind, flags)
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
@@ -348,10 +346,10 @@ def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
 def _read_npy(path: Path) -> np.ndarray:
     """A plain ``.npy`` array (no pickled objects)."""
     _require_file(path, "depth")
-    try:
-        return np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise FrameError(f"{path}: not a plain .npy array ({exc})") from None
+    depth = load_npy(path, "depth array", FrameError)
+    if depth.ndim == 2:
+        check_image_shape(*depth.shape, path)
+    return depth
 
 
 def depth_to_metres(raw: np.ndarray, depth_scale: float, where) -> np.ndarray:
@@ -398,6 +396,7 @@ def check_depth_units(depth: np.ndarray, path, depth_scale: float | None) -> Non
     median = float(np.median(finite))
     low, high = PLAUSIBLE_MEDIAN_DEPTH_M
     if low <= median <= high:
+        _check_far_range(finite, path, depth_scale)
         return
     if depth_scale is None:
         fix = (
@@ -420,6 +419,25 @@ def check_depth_units(depth: np.ndarray, path, depth_scale: float | None) -> Non
         )
     raise FrameError(
         f"{path}: median depth is {median:.4g} m, outside the plausible {low:g}-{high:g} m; {fix}"
+    )
+
+
+def _check_far_range(valid: np.ndarray, path, depth_scale: float | None) -> None:
+    """Refuse depth whose far range (99th percentile) is below :data:`MIN_FAR_DEPTH_M`: no room
+    is that shallow, depth given ten times too small (centimetres read as millimetres) is."""
+    far = float(np.percentile(valid, 99))
+    if far >= MIN_FAR_DEPTH_M:
+        return
+    if depth_scale is None:
+        fix = "float depth is read as metres: divide centimetres by 100"
+    else:
+        fix = (
+            f"read with {depth_scale:g} units per metre; if the file holds centimetres, use "
+            f"--depth-scale {depth_scale / 10:g} (depth_scale={depth_scale / 10:g} in Python)"
+        )
+    raise FrameError(
+        f"{path}: 99% of the depth lies within {far:.3g} m, nearer than any room "
+        f"(at least {MIN_FAR_DEPTH_M:g} m); {fix}"
     )
 
 

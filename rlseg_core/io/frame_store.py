@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import json
 import mmap
+import os
 import shutil
+import socket
 import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -92,7 +94,8 @@ class FrameStore(Sequence):
         """
         if not frames or any(f.label_hist is None for f in frames):
             raise CacheError("a training-frame store needs labelled frames")
-        folder = Path(tempfile.mkdtemp(prefix=".train-frames-", dir=parent))
+        remove_abandoned(parent)
+        folder = Path(tempfile.mkdtemp(prefix=_own_prefix(), dir=parent))
         try:
             for name in REGION_ARRAYS + EDGE_ARRAYS:
                 np.save(folder / f"{name}.npy", np.concatenate([getattr(f, name) for f in frames]))
@@ -149,6 +152,39 @@ class FrameStore(Sequence):
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(state["folder"])
+
+
+_PREFIX = ".train-frames-"
+
+
+def _own_prefix() -> str:
+    """The name prefix of this process's stores: the host and process that write it."""
+    return f"{_PREFIX}{socket.gethostname()}-{os.getpid()}-"
+
+
+def remove_abandoned(parent: str | Path) -> list[Path]:
+    """Remove the stores under ``parent`` left by processes of this host that are no longer
+    running (a killed training run); returns the folders removed. Stores of running processes
+    and of other hosts sharing the cache are left alone."""
+    host = socket.gethostname()
+    removed = []
+    for folder in Path(parent).glob(f"{_PREFIX}{host}-*-*"):
+        pid = folder.name.removeprefix(f"{_PREFIX}{host}-").split("-", 1)[0]
+        if pid.isdigit() and not _running(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` runs on this host."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def _store_rows(folder: Path, key: str, frames, offsets: np.ndarray, rows_of, progress) -> None:

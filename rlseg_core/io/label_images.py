@@ -4,6 +4,8 @@ of every id in the map."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -11,7 +13,7 @@ import numpy as np
 
 from rlseg_core.errors import RlsegError
 from rlseg_core.experiments.figures import colour_labels, label_palette
-from rlseg_core.io.atomic import write_json, write_with
+from rlseg_core.io.atomic import atomic_path, json_text
 
 #: The legend panel's background and text colours (no class colour is grey).
 LEGEND_BACKGROUND = (32, 32, 32)
@@ -29,19 +31,48 @@ def label_files(path: Path) -> tuple[Path, Path, Path]:
     )
 
 
+#: The text chunk (key and value) of every PNG that :func:`write_label_png` writes: what lets a
+#: later run overwrite it, decided from the file itself.
+MARKER = ("Software", "rlseg label map")
+
+
+def is_label_map_png(path: Path) -> bool:
+    """Whether ``path`` is a PNG written by :func:`write_label_png` (it carries :data:`MARKER`);
+    read from the PNG's header chunks alone."""
+    from PIL import Image
+
+    from rlseg_core.io.bounded import MAX_IMAGE_FILE_BYTES, read_regular_bytes
+
+    try:
+        data = read_regular_bytes(path, "label map", RlsegError, MAX_IMAGE_FILE_BYTES)
+        with Image.open(io.BytesIO(data)) as image:
+            return image.format == "PNG" and image.text.get(MARKER[0]) == MARKER[1]
+    except (RlsegError, OSError, ValueError, SyntaxError):
+        return False
+
+
 def check_overwritable(paths: Sequence[Path]) -> None:
-    """Refuse label-map paths whose files would overwrite anything but an earlier label map
-    (one with its legend beside it), e.g. a dataset's own depth or label images."""
+    """Refuse label-map paths whose files would overwrite anything but an earlier label map:
+    each existing PNG must carry :data:`MARKER`, and an existing legend stands beside a label
+    PNG that does (a dataset's own images, or a stray legend, are never overwritten)."""
     for path in paths:
         files = label_files(path)
-        taken = [f for f in files if f.exists()]
-        if any(f.is_dir() for f in taken):
-            raise RlsegError(f"{next(f for f in taken if f.is_dir())}: is a folder")
-        if taken and not files[2].is_file():
+        taken = [f for f in files if f.exists() or f.is_symlink()]
+        for f in taken:
+            if f.is_dir():
+                raise RlsegError(f"{f}: is a folder")
+            if f.is_symlink() or not f.is_file():
+                raise RlsegError(f"{f}: is no regular file; label maps never replace one")
+        images = [f for f in files[:2] if f in taken]
+        ours = [f for f in images if is_label_map_png(f)]
+        foreign = [f for f in images if f not in ours]
+        if not foreign and files[2] in taken and files[0] not in ours:
+            foreign = [files[2]]
+        if foreign:
             raise RlsegError(
-                f"{taken[0]}: exists and is no label map of an earlier segmentation (no "
-                f"{files[2].name} beside it); label maps never overwrite other files: "
-                "choose another output"
+                f"{foreign[0]}: exists and is no label map of an earlier segmentation (rlseg "
+                "marks the PNGs it writes); label maps never overwrite other files: choose "
+                "another output"
             )
 
 
@@ -49,22 +80,28 @@ def write_label_png(
     path: Path, label: np.ndarray, rgb: np.ndarray, class_names: Sequence[str]
 ) -> None:
     """Write ``path`` (palette PNG of class ids), ``*_overlay.png`` (:func:`overlay_with_legend`)
-    and ``*_legend.json`` (:func:`label_files`); the legend, written last, marks the files as a
-    label map that a later run may overwrite (:func:`check_overwritable`)."""
-    from PIL import Image
+    and ``*_legend.json`` (:func:`label_files`) together: all three are written to temporary
+    files first and renamed into place only once every one is complete, so a failure (a full
+    disk) leaves all or none. Both PNGs carry :data:`MARKER`, which lets a later run overwrite
+    them (:func:`check_overwritable`)."""
+    from PIL import Image, PngImagePlugin
 
     png, overlay_png, legend_json = label_files(path)
     palette = label_palette(len(class_names))
+    info = PngImagePlugin.PngInfo()
+    info.add_text(*MARKER)
     image = Image.fromarray(label.astype(np.uint8), mode="P")
     image.putpalette(palette.ravel().tolist())
-    write_with(png, lambda tmp: image.save(tmp, format="PNG"))
     overlay = Image.fromarray(overlay_with_legend(label, rgb, class_names))
-    write_with(overlay_png, lambda tmp: overlay.save(tmp, format="PNG"))
     legend = {
         int(c): {"name": _name(class_names, c), "rgb": [int(v) for v in palette[c]]}
         for c in np.unique(label)
     }
-    write_json(legend_json, legend)
+    with contextlib.ExitStack() as stack:
+        tmp = [stack.enter_context(atomic_path(f)) for f in (png, overlay_png, legend_json)]
+        image.save(tmp[0], format="PNG", pnginfo=info)
+        overlay.save(tmp[1], format="PNG", pnginfo=info)
+        tmp[2].write_text(json_text(legend), encoding="utf-8")
 
 
 def overlay_with_legend(

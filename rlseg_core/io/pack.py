@@ -95,6 +95,9 @@ def read_pack(folder: str | Path) -> PackInfo | None:
     for key in ("feature_hash", "data_fingerprint", "data"):
         if not isinstance(data.get(key), str):
             raise ModelError(f"{path}: key '{key}' must be a string")
+    frames = data.get("train_frames")
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise ModelError(f"{path}: key 'train_frames' must be a non-negative integer")
     categories = data.get("categories")
     if not isinstance(categories, dict):
         raise ModelError(f"{path}: key 'categories' must be an object of categories")

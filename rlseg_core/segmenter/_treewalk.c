@@ -5,8 +5,9 @@
  * threshold and missing-value side, the 2**depth leaf positions a value. A row goes left when
  * x[feature] <= threshold, or when x[feature] is NaN and the missing side is left.
  *
- * The function is called through ctypes with arrays the caller has checked: contiguous, of the
- * dtypes below, feature indices in [0, n_cols). The rows come feature-major (`X[c * n_rows + r]`
+ * The function is called through ctypes with contiguous arrays of the dtypes below. It checks
+ * every feature index against n_cols before the walk and returns 1, touching nothing, when one
+ * lies outside (0 on success), so a wrong file can never make it read past a row. The rows come feature-major (`X[c * n_rows + r]`
  * is feature c of row r), so the rows' values of the few features one tree splits on lie
  * together in memory. Rows are walked BLOCK at a time, so the independent walks overlap in the
  * processor instead of waiting on each other's loads.
@@ -27,12 +28,17 @@ static inline int64_t step(const double *x, int64_t n_rows, const int64_t *f, co
     return 2 * node + 2 - ((v <= th[node]) | (isnan(v) & ml[node]));
 }
 
-void rlseg_walk_complete(const double *X, int64_t n_rows, int64_t n_cols,
-                         const int64_t *feature, const double *threshold,
-                         const uint8_t *missing_left, const double *leaf_value,
-                         int64_t n_trees, int64_t depth, double bias, double *out)
+int rlseg_walk_complete(const double *X, int64_t n_rows, int64_t n_cols,
+                        const int64_t *feature, const double *threshold,
+                        const uint8_t *missing_left, const double *leaf_value,
+                        int64_t n_trees, int64_t depth, double bias, double *out)
 {
+    if (depth < 0 || depth > 62)
+        return 1;
     const int64_t inner = ((int64_t)1 << depth) - 1;
+    for (int64_t i = 0; i < n_trees * inner; i++)
+        if (feature[i] < 0 || feature[i] >= n_cols)
+            return 1;
     for (int64_t r = 0; r < n_rows; r++)
         out[r] = bias;
     for (int64_t t = 0; t < n_trees; t++) {
@@ -56,6 +62,7 @@ void rlseg_walk_complete(const double *X, int64_t n_rows, int64_t n_cols,
             out[r] += lv[node];
         }
     }
+    return 0;
 }
 
 static struct PyModuleDef treewalk_module = {

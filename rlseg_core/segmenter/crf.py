@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import maxflow
 import numpy as np
 
+from rlseg_core.errors import ModelError
+
 _EPS = 1e-6
 
 
@@ -99,14 +101,28 @@ def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarr
     nodes = g.add_nodes(n)
     # source side = object: cutting the sink edge costs the object label, the source edge the
     # background
-    g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))
+    source, sink = weights.unary * -np.log1p(-p), weights.unary * -np.log(p)
+    _check_capacities(source, sink)
+    g.add_grid_tedges(nodes, source, sink)
     if len(graph.edges):
         pair = weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity
         if weights.normal and graph.normal_affinity is not None:
             pair = pair + weights.normal * graph.normal_affinity
+        _check_capacities(pair)
         keep = pair > 0
         if keep.any():
             e = graph.edges[keep]
             g.add_edges(nodes[e[:, 0]], nodes[e[:, 1]], pair[keep], pair[keep])
     g.maxflow()
     return ~g.get_grid_segments(nodes)
+
+
+def _check_capacities(*capacities: np.ndarray) -> None:
+    """Refuse capacities the graph cut cannot use: a non-finite one would never let the cut
+    finish."""
+    for c in capacities:
+        if not np.isfinite(c).all():
+            raise ModelError(
+                "CRF: non-finite edge capacities (weights too large or not numbers); the model's "
+                "crf_weights are out of range"
+            )

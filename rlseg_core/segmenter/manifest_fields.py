@@ -7,7 +7,8 @@ from __future__ import annotations
 from dataclasses import fields
 from pathlib import Path
 
-from rlseg_core.config.parameters import is_finite_number
+from rlseg_core.config.parameters import MAX_MAGNITUDE, is_finite_number
+from rlseg_core.config.parameters import is_bounded_number as bounded
 from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError
 from rlseg_core.segmenter import crf
@@ -35,15 +36,12 @@ def check_identity(
 
 
 def finite_numbers(manifest: dict, key: str, n: int, where: Path) -> tuple[float, ...]:
-    """``manifest[key]`` as ``n`` finite floats."""
+    """``manifest[key]`` as ``n`` finite floats of magnitude at most ``MAX_MAGNITUDE``."""
     value = manifest.get(key)
-    if (
-        not isinstance(value, list)
-        or len(value) != n
-        or not all(is_finite_number(v) for v in value)
-    ):
+    if not isinstance(value, list) or len(value) != n or not all(bounded(v) for v in value):
         raise ModelError(
-            f"{where}: key '{key}' must be a list of {n} finite numbers, got {value!r:.80}"
+            f"{where}: key '{key}' must be a list of {n} numbers within +-{MAX_MAGNITUDE:g}, "
+            f"got {value!r:.80}"
         )
     return tuple(float(v) for v in value)
 
@@ -57,23 +55,24 @@ def unit_number(manifest: dict, key: str, where: Path) -> float:
 
 
 def crf_weights(manifest: dict, where: Path) -> crf.CRFWeights:
-    """``manifest["crf_weights"]``: known keys, finite numbers, non-negative terms, positive
-    scales."""
+    """``manifest["crf_weights"]``: known keys, numbers within ``+-MAX_MAGNITUDE``,
+    non-negative terms, scales of at least ``1 / MAX_MAGNITUDE``."""
     value = manifest.get("crf_weights")
     known = {f.name for f in fields(crf.CRFWeights)}
     if not isinstance(value, dict) or set(value) - known:
         raise ModelError(
             f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}"
         )
-    if not all(is_finite_number(v) for v in value.values()):
-        raise ModelError(f"{where}: key 'crf_weights' must hold finite numbers")
+    if not all(bounded(v) for v in value.values()):
+        raise ModelError(f"{where}: key 'crf_weights' must hold numbers within +-{MAX_MAGNITUDE:g}")
     weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
     if (
         min(weights.unary, weights.colour, weights.spatial, weights.normal) < 0
-        or min(weights.colour_scale, weights.spatial_scale, weights.normal_scale) <= 0
+        or min(weights.colour_scale, weights.spatial_scale, weights.normal_scale)
+        < 1 / MAX_MAGNITUDE
     ):
         raise ModelError(
-            f"{where}: key 'crf_weights' needs non-negative weights and positive scales, got "
-            f"{value}"
+            f"{where}: key 'crf_weights' needs non-negative weights and scales of at least "
+            f"{1 / MAX_MAGNITUDE:g}, got {value}"
         )
     return weights

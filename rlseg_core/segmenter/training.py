@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import os
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
@@ -230,15 +231,16 @@ def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extrac
 
 
 def trained_categories(models_dir: str | Path, required: bool = False) -> list[str]:
-    """Names of the category folders under ``models_dir`` that hold a manifest; with
-    ``required``, a folder without any is a :class:`MissingModelError` saying what it lacks."""
+    """Names of the category folders under ``models_dir`` that hold a manifest (of any kind of
+    file: reading one that is no regular file refuses it); with ``required``, a folder without
+    any is a :class:`MissingModelError` saying what it lacks."""
     folder = Path(models_dir)
     if not folder.is_dir():
         raise MissingModelError(f"{folder}: models folder not found")
     names = sorted(
         p.name
         for p in folder.iterdir()
-        if not p.name.startswith(".") and (p / "manifest.json").is_file()
+        if not p.name.startswith(".") and os.path.lexists(p / "manifest.json")
     )
     if required and not names:
         raise MissingModelError(

@@ -28,6 +28,7 @@ import numpy as np
 
 from rlseg_core.errors import ModelError
 from rlseg_core.io.atomic import write_with
+from rlseg_core.io.bounded import load_npz
 
 #: Array names of a stored ensemble, with the dtype each is read as.
 ARRAYS = {
@@ -41,6 +42,16 @@ ARRAYS = {
     "n_features": np.int64,
 }
 
+
+#: Limits of a stored ensemble, checked before its arrays are decompressed or walked: its
+#: arrays' bytes, its trees, the nodes of a tree, and the levels from a root to a leaf.
+MAX_ENSEMBLE_BYTES = 256 * 2**20
+MAX_TREES = 100_000
+MAX_NODES = 2**16
+MAX_DEPTH = 64
+#: Most leaf positions of a complete layout (trees times ``2**depth``); an ensemble with more
+#: is walked node by node.
+COMPLETE_POSITIONS_LIMIT = 2**22
 
 #: Deepest ensemble walked on its complete layout (``2**depth`` leaf positions a tree); deeper
 #: ones, whose complete trees would be too large, are walked node by node.
@@ -61,7 +72,7 @@ def native_walk():
     pointer, size = ctypes.c_void_p, ctypes.c_int64
     walk.argtypes = [pointer, size, size, pointer, pointer, pointer, pointer, size, size]
     walk.argtypes += [ctypes.c_double, pointer]
-    walk.restype = None
+    walk.restype = ctypes.c_int
     return walk
 
 
@@ -262,9 +273,10 @@ class TreeEnsemble:
     def decision_function(self, X: np.ndarray) -> np.ndarray:
         """Decision value of each row of ``X`` (``(N, n_features)``); equal to the estimator's.
 
-        Ensembles of at most :data:`COMPLETE_DEPTH_LIMIT` levels are walked on their complete
-        layout (:attr:`_complete`), by the compiled walk where it was built (:func:`native_walk`)
-        or by numpy (:meth:`_walk_complete`); deeper ones node by node (:meth:`_walk_nodes`).
+        Ensembles of at most :data:`COMPLETE_DEPTH_LIMIT` levels and
+        :data:`COMPLETE_POSITIONS_LIMIT` leaf positions are walked on their complete layout
+        (:attr:`_complete`), by the compiled walk where it was built (:func:`native_walk`) or by
+        numpy (:meth:`_walk_complete`); others node by node (:meth:`_walk_nodes`).
         All give the same numbers (leaf values are added in tree order).
         """
         X = np.asarray(X)
@@ -273,7 +285,10 @@ class TreeEnsemble:
                 f"tree ensemble expects {self.n_features} feature columns, got an array of shape "
                 f"{X.shape}"
             )
-        if self.depth > COMPLETE_DEPTH_LIMIT:
+        if (
+            self.depth > COMPLETE_DEPTH_LIMIT
+            or self.feature.shape[0] << self.depth > COMPLETE_POSITIONS_LIMIT
+        ):
             return self._walk_nodes(X)
         walk = native_walk()
         if walk is None:
@@ -281,7 +296,7 @@ class TreeEnsemble:
         feature, threshold, missing_left, leaf_value = self._native_layout
         columns = _feature_major(X)
         out = np.empty(X.shape[0], np.float64)
-        walk(
+        status = walk(
             columns.ctypes.data,
             X.shape[0],
             X.shape[1],
@@ -294,6 +309,10 @@ class TreeEnsemble:
             float(self.bias),
             out.ctypes.data,
         )
+        if status:
+            raise ModelError(
+                f"tree ensemble: a split feature lies outside the {X.shape[1]} feature columns"
+            )
         return out
 
     def _walk_complete(self, X: np.ndarray) -> np.ndarray:
@@ -384,23 +403,18 @@ class TreeEnsemble:
         """Read and validate an ensemble written by :meth:`save`; anything else is a
         :class:`ModelError`."""
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                names = set(data.files)
-                if names != set(ARRAYS):
-                    missing, extra = sorted(set(ARRAYS) - names), sorted(names - set(ARRAYS))
-                    raise ModelError(
-                        f"{path}: not a tree ensemble (missing arrays {missing}, unexpected "
-                        f"{extra})"
-                    )
-                raw = {k: data[k] for k in ARRAYS}
-        except ModelError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - zipfile, numpy and OS errors of a damaged file
+        raw = load_npz(path, "tree ensemble", ModelError, names=ARRAYS, budget=MAX_ENSEMBLE_BYTES)
+        if set(raw) != set(ARRAYS):
+            missing, extra = sorted(set(ARRAYS) - set(raw)), sorted(set(raw) - set(ARRAYS))
             raise ModelError(
-                f"{path}: not a readable .npz tree ensemble ({type(exc).__name__}: {exc})"
-            ) from None
-        return cls(**_checked_arrays(raw, path))
+                f"{path}: not a tree ensemble (missing arrays {missing}, unexpected {extra})"
+            )
+        try:
+            return cls(**_checked_arrays(raw, path))
+        except ModelError as exc:
+            if str(exc).startswith(str(path)):
+                raise
+            raise ModelError(f"{path}: {exc}") from None
 
 
 def _checked_arrays(raw: dict, where) -> dict:
@@ -431,12 +445,19 @@ def _checked_arrays(raw: dict, where) -> dict:
 
 
 def _validated_depth(e: TreeEnsemble, where) -> int:
-    """Check every array of ``e``; return the number of levels a walk needs to reach a leaf."""
+    """Check every array of ``e`` (within the limits :data:`MAX_TREES`, :data:`MAX_NODES`,
+    :data:`MAX_DEPTH`); return the number of levels a walk needs to reach a leaf. The cost is
+    linear in the number of nodes."""
     shape = np.shape(e.feature)
     if len(shape) != 2 or shape[0] < 1 or shape[1] < 1:
         raise ModelError(
             f"{where}: node arrays must be (trees, nodes) with at least one of each, got shape "
             f"{shape}"
+        )
+    if shape[0] > MAX_TREES or shape[1] > MAX_NODES:
+        raise ModelError(
+            f"{where}: {shape[0]} trees of {shape[1]} nodes; at most {MAX_TREES} trees of "
+            f"{MAX_NODES} nodes are read"
         )
     for name in ("threshold", "left", "right", "missing_left", "value"):
         if np.shape(getattr(e, name)) != shape:
@@ -457,20 +478,27 @@ def _validated_depth(e: TreeEnsemble, where) -> int:
         raise ModelError(f"{where}: child indices must lie in [0, {width})")
     if ((e.left <= col) & inner).any() or ((e.right <= col) & inner).any():
         raise ModelError(f"{where}: every inner node's children must come after it (no cycles)")
-    if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():
-        raise ModelError(f"{where}: split features must lie in [0, {e.n_features})")
+    # leaves too: the complete layout repeats a leaf's feature below it, and walks read it
+    if ((e.feature < 0) | (e.feature >= e.n_features)).any():
+        raise ModelError(
+            f"{where}: split features must lie in [0, {e.n_features}), leaves' included"
+        )
     if (e.value[inner] != 0).any():
         raise ModelError(f"{where}: inner nodes must carry no leaf value")
-    # Longest root-to-node path, relaxed once per level (children lie after their parents, so
-    # this ends after at most ``width`` rounds): every inner node's children get its level + 1.
     flat = np.arange(shape[0])[:, None] * width
-    level = np.zeros(shape[0] * width, np.int64)
-    parents = np.tile((flat + col)[inner], 2)
     kids = np.concatenate([(flat + e.left)[inner], (flat + e.right)[inner]])
-    for _ in range(width):
-        relaxed = level.copy()
-        np.maximum.at(relaxed, kids, level[parents] + 1)
-        if np.array_equal(relaxed, level):
-            break
-        level = relaxed
-    return int(level.max())
+    if np.bincount(kids).max(initial=0) > 1:
+        raise ModelError(f"{where}: a node is the child of more than one parent (not a tree)")
+    # Levels from the roots, one frontier at a time: every node enters a frontier at most once
+    # (it has one parent), so the cost is linear in the nodes.
+    children = np.stack([(flat + e.left).ravel(), (flat + e.right).ravel()], axis=1)
+    is_inner = inner.ravel()
+    frontier, depth = flat.ravel(), 0
+    while True:
+        frontier = frontier[is_inner[frontier]]
+        if not frontier.size:
+            return depth
+        depth += 1
+        if depth > MAX_DEPTH:
+            raise ModelError(f"{where}: trees deeper than {MAX_DEPTH} levels are not read")
+        frontier = children[frontier].ravel()

@@ -230,7 +230,9 @@ def test_a_pickled_object_in_a_model_file_never_runs(chair_copy, registry, cache
     arrays["feature"] = payload
     np.savez(chair_copy / "unary.npz", **arrays)  # numpy pickles object arrays when writing
     _resign(chair_copy)
-    with pytest.raises(ModelError, match="unary.npz: not a readable .npz tree ensemble"):
+    with pytest.raises(
+        ModelError, match=r"unary.npz \(feature\): array of dtype object in the tree ensemble"
+    ):
         load_segmenter(registry, chair_copy.parent, "chair", cache.extractor)
     assert not marker.exists()
 
@@ -293,7 +295,7 @@ def test_a_posterior_that_is_not_two_numbers_is_refused(chair_copy, registry, ca
     manifest = json.loads((chair_copy / "manifest.json").read_text())
     manifest["posterior"] = posterior
     (chair_copy / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(ModelError, match="key 'posterior' must be a list of 2 finite numbers"):
+    with pytest.raises(ModelError, match="key 'posterior' must be a list of 2 numbers within"):
         load_segmenter(registry, chair_copy.parent, "chair", cache.extractor)
 
 

@@ -174,6 +174,7 @@ def test_a_class_the_pack_could_not_train_says_why():
         (lambda m: m.update(policies={"bedroom": "../x.json"}), "key 'policies'"),
         (lambda m: m.update(untrainable="otherprop"), "key 'untrainable' must be a list"),
         (lambda m: m.update(train_frame_keys=["../x"]), "key 'train_frame_keys' must be a list"),
+        (lambda m: m.pop("train_frames"), "key 'train_frames' must be a non-negative integer"),
     ],
 )
 def test_tampered_pack_manifest_is_refused(tmp_path, change, message):
@@ -182,6 +183,7 @@ def test_tampered_pack_manifest_is_refused(tmp_path, change, message):
         "feature_hash": "x",
         "data_fingerprint": "y",
         "data": "z",
+        "train_frames": 5,
         "categories": {"wall": {"class_id": 1, "frames_with_class": 3}},
         "policies": {"bedroom": "policies/bedroom.json"},
     }
