@@ -134,3 +134,21 @@ def frame_args(sample_path, frame_id="0060"):
         "--depth",
         str(sample_path / "depth" / f"{frame_id}.png"),
     ]
+
+
+def damaged(data: bytes, rng) -> bytes:
+    """``data`` with one of: a run of random bytes written over it, a cut, bytes appended, or a
+    run of bytes removed."""
+    data = bytearray(data)
+    at = int(rng.integers(len(data)))
+    kind = rng.integers(4)
+    if kind == 0:
+        n = int(rng.integers(1, 64))
+        data[at : at + n] = rng.integers(0, 256, min(n, len(data) - at), dtype=np.uint8).tobytes()
+    elif kind == 1:
+        del data[at:]
+    elif kind == 2:
+        data += rng.integers(0, 256, int(rng.integers(1, 512)), dtype=np.uint8).tobytes()
+    else:
+        del data[at : at + int(rng.integers(1, 256))]
+    return bytes(data)

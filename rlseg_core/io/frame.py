@@ -23,8 +23,8 @@ MAX_PLAUSIBLE_DEPTH_M = 50.0
 #: Range of a plausible median depth of an indoor depth image, in metres.
 PLAUSIBLE_MEDIAN_DEPTH_M = (0.1, 20.0)
 #: Least plausible far range (99th percentile of the valid depth) of a room seen by an RGB-D
-#: camera, in metres: centimetres read as millimetres fall below it. The NYUv2 train frames'
-#: lowest lies well above it (``docs/measured_choices.md``).
+#: camera, in metres: centimetres read as millimetres fall below it (chosen on the NYUv2 train
+#: frames, ``docs/measured_choices.md``).
 MIN_FAR_DEPTH_M = 1.0
 
 

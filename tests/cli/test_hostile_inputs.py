@@ -421,3 +421,30 @@ def test_stores_left_by_killed_runs_are_removed(tmp_path):
         folder.mkdir()
     assert frame_store.remove_abandoned(tmp_path) == [abandoned]
     assert not abandoned.exists() and running.exists() and elsewhere.exists()
+
+
+# -- the command on damaged files --------------------------------------------------------------
+@pytest.mark.parametrize("which", ["unary", "rgb", "depth"])
+def test_segment_on_damaged_files_ends_with_a_map_or_one_error(
+    models, frame_files, tmp_path, which
+):
+    from test_fuzz_files import damaged
+
+    rgb, depth = frame_files
+    target = {"unary": models / "chair" / "unary.npz", "rgb": rgb, "depth": depth}[which]
+    valid = target.read_bytes()
+    rng = np.random.default_rng(len(which))
+    for k in range(2):
+        target.write_bytes(damaged(valid, rng))
+        if which == "unary":
+            _resign(models / "chair")  # as a stranger would ship it: the hashes match
+        out = tmp_path / f"out{k}.png"
+        code, _, err = rlseg(
+            "segment", "--models", models, "--labels", "wall,floor,chair",
+            "--rgb", rgb, "--depth", depth, "-o", out,
+        )  # fmt: skip
+        lines = [line for line in err.strip().splitlines() if "warning" not in line]
+        if code == 0:
+            assert is_label_map_png(out) and not lines, err[-2000:]
+        else:
+            one_line_error(code, "\n".join(lines), str(target.name))

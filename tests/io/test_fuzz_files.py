@@ -1,21 +1,36 @@
-"""Mutated manifests, policy files and registries: every outcome is a clean error or a valid
-load."""
+"""Mutated manifests, policy files and registries, and damaged bytes of every file kind: every
+outcome is a clean error or a valid load, within a time and memory bound."""
 
 import copy
 import functools
 import json
 import shutil
+import time
+import tracemalloc
+import warnings
+import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from helpers import damaged
 from rlseg_plugins.policies import FixedPolicy, LSPIPolicy
 
+import rlseg_core
 from rlseg_core.combine.policy import load_policy, save_policy
 from rlseg_core.combine.scenario import Scenario
-from rlseg_core.config.registry import Registry, config_from_dict, default_registry_path
+from rlseg_core.config.registry import (
+    Registry,
+    config_from_dict,
+    default_registry_path,
+    load_config,
+)
 from rlseg_core.errors import RlsegError
+from rlseg_core.io.cache import FeatureCache
+from rlseg_core.io.frame import read_depth, read_label, read_rgb
 from rlseg_core.segmenter.training import load_segmenter
+from rlseg_core.segmenter.trees import TreeEnsemble
 
 JUNK = [
     None,
@@ -106,4 +121,62 @@ def test_mutated_registries(tmp_path):
             path = tmp_path / f"r{k}.yaml"
             path.write_text(yaml.safe_dump(doc))
             seen.add(_outcome(functools.partial(Registry, path)))
+    assert "refused" in seen
+
+
+# -- damaged bytes: every file kind, read as the commands read it ------------------------------
+def _bounded_outcome(read):
+    """``read()``'s outcome ("loaded" or "refused"), each within 10 s and 512 MB of numpy and
+    Python allocations; any other exception fails the test."""
+    tracemalloc.start()
+    start = time.monotonic()
+    try:
+        return _outcome(read)
+    finally:
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        assert time.monotonic() - start < 10 and peak < 512 * 2**20, (time.monotonic(), peak)
+
+
+def _use_ensemble(path):
+    ensemble = TreeEnsemble.load(path)
+    ensemble.decision_function(np.zeros((3, ensemble.n_features)))
+
+
+@pytest.mark.parametrize(
+    "kind, relative, read",
+    [
+        ("tree ensemble", "pack/chair/unary.npz", _use_ensemble),
+        ("presence ensemble", "pack/chair/presence.npz", _use_ensemble),
+        ("policy", "pack/policies/bedroom.json", None),
+        ("registry", "registry.yaml", load_config),
+        ("rgb", "sample_data/nyuv2/rgb/0060.jpg", read_rgb),
+        ("depth", "sample_data/nyuv2/depth/0060.png", read_depth),
+        ("label", "sample_data/nyuv2/label40/0060.png", lambda p: read_label(p, 40)),
+    ],
+)
+def test_damaged_files_are_read_or_refused_within_bounds(tmp_path, registry, kind, relative, read):
+    source = Path(rlseg_core.__file__).parent / relative
+    valid = source.read_bytes()
+    read = read or (lambda p: load_policy(p, registry))
+    rng = np.random.default_rng(zlib.crc32(kind.encode()))
+    path = tmp_path / source.name
+    seen = set()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # damaged images warn; the outcome is what is tested
+        for _ in range(60):
+            path.write_bytes(damaged(valid, rng))
+            seen.add(_bounded_outcome(lambda: read(path)))
+    assert "refused" in seen
+
+
+def test_damaged_cache_entries_are_refused_within_bounds(tmp_path, cache, sample):
+    key = cache.keys(sample.subset(ids=["0060"]), progress=False)[0][0]
+    valid = cache.path(key).read_bytes()
+    copy = FeatureCache(tmp_path, cache.extractor)
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(40):
+        copy.path(key).write_bytes(damaged(valid, rng))
+        seen.add(_bounded_outcome(lambda: copy.load(key)))
     assert "refused" in seen

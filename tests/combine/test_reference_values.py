@@ -1,0 +1,84 @@
+"""The combination's numbers worked out by hand on three-region frames: overlap ties, the
+entropy half of the state features, the transitions LSTDQ learns from, and the greedy area
+LSPI's keep-best compares."""
+
+import numpy as np
+import pytest
+from helpers import chain_features, mask
+
+from rlseg_core.combine.canvas import Canvas
+from rlseg_core.combine.lspi import collect_samples, greedy_area
+from rlseg_core.combine.mdp import Episode, Observation, binary_entropy, block_features
+from rlseg_core.combine.scenario import Scenario
+
+#: Bernoulli entropies in bits, by hand: H(p) = -p log2 p - (1 - p) log2 (1 - p).
+H_HALF, H_QUARTER, H_TENTH = 1.0, 0.8112781244591328, 0.4689955935892812
+
+
+@pytest.mark.parametrize("rule", ["probability", "margin", "posterior"])
+def test_an_exact_tie_goes_to_the_same_category_whichever_is_laid_first(rule):
+    f = chain_features([7, 7, 5])
+    everywhere, half = mask(3, range(3)), np.full(3, 0.5)
+    first = Canvas(f, overlap=rule)
+    first.add(7, everywhere, half)
+    first.add(5, everywhere, half)
+    second = Canvas(f, overlap=rule)
+    second.add(5, everywhere, half)
+    second.add(7, everywhere, half)
+    assert first.label.tolist() == second.label.tolist() == [5, 5, 5]
+
+
+def test_entropy_is_in_bits():
+    assert binary_entropy(np.array([0.5, 0.25, 0.9])) == pytest.approx([H_HALF, H_QUARTER, H_TENTH])
+
+
+def _bed_and_pillow():
+    """Wall, bed, pillow regions of 100, 200 and 100 pixels, each mask exactly its region."""
+    f = chain_features([1, 4, 18], sizes=[100, 200, 100])
+    obs = Observation(
+        f,
+        masks={"wall": mask(3, [0]), "bed": mask(3, [1]), "pillow": mask(3, [2])},
+        probs={"wall": np.array([0.9, 0, 0]), "bed": np.array([0, 0.8, 0]), "pillow": np.eye(3)[2]},
+        prior={"wall": 1.0, "bed": 0.5, "pillow": 0.25},
+        present={"wall": 1.0, "bed": 0.9, "pillow": 0.8},
+        class_ids={"wall": 1, "bed": 4, "pillow": 18},
+    )
+    return obs, Scenario(["wall"], ["bed", "pillow"], overlap="probability")
+
+
+def test_block_features_hold_the_beliefs_and_their_entropies():
+    obs, scenario = _bed_and_pillow()
+    # the bed taken (its observed presence 0.9), the pillow not (its prior 0.25); action pillow
+    psi = block_features(obs, scenario, [0], 1)
+    assert psi.tolist() == pytest.approx([0] * 5 + [0.25, 0.9, 0.25, H_TENTH, H_QUARTER])
+
+
+def test_the_map_scores_step_by_step():
+    obs, scenario = _bed_and_pillow()
+    episode = Episode(obs, scenario)
+    # only the wall: weight 100/400, Jaccard 1
+    assert episode.value == pytest.approx(0.25)
+    assert episode.step(0) == pytest.approx(0.5)  # the bed: + 200/400 * 1
+    assert episode.step(1) == pytest.approx(0.25)  # the pillow: + 100/400 * 1
+    assert episode.value == pytest.approx(1.0)
+
+
+def test_lstdq_learns_from_the_next_state_under_the_greedy_policy():
+    obs, scenario = _bed_and_pillow()
+    w = np.zeros(10)  # every Q is 0: the greedy policy takes the lowest index, the bed first
+    phi, reward, nxt, returns = collect_samples([obs], scenario, w, 0.0, np.random.default_rng(0))
+    first = [0.5, 0.5, 0.25, H_HALF, H_QUARTER] + [0] * 5
+    second = [0] * 5 + [0.25, 0.9, 0.25, H_TENTH, H_QUARTER]
+    assert phi.tolist() == [pytest.approx(first), pytest.approx(second)]
+    assert nxt.tolist() == [pytest.approx(second), [0.0] * 10]  # nothing after the last action
+    assert reward.tolist() == pytest.approx([0.5, 0.25]) and returns == pytest.approx([0.75])
+
+
+def test_greedy_area_sums_the_scores_after_each_action():
+    obs, scenario = _bed_and_pillow()
+    # bed first: 0.75 then 1.0
+    assert greedy_area([obs], scenario, np.zeros(10)) == pytest.approx(1.75)
+    pillow_first = np.zeros(10)
+    pillow_first[5] = 1.0  # Q(pillow) = its prior 0.25 > Q(bed) = 0: 0.5 then 1.0
+    assert greedy_area([obs], scenario, pillow_first) == pytest.approx(1.5)
+    assert greedy_area([obs, obs], scenario, pillow_first) == pytest.approx(1.5)
