@@ -4,6 +4,7 @@ plain folder of colour and depth images from any RGB-D camera."""
 from __future__ import annotations
 
 import csv
+import io
 import logging
 from importlib import resources
 from pathlib import Path
@@ -14,6 +15,7 @@ import numpy as np
 from rlseg_core.config.parameters import is_finite_number
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.atomic import read_json
+from rlseg_core.io.bounded import MAX_TEXT_BYTES, read_regular_bytes
 from rlseg_core.io.dataset import Dataset, FrameRecord, nyu_frame_id
 from rlseg_core.io.frame import (
     DEPTH_SUFFIXES,
@@ -30,8 +32,17 @@ from rlseg_core.plugin.spec import hookimpl
 log = logging.getLogger(__name__)
 
 
+def _read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of a dataset's ``what`` file (a regular file within the size limit)."""
+    data = read_regular_bytes(path, what, DatasetError, MAX_TEXT_BYTES)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DatasetError(f"{path}: {what} is not UTF-8 text ({exc})") from None
+
+
 def _read_classes(path: Path) -> list[str]:
-    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+    names = [line.strip() for line in _read_text(path, "class list").splitlines() if line.strip()]
     if not names:
         raise DatasetError(f"{path}: no class names")
     return names
@@ -96,7 +107,7 @@ def _read_frame_table(path: Path, key: str, frame_id) -> list[FrameRecord]:
     """The frames listed in the CSV file ``path`` (columns ``key``, ``split``, optional
     ``scene``); ``frame_id(value)`` turns a ``key`` field into a frame id or raises
     ``ValueError`` with what it expected."""
-    with path.open(newline="") as fh:
+    with io.StringIO(_read_text(path, "frame table"), newline="") as fh:
         reader = csv.DictReader(fh)
         missing = {key, "split"} - set(reader.fieldnames or ())
         if missing:
@@ -277,7 +288,9 @@ class NYUMat(Dataset):
             values = np.asarray(data["mapClass"]).ravel()
         else:
             try:
-                values = np.loadtxt(path, dtype=np.int64).ravel()
+                values = np.loadtxt(
+                    io.StringIO(_read_text(path, "class mapping")), dtype=np.int64
+                ).ravel()
             except ValueError as exc:
                 raise DatasetError(
                     f"{path}: expected whitespace-separated integers: {exc}"
