@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata
 import os
 import sys
@@ -17,6 +18,17 @@ from rlseg_core.plugin import spec as hookspecs
 
 #: Environment variable holding comma-separated plugin names that must not be loaded.
 BLOCK_ENV = "RLSEG_BLOCK_PLUGINS"
+
+#: The built-in plugins, registered in code before any third-party plugin: (name, module). The
+#: ``rlseg`` entry-point group is for third-party plugins only.
+BUILTIN_PLUGINS = (
+    ("builtin_datasets", "rlseg_plugins.datasets"),
+    ("builtin_superpixelizers", "rlseg_plugins.superpixelizers"),
+    ("builtin_features", "rlseg_plugins.feature_blocks"),
+    ("builtin_categories", "rlseg_plugins.categories"),
+    ("builtin_surfaces", "rlseg_plugins.surfaces"),
+    ("builtin_policies", "rlseg_plugins.policies"),
+)
 
 #: The tables of registered things, the hook that fills each, and what one item is called.
 TABLES = {
@@ -48,7 +60,8 @@ class PluginHost:
         Plugin (entry-point) names not to load; the names in ``$RLSEG_BLOCK_PLUGINS`` are
         added to these.
     load_entry_points : bool
-        Load the plugins of the ``rlseg`` entry-point group (the built-ins are among them).
+        Load the built-in plugins (:data:`BUILTIN_PLUGINS`) and the third-party plugins of the
+        ``rlseg`` entry-point group.
     """
 
     def __init__(
@@ -66,6 +79,7 @@ class PluginHost:
         for name in self.blocked:
             self.pm.set_blocked(name)
         if load_entry_points:
+            self._load_builtins()
             self._load_entry_points()
         for plugin in extra_plugins:
             name = getattr(plugin, "__name__", None) or type(plugin).__name__
@@ -78,6 +92,14 @@ class PluginHost:
             name = self.pm.get_name(exc.plugin) if getattr(exc, "plugin", None) is not None else "?"
             raise PluginError(f"plugin '{name}' implements an unknown hook: {exc}") from None
         self.tables = {table: self._collect(hook) for table, (hook, _) in TABLES.items()}
+
+    def _load_builtins(self) -> None:
+        from rlseg_core.version import __version__
+
+        for name, module in BUILTIN_PLUGINS:
+            if name not in self.blocked:
+                self._register(importlib.import_module(module), name)
+                self._distributions[name] = ("rlseg", __version__)
 
     def _load_entry_points(self) -> None:
         for ep in importlib.metadata.entry_points(group=hookspecs.PROJECT):

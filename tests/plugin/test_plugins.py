@@ -1,3 +1,4 @@
+import importlib.metadata
 import json
 import subprocess
 import sys
@@ -34,7 +35,7 @@ def module(name, source):
     return mod
 
 
-def test_builtins_are_loaded_through_entry_points():
+def test_builtins_are_registered_in_code_and_no_entry_point_names_them():
     host = PluginHost()
     names = {p["name"]: p for p in host.plugins()}
     assert {
@@ -45,6 +46,8 @@ def test_builtins_are_loaded_through_entry_points():
         "builtin_surfaces",
     } <= set(names)
     assert names["builtin_datasets"]["distribution"] == "rlseg"
+    listed = importlib.metadata.entry_points(group="rlseg")
+    assert not [ep for ep in listed if ep.value.startswith("rlseg_plugins")]
     assert sorted(host.tables["superpixelizers"]) == ["slic", "variegated"]
 
 
