@@ -97,7 +97,7 @@ MUTANTS = [
     ),
     (
         "rlseg_core/segmenter/trees.py",
-        "if ((e.feature < 0) | (e.feature >= e.n_features))[inner].any():",
+        "if ((e.feature < 0) | (e.feature >= e.n_features)).any():",
         "if False:",
         ["io/test_model_files.py"],
     ),
@@ -108,9 +108,9 @@ MUTANTS = [
         ["io/test_model_files.py"],
     ),
     (
-        "rlseg_core/segmenter/trees.py",
-        "with np.load(path, allow_pickle=False) as data:",
-        "with np.load(path, allow_pickle=True) as data:",
+        "rlseg_core/io/bounded.py",
+        'if dtype.hasobject or dtype.kind not in "biufU" or dtype.subdtype is not None:',
+        "if False:",
         ["io/test_model_files.py"],
     ),
     (
@@ -151,15 +151,15 @@ MUTANTS = [
         ["cli/test_bad_input.py"],
     ),
     (
-        "rlseg_core/io/frame.py",
-        'if data[:2] == b"\\xff\\xd8" and b"\\xff\\xd9" not in data[-64:]:',
+        "rlseg_core/io/images.py",
+        'if data[:2] == b"\\xff\\xd8" and _JPEG_END not in data:',
         "if False:",
         ["cli/test_bad_input.py"],
     ),
     (
         "rlseg_core/segmenter/crf.py",
-        "g.add_grid_tedges(nodes, weights.unary * -np.log1p(-p), weights.unary * -np.log(p))",
-        "g.add_grid_tedges(nodes, weights.unary * -np.log(p), weights.unary * -np.log1p(-p))",
+        "source, sink = weights.unary * -np.log1p(-p), weights.unary * -np.log(p)",
+        "sink, source = weights.unary * -np.log1p(-p), weights.unary * -np.log(p)",
         ["segmenter/test_segmenters.py"],
     ),
     (
@@ -182,8 +182,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/combine/canvas.py",
-        "free |= clash & (prob > self.prob)",
-        "free |= clash & (prob < self.prob)",
+        "free |= clash & ((prob > self.prob) | tie)",
+        "free |= clash & ((prob < self.prob) | tie)",
         ["combine/test_combine_policies.py"],
     ),
     (
@@ -583,8 +583,8 @@ MUTANTS = [
     ),
     (
         "rlseg_core/io/label_images.py",
-        "if taken and not files[2].is_file():",
-        "if False:",
+        "        if foreign:",
+        "        if False:",
         ["combine/test_combine_policies.py::test_segment_bad_inputs"],
     ),
     (

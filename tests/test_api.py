@@ -345,3 +345,19 @@ def test_a_policy_that_needs_ground_truth_is_refused_before_any_frame(
     argv = ["segment", str(sample_path), "--models", str(scene_models), "--split", "test"]
     assert main(argv + ["--labels", "chair", "--policy", policy, "-o", str(maps)]) == 0
     assert len(list(maps.glob("*_legend.json"))) == len(list(maps.glob("*_overlay.png"))) > 0
+
+
+def test_a_frame_narrower_than_the_working_width_comes_back_at_its_own_size(frame):
+    """Frames are segmented at 320 wide; a 160x120 one is scaled up for that and its maps
+    are scaled back down to 160x120."""
+    from rlseg_core.io.pack import PACK_FILE, installed_pack_path
+
+    if not (installed_pack_path() / PACK_FILE).is_file():
+        pytest.skip("no pack installed")
+    small_rgb = cv2.resize(frame.rgb, (160, 120), interpolation=cv2.INTER_AREA)
+    small_depth = cv2.resize(frame.depth, (160, 120), interpolation=cv2.INTER_NEAREST)
+    seg = Segmenter.load(labels="wall,floor,chair", policy="fixed")
+    result = seg.segment(small_rgb, small_depth, intrinsics=frame.intrinsics.scaled(0.5))
+    assert result.label.shape == (120, 160)
+    assert all(m.shape == (120, 160) for m in result.steps)
+    assert result.probabilities["wall"].shape == (120, 160)

@@ -7,6 +7,7 @@ from helpers import chain_features
 from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
 from sklearn.tree import DecisionTreeClassifier
 
+from rlseg_core.errors import ModelError
 from rlseg_core.io.frame import (
     NYUV2_INTRINSICS_640,
     Intrinsics,
@@ -113,3 +114,87 @@ def test_integer_depth_becomes_metres_with_missing_values_marked():
     metres = depth_to_metres(raw, 1000.0, "raw")
     assert np.isnan(metres[0, 0]) and np.isnan(metres[1, 1])
     assert metres[np.isfinite(metres)].tolist() == pytest.approx([1.5, 2.5, 4.0, 3.0])
+
+
+def _stump(**changes):
+    """One tree of three nodes, root split on feature 0 at 0.5, leaves -1 and +1."""
+    arrays = dict(
+        feature=np.zeros((1, 3), np.int32),
+        threshold=np.array([[0.5, 0.0, 0.0]]),
+        left=np.array([[1, 1, 2]], np.int32),
+        right=np.array([[2, 1, 2]], np.int32),
+        missing_left=np.zeros((1, 3), bool),
+        value=np.array([[0.0, -1.0, 1.0]]),
+        bias=0.25,
+        n_features=1,
+    )
+    return trees.TreeEnsemble(**{**arrays, **changes})
+
+
+def test_a_stump_walks_by_hand_and_malformed_layouts_are_refused():
+    e = _stump()
+    assert e.depth == 1
+    assert e.decision_function(np.array([[0.0], [0.5], [0.7], [np.nan]])).tolist() == [
+        -0.75,  # 0 <= 0.5: left leaf -1, plus the bias
+        -0.75,  # the threshold itself goes left
+        1.25,
+        1.25,  # missing goes right (missing_left is False)
+    ]
+    three_d = {k: v[None] for k, v in _stump().arrays().items() if np.ndim(v) == 2}
+    with pytest.raises(ModelError, match=r"node arrays must be \(trees, nodes\)"):
+        trees.TreeEnsemble(**{**_stump().arrays(), **three_d})
+    with pytest.raises(ModelError, match="children must come after it"):
+        _stump(right=np.array([[0, 1, 2]], np.int32))  # the root's right child is itself
+    with pytest.raises(ModelError, match="children must come after it"):
+        # node 1 made inner, its right child the root: a cycle through a right child only
+        _stump(
+            left=np.array([[1, 2, 2]], np.int32),
+            right=np.array([[2, 0, 2]], np.int32),
+            value=np.array([[0.0, 0.0, 1.0]]),
+        )
+
+
+def test_at_most_max_positives_are_kept_and_frames_without_the_class_give_no_negatives():
+    with_class = chain_features([1, 1, 1, 1, 1, 2, 3])
+    without = chain_features([2, 2, 3])
+    frames = [with_class, without]
+    cooc = cooccurrence(frames, 3)
+    pairs = example_pairs(
+        frames, 1, cooc, np.random.default_rng(0), max_positives=2, negative_ratio=5.0
+    )
+    assert len(pairs.positives) == 2 and set(pairs.positives[:, 1]) <= {0, 1, 2, 3, 4}
+    # "with_class" (the default): negatives only from the frame holding class 1
+    assert set(pairs.negatives[:, 0]) == {0} and sorted(pairs.negatives[:, 1]) == [5, 6]
+    every = example_pairs(
+        frames, 1, cooc, np.random.default_rng(0), negative_ratio=5.0, negative_frames="all"
+    )
+    assert sorted(map(tuple, every.negatives.tolist())) == [(0, 5), (0, 6), (1, 0), (1, 1), (1, 2)]
+
+
+def test_depth_units_are_refused_past_the_plausible_median_and_for_small_negatives():
+    from rlseg_core.io.frame import float_depth_to_metres
+
+    far = np.full((40, 40), 19.5, np.float32)
+    assert float_depth_to_metres(far, "far") == pytest.approx(far)  # a 19.5 m hall is read
+    with pytest.raises(ValueError, match="median depth is 20.5 m"):
+        float_depth_to_metres(far + 1.0, "farther")
+    backwards = np.full((40, 40), -0.5, np.float32)
+    backwards[:10] = 2.0  # a quarter positive, three quarters between -1 and 0
+    with pytest.raises(ValueError, match="75% of the depth values are negative"):
+        float_depth_to_metres(backwards, "backwards")
+
+
+def test_the_hardest_unchosen_negatives_are_added_across_frames():
+    frames = [chain_features([1, 2, 2, 2]), chain_features([1, 3, 3, 3])]
+    cooc = cooccurrence(frames, 3)
+    pairs = example_pairs(frames, 1, cooc, np.random.default_rng(0), negative_ratio=1.0)
+    assert len(pairs.negatives) == 2 and len(pairs.candidates) == 6
+    # decision values by hand: the higher, the harder; region r of frame f scores 10 f + r
+    harder = pairs.with_hardest(frames, lambda f: np.arange(4) + 10.0 * (f is frames[1]), 2)
+    chosen = {tuple(p) for p in pairs.negatives.tolist()}
+    rest = sorted(
+        (p for p in map(tuple, pairs.candidates.tolist()) if p not in chosen),
+        key=lambda p: -(10 * p[0] + p[1]),
+    )
+    added = {tuple(p) for p in harder.negatives[2:].tolist()}
+    assert added == set(rest[:2]) and not added & chosen
