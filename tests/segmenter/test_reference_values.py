@@ -185,16 +185,14 @@ def test_depth_units_are_refused_past_the_plausible_median_and_for_small_negativ
 
 
 def test_the_hardest_unchosen_negatives_are_added_across_frames():
-    frames = [chain_features([1, 2, 2, 2]), chain_features([1, 3, 3, 3])]
+    frames = [chain_features([1, 1, 2]), chain_features([1, 3, 3, 3])]
     cooc = cooccurrence(frames, 3)
-    pairs = example_pairs(frames, 1, cooc, np.random.default_rng(0), negative_ratio=1.0)
-    assert len(pairs.negatives) == 2 and len(pairs.candidates) == 6
-    # decision values by hand: the higher, the harder; region r of frame f scores 10 f + r
-    harder = pairs.with_hardest(frames, lambda f: np.arange(4) + 10.0 * (f is frames[1]), 2)
-    chosen = {tuple(p) for p in pairs.negatives.tolist()}
-    rest = sorted(
-        (p for p in map(tuple, pairs.candidates.tolist()) if p not in chosen),
-        key=lambda p: -(10 * p[0] + p[1]),
-    )
-    added = {tuple(p) for p in harder.negatives[2:].tolist()}
-    assert added == set(rest[:2]) and not added & chosen
+    for seed in range(8):  # three of the four candidates drawn: most from the second frame
+        pairs = example_pairs(frames, 1, cooc, np.random.default_rng(seed), negative_ratio=1.0)
+        assert len(pairs.negatives) == 3 and len(pairs.candidates) == 4
+        # decision values by hand: region r of frame f scores 10 f + r, the higher the harder
+        harder = pairs.with_hardest(frames, lambda f: np.arange(4) + 10.0 * (f is frames[1]), 1)
+        chosen = {tuple(p) for p in pairs.negatives.tolist()}
+        (left_out,) = {tuple(p) for p in pairs.candidates.tolist()} - chosen
+        assert harder.negatives[:3].tolist() == pairs.negatives.tolist()
+        assert [tuple(p) for p in harder.negatives[3:].tolist()] == [left_out]
