@@ -196,3 +196,13 @@ def test_the_hardest_unchosen_negatives_are_added_across_frames():
         (left_out,) = {tuple(p) for p in pairs.candidates.tolist()} - chosen
         assert harder.negatives[:3].tolist() == pairs.negatives.tolist()
         assert [tuple(p) for p in harder.negatives[3:].tolist()] == [left_out]
+
+
+def test_zero_depth_is_missing_not_negative():
+    depth = np.full((4, 6), 2.0, np.float32)
+    depth[0, :3] = 0.0  # what many cameras write where they measured nothing
+    frame = RGBDFrame(np.zeros((4, 6, 3), np.uint8), depth, Intrinsics(5.0, 5.0, 3.0, 2.0))
+    assert frame.depth[0, 0] == 0.0
+    depth[1, 1] = -0.01
+    with pytest.raises(ValueError, match=r"depth contains negative values \(min -0.010\)"):
+        RGBDFrame(np.zeros((4, 6, 3), np.uint8), depth, Intrinsics(5.0, 5.0, 3.0, 2.0))
