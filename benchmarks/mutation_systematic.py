@@ -1,0 +1,233 @@
+"""Systematic mutation run: cosmic-ray's mutation operators over the core modules, sampled.
+
+cosmic-ray (``pip install -e ".[mutation]"``) lists every mutant its operators make of the
+modules below (numbers replaced, operators swapped, conditions negated, ...); a seeded random
+sample of them is run, each against the test modules of its group, in a temporary copy of the
+tracked files per group (never the working tree; ``mutation_check.tree_copy``), the groups in
+parallel. A mutant is *killed* when its tests fail or time out, *incompetent* when the mutated
+code cannot even be imported, and *equivalent* when it survives but behaves as the original
+does: those are listed in ``benchmarks/mutation_equivalent.json`` with the reason, and left
+out of the score. Prints a table and writes JSON; developer tooling, not part of CI.
+
+Run: ``python benchmarks/mutation_systematic.py [--sample 100] [--seed 0]`` from the project
+root.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from common import print_table, save
+from mutation_check import check_imports, tree_copy
+
+ROOT = Path(__file__).resolve().parent.parent
+EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.json"
+
+#: (modules mutated, tests run against each of their mutants, pytest's marker expression);
+#: the groups run on two workers. The pipeline's own module is checked by the tests that train
+#: models on the sample (``slow``); the others by the rest, which pin their values.
+GROUPS = [
+    (
+        [
+            "rlseg_core/metrics.py",
+            "rlseg_core/combine/canvas.py",
+            "rlseg_core/combine/lspi.py",
+            "rlseg_core/combine/mdp.py",
+            "rlseg_core/combine/play.py",
+            "rlseg_core/combine/policy.py",
+            "rlseg_core/combine/scenario.py",
+            "rlseg_core/combine/plan.py",
+        ],
+        [
+            "tests/test_metrics.py",
+            "tests/combine/test_reference_values.py",
+            "tests/test_pinned_behaviour.py",
+            "tests/combine/test_combine_policies.py",
+        ],
+        "not slow",
+    ),
+    (
+        [
+            "rlseg_core/segmenter/trees.py",
+            "rlseg_core/segmenter/examples.py",
+            "rlseg_core/io/frame.py",
+        ],
+        [
+            "tests/segmenter/test_reference_values.py",
+            "tests/test_pinned_behaviour.py",
+            "tests/cli/test_bad_input.py",
+            "tests/cli/test_hostile_inputs.py",
+            "tests/io/test_fuzz_files.py",
+            "tests/io/test_model_files.py",
+            "tests/test_api.py",
+        ],
+        "not slow",
+    ),
+    (["rlseg_core/inference.py"], ["tests/test_api.py"], ""),
+]
+
+#: cosmic-ray's command, installed beside this Python.
+COSMIC_RAY = str(Path(sys.executable).parent / "cosmic-ray")
+PYTEST = f"{sys.executable} -m pytest -x -q -n 0 -p no:cacheprovider"
+
+
+def _command(tests: list[str], marker: str) -> list[str]:
+    """The pytest command of a group."""
+    return [*PYTEST.split(), *(["-m", marker] if marker else []), *tests]
+
+
+def _config(root: Path, modules: list[str], command: list[str], timeout: float) -> Path:
+    """cosmic-ray's configuration for one group, written into its copy."""
+    listed = ", ".join(json.dumps(m) for m in modules)
+    command = " ".join(f"'{c}'" if " " in c else c for c in command)
+    path = root / "cosmic-ray.toml"
+    path.write_text(
+        "[cosmic-ray]\n"
+        f"module-path = [{listed}]\n"
+        f"timeout = {timeout}\n"
+        "excluded-modules = []\n"
+        f"test-command = {json.dumps(command)}\n"
+        "[cosmic-ray.distributor]\n"
+        'name = "local"\n'
+    )
+    return path
+
+
+def _key(mutation) -> str:
+    """A mutant's name: module, operator, occurrence."""
+    module = Path(mutation.module_path).as_posix()
+    return f"{module}:{mutation.operator_name.split('/')[-1]}:{mutation.occurrence}"
+
+
+def _sample(db_path: Path, keep: set[str]) -> None:
+    """Mark every mutant of the session outside ``keep`` as skipped."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(db_path), WorkDB.Mode.open) as db:
+        skipped = [w.job_id for w in db.work_items if _key(w.mutations[0]) not in keep]
+        db.set_multiple_results(skipped, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
+
+
+def _all_mutants(root: Path, config: Path) -> list[str]:
+    """Every mutant cosmic-ray makes of a group's modules, by name, in a fixed order."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    db = root / "session.sqlite"
+    subprocess.run([COSMIC_RAY, "init", str(config), str(db)], cwd=root, check=True)
+    with use_db(str(db), WorkDB.Mode.open) as session:
+        return sorted(_key(w.mutations[0]) for w in session.work_items)
+
+
+def _results(db_path: Path) -> list[dict]:
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome
+
+    rows = []
+    with use_db(str(db_path), WorkDB.Mode.open) as db:
+        for item, result in db.completed_work_items:
+            if result.worker_outcome == WorkerOutcome.SKIPPED:
+                continue
+            m = item.mutations[0]
+            changed = [
+                line[1:].strip()
+                for line in (result.diff or "").splitlines()
+                if line.startswith("+") and not line.startswith("+++")
+            ]
+            rows.append(
+                {
+                    "mutant": _key(m),
+                    "line": m.start_pos[0],
+                    "outcome": (result.test_outcome or result.worker_outcome).value,
+                    "mutated_line": changed[0] if changed else "",
+                }
+            )
+    return sorted(rows, key=lambda r: r["mutant"])
+
+
+def prepare(modules, tests, marker, folder: Path, timeout: float) -> tuple[Path, list[str]]:
+    """A copy of the tree for one group whose unmutated tests pass, with cosmic-ray's session
+    listing every mutant of its modules; the copy's root and the mutants' names."""
+    root = tree_copy(folder)
+    check_imports(root)
+    command = _command(tests, marker)
+    baseline = subprocess.run(
+        command, cwd=root, capture_output=True, text=True, timeout=3 * timeout
+    )
+    if baseline.returncode != 0:  # a missing test file would "kill" every mutant
+        sys.exit(f"the unmutated copy fails its tests:\n{baseline.stdout[-2000:]}")
+    return root, _all_mutants(root, _config(root, modules, command, timeout))
+
+
+def execute(root: Path, names: list[str], keep: set[str]) -> list[dict]:
+    """Run the mutants ``keep`` of a prepared copy; their rows."""
+    _sample(root / "session.sqlite", keep)
+    subprocess.run(
+        [COSMIC_RAY, "exec", str(root / "cosmic-ray.toml"), str(root / "session.sqlite")],
+        cwd=root,
+        check=True,
+    )
+    rows = _results(root / "session.sqlite")
+    for r in rows:
+        r["of"] = len(names)
+    return rows
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--sample", type=int, default=100, help="mutants run, over all groups")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timeout", type=float, default=300, help="seconds per mutant")
+    p.add_argument(
+        "--out", type=Path, default=ROOT / "benchmarks" / "results" / "mutation_systematic.json"
+    )
+    args = p.parse_args()
+    equivalent = json.loads(EQUIVALENT.read_text())
+    rng = np.random.default_rng(args.seed)
+    with tempfile.TemporaryDirectory(prefix="rlseg-cosmic-") as folder:
+        prepared = [
+            prepare(m, t, marker, Path(folder) / f"group{g}", args.timeout)
+            for g, (m, t, marker) in enumerate(GROUPS)
+        ]
+        # one uniform sample over every group's mutants
+        every = [(g, name) for g, (_, names) in enumerate(prepared) for name in names]
+        chosen = rng.choice(len(every), size=min(args.sample, len(every)), replace=False)
+        keep = [{every[i][1] for i in chosen if every[i][0] == g} for g in range(len(GROUPS))]
+        with ThreadPoolExecutor(2) as pool:
+            jobs = [
+                pool.submit(execute, root, names, kept)
+                for (root, names), kept in zip(prepared, keep, strict=True)
+            ]
+            rows = [r for j in jobs for r in j.result()]
+    for r in rows:
+        reason = equivalent.get(r["mutant"])
+        if r["outcome"] == "survived" and reason and reason["mutated_line"] == r["mutated_line"]:
+            r["outcome"], r["why_equivalent"] = "equivalent", reason["why"]
+    counts = {k: sum(r["outcome"] == k for r in rows) for k in ("killed", "survived")}
+    counts.update(
+        equivalent=sum(r["outcome"] == "equivalent" for r in rows),
+        incompetent=sum(r["outcome"] == "incompetent" for r in rows),
+    )
+    scored = counts["killed"] + counts["survived"]
+    score = counts["killed"] / max(scored, 1)
+    print_table(rows, ["mutant", "line", "outcome"])
+    print(
+        f"killed {counts['killed']} of {scored} non-equivalent mutants ({100 * score:.0f}%); "
+        f"{counts['equivalent']} equivalent, {counts['incompetent']} incompetent"
+    )
+    save(
+        args.out,
+        {**counts, "score": round(score, 3), "sampled": len(rows), "seed": args.seed, "rows": rows},
+        " ".join(["python"] + sys.argv),
+    )
+
+
+if __name__ == "__main__":
+    main()
