@@ -7,7 +7,9 @@ tracked files per group (never the working tree; ``mutation_check.tree_copy``), 
 parallel. A mutant is *killed* when its tests fail or time out, *incompetent* when the mutated
 code cannot even be imported, and *equivalent* when it survives but behaves as the original
 does: those are listed in ``benchmarks/mutation_equivalent.json`` with the reason, and left
-out of the score. Prints a table and writes JSON; developer tooling, not part of CI.
+out of the score; so are the mutants inside the annotations of a module that has ``from
+__future__ import annotations`` (never evaluated), which are not run. Prints a table and
+writes JSON; developer tooling, not part of CI.
 
 Run: ``python benchmarks/mutation_systematic.py [--sample 100] [--seed 0]`` from the project
 root.
@@ -16,6 +18,7 @@ root.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import subprocess
 import sys
@@ -116,14 +119,47 @@ def _sample(db_path: Path, keep: set[str]) -> None:
         db.set_multiple_results(skipped, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
 
 
-def _all_mutants(root: Path, config: Path) -> list[str]:
-    """Every mutant cosmic-ray makes of a group's modules, by name, in a fixed order."""
+def _annotation_spans(path: Path) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """The ``(start, end)`` ``(line, column)`` spans of a module's annotations, where they are
+    never evaluated (the module has ``from __future__ import annotations``); none elsewhere."""
+    source = path.read_text()
+    if "from __future__ import annotations" not in source:
+        return []
+    spans = []
+    for node in ast.walk(ast.parse(source)):
+        found = []
+        if isinstance(node, ast.arg | ast.AnnAssign) and node.annotation is not None:
+            found.append(node.annotation)
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and node.returns:
+            found.append(node.returns)
+        spans += [((a.lineno, a.col_offset), (a.end_lineno, a.end_col_offset)) for a in found]
+    return spans
+
+
+def _in_annotation(mutation, root: Path, spans: dict) -> bool:
+    """Whether a mutation lies inside an annotation that is never evaluated (PEP 563): such a
+    mutant is equivalent by construction."""
+    module = Path(mutation.module_path)
+    if module not in spans:
+        spans[module] = _annotation_spans(root / module)
+    start = tuple(mutation.start_pos)
+    return any(a <= start < b for a, b in spans[module])
+
+
+def _all_mutants(root: Path, config: Path) -> tuple[list[str], list[str]]:
+    """Every mutant cosmic-ray makes of a group's modules, by name, in a fixed order: those
+    outside annotations, and those inside them."""
     from cosmic_ray.work_db import WorkDB, use_db
 
     db = root / "session.sqlite"
     subprocess.run([COSMIC_RAY, "init", str(config), str(db)], cwd=root, check=True)
+    spans: dict = {}
+    run, annotations = [], []
     with use_db(str(db), WorkDB.Mode.open) as session:
-        return sorted(_key(w.mutations[0]) for w in session.work_items)
+        for w in session.work_items:
+            m = w.mutations[0]
+            (annotations if _in_annotation(m, root, spans) else run).append(_key(m))
+    return sorted(run), sorted(annotations)
 
 
 def _results(db_path: Path) -> list[dict]:
@@ -152,9 +188,10 @@ def _results(db_path: Path) -> list[dict]:
     return sorted(rows, key=lambda r: r["mutant"])
 
 
-def prepare(modules, tests, marker, folder: Path, timeout: float) -> tuple[Path, list[str]]:
+def prepare(modules, tests, marker, folder: Path, timeout: float):
     """A copy of the tree for one group whose unmutated tests pass, with cosmic-ray's session
-    listing every mutant of its modules; the copy's root and the mutants' names."""
+    listing every mutant of its modules; the copy's root, the names of the mutants to sample
+    from and those of the mutants inside annotations."""
     root = tree_copy(folder)
     check_imports(root)
     command = _command(tests, marker)
@@ -163,7 +200,7 @@ def prepare(modules, tests, marker, folder: Path, timeout: float) -> tuple[Path,
     )
     if baseline.returncode != 0:  # a missing test file would "kill" every mutant
         sys.exit(f"the unmutated copy fails its tests:\n{baseline.stdout[-2000:]}")
-    return root, _all_mutants(root, _config(root, modules, command, timeout))
+    return (root, *_all_mutants(root, _config(root, modules, command, timeout)))
 
 
 def execute(root: Path, names: list[str], keep: set[str]) -> list[dict]:
@@ -197,13 +234,14 @@ def main():
             for g, (m, t, marker) in enumerate(GROUPS)
         ]
         # one uniform sample over every group's mutants
-        every = [(g, name) for g, (_, names) in enumerate(prepared) for name in names]
+        every = [(g, name) for g, (_, names, _) in enumerate(prepared) for name in names]
+        in_annotations = sum(len(a) for _, _, a in prepared)
         chosen = rng.choice(len(every), size=min(args.sample, len(every)), replace=False)
         keep = [{every[i][1] for i in chosen if every[i][0] == g} for g in range(len(GROUPS))]
         with ThreadPoolExecutor(2) as pool:
             jobs = [
                 pool.submit(execute, root, names, kept)
-                for (root, names), kept in zip(prepared, keep, strict=True)
+                for (root, names, _), kept in zip(prepared, keep, strict=True)
             ]
             rows = [r for j in jobs for r in j.result()]
     for r in rows:
@@ -220,11 +258,20 @@ def main():
     print_table(rows, ["mutant", "line", "outcome"])
     print(
         f"killed {counts['killed']} of {scored} non-equivalent mutants ({100 * score:.0f}%); "
-        f"{counts['equivalent']} equivalent, {counts['incompetent']} incompetent"
+        f"{counts['equivalent']} equivalent, {counts['incompetent']} incompetent; sampled from "
+        f"{len(every)} mutants ({in_annotations} more lie in annotations, never evaluated)"
     )
     save(
         args.out,
-        {**counts, "score": round(score, 3), "sampled": len(rows), "seed": args.seed, "rows": rows},
+        {
+            **counts,
+            "score": round(score, 3),
+            "sampled": len(rows),
+            "mutants": len(every),
+            "in_annotations": in_annotations,
+            "seed": args.seed,
+            "rows": rows,
+        },
         " ".join(["python"] + sys.argv),
     )
 
