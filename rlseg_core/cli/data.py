@@ -62,12 +62,8 @@ def cmd_data_info(args) -> int:
 
 
 def cmd_data_show(args) -> int:
-    from rlseg_core.experiments.figures import (
-        colour_depth,
-        colour_labels,
-        label_palette,
-        save_panels,
-    )
+    from rlseg_core.experiments.figures import colour_depth, save_panels
+    from rlseg_core.palette import colour_labels, label_palette
 
     registry = open_registry(args)
     frame = chosen_frame(open_data(args, registry), args)

@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rlseg_core.experiments.figures import colour_labels, plot_policy_weights, pyplot
+from rlseg_core.experiments.figures import plot_policy_weights, pyplot
 from rlseg_core.experiments.paper import paper_table
 from rlseg_core.io.atomic import write_json, write_text, write_with
 from rlseg_core.io.dataset import sample_dataset_path
 from rlseg_core.metrics import format_percent
+from rlseg_core.palette import colour_labels
 from rlseg_core.segmenter.training import training_fingerprint
 from rlseg_core.version import __version__
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from rlseg_core.errors import RlsegError
-from rlseg_core.experiments.figures import colour_labels, label_palette
 from rlseg_core.io.atomic import atomic_path, json_text
+from rlseg_core.palette import colour_labels, label_palette
 
 #: The legend panel's background and text colours (no class colour is grey).
 LEGEND_BACKGROUND = (32, 32, 32)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rlseg_core.experiments.figures import colour_labels, label_palette
 from rlseg_core.io.label_images import overlay_with_legend, write_label_png
+from rlseg_core.palette import colour_labels, label_palette
 
 
 @pytest.fixture(scope="module")
