@@ -10,6 +10,7 @@ from rlseg_core.combine.canvas import Canvas
 from rlseg_core.combine.lspi import collect_samples, greedy_area
 from rlseg_core.combine.mdp import Episode, Observation, binary_entropy, block_features
 from rlseg_core.combine.scenario import Scenario
+from rlseg_core.metrics import summed_confusion
 
 #: Bernoulli entropies in bits, by hand: H(p) = -p log2 p - (1 - p) log2 (1 - p).
 H_HALF, H_QUARTER, H_TENTH = 1.0, 0.8112781244591328, 0.4689955935892812
@@ -82,3 +83,60 @@ def test_greedy_area_sums_the_scores_after_each_action():
     pillow_first[5] = 1.0  # Q(pillow) = its prior 0.25 > Q(bed) = 0: 0.5 then 1.0
     assert greedy_area([obs], scenario, pillow_first) == pytest.approx(1.5)
     assert greedy_area([obs, obs], scenario, pillow_first) == pytest.approx(1.5)
+
+
+def test_the_final_maps_confusions_are_summed_over_episodes():
+    obs, scenario = _bed_and_pillow()
+    played = Episode(obs, scenario)
+    played.step(0)  # wall and bed laid; the pillow's 100 pixels stay unlabelled (0)
+    background_only = Episode(obs, scenario)
+    conf = summed_confusion([played, background_only], 18)
+    # by hand, rows ground truth, columns prediction: wall right twice (200 px); the bed right
+    # once (200) and unlaid once (200 as 0); the pillow unlaid twice (200 as 0)
+    assert conf[1, 1] == 200 and conf[4, 4] == 200 and conf[4, 0] == 200 and conf[18, 0] == 200
+    assert conf.sum() == 800
+
+
+class _Model:
+    """What :func:`observe` asks of a category model, its posterior a fixed 0.7."""
+
+    def __init__(self, class_id, mask):
+        self.category = type("C", (), {"class_id": class_id})()
+        self._mask = mask
+
+    def segment(self, features, mirror=None):
+        return self._mask, np.where(self._mask, 0.9, 0.1)
+
+    def presence(self, features, mask, prob):
+        return {"prior": 0.5, "present": 0.8, "components": [0.8]}
+
+    def posterior(self, prob):
+        return np.full(prob.shape, 0.7)
+
+
+def test_observe_records_each_models_posterior(monkeypatch):
+    from rlseg_core.combine import mdp
+
+    f = chain_features([1, 4, 18])
+    monkeypatch.setattr(
+        mdp, "segment_frame", lambda name, model, feats, mirror: model.segment(feats)
+    )
+    obs = mdp.observe(f, {"bed": _Model(4, mask(3, [1]))})
+    assert obs.posteriors["bed"].tolist() == [0.7, 0.7, 0.7]
+    assert obs.scores("bed", "posterior").tolist() == [0.7, 0.7, 0.7]
+    assert obs.scores("bed", "probability").tolist() == [0.1, 0.9, 0.1]
+
+
+def test_a_policy_file_without_a_seed_is_read_with_seed_0(tmp_path, registry):
+    import json
+
+    from rlseg_plugins.policies import RandomPolicy
+
+    from rlseg_core.combine.policy import load_policy, save_policy
+
+    _, scenario = _bed_and_pillow()
+    save_policy(tmp_path / "p.json", RandomPolicy(scenario, seed=5), scene="bedroom")
+    data = json.loads((tmp_path / "p.json").read_text())
+    assert data.pop("seed") == 5
+    (tmp_path / "p.json").write_text(json.dumps(data))
+    assert load_policy(tmp_path / "p.json", registry)[0].seed == 0

@@ -206,3 +206,21 @@ def test_zero_depth_is_missing_not_negative():
     depth[1, 1] = -0.01
     with pytest.raises(ValueError, match=r"depth contains negative values \(min -0.010\)"):
         RGBDFrame(np.zeros((4, 6, 3), np.uint8), depth, Intrinsics(5.0, 5.0, 3.0, 2.0))
+
+
+def test_a_one_feature_ensemble_converts_and_walks_as_scikit_learn():
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(300, 1))
+    y = (X[:, 0] > 0.2).astype(int)
+    model = HistGradientBoostingClassifier(max_iter=10, max_depth=2, random_state=0).fit(X, y)
+    e = trees.TreeEnsemble.from_estimator(model)
+    assert e.n_features == 1
+    assert e.decision_function(X) == pytest.approx(model.decision_function(X), abs=1e-9)
+
+
+def test_a_depth_scale_given_in_metres_per_unit_is_named_with_its_inverse(tmp_path, sample_path):
+    from rlseg_core.io.frame import read_depth
+
+    path = sample_path / "depth" / "0060.png"
+    with pytest.raises(ValueError, match=r"use --depth-scale 1000 \(depth_scale=1000 in Python\)"):
+        read_depth(path, depth_scale=0.001)
