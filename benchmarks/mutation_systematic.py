@@ -50,7 +50,7 @@ GROUPS = [
         ],
         [
             "tests/test_metrics.py",
-            "tests/combine/test_reference_values.py",
+            "tests/combine/test_combination_values.py",
             "tests/test_pinned_behaviour.py",
             "tests/combine/test_combine_policies.py",
         ],
@@ -63,7 +63,7 @@ GROUPS = [
             "rlseg_core/io/frame.py",
         ],
         [
-            "tests/segmenter/test_reference_values.py",
+            "tests/segmenter/test_segmenter_values.py",
             "tests/test_pinned_behaviour.py",
             "tests/cli/test_bad_input.py",
             "tests/cli/test_hostile_inputs.py",

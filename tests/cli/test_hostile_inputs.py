@@ -355,7 +355,9 @@ def test_depth_in_centimetres_is_refused_with_the_fix_named(tmp_path, sample_pat
     millimetres = cv2.imread(str(sample_path / "depth" / "0060.png"), cv2.IMREAD_UNCHANGED)
     path = tmp_path / "cm.png"
     cv2.imwrite(str(path), (millimetres // 10).astype(np.uint16))
-    with pytest.raises(FrameError, match=r"cm\.png: 99% of the depth .* --depth-scale 100\b"):
+    with pytest.raises(
+        FrameError, match=r"cm\.png: 99% of the depth .* --depth-scale 100 \(depth_scale=100 in"
+    ):
         read_depth(path)
     metres = read_depth(path, depth_scale=100)
     expected = (millimetres // 10).astype(np.float32) / 100

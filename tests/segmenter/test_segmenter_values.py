@@ -224,3 +224,49 @@ def test_a_depth_scale_given_in_metres_per_unit_is_named_with_its_inverse(tmp_pa
     path = sample_path / "depth" / "0060.png"
     with pytest.raises(ValueError, match=r"use --depth-scale 1000 \(depth_scale=1000 in Python\)"):
         read_depth(path, depth_scale=0.001)
+
+
+def _wide(nodes):
+    """One stump padded to ``nodes`` positions (the padding: leaves that point to themselves)."""
+    e = _stump()
+    pad = nodes - 3
+    grow = {k: np.pad(v, ((0, 0), (0, pad))) for k, v in e.arrays().items() if np.ndim(v) == 2}
+    for side in ("left", "right"):
+        grow[side][0, 3:] = np.arange(3, nodes)
+    return {**e.arrays(), **grow, "bias": e.bias, "n_features": e.n_features}
+
+
+def test_a_tree_may_have_max_nodes_and_no_more():
+    assert trees.TreeEnsemble(**_wide(trees.MAX_NODES)).depth == 1
+    with pytest.raises(ModelError, match=r"1 trees of 65537 nodes; at most 100000 trees of 65536"):
+        trees.TreeEnsemble(**_wide(trees.MAX_NODES + 1))
+
+
+def test_two_channel_colour_is_refused():
+    with pytest.raises(ValueError, match=r"rgb has 2 channel\(s\); expected 3"):
+        RGBDFrame(np.zeros((4, 6, 2), np.uint8), np.ones((4, 6), np.float32), nyuv2_intrinsics(6))
+
+
+def test_the_content_key_is_the_first_32_hex_digits_of_the_sha256_of_the_frame():
+    import hashlib
+
+    rgb, depth = np.full((4, 6, 3), 7, np.uint8), np.full((4, 6), 1.5, np.float32)
+    k = Intrinsics(5.0, 5.0, 3.0, 2.0)
+    digest = hashlib.sha256(repr(((4, 6, 3), (5.0, 5.0, 3.0, 2.0))).encode())
+    digest.update(rgb.tobytes())
+    digest.update(depth.tobytes())
+    assert RGBDFrame(rgb, depth, k).content_hash == digest.hexdigest()[:32]
+
+
+def test_negatives_are_drawn_uniformly_when_no_class_cooccurs():
+    # the class's frame holds no negative; the other frame's classes never appear with it
+    frames = [chain_features([1, 1]), chain_features([2, 2, 3, 3])]
+    cooc = cooccurrence(frames, 3)
+    assert cooc[1, 2] == cooc[1, 3] == 0
+    drawn = [
+        example_pairs(
+            frames, 1, cooc, np.random.default_rng(s), negative_ratio=0.5, negative_frames="all"
+        ).negatives[0, 1]
+        for s in range(400)
+    ]
+    assert np.bincount(drawn, minlength=4) / 400 == pytest.approx([0.25] * 4, abs=0.07)

@@ -140,3 +140,24 @@ def test_a_policy_file_without_a_seed_is_read_with_seed_0(tmp_path, registry):
     assert data.pop("seed") == 5
     (tmp_path / "p.json").write_text(json.dumps(data))
     assert load_policy(tmp_path / "p.json", registry)[0].seed == 0
+
+
+def test_size_ratio_compares_each_overlap_with_its_own_segment():
+    f = chain_features([1] * 10)
+    canvas = Canvas(f, overlap="size_ratio")
+    canvas.add(5, mask(10, [0] + list(range(2, 10))))  # two segments: {0} and {2..9}
+    canvas.add(7, mask(10, [0, 1, 2]))  # |B| = 300 px
+    # region 0: |C|/|A| = 100/100 > |C|/|B| = 100/300, the old segment keeps it; region 2:
+    # |C|/|A| = 100/800 < 100/300, the new one takes it; region 1 was free
+    assert canvas.label.tolist() == [5, 7, 7] + [5] * 7
+
+
+def test_only_a_run_without_a_subset_or_scene_makes_a_complete_map():
+    from rlseg_core import Segmenter
+    from rlseg_core.io.pack import PACK_FILE, installed_pack_path
+
+    if not (installed_pack_path() / PACK_FILE).is_file():
+        pytest.skip("no pack installed")
+    assert not Segmenter.load(labels="wall,floor,chair").complete
+    assert not Segmenter.load(scene="bedroom").complete
+    assert Segmenter.load(labels="all").complete
