@@ -12,7 +12,8 @@ __future__ import annotations`` (never evaluated), which are not run. Prints a t
 writes JSON; developer tooling, not part of CI.
 
 Run: ``python benchmarks/mutation_systematic.py [--sample 100] [--seed 0]`` from the project
-root.
+root; ``--rescore RESULT.json`` classifies an earlier run's survivors again after the
+equivalent-mutant list was extended.
 """
 
 from __future__ import annotations
@@ -225,8 +226,26 @@ def main():
     p.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "mutation_systematic.json"
     )
+    p.add_argument(
+        "--rescore",
+        type=Path,
+        help="classify the rows of an earlier result file again by the current equivalent-mutant "
+        "list (after reviewing its survivors) instead of running mutants",
+    )
     args = p.parse_args()
     equivalent = json.loads(EQUIVALENT.read_text())
+    if args.rescore:
+        done = json.loads(args.rescore.read_text())
+        report(
+            done["rows"],
+            equivalent,
+            done["mutants"],
+            done["in_annotations"],
+            done["seed"],
+            args.out,
+            done.get("sampled_by", done["command"]),
+        )
+        return
     rng = np.random.default_rng(args.seed)
     with tempfile.TemporaryDirectory(prefix="rlseg-cosmic-") as folder:
         prepared = [
@@ -244,7 +263,18 @@ def main():
                 for (root, names, _), kept in zip(prepared, keep, strict=True)
             ]
             rows = [r for j in jobs for r in j.result()]
+    report(rows, equivalent, len(every), in_annotations, args.seed, args.out)
+
+
+def report(
+    rows, equivalent, mutants: int, in_annotations: int, seed: int, out: Path, sampled_by=None
+) -> None:
+    """Classify the survivors by the equivalent-mutant list, print the table and the score,
+    and write the result file (``sampled_by``: the command of the run, when rescoring one)."""
     for r in rows:
+        if r["outcome"] == "equivalent":  # a rescored run: classified again
+            r["outcome"] = "survived"
+            r.pop("why_equivalent", None)
         reason = equivalent.get(r["mutant"])
         if r["outcome"] == "survived" and reason and reason["mutated_line"] == r["mutated_line"]:
             r["outcome"], r["why_equivalent"] = "equivalent", reason["why"]
@@ -259,17 +289,18 @@ def main():
     print(
         f"killed {counts['killed']} of {scored} non-equivalent mutants ({100 * score:.0f}%); "
         f"{counts['equivalent']} equivalent, {counts['incompetent']} incompetent; sampled from "
-        f"{len(every)} mutants ({in_annotations} more lie in annotations, never evaluated)"
+        f"{mutants} mutants ({in_annotations} more lie in annotations, never evaluated)"
     )
     save(
-        args.out,
+        out,
         {
             **counts,
             "score": round(score, 3),
             "sampled": len(rows),
-            "mutants": len(every),
+            "mutants": mutants,
             "in_annotations": in_annotations,
-            "seed": args.seed,
+            "seed": seed,
+            "sampled_by": sampled_by or " ".join(["python"] + sys.argv),
             "rows": rows,
         },
         " ".join(["python"] + sys.argv),

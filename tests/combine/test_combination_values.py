@@ -125,6 +125,7 @@ def test_observe_records_each_models_posterior(monkeypatch):
     assert obs.posteriors["bed"].tolist() == [0.7, 0.7, 0.7]
     assert obs.scores("bed", "posterior").tolist() == [0.7, 0.7, 0.7]
     assert obs.scores("bed", "probability").tolist() == [0.1, 0.9, 0.1]
+    assert obs.shifts == {"bed": 0.0}  # a model without a decision_shift shifts nothing
 
 
 def test_a_policy_file_without_a_seed_is_read_with_seed_0(tmp_path, registry):
@@ -161,3 +162,14 @@ def test_only_a_run_without_a_subset_or_scene_makes_a_complete_map():
     assert not Segmenter.load(labels="wall,floor,chair").complete
     assert not Segmenter.load(scene="bedroom").complete
     assert Segmenter.load(labels="all").complete
+
+
+def test_the_reward_leaves_unlabelled_predictions_out_of_its_classes():
+    from rlseg_core.metrics import frequency_weighted_jaccard
+
+    f = chain_features([1, 4, 18], sizes=[100, 200, 100])
+    f.label_hist[1, 0] += 50  # 50 unlabelled pixels in the bed's region
+    f.pixel_count[1] += 50
+    label = np.array([1, 0, 0])
+    # class 0 in the list changes nothing: only the wall, 100/450 of the pixels, Jaccard 1
+    assert frequency_weighted_jaccard(f, label, [0, 1]) == pytest.approx(100 / 450)

@@ -270,3 +270,26 @@ def test_negatives_are_drawn_uniformly_when_no_class_cooccurs():
         for s in range(400)
     ]
     assert np.bincount(drawn, minlength=4) / 400 == pytest.approx([0.25] * 4, abs=0.07)
+
+
+def test_a_sliver_of_a_depth_array_is_refused_from_its_header(tmp_path):
+    from rlseg_core.io.frame import read_depth
+
+    np.save(tmp_path / "sliver.npy", np.ones((2, 600), np.float32))
+    with pytest.raises(ValueError, match=r"sliver\.npy: image of 600x2 pixels"):
+        read_depth(tmp_path / "sliver.npy")
+
+
+def test_float_colour_gets_a_hint_only_when_it_lies_in_0_to_1():
+    rgb = np.full((4, 6, 3), 0.5, np.float32)
+    with pytest.raises(ValueError, match=r"floats in \[0, 1\]\?"):
+        RGBDFrame(rgb, np.ones((4, 6), np.float32), nyuv2_intrinsics(6))
+    with pytest.raises(ValueError, match=r"rgb must be uint8, got float32$"):
+        RGBDFrame(rgb * 400, np.ones((4, 6), np.float32), nyuv2_intrinsics(6))
+
+
+def test_a_stored_bias_must_be_one_number(tmp_path):
+    arrays = _stump().arrays()
+    np.savez(tmp_path / "e.npz", **{**arrays, "bias": np.array([0.25, 0.5])})
+    with pytest.raises(ModelError, match=r"'bias' must be a scalar, got shape \(2,\)"):
+        trees.TreeEnsemble.load(tmp_path / "e.npz")
