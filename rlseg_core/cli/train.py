@@ -28,7 +28,11 @@ SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
 def cmd_train(args) -> int:
     from rlseg_core.config.registry import asks_for_every
     from rlseg_core.io.model_store import check_models_destination
-    from rlseg_core.segmenter.training import train_categories, trainable_categories
+    from rlseg_core.segmenter.training import (
+        make_segmenter,
+        train_categories,
+        trainable_categories,
+    )
 
     registry = open_registry(args)
     if not (args.all or args.scene or args.labels):
@@ -38,6 +42,8 @@ def cmd_train(args) -> int:
     names = registry.choose(labels="all" if every else args.labels, scene=args.scene)
     dataset = open_selection(args, registry, "train", labels_for="training")
     cache = open_cache(args, registry)
+    for name in names:  # every category's parameters are checked before any feature work
+        make_segmenter(registry, name, cache.extractor.feature_names)
     with backend(args):
         frames = cache.load_all(dataset, jobs=args.jobs, region_maps=False)
         if every:

@@ -161,3 +161,19 @@ def test_train_and_eval_binary(capsys, sample_path, tmp_path, cache, light_regis
     )
     assert result["units"] == "percent"
     assert abs(result["mean"]["jaccard_crf"] - result["categories"][0]["jaccard_crf"]) < 1e-9
+
+
+def test_train_refuses_a_bad_category_parameter_before_any_feature_work(tmp_path, capsys):
+    import yaml
+    from helpers import registry_file
+
+    path = registry_file(tmp_path)
+    data = yaml.safe_load(path.read_text())
+    data["categories"]["chair"]["params"] = {"n_estimators": 0}
+    path.write_text(yaml.safe_dump(data))
+    cache = tmp_path / "cache"
+    argv = ["train", "--registry", path, "--labels", "wall,chair", "--cache", cache]
+    code = main([str(a) for a in [*argv, "--models", tmp_path / "m"]])
+    err = capsys.readouterr().err
+    assert code == 2 and "n_estimators" in err and "chair" in err, err
+    assert not list(cache.rglob("*.npz"))  # no frame's features were made
