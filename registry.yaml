@@ -13,11 +13,8 @@ dataset:
 background: [wall, floor, ceiling]
 
 # Each category is one independent binary object/background segmenter. `segmenter` names a
-# registered segmenter plugin; `params` override that plugin's defaults for this category.
-# The surfaces use every feature block too (`geometric_surface`, which leaves out texture,
-# scored lower by validation on the train frames). The ceiling also sees the region's place in
-# the room as context (`room`: 4-fold validation over the train frames, ceiling CRF Jaccard
-# 65.2 vs 62.5; benchmarks/results/ablation_surfaces_room4.json).
+# registered segmenter plugin; `params` override that plugin's defaults for this category
+# (the ceiling also sees the region's place in the room as context; docs/measured_choices.md).
 categories:
   wall:           {class: wall, segmenter: boosted_crf}
   floor:          {class: floor, segmenter: boosted_crf}
@@ -78,23 +75,9 @@ scenes:
 defaults:
   superpixelizer: variegated
   superpixelizer_params: {}
-  # Parameters of every category's segmenter unless its own `params` say otherwise. Chosen by
-  # validation on the train frames (benchmarks/accuracy_ablation.py): histogram gradient
-  # boosting on every positive region and 3 negatives per positive, but at least 20000, from
-  # every train frame (2-fold, 29 categories: CRF 23.2 vs 22.8 with at least 40000); unary threshold shifts up to +4 logits (2-fold validation over the 795
-  # train frames: 18.7 vs 17.7 with the segmenter's own grid, which stops at +1); the
-  # boundary-weighted means of the colour, geometry and perspective features of the neighbours
-  # above a region in 3D and of those below it as context, over its neighbours and over the
-  # regions two steps away (the same validation, 29 categories: CRF 22.8 with both rings, 22.1
-  # with the neighbours alone, 21.3 with all neighbours' mean and 20.0 without context); a
-  # region more than half of whose labelled pixels are the class is a positive example and one
-  # less than half a candidate negative, where the paper's 80% leaves the regions in between
-  # out (the same validation: CRF 23.7 vs 23.2, unary 20.1 vs 19.9).
-  segmenter_params: {classifier: hgb, n_estimators: 300, max_depth: 6, max_leaf_nodes: 31,
-                     max_positives: null, negative_ratio: 3.0, min_negatives: 20000,
-                     positive_fraction: 0.5,
-                     negative_frames: all, context: [vertical, vertical_ring],
-                     bias_grid: [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0]}
+  # Parameters of every category's segmenter over the plugin's own defaults (the shipped
+  # models'; docs/measured_choices.md says how each was chosen), e.g. {classifier: adaboost}.
+  segmenter_params: {}
   feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]
   # Parameters of a feature block by its name, e.g. {texton: {codebook: my_textons.npz}} for a
   # codebook made by `rlseg textons` (a relative path is read from the working folder).

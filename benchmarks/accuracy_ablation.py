@@ -30,6 +30,7 @@ import numpy as np
 from common import parser, print_table, save
 
 from rlseg_core.config.registry import Registry
+from rlseg_core.errors import ParameterError
 from rlseg_core.experiments.cross_fit import kfold_frames
 from rlseg_core.io.atomic import write_with
 from rlseg_core.io.cache import FeatureCache
@@ -37,6 +38,7 @@ from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import jaccard_counts, paired_bootstrap
 from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.boosted_crf import without_retired
 from rlseg_core.segmenter.training import (
     binary_masks,
     evaluate_binary,
@@ -297,6 +299,20 @@ VARIANTS = {
 }
 
 
+#: The last commit whose segmenter holds the levers measured no better and then removed
+#: (``rlseg_core.segmenter.boosted_crf.RETIRED``); the variants that switch them on run there.
+LEVERS_COMMIT = "822118c"
+
+
+def removed_lever(params: dict) -> bool:
+    """Whether a variant switches on a lever the segmenter no longer has."""
+    try:
+        without_retired("variant", params)
+    except ParameterError:
+        return True
+    return False
+
+
 def validation_split(frames, fraction: float = 0.2, seed: int = 0):
     """A fixed, seeded split of the train frames into fitting and validation frames."""
     order = np.random.default_rng(seed).permutation(len(frames))
@@ -476,6 +492,14 @@ def main():
     chosen = list(VARIANTS.items())
     if args.variants:
         chosen = [chosen[int(i)] for i in args.variants.split(",")]
+    removed = [name for name, params in chosen if removed_lever(params)]
+    if removed:
+        raise SystemExit(
+            f"variants {removed} measure levers removed from the segmenter as no better; their "
+            f"scores are in docs/measured_choices.md and the code is at commit {LEVERS_COMMIT}"
+        )
+    if not args.variants:
+        chosen = [(name, params) for name, params in chosen if not removed_lever(params)]
     original = {n: registry.categories[n] for n in names}
     rows, per_category, counts = [], {}, {}
     frame_ids = [f.frame_id for _, val in splits for f in val]

@@ -3,7 +3,7 @@
 cosmic-ray (``pip install -e ".[mutation]"``) lists every mutant its operators make of the
 modules below (numbers replaced, operators swapped, conditions negated, ...); a seeded random
 sample of them is run, each against the test modules of its group, in a temporary copy of the
-tracked files per group (never the working tree; ``mutation_check.tree_copy``), the groups in
+tracked files per group (never the working tree; :func:`tree_copy`), the groups in
 parallel. A mutant is *killed* when its tests fail or time out, *incompetent* when the mutated
 code cannot even be imported, and *equivalent* when it survives but behaves as the original
 does: those are listed in ``benchmarks/mutation_equivalent.json`` with the reason, and left
@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -29,10 +30,46 @@ from pathlib import Path
 
 import numpy as np
 from common import print_table, save
-from mutation_check import check_imports, tree_copy
 
 ROOT = Path(__file__).resolve().parent.parent
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.json"
+
+
+def tree_copy(into: Path) -> Path:
+    """Copy the files git tracks under :data:`ROOT` (as they are in the working tree) and the
+    compiled tree walk into ``into``; the copy's root."""
+    listed = subprocess.run(
+        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split("\0")
+    built = [p.relative_to(ROOT) for p in (ROOT / "rlseg_core" / "segmenter").glob("_treewalk*.so")]
+    for name in [Path(n) for n in listed if n] + built:
+        if (ROOT / name).is_file():
+            (into / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, into / name)
+    # the built-in plugins install as ``rlseg_plugins`` from ``plugins/``; without this name in
+    # the copy, an editable install would import them from the working tree, unmutated
+    (into / "rlseg_plugins").symlink_to("plugins", target_is_directory=True)
+    return into
+
+
+def check_imports(root: Path) -> None:
+    """Stop unless the tests run in ``root`` import rlseg's packages from ``root`` itself."""
+    shown = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import rlseg_core, rlseg_plugins; print(rlseg_core.__file__); "
+            "print(rlseg_plugins.__file__)",
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    outside = [f for f in shown if not Path(f).is_relative_to(root)]
+    if outside:
+        sys.exit(f"the copy's tests would import {', '.join(outside)}, not the copy's files")
+
 
 #: (modules mutated, tests run against each of their mutants, pytest's marker expression);
 #: the groups run on two workers. The pipeline's own module is checked by the tests that train

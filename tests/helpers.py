@@ -20,6 +20,30 @@ TEST_ROUNDS = 40
 SCENE_MODEL_CATEGORIES = ["wall", "floor", "ceiling", "sofa", "table", "chair", "pillow"]
 
 
+#: The paper's example selection: regions more than 80% the class, one negative per positive
+#: from the frames holding the class (the tests of example drawing use it).
+PAPER_EXAMPLES = dict(
+    positive_fraction=0.8,
+    negative_ratio=1.0,
+    min_negatives=0,
+    max_positives=None,
+    negative_frames="with_class",
+)
+
+
+def paper_pairs(frames, class_id, cooc, rng, **selection):
+    """:func:`~rlseg_core.segmenter.examples.example_pairs` drawn with :data:`PAPER_EXAMPLES`
+    updated by ``selection``."""
+    from rlseg_core.segmenter.examples import example_pairs
+
+    return example_pairs(frames, class_id, cooc, rng, **{**PAPER_EXAMPLES, **selection})
+
+
+def region_examples(frames, class_id, cooc, rng, design=None, dtype=np.float32, **selection):
+    """``(X, y)`` of :func:`paper_pairs`."""
+    return paper_pairs(frames, class_id, cooc, rng, **selection).examples(frames, design, dtype)
+
+
 def registry_file(folder: Path, keep=None, scenes=None, drop=(), rounds=TEST_ROUNDS) -> Path:
     """The built-in registry with ``rounds`` boosting rounds (None: the built-in ones), cut to
     the categories ``keep`` and the ``scenes`` if given and without the categories ``drop``,

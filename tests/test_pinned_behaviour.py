@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from helpers import chain_features, mask
+from helpers import chain_features, mask, region_examples
 
 from rlseg_core.combine.lspi import lstdq
 from rlseg_core.combine.mdp import Episode, Observation
@@ -18,7 +18,7 @@ from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
 from rlseg_core.io.cache import FeatureCache
 from rlseg_core.metrics import frequency_weighted_jaccard, jaccard_counts, pooled_jaccard
-from rlseg_core.segmenter.examples import cooccurrence, region_examples
+from rlseg_core.segmenter.examples import cooccurrence
 
 
 def _with_unlabelled(f, region, unlabelled):
@@ -132,19 +132,17 @@ def test_lstdq_solves_the_projected_bellman_equation():
 def test_cooccurrence_mining_prefers_classes_seen_with_the_category(train_features):
     cooc = cooccurrence(train_features, 40)
     as_class = lambda f: f.majority_class()[:, None].astype(np.float32)  # noqa: E731 - rows that name their class
-    means = {}
-    for mining in ("cooccurrence", "random"):
-        X, y = region_examples(
-            train_features,
-            4,
-            cooc,
-            np.random.default_rng(0),
-            mining=mining,
-            negative_frames="all",
-            design=as_class,
-        )
-        means[mining] = cooc[4, X[y == 0, 0].astype(int)].mean()
-    assert means["cooccurrence"] > means["random"] * 1.05
+    X, y = region_examples(
+        train_features, 4, cooc, np.random.default_rng(0), negative_frames="all", design=as_class
+    )
+    drawn = cooc[4, X[y == 0, 0].astype(int)].mean()
+    candidates = np.concatenate(  # what a uniform draw of the candidate negatives averages
+        [
+            f.majority_class()[(f.label_hist[:, 1:].sum(1) > 0) & (f.region_fraction(4) < 0.2)]
+            for f in train_features
+        ]
+    )
+    assert drawn > cooc[4, candidates].mean() * 1.05
 
 
 def test_cache_refuses_an_entry_of_another_configuration(tmp_path, cache, sample):

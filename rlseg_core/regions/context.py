@@ -12,10 +12,6 @@ highest, lowest and farthest surfaces and its distance to the nearest wall
 (``"room"``, :func:`~rlseg_core.regions.layout.room_layout`). It reads
 only a frame's cached :class:`~rlseg_core.regions.features.FrameFeatures`, so it costs no feature
 recomputation and keeps every category independent.
-
-:func:`auto_context` is the second kind: what a category's own first-stage classifier says of a
-region, of its neighbours and of the frame (Tu's auto-context, with one category's decision
-values only, so categories stay independent).
 """
 
 from __future__ import annotations
@@ -184,23 +180,3 @@ _ABOVE_AND_BELOW = {
 def _heights(features) -> np.ndarray:
     """``(R,)`` each region's mean 3D position along the up direction."""
     return features.xyz_mean.astype(np.float64) @ np.asarray(features.up, np.float64)
-
-
-#: Columns :func:`auto_context` appends.
-AUTO_CONTEXT_COLUMNS = 4
-
-
-def auto_context(features, decision: np.ndarray) -> np.ndarray:
-    """``(R, 4)`` float32 context from a first-stage decision value per region: the region's
-    own value, the boundary-weighted mean of its neighbours', and the pixel-weighted mean and
-    the maximum over the frame."""
-    d = np.asarray(decision, np.float64)
-    w = features.pixel_count.astype(np.float64)
-    return np.column_stack(
-        [
-            d,
-            neighbour_mean(features.edges, features.boundary, d),
-            np.full_like(d, w @ d / max(w.sum(), 1.0)),
-            np.full_like(d, d.max() if d.size else 0.0),
-        ]
-    ).astype(np.float32)

@@ -5,14 +5,12 @@ Energy of a labelling ``x`` (1 = object) of regions with unary probability ``p``
     E(x) = w_u * sum_i -log q_i(x_i),   q_i = sigmoid(logit(p_i) + bias)
          + w_c * sum_(i,j) b_ij exp(-|c_i - c_j| / s_c) [x_i != x_j]
          + w_s * sum_(i,j) b_ij exp(-|t_i - t_j| / s_s) [x_i != x_j]
-         + w_n * sum_(i,j) b_ij exp(-(1 - n_i . n_j) / s_n) [x_i != x_j]
 
-with ``c`` the mean Lab colours, ``t`` the mean 3D positions, ``n`` the mean unit surface normals
-(a crease or a depth edge between two regions makes them cheap to separate) and ``b`` the
-relative boundary lengths. ``bias`` is a learned shift of the unary's decision threshold: the
-boosted unary is calibrated on balanced examples, while objects are rare in real frames. The
-pairwise weights are non-negative, so the energy is submodular and the minimum cut gives its
-exact minimum.
+with ``c`` the mean Lab colours, ``t`` the mean 3D positions (a depth edge between two regions
+makes them cheap to separate) and ``b`` the relative boundary lengths. ``bias`` is a learned
+shift of the unary's decision threshold: the boosted unary is calibrated on balanced examples,
+while objects are rare in real frames. The pairwise weights are non-negative, so the energy
+is submodular and the minimum cut gives its exact minimum.
 """
 
 from __future__ import annotations
@@ -29,16 +27,14 @@ _EPS = 1e-6
 
 @dataclass(frozen=True)
 class CRFWeights:
-    """Weights of the unary, colour, spatial and normal terms, and the distance scales."""
+    """Weights of the unary, colour and spatial terms, and the distance scales."""
 
     unary: float = 1.0
     bias: float = 0.0
     colour: float = 0.0
     spatial: float = 0.0
-    normal: float = 0.0
     colour_scale: float = 10.0
     spatial_scale: float = 0.3
-    normal_scale: float = 0.2
 
 
 @dataclass
@@ -48,33 +44,21 @@ class RegionGraph:
     edges: np.ndarray
     colour_affinity: np.ndarray
     spatial_affinity: np.ndarray
-    normal_affinity: np.ndarray | None = None
 
     @classmethod
-    def from_features(
-        cls, features, weights: CRFWeights, normals: np.ndarray | None = None
-    ) -> RegionGraph:
+    def from_features(cls, features, weights: CRFWeights) -> RegionGraph:
         """Build from :class:`~rlseg_core.regions.features.FrameFeatures` (Lab and 3D means,
-        boundaries) and, for the normal term, each region's ``(R, 3)`` mean normal (zero where a
-        region has no depth)."""
+        boundaries) with the distance scales of ``weights``."""
         e = features.edges
         if len(e) == 0:
             empty = np.zeros(0)
-            return cls(e, empty, empty, empty)
+            return cls(e, empty, empty)
         i, j = e[:, 0], e[:, 1]
         b = features.boundary / max(float(np.median(features.boundary)), 1.0)
         dc = np.linalg.norm(features.lab_mean[i] - features.lab_mean[j], axis=1)
         ds = np.linalg.norm(features.xyz_mean[i] - features.xyz_mean[j], axis=1)
-        normal = None
-        if normals is not None:
-            n = np.asarray(normals, np.float64)
-            n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
-            normal = b * np.exp(-(1.0 - np.sum(n[i] * n[j], axis=1)) / weights.normal_scale)
         return cls(
-            e,
-            b * np.exp(-dc / weights.colour_scale),
-            b * np.exp(-ds / weights.spatial_scale),
-            normal,
+            e, b * np.exp(-dc / weights.colour_scale), b * np.exp(-ds / weights.spatial_scale)
         )
 
 
@@ -106,8 +90,6 @@ def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarr
     g.add_grid_tedges(nodes, source, sink)
     if len(graph.edges):
         pair = weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity
-        if weights.normal and graph.normal_affinity is not None:
-            pair = pair + weights.normal * graph.normal_affinity
         _check_capacities(pair)
         keep = pair > 0
         if keep.any():

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,80 +37,23 @@ def positive_regions(
     return labelled & (features.region_fraction(class_id) > positive_fraction)
 
 
-def region_examples(
-    frames: Sequence[FrameFeatures],
-    class_id: int,
-    cooc: np.ndarray,
-    rng: np.random.Generator,
-    *,
-    design: Callable[[FrameFeatures], np.ndarray] | None = None,
-    with_pixels: bool = False,
-    dtype=np.float32,
-    **selection,
-) -> tuple[np.ndarray, ...]:
-    """Region examples of one category: its regions, and negatives mined by co-occurrence.
-
-    The rows of :func:`example_pairs`' positives and chosen negatives; ``selection`` holds its
-    keyword arguments. ``design(frame)`` gives a frame's ``(R, D)`` region rows (default: its cached
-    features ``X``), stored as ``dtype``: the one the classifier computes in, so that it need
-    not hold a converted copy beside them (float64 for histogram gradient boosting, float32 for
-    scikit-learn's trees).
-
-    Returns
-    -------
-    X : (N, D) of ``dtype``, y : (N,) int (1 = positive)
-    pixels : (N,) float64, with ``with_pixels``
-        Each example region's pixel count.
-    """
-    pairs = example_pairs(frames, class_id, cooc, rng, **selection)
-    return pairs.examples(frames, design, dtype, with_pixels)
-
-
 @dataclass(frozen=True)
 class ExamplePairs:
-    """Training examples of one category as ``(n, 2)`` int64 ``(frame, region)`` pairs.
-
-    Attributes
-    ----------
-    positives, negatives : the chosen positive and negative examples
-    candidates : every candidate negative (the chosen ones among them)
-    """
+    """Training examples of one category as ``(n, 2)`` int64 ``(frame, region)`` pairs: the
+    chosen ``positives`` and ``negatives``."""
 
     positives: np.ndarray
     negatives: np.ndarray
-    candidates: np.ndarray
 
-    def examples(self, frames, design=None, dtype=np.float32, with_pixels: bool = False):
-        """``(X, y)`` (and the regions' pixel counts, with ``with_pixels``) of these pairs:
-        positives first."""
+    def examples(self, frames, design=None, dtype=np.float32) -> tuple[np.ndarray, np.ndarray]:
+        """``(X, y)`` of these pairs, positives first: ``design(frame)`` gives a frame's
+        ``(R, D)`` region rows (default: its cached features ``X``), stored as ``dtype`` (the one
+        the classifier computes in, so that it need not hold a converted copy)."""
         design = design or (lambda f: f.X)
         pairs = np.concatenate([self.positives, self.negatives])
-        X = _rows(frames, pairs, design, dtype)
         y = np.concatenate([np.ones(len(self.positives), int), np.zeros(len(self.negatives), int)])
-        if not with_pixels:
-            return X, y
-        pixels = _rows(frames, pairs, lambda f: f.pixel_count[:, None], np.float64)[:, 0]
-        return X, y, pixels
+        return _rows(frames, pairs, design, dtype), y
 
-    def with_hardest(self, frames, decision: Callable[[FrameFeatures], np.ndarray], n: int):
-        """These pairs plus the ``n`` unchosen candidate negatives with the highest
-        ``decision(frame)`` values (a first classifier's false positives), ties by pair order."""
-        key = self.candidates[:, 0] * (1 << 32) + self.candidates[:, 1]
-        chosen = np.isin(key, self.negatives[:, 0] * (1 << 32) + self.negatives[:, 1])
-        rest = self.candidates[~chosen]
-        n = min(int(n), len(rest))
-        if n == 0:
-            return self
-        score = np.empty(len(rest))
-        starts = np.flatnonzero(np.diff(rest[:, 0], prepend=-1))
-        for a, b in zip(starts, [*starts[1:], len(rest)], strict=True):
-            score[a:b] = decision(frames[int(rest[a, 0])])[rest[a:b, 1]]
-        hardest = np.sort(np.argsort(-score, kind="stable")[:n])
-        return replace(self, negatives=np.concatenate([self.negatives, rest[hardest]]))
-
-
-#: Ways to draw negative examples (see :func:`example_pairs`' ``mining``).
-MINING = ("cooccurrence", "random")
 
 #: Frames negative examples come from (see :func:`example_pairs`' ``negative_frames``).
 NEGATIVE_FRAMES = ("with_class", "all")
@@ -122,21 +65,19 @@ def example_pairs(
     cooc: np.ndarray,
     rng: np.random.Generator,
     *,
-    positive_fraction: float = 0.8,
-    negative_ratio: float = 1.0,
-    min_negatives: int = 0,
-    mining: str = "cooccurrence",
-    max_positives: int | None = None,
-    negative_frames: str = "with_class",
+    positive_fraction: float,
+    negative_ratio: float,
+    min_negatives: int,
+    max_positives: int | None,
+    negative_frames: str,
 ) -> ExamplePairs:
     """The positive and negative example regions of one category, as ``(frame, region)`` pairs.
 
     A region is positive when more than ``positive_fraction`` of its labelled pixels are the
-    class, and a candidate negative when less than ``1 - positive_fraction`` are. With
-    ``mining="cooccurrence"``, negatives are drawn from each other class (by the region's
-    majority class) in proportion to how often that class co-occurs with this one in the
-    training frames (so *bookshelf* regions are drawn more for *books* than *toilet* regions);
-    with ``"random"`` they are drawn uniformly. About ``negative_ratio`` negatives per positive,
+    class, and a candidate negative when less than ``1 - positive_fraction`` are. Negatives are
+    drawn from each other class (by the region's majority class) in proportion to how often that
+    class co-occurs with this one in the training frames (so *bookshelf* regions are drawn more
+    for *books* than *toilet* regions). About ``negative_ratio`` negatives per positive,
     and at least ``min_negatives`` (rare classes have few positives, and a few hundred negatives
     cannot show the classifier what the rest of the world looks like).
     With ``max_positives``, a uniform sample of at most that many positives is kept (large
@@ -145,8 +86,6 @@ def example_pairs(
     frame (``"all"``: also scenes the class never appears in). Only pairs are made here; the
     frames' rows are copied only for the pairs a classifier is given.
     """
-    if mining not in MINING:
-        raise ParameterError(f"unknown negative mining '{mining}'; expected cooccurrence or random")
     if negative_frames not in NEGATIVE_FRAMES:
         raise ParameterError(
             f"unknown negative_frames '{negative_frames}'; expected with_class or all"
@@ -171,16 +110,13 @@ def example_pairs(
     if max_positives is not None and len(P) > max_positives:
         P = P[np.sort(rng.choice(len(P), size=max_positives, replace=False))]
     n_neg = min(len(N), max(int(round(negative_ratio * len(P))), int(min_negatives)))
-    if mining == "cooccurrence":
-        weight = cooc[class_id, NC].astype(np.float64)
-        counts = np.bincount(NC, minlength=cooc.shape[0]).astype(np.float64)
-        # class share follows co-occurrence, not region count
-        weight = weight / np.maximum(counts[NC], 1)
-        weight = weight + 1e-3 * weight.max() if weight.max() > 0 else np.ones_like(weight)
-        chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
-    else:
-        chosen = rng.choice(len(N), size=n_neg, replace=False)
-    return ExamplePairs(P, N[chosen], N)
+    weight = cooc[class_id, NC].astype(np.float64)
+    counts = np.bincount(NC, minlength=cooc.shape[0]).astype(np.float64)
+    # class share follows co-occurrence, not region count
+    weight = weight / np.maximum(counts[NC], 1)
+    weight = weight + 1e-3 * weight.max() if weight.max() > 0 else np.ones_like(weight)
+    chosen = rng.choice(len(N), size=n_neg, replace=False, p=weight / weight.sum())
+    return ExamplePairs(P, N[chosen])
 
 
 def _pairs(frame: int, mask: np.ndarray) -> np.ndarray:

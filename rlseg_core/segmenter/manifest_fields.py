@@ -54,22 +54,31 @@ def unit_number(manifest: dict, key: str, where: Path) -> float:
     return float(value)
 
 
+#: Keys of earlier versions' CRF weights: the surface-normal term, removed (its weight must
+#: be 0, the term off; its scale is then unused).
+RETIRED_CRF_KEYS = ("normal", "normal_scale")
+
+
 def crf_weights(manifest: dict, where: Path) -> crf.CRFWeights:
     """``manifest["crf_weights"]``: known keys, numbers within ``+-MAX_MAGNITUDE``,
     non-negative terms, scales of at least ``1 / MAX_MAGNITUDE``."""
     value = manifest.get("crf_weights")
     known = {f.name for f in fields(crf.CRFWeights)}
-    if not isinstance(value, dict) or set(value) - known:
+    if not isinstance(value, dict) or set(value) - known - set(RETIRED_CRF_KEYS):
         raise ModelError(
             f"{where}: key 'crf_weights' must be an object with keys among {sorted(known)}"
         )
     if not all(bounded(v) for v in value.values()):
         raise ModelError(f"{where}: key 'crf_weights' must hold numbers within +-{MAX_MAGNITUDE:g}")
-    weights = crf.CRFWeights(**{k: float(v) for k, v in value.items()})
+    if value.get("normal", 0) != 0:
+        raise ModelError(
+            f"{where}: key 'crf_weights' gives the removed surface-normal term weight "
+            f"{value['normal']}; only 0 (the term off) is accepted"
+        )
+    weights = crf.CRFWeights(**{k: float(v) for k, v in value.items() if k not in RETIRED_CRF_KEYS})
     if (
-        min(weights.unary, weights.colour, weights.spatial, weights.normal) < 0
-        or min(weights.colour_scale, weights.spatial_scale, weights.normal_scale)
-        < 1 / MAX_MAGNITUDE
+        min(weights.unary, weights.colour, weights.spatial) < 0
+        or min(weights.colour_scale, weights.spatial_scale) < 1 / MAX_MAGNITUDE
     ):
         raise ModelError(
             f"{where}: key 'crf_weights' needs non-negative weights and scales of at least "

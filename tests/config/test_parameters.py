@@ -86,12 +86,12 @@ def test_checked_parameters_fill_defaults_in_order_and_name_unknown_ones():
 
 
 def test_a_bad_segmenter_parameter_names_the_registry_key_and_line(tmp_path):
-    text = MINIMAL + "defaults:\n  segmenter_params: {classifier: hgb,\n    max_bins: 300}\n"
+    text = MINIMAL + "defaults:\n  segmenter_params: {classifier: hgb,\n    max_leaf_nodes: 1}\n"
     registry = Registry(write(tmp_path, text))
     with pytest.raises(
         ParameterError,
-        match=r"registry\.yaml, key 'defaults\.segmenter_params\.max_bins' \(line 13\): category "
-        r"'chair': parameter 'max_bins' must be an integer in \[2, 255\], got 300",
+        match=r"registry\.yaml, key 'defaults\.segmenter_params\.max_leaf_nodes' \(line 13\): "
+        r"category 'chair': parameter 'max_leaf_nodes' must be an integer >= 2, got 1",
     ):
         make_segmenter(registry, "chair", FEATURES)
     own = MINIMAL.replace(
@@ -147,6 +147,6 @@ def test_a_key_given_twice_in_the_registry_is_refused(tmp_path):
         match=r"key 'defaults\.seed' \(line 14\): given twice \(first at line 12\)",
     ):
         load_config(write(tmp_path, twice))
-    inline = MINIMAL + "defaults:\n  segmenter_params: {max_bins: 63, max_bins: 31}\n"
-    with pytest.raises(RegistryError, match=r"max_bins' \(line 12\): given twice \(on the same"):
+    inline = MINIMAL + "defaults:\n  segmenter_params: {max_depth: 6, max_depth: 3}\n"
+    with pytest.raises(RegistryError, match=r"max_depth' \(line 12\): given twice \(on the same"):
         load_config(write(tmp_path, inline))

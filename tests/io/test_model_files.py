@@ -5,6 +5,7 @@ import shutil
 
 import numpy as np
 import pytest
+from helpers import region_examples
 
 from rlseg_core.config.registry import config_from_dict
 from rlseg_core.errors import ModelError, RegistryError
@@ -15,7 +16,7 @@ from rlseg_core.io.model_store import (
     save_model_folder,
     sha256,
 )
-from rlseg_core.segmenter.examples import cooccurrence, region_examples
+from rlseg_core.segmenter.examples import cooccurrence
 from rlseg_core.segmenter.training import load_segmenter
 from rlseg_core.segmenter.trees import TreeEnsemble, native_walk
 

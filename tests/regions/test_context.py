@@ -7,7 +7,7 @@ import pytest
 from helpers import chain_features
 
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
-from rlseg_core.regions.context import auto_context, design_key, design_matrix, neighbour_mean
+from rlseg_core.regions.context import design_key, design_matrix, neighbour_mean
 from rlseg_core.regions.reductions import vertical_neighbour_means
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence
@@ -174,63 +174,19 @@ def test_context_segmenter_trains_saves_and_loads(
         assert np.array_equal(loaded.unary(f), model.unary(f))
 
 
-def test_auto_context_gives_own_neighbour_and_frame_decisions():
-    f = chain_features([1, 1, 2], sizes=[10, 10, 20])
-    out = auto_context(f, np.array([-2.0, 0.0, 4.0]))
-    assert out.shape == (3, 4) and out.dtype == np.float32
-    assert np.allclose(out[:, 0], [-2.0, 0.0, 4.0])
-    assert np.allclose(out[:, 1], [0.0, 1.0, 0.0])  # chain 0-1-2, unit boundaries
-    assert np.allclose(out[:, 2], (10 * -2 + 20 * 4) / 40)
-    assert np.allclose(out[:, 3], 4.0)
-
-
-def test_auto_context_folds_are_checked(registry, cache):
-    with pytest.raises(
-        RlsegError, match="'auto_context_folds' must be an integer >= 0, not 1, got 1"
-    ):
-        BoostedCRFSegmenter(
-            registry.category("chair"), cache.extractor.feature_names, auto_context_folds=1
-        )
-
-
-@pytest.mark.slow
-def test_auto_context_and_normal_term_segmenter_trains_saves_and_loads(
-    tmp_path, registry, cache, train_features, test_features
+def test_a_model_folder_with_a_part_the_segmenter_has_not_is_refused(
+    tmp_path, registry, cache, train_features
 ):
     names = cache.extractor.feature_names
     category = registry.category("floor")
-    model = BoostedCRFSegmenter(
-        category,
-        names,
-        classifier="hgb",
-        n_estimators=20,
-        auto_context_folds=2,
-        normal_grid=(0.0, 1.0),
-    )
+    model = BoostedCRFSegmenter(category, names, n_estimators=5, min_negatives=500)
     model.fit(train_features, cooccurrence(train_features, 40))
-    assert model.first_stage_.n_features == model.n_first_inputs == len(names)
-    assert model.unary_.n_features == model.n_inputs == len(names) + 4
-    f = test_features[0]
-    rows = model.design(f)
-    # the second stage reads the first stage's own decision values of this frame
-    assert np.allclose(rows[:, len(names)], model.first_stage_.decision_function(f.X))
     model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
-    loaded = BoostedCRFSegmenter.load(
-        tmp_path / "floor", category, names, cache.extractor.feature_hash
-    )
-    assert (
-        model.crf_weights_.normal in (0.0, 1.0)
-        and model._graph(f, model.crf_weights_, True).normal_affinity is not None
-    )
-    for g in test_features[:3]:
-        assert np.array_equal(loaded.unary(g), model.unary(g))
-        assert np.array_equal(loaded.segment(g)[0], model.segment(g)[0])
-    # a manifest that asks for auto-context but lists no first stage is refused
     manifest = tmp_path / "floor" / "manifest.json"
     data = json.loads(manifest.read_text())
-    del data["files"]["first_stage"]
+    data["files"]["first_stage"] = data["files"]["unary"]  # an earlier version's second stage
     manifest.write_text(json.dumps(data))
-    with pytest.raises(ModelError, match=r"expected \['first_stage', 'unary'\]"):
+    with pytest.raises(ModelError, match=r"parts \['first_stage', 'unary'\]; expected 'unary'"):
         BoostedCRFSegmenter.load(tmp_path / "floor", category, names, cache.extractor.feature_hash)
 
 

@@ -3,7 +3,7 @@ negative mining's per-class shares, and the frame's camera geometry, by hand."""
 
 import numpy as np
 import pytest
-from helpers import chain_features
+from helpers import chain_features, paper_pairs
 from sklearn.ensemble import AdaBoostClassifier, HistGradientBoostingClassifier
 from sklearn.tree import DecisionTreeClassifier
 
@@ -17,7 +17,7 @@ from rlseg_core.io.frame import (
     to_working_width,
 )
 from rlseg_core.segmenter import trees
-from rlseg_core.segmenter.examples import cooccurrence, example_pairs
+from rlseg_core.segmenter.examples import cooccurrence
 
 
 def _rows_with_gaps(n=400, seed=0):
@@ -65,7 +65,7 @@ def test_negatives_are_shared_between_classes_by_cooccurrence_not_by_region_coun
     frame = chain_features([1] + [2] * 9 + [3])
     cooc = cooccurrence([frame], 3)
     drawn = [
-        example_pairs([frame], 1, cooc, np.random.default_rng(s), positive_fraction=0.5).negatives[
+        paper_pairs([frame], 1, cooc, np.random.default_rng(s), positive_fraction=0.5).negatives[
             0, 1
         ]
         for s in range(2000)
@@ -159,13 +159,13 @@ def test_at_most_max_positives_are_kept_and_frames_without_the_class_give_no_neg
     without = chain_features([2, 2, 3])
     frames = [with_class, without]
     cooc = cooccurrence(frames, 3)
-    pairs = example_pairs(
+    pairs = paper_pairs(
         frames, 1, cooc, np.random.default_rng(0), max_positives=2, negative_ratio=5.0
     )
     assert len(pairs.positives) == 2 and set(pairs.positives[:, 1]) <= {0, 1, 2, 3, 4}
     # "with_class" (the default): negatives only from the frame holding class 1
     assert set(pairs.negatives[:, 0]) == {0} and sorted(pairs.negatives[:, 1]) == [5, 6]
-    every = example_pairs(
+    every = paper_pairs(
         frames, 1, cooc, np.random.default_rng(0), negative_ratio=5.0, negative_frames="all"
     )
     assert sorted(map(tuple, every.negatives.tolist())) == [(0, 5), (0, 6), (1, 0), (1, 1), (1, 2)]
@@ -182,20 +182,6 @@ def test_depth_units_are_refused_past_the_plausible_median_and_for_small_negativ
     backwards[:10] = 2.0  # a quarter positive, three quarters between -1 and 0
     with pytest.raises(ValueError, match="75% of the depth values are negative"):
         float_depth_to_metres(backwards, "backwards")
-
-
-def test_the_hardest_unchosen_negatives_are_added_across_frames():
-    frames = [chain_features([1, 1, 2]), chain_features([1, 3, 3, 3])]
-    cooc = cooccurrence(frames, 3)
-    for seed in range(8):  # three of the four candidates drawn: most from the second frame
-        pairs = example_pairs(frames, 1, cooc, np.random.default_rng(seed), negative_ratio=1.0)
-        assert len(pairs.negatives) == 3 and len(pairs.candidates) == 4
-        # decision values by hand: region r of frame f scores 10 f + r, the higher the harder
-        harder = pairs.with_hardest(frames, lambda f: np.arange(4) + 10.0 * (f is frames[1]), 1)
-        chosen = {tuple(p) for p in pairs.negatives.tolist()}
-        (left_out,) = {tuple(p) for p in pairs.candidates.tolist()} - chosen
-        assert harder.negatives[:3].tolist() == pairs.negatives.tolist()
-        assert [tuple(p) for p in harder.negatives[3:].tolist()] == [left_out]
 
 
 def test_zero_depth_is_missing_not_negative():
@@ -264,7 +250,7 @@ def test_negatives_are_drawn_uniformly_when_no_class_cooccurs():
     cooc = cooccurrence(frames, 3)
     assert cooc[1, 2] == cooc[1, 3] == 0
     drawn = [
-        example_pairs(
+        paper_pairs(
             frames, 1, cooc, np.random.default_rng(s), negative_ratio=0.5, negative_frames="all"
         ).negatives[0, 1]
         for s in range(400)

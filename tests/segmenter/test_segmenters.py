@@ -1,9 +1,11 @@
 import filecmp
 import itertools
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import PAPER_EXAMPLES, region_examples
 
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.io.model_store import load_ensembles, read_manifest
@@ -11,12 +13,13 @@ from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
-from rlseg_core.segmenter.examples import cooccurrence, example_pairs, region_examples
+from rlseg_core.segmenter.examples import cooccurrence, example_pairs
 from rlseg_core.segmenter.training import (
     evaluate_binary,
     load_segmenter,
     train_categories,
 )
+from rlseg_core.segmenter.trees import TreeEnsemble
 
 pytestmark = pytest.mark.slow  # every test here trains models on the sample
 
@@ -198,13 +201,17 @@ def test_a_half_positive_fraction_makes_every_labelled_region_a_candidate(train_
     """At 0.5 a labelled region is a positive or a candidate negative unless exactly half of it
     is the class; at the paper's 0.8 the regions between 20% and 80% are left out."""
     cooc = cooccurrence(train_features, 40)
-    args = dict(negative_frames="all", min_negatives=10**9, max_positives=None)
+    args = {**PAPER_EXAMPLES, "negative_frames": "all", "min_negatives": 10**9}
     counts = {}
     for fraction in (0.5, 0.8):
         pairs = example_pairs(
-            train_features, 4, cooc, np.random.default_rng(0), positive_fraction=fraction, **args
-        )
-        counts[fraction] = (len(pairs.positives), len(pairs.candidates))
+            train_features,
+            4,
+            cooc,
+            np.random.default_rng(0),
+            **{**args, "positive_fraction": fraction},
+        )  # every candidate negative is drawn
+        counts[fraction] = (len(pairs.positives), len(pairs.negatives))
     labelled = [f.label_hist[:, 1:].sum(1) > 0 for f in train_features]
     kept = sum(
         int((m & (f.region_fraction(4) != 0.5)).sum())
@@ -217,16 +224,13 @@ def test_a_half_positive_fraction_makes_every_labelled_region_a_candidate(train_
 def test_examples_are_the_frames_own_rows(train_features):
     """Only the chosen rows are gathered: the same as stacking every frame's rows and picking."""
     cooc = cooccurrence(train_features, 40)
-    X, y, pixels = region_examples(
+    X, y = region_examples(
         train_features,
         4,
         cooc,
         np.random.default_rng(0),
-        mining="random",
         negative_frames="all",
         min_negatives=10**9,
-        max_positives=None,
-        with_pixels=True,
     )
     labelled = [f.label_hist[:, 1:].sum(1) > 0 for f in train_features]
     pos = np.concatenate(
@@ -247,23 +251,14 @@ def test_examples_are_the_frames_own_rows(train_features):
         return a[np.lexsort(a.T[::-1])]
 
     assert np.array_equal(rows_sorted(X[y == 0]), rows_sorted(neg))  # every candidate, shuffled
-    positive_pixels = np.concatenate(
-        [
-            f.pixel_count[m & (f.region_fraction(4) > 0.8)]
-            for f, m in zip(train_features, labelled, strict=True)
-        ]
-    )
-    assert np.array_equal(pixels[y == 1], positive_pixels)
 
 
 def test_graph_cut_is_the_exact_minimum():
     rng = np.random.default_rng(3)
     n = 8
     edges = np.array([(i, j) for i, j in itertools.combinations(range(n), 2) if rng.random() < 0.5])
-    graph = crf.RegionGraph(
-        edges, rng.random(len(edges)), rng.random(len(edges)), rng.random(len(edges))
-    )
-    weights = crf.CRFWeights(bias=-0.7, colour=0.7, spatial=0.4, normal=0.5)
+    graph = crf.RegionGraph(edges, rng.random(len(edges)), rng.random(len(edges)))
+    weights = crf.CRFWeights(bias=-0.7, colour=0.7, spatial=0.4)
     prob = rng.random(n)
 
     def energy(x):
@@ -272,25 +267,13 @@ def test_graph_cut_is_the_exact_minimum():
         cut = x[edges[:, 0]] != x[edges[:, 1]]
         return (
             unary
-            + (
-                weights.colour * graph.colour_affinity
-                + weights.spatial * graph.spatial_affinity
-                + weights.normal * graph.normal_affinity
-            )[cut].sum()
+            + (weights.colour * graph.colour_affinity + weights.spatial * graph.spatial_affinity)[
+                cut
+            ].sum()
         )
 
     best = min((np.array(b, bool) for b in itertools.product([0, 1], repeat=n)), key=energy)
     assert np.array_equal(crf.solve(prob, graph, weights), best)
-
-
-def test_normal_affinity_is_high_across_flat_boundaries_and_low_across_creases():
-    from helpers import chain_features
-
-    f = chain_features([1, 1, 2], sizes=[10, 10, 10])
-    normals = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # 0-1 flat, 1-2 crease
-    graph = crf.RegionGraph.from_features(f, crf.CRFWeights(), normals)
-    assert np.allclose(graph.normal_affinity, [1.0, np.exp(-1 / 0.2)])
-    assert crf.RegionGraph.from_features(f, crf.CRFWeights()).normal_affinity is None
 
 
 def test_presence_is_higher_on_components_that_are_the_object(
@@ -388,123 +371,36 @@ def test_gradient_boosting_unary_saves_and_loads_as_plain_arrays(
     assert loaded.posterior_ == model.posterior_
 
 
-def test_refit_trains_the_unary_on_every_training_frame(light_registry, cache, train_features):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    models = [
-        BoostedCRFSegmenter(
-            light_registry.category("floor"),
-            names,
-            n_estimators=10,
-            max_positives=None,
-            refit=refit,
-        ).fit(train_features, cooc)
-        for refit in (False, True)
-    ]
-    once, refitted = (m.metrics_ for m in models)
-    assert once["fit_frames"] + once["holdout_frames"] == refitted["fit_frames"]
-    assert refitted["positives"] > once["positives"]
-    # the calibration learned on the held-out frames is kept
-    assert models[1].crf_weights_ == models[0].crf_weights_
-
-
-def test_cross_fitted_calibration_learns_from_every_frame_out_of_fold(
-    tmp_path, light_registry, cache, train_features, test_features
-):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    floor = light_registry.category("floor")
-    model = BoostedCRFSegmenter(floor, names, n_estimators=10, calibration_folds=2)
-    parts = model._calibration_parts(train_features, np.random.default_rng(0))
-    held = [id(f) for calibration, _ in parts for f in calibration]
-    assert sorted(held) == sorted(id(f) for f in train_features)  # each frame once
-    for calibration, fitting in parts:
-        assert not {id(f) for f in calibration} & {id(f) for f in fitting}
-    model.fit(train_features, cooc)
-    assert model.metrics_["holdout_frames"] == len(train_features)
-    # the unary kept is the mean of the two fold unaries
-    assert model.unary_.feature.shape[0] == 2 * 10
-    model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
-    key = cache.extractor.feature_hash
-    loaded = BoostedCRFSegmenter.load(tmp_path / "floor", floor, names, key)
-    assert np.array_equal(loaded.segment(test_features[0])[0], model.segment(test_features[0])[0])
-    refitted = BoostedCRFSegmenter(
-        floor, names, n_estimators=10, calibration_folds=2, refit=True
-    ).fit(train_features, cooc)
-    assert refitted.unary_.feature.shape[0] == 10
-    assert refitted.metrics_["fit_frames"] == len(train_features)
-    assert refitted.sigmoid_ == model.sigmoid_  # the same out-of-fold calibration
-
-
 def chair_hgb(registry, names, **params):
     """An unfitted chair segmenter with a gradient-boosting unary."""
     return BoostedCRFSegmenter(registry.category("chair"), names, classifier="hgb", **params)
 
 
-#: Feature blocks of the weighted fits: scikit-learn bins each feature of weighted examples at
-#: weighted quantiles, about 0.2 s a feature here, so these fits read 66 of the 357 columns.
-WEIGHTED_FIT_BLOCKS = ["colour", "geometry"]
-
-
-def test_balanced_class_weights_raise_the_rare_positives_decision(
-    light_registry, cache, train_features
-):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    X, y = region_examples(
-        train_features, 5, cooc, np.random.default_rng(0), negative_ratio=3.0, dtype=np.float64
-    )
-    assert y.mean() < 0.3  # positives are the rare class
-    recall = {}
-    for weight in ("none", "balanced"):
-        model = chair_hgb(
-            light_registry,
-            names,
-            n_estimators=20,
-            negative_ratio=3.0,
-            class_weight=weight,
-            feature_blocks=WEIGHTED_FIT_BLOCKS,
-        )
-        model.fit(train_features, cooc)
-        decision = model.unary_.decision_function(X[:, model.columns_])
-        recall[weight] = (decision[y == 1] > 0).mean()
-    assert recall["balanced"] > recall["none"]
-
-
 @pytest.mark.parametrize(
     "params",
     [
-        {"class_weight": "inverse"},
-        {"min_samples_leaf": 0},
-        {"l2_regularization": -1.0},
         {"hgb_learning_rate": 0.0},
-        {"max_bins": 1},
-        {"max_bins": 256},
-        {"max_features": 0.0},
-        {"max_features": 1.5},
         {"learning_rate": -0.5},
-        {"hard_negatives": -0.5},
         {"positive_fraction": 0.4},  # a region could be both a positive and a negative
         {"positive_fraction": 1.5},
         {"positive_fraction": float("nan")},
-        {"calibration_folds": 1},
-        {"calibration_folds": 2, "auto_context_folds": 2},  # fold unaries cannot be averaged
-        {"colour_scale_grid": []},
-        {"colour_scale_grid": [10.0, 0.0]},
-        {"spatial_scale_grid": [float("inf")]},
         {"crf_grid": [1.0, -1.0]},  # a negative pairwise weight: the graph cut is not exact
-        {"gate_grid": [2.0]},
         {"bias_grid": 1.0},
         {"n_estimators": 2.5},
         {"n_estimators": True},
         {"max_depth": "6"},
-        {"early_stopping": "yes"},
         {"max_positives": 0},
         {"negative_ratio": 0.0},
         {"min_negatives": -1},
         {"presence_estimators": 0},
-        {"mining": "nearest"},
         {"negative_frames": "some"},
         {"context": "vertical"},  # a name, not a list of names
         {"seed": -1},
         {"n_trees": 300},  # not a parameter
+        {"refit": True},  # removed: only its value that behaves as the segmenter does is read
+        {"max_bins": 63},
+        {"mining": "random"},
+        {"early_stopping": 0},  # not False
     ],
 )
 def test_bad_segmenter_settings_are_refused(light_registry, cache, params):
@@ -512,30 +408,6 @@ def test_bad_segmenter_settings_are_refused(light_registry, cache, params):
         BoostedCRFSegmenter(
             light_registry.category("chair"), cache.extractor.feature_names, **params
         )
-
-
-def test_pixel_weighted_examples_fit_the_pixel_loss_better(light_registry, cache, train_features):
-    from sklearn.metrics import log_loss
-
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    X, y, pixels = region_examples(
-        train_features, 5, cooc, np.random.default_rng(0), with_pixels=True
-    )
-    losses = {}
-    for weight in ("none", "pixels"):
-        model = chair_hgb(
-            light_registry,
-            names,
-            n_estimators=30,
-            example_weight=weight,
-            feature_blocks=WEIGHTED_FIT_BLOCKS,
-        )
-        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, model.design)[0]
-        p = 1 / (1 + np.exp(-unary.decision_function(X[:, model.columns_])))
-        losses[weight] = log_loss(y, p, sample_weight=pixels)
-    assert losses["pixels"] < losses["none"]
-    with pytest.raises(ParameterError, match="'example_weight' must be one of 'none', 'pixels'"):
-        BoostedCRFSegmenter(light_registry.category("chair"), names, example_weight="area")
 
 
 def test_a_larger_hgb_learning_rate_fits_the_examples_in_fewer_trees(
@@ -548,104 +420,9 @@ def test_a_larger_hgb_learning_rate_fits_the_examples_in_fewer_trees(
     losses = {}
     for rate in (0.05, 0.3):
         model = chair_hgb(light_registry, names, n_estimators=10, hgb_learning_rate=rate)
-        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
+        unary = TreeEnsemble.from_estimator(model._new_classifier().fit(X, y))
         losses[rate] = log_loss(y, 1 / (1 + np.exp(-unary.decision_function(X))))
     assert losses[0.3] < losses[0.05]
-
-
-def test_fewer_bins_cut_each_feature_at_fewer_thresholds(light_registry, cache, train_features):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    distinct = {}
-    for bins in (4, 255):
-        model = chair_hgb(light_registry, names, n_estimators=20, max_bins=bins)
-        unary = model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
-        split = unary.left >= 0
-        per_feature = [
-            len(np.unique(unary.threshold[split & (unary.feature == j)]))
-            for j in np.unique(unary.feature[split])
-        ]
-        distinct[bins] = max(per_feature)
-    assert distinct[4] <= 3 < distinct[255]  # 4 bins leave 3 places to cut a feature
-
-
-@pytest.mark.parametrize("classifier", ["hgb", "adaboost"])
-def test_column_subsampling_spreads_the_splits_over_more_features_and_is_seeded(
-    light_registry, cache, train_features, classifier
-):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-
-    def unary(share, seed=0):
-        model = BoostedCRFSegmenter(
-            light_registry.category("chair"),
-            names,
-            classifier=classifier,
-            n_estimators=20,
-            max_features=share,
-            seed=seed,
-        )
-        return model._boost(train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X)[0]
-
-    def used(trees):
-        return len(np.unique(trees.feature[trees.left >= 0]))
-
-    subsampled = unary(0.1)
-    assert used(subsampled) > used(unary(1.0))  # the best column is often not on offer
-    again, other_seed = unary(0.1), unary(0.1, seed=1)
-    assert np.array_equal(again.feature, subsampled.feature)
-    assert np.array_equal(again.threshold, subsampled.threshold)
-    assert not np.array_equal(other_seed.feature, subsampled.feature)
-
-
-def test_hardest_negatives_are_the_top_scoring_undrawn_candidates(train_features):
-    cooc = cooccurrence(train_features, 40)
-    pairs = example_pairs(train_features, 5, cooc, np.random.default_rng(0), negative_ratio=1.0)
-    height = train_features[0].X.shape[1] // 2  # any column serves as a score
-
-    def score(f):
-        return f.X[:, height].astype(np.float64)
-
-    grown = pairs.with_hardest(train_features, score, 50)
-    added = grown.negatives[len(pairs.negatives) :]
-    assert np.array_equal(grown.negatives[: len(pairs.negatives)], pairs.negatives)
-    assert np.array_equal(grown.positives, pairs.positives) and len(added) == 50
-    key = {tuple(p) for p in pairs.negatives}
-    rest = [tuple(p) for p in pairs.candidates if tuple(p) not in key]
-    assert not key & {tuple(p) for p in added}  # only undrawn candidates are added
-    scores = sorted((score(train_features[f])[r] for f, r in rest), reverse=True)
-    got = sorted((score(train_features[f])[r] for f, r in added), reverse=True)
-    assert np.array_equal(got, scores[:50])
-
-
-def test_hard_negatives_lower_the_unarys_false_positives(light_registry, cache, train_features):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    X, y = region_examples(train_features, 5, cooc, np.random.default_rng(1), negative_ratio=20.0)
-    false_positives, sizes = {}, {}
-    for ratio in (0.0, 1.0):
-        model = chair_hgb(light_registry, names, n_estimators=30, hard_negatives=ratio)
-        unary, target = model._boost(
-            train_features, cooc, np.random.default_rng(0), {}, lambda f: f.X
-        )
-        false_positives[ratio] = (unary.decision_function(X)[y == 0] > 0).sum()
-        sizes[ratio] = (int(target.sum()), int((1 - target).sum()))
-    assert sizes[1.0][0] == sizes[0.0][0] and sizes[1.0][1] == 2 * sizes[0.0][1]
-    assert false_positives[1.0] < false_positives[0.0]
-
-
-def test_early_stopping_keeps_fewer_trees(light_registry, cache, train_features):
-    names, cooc = cache.extractor.feature_names, cooccurrence(train_features, 40)
-    sizes = [
-        BoostedCRFSegmenter(
-            light_registry.category("floor"),
-            names,
-            classifier="hgb",
-            n_estimators=200,
-            early_stopping=stop,
-        )
-        .fit(train_features, cooc)
-        .unary_.feature.shape[0]
-        for stop in (False, True)
-    ]
-    assert sizes[0] == 200 and 10 < sizes[1] < 200
 
 
 def test_a_model_file_from_before_a_new_parameter_is_still_current(
@@ -661,10 +438,16 @@ def test_a_model_file_from_before_a_new_parameter_is_still_current(
     model = make_segmenter(light_registry, "floor", cache.extractor.feature_names)
     assert is_current(folder, model, cache.extractor.feature_hash, fingerprint)
     manifest = json.loads((folder / "manifest.json").read_text())
-    del manifest["params"]["early_stopping"]  # as written before the parameter existed
+    del manifest["params"]["holdout"]  # as written before the parameter existed
     (folder / "manifest.json").write_text(json.dumps(manifest))
     assert is_current(folder, model, cache.extractor.feature_hash, fingerprint)
-    manifest["params"]["early_stopping"] = True  # another value is another model
+    manifest["params"]["refit"] = False  # a removed parameter at what the segmenter does
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert is_current(folder, model, cache.extractor.feature_hash, fingerprint)
+    manifest["params"]["holdout"] = 0.3  # another value is another model
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert not is_current(folder, model, cache.extractor.feature_hash, fingerprint)
+    manifest["params"].update(holdout=0.25, refit=True)  # so is a removed lever switched on
     (folder / "manifest.json").write_text(json.dumps(manifest))
     assert not is_current(folder, model, cache.extractor.feature_hash, fingerprint)
     manifest["params"]["no_such_parameter"] = 1
@@ -730,8 +513,12 @@ def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
         cache.extractor.feature_names,
         classifier="hgb",
         n_estimators=30,
+        max_depth=2,
+        context=(),
         max_positives=None,
+        positive_fraction=0.8,
         negative_ratio=1.0,
+        min_negatives=0,
         negative_frames="all",
     ).fit(train_features, cooccurrence(train_features, 40))
     cid = light_registry.category("chair").class_id
@@ -748,19 +535,15 @@ def test_posterior_estimates_the_share_of_class_pixels_over_every_region(
     assert np.all(np.diff(posterior[order]) >= 0)
 
 
-def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segments_with(
+def test_searched_crf_weights_are_what_the_model_segments_with_and_scores_best(
     tmp_path, light_registry, cache, train_features, test_features
 ):
     names, category = cache.extractor.feature_names, light_registry.category("floor")
-    # the first pair smooths across most boundaries, too much for the floor of the sample
-    grids = {"colour_scale_grid": (30.0, 3.0), "spatial_scale_grid": (2.0, 0.05)}
-    model = BoostedCRFSegmenter(
-        category, names, classifier="hgb", n_estimators=20, min_negatives=2000, **grids
-    )
+    model = BoostedCRFSegmenter(category, names, n_estimators=20, min_negatives=2000)
     model.fit(train_features, cooccurrence(train_features, 40))
     w = model.crf_weights_
-    assert w.colour_scale in grids["colour_scale_grid"]
-    assert w.spatial_scale in grids["spatial_scale_grid"]
+    assert (w.colour_scale, w.spatial_scale) == (10.0, 0.3)
+    assert w.bias in model.params["bias_grid"] and w.colour in model.params["crf_grid"]
     model.save(tmp_path / "floor", cache.extractor.feature_hash, "x")
     loaded = BoostedCRFSegmenter.load(
         tmp_path / "floor", category, names, cache.extractor.feature_hash
@@ -769,11 +552,10 @@ def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segmen
     for f in test_features[:3]:
         prob = model.unary(f)
         assert np.array_equal(
-            loaded.segment(f, gate=False)[0],
-            crf.solve(prob, crf.RegionGraph.from_features(f, w), w),
+            loaded.segment(f)[0], crf.solve(prob, crf.RegionGraph.from_features(f, w), w)
         )
-    # the search scores every candidate on graphs of its own scales: its best score is that of
-    # the weights it returns, scored on graphs built afresh at their scales
+    # the search's best score is that of the weights it returns, and no single-candidate
+    # change of its last step (the bias) scores higher
     probs = [model.unary(f) for f in test_features]
 
     def score(weights):
@@ -785,14 +567,6 @@ def test_searched_crf_scales_come_from_their_grids_and_are_what_the_model_segmen
 
     searched, metrics = model._fit_crf(test_features, probs)
     assert metrics["holdout_jaccard_crf"] == pytest.approx(score(searched))
-    # with the weights and threshold fixed, the scale pair chosen is the best of the grids'
-    fixed_rest = dict(crf_grid=(1.0,), bias_grid=(0.0,), **grids)
-    searched, _ = BoostedCRFSegmenter(category, names, **fixed_rest)._fit_crf(test_features, probs)
-    pairs = [
-        crf.CRFWeights(colour=1.0, spatial=1.0, colour_scale=sc, spatial_scale=ss)
-        for sc, ss in itertools.product(*grids.values())
-    ]
-    assert score(searched) == max(score(w) for w in pairs) > score(pairs[0])
-    fixed, fixed_metrics = BoostedCRFSegmenter(category, names)._fit_crf(test_features, probs)
-    assert (fixed.colour_scale, fixed.spatial_scale) == (10.0, 0.3)
-    assert fixed_metrics["holdout_jaccard_crf"] == pytest.approx(score(fixed))
+    assert score(searched) == max(
+        score(replace(searched, bias=b)) for b in model.params["bias_grid"]
+    )
