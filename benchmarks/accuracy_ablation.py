@@ -33,10 +33,10 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.errors import ParameterError
 from rlseg_core.experiments.cross_fit import kfold_frames
 from rlseg_core.io.atomic import write_with
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import jaccard_counts, paired_bootstrap
 from rlseg_core.parallel import parallel_map
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.boosted_crf import without_retired
 from rlseg_core.segmenter.training import (

@@ -18,8 +18,8 @@ from common import parser, print_table, save
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.atomic import write_text
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.training import evaluate_binary, load_segmenter, mean_row
 

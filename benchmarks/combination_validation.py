@@ -29,9 +29,9 @@ from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.cross_fit import cross_fitted_observations
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import frequency_weighted_jaccard, region_confusion, scores
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
 from rlseg_core.segmenter.training import trainable_categories

@@ -26,8 +26,6 @@ import numpy as np
 from common import parser, print_table, save, slic_yardstick_ms
 
 from rlseg_core import Registry, RGBDFrame, Segmenter
-from rlseg_core.combine.mdp import observe
-from rlseg_core.combine.play import segment_observation
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import to_working_width
 
@@ -54,11 +52,11 @@ def _time_frame(seg: Segmenter, frame, size) -> dict:
     depth = cv2.resize(frame.depth, size, interpolation=cv2.INTER_NEAREST)
     k = frame.intrinsics.scaled(size[0] / frame.rgb.shape[1])
     rgb, depth, k, _ = to_working_width(rgb, depth, k)
-    features = seg.extractor.extract(RGBDFrame(rgb, depth, k))
+    features = seg.run.extractor.extract(RGBDFrame(rgb, depth, k))
     t1 = time.perf_counter()
-    obs = observe(features, seg.models)
+    obs = seg.run.observe(features)
     t2 = time.perf_counter()
-    segment_observation(obs, seg.policy, seg.scenario, seg.allowed)
+    seg.run.play(obs)
     t3 = time.perf_counter()
     return {"features": t1 - t0, "segmenting": t2 - t1, "combination": t3 - t2, "total": t3 - t0}
 

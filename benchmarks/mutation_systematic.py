@@ -84,7 +84,6 @@ GROUPS = [
             "rlseg_core/combine/play.py",
             "rlseg_core/combine/policy.py",
             "rlseg_core/combine/scenario.py",
-            "rlseg_core/combine/plan.py",
         ],
         [
             "tests/test_metrics.py",
@@ -111,7 +110,16 @@ GROUPS = [
         ],
         "not slow",
     ),
-    (["rlseg_core/inference.py"], ["tests/test_api.py"], ""),
+    (
+        [
+            "rlseg_core/pipeline/options.py",
+            "rlseg_core/pipeline/run.py",
+            "rlseg_core/pipeline/segmenter.py",
+            "rlseg_core/pipeline/dataset.py",
+        ],
+        ["tests/test_api.py"],
+        "",
+    ),
 ]
 
 #: cosmic-ray's command, installed beside this Python.

@@ -35,8 +35,8 @@ from combination_validation import (
 from common import parser, print_table
 
 from rlseg_core.combine.scenario import scenario_for
-from rlseg_core.experiments.scenes import observe_frames
 from rlseg_core.metrics import scores
+from rlseg_core.pipeline.run import observe_frames
 from rlseg_core.segmenter.training import load_models, train_categories
 
 OTHERPROP = "otherprop"

@@ -20,7 +20,7 @@ from common import parser, print_table, save, slic_yardstick_ms, stats
 
 from rlseg_core import Registry, Segmenter
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
-from rlseg_core.io.pack import installed_pack_path
+from rlseg_core.segmenter.pack import installed_pack_path
 
 LOAD = "import time; t = time.perf_counter(); from rlseg_core import Segmenter; \
 s = Segmenter.load(scene='bedroom'); print(time.perf_counter() - t, len(s.models))"

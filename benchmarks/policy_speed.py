@@ -18,9 +18,9 @@ from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
-from rlseg_core.experiments.scenes import observe_frames
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
+from rlseg_core.pipeline.run import observe_frames
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.training import load_models
 

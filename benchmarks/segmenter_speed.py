@@ -15,8 +15,8 @@ from pathlib import Path
 from common import parser, print_table, save, stats
 
 from rlseg_core.config.registry import Registry
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.training import load_segmenter, train_categories

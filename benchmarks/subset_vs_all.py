@@ -16,13 +16,9 @@ import numpy as np
 from common import parser, print_table, save
 
 from rlseg_core import Registry
-from rlseg_core.combine.plan import plan_run
-from rlseg_core.combine.play import play_policy
-from rlseg_core.experiments.scenes import observe_frames
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import region_confusion, scores
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline import RunOptions, prepare_run
 
 
 def main() -> None:
@@ -32,23 +28,20 @@ def main() -> None:
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     registry = Registry()
-    extractor = make_extractor(registry)
-    cache = FeatureCache(args.cache, extractor)
     dataset = open_dataset(args.data, registry.host)
-    everything = plan_run(registry, extractor, labels="all")
+    everything = prepare_run(RunOptions(labels="all"), registry)
+    cache = everything.cache(args.cache)
     n = len(registry.class_names)
     rows, per_scene = [], {}
     for scene in args.scenes.split(","):
-        focused = plan_run(registry, extractor, scene=scene)
+        focused = prepare_run(RunOptions(scene=scene), registry)
         frames = cache.load_all(dataset.subset("test", scenes=scene), jobs=args.jobs)
-        observations = observe_frames(frames, everything.models, jobs=args.jobs)
+        observations = everything.observe_all(frames, jobs=args.jobs)
         confusions = {"scene only": np.zeros((n + 1, n + 1), np.int64)}
         confusions["all 39"] = confusions["scene only"].copy()
         for obs in observations:
-            for name, plan in (("scene only", focused), ("all 39", everything)):
-                episode, _ = play_policy(
-                    obs, plan.policy, plan.played, plan.allowed, fill=plan.complete
-                )
+            for name, run in (("scene only", focused), ("all 39", everything)):
+                episode, _ = run.play(obs)
                 confusions[name] += region_confusion(
                     obs.features.label_hist, episode.canvas.label, n
                 )

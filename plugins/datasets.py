@@ -438,6 +438,9 @@ class RGBDFolder(Dataset):
         path = self._label_path(record.frame_id)
         return read_label(path, 255) if path.is_file() else None
 
+    def input_rgb(self, i: int) -> np.ndarray:
+        return read_rgb(self._colour[self.records[i].frame_id])
+
     def _load(self, record: FrameRecord) -> RGBDFrame:
         fid, rgb_path = record.frame_id, self._colour[record.frame_id]
         depth_path = self._depth_path(fid)

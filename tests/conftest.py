@@ -9,8 +9,8 @@ from helpers import SCENE_MODEL_CATEGORIES, registry_file
 from threadpoolctl import threadpool_limits
 
 from rlseg_core.config.registry import Registry
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 
 #: Fixtures that train category models on the sample (seconds each, once a session or module);
@@ -47,7 +47,7 @@ def _tree_digest(folder: Path) -> dict[str, str]:
 def inputs_stay_unchanged():
     """No test may change the bundled sample or the installed pack (their files are what
     every other test reads): each worker compares their content before and after its tests."""
-    from rlseg_core.io.pack import installed_pack_path
+    from rlseg_core.segmenter.pack import installed_pack_path
 
     folders = (sample_dataset_path(), installed_pack_path())
     before = [_tree_digest(f) for f in folders]

@@ -2,6 +2,7 @@
 
 import json
 import re
+import shutil
 import warnings
 
 import cv2
@@ -76,7 +77,7 @@ def test_every_trained_category_gives_a_complete_map_by_default(scene_models, fr
     # loaded without labels (or with "all"), the map is filled unless asked not to be; with
     # the background alone laid (steps=0), the regions of the frame's objects are left over
     for seg in (Segmenter.load(scene_models), Segmenter.load(scene_models, labels="all")):
-        assert seg.complete and len(seg.scenario.names) == 7
+        assert seg.complete and len(seg.run.scenario.names) == 7
         complete, holes = (
             seg.segment(frame.rgb, frame.depth, steps=0),
             seg.segment(frame.rgb, frame.depth, steps=0, fill=False),
@@ -90,8 +91,8 @@ def test_every_trained_category_gives_a_complete_map_by_default(scene_models, fr
 def test_every_trained_category_is_laid_in_the_order_labels_all_lays_them(frame):
     # the installed pack: objects by training frequency, ties in the registry's order either way
     default, every = Segmenter.load(), Segmenter.load(labels="all")
-    assert default.scenario.names == every.scenario.names
-    assert len(default.scenario.names) == 39
+    assert default.run.scenario.names == every.run.scenario.names
+    assert len(default.run.scenario.names) == 39
     assert (
         default.segment(frame.rgb, frame.depth).order == every.segment(frame.rgb, frame.depth).order
     )
@@ -101,9 +102,12 @@ def test_probability_overlap_rule_keeps_the_likelier_category(scene_models, samp
     labels = "wall,floor,ceiling,sofa,table,chair"
     size_ratio = Segmenter.load(scene_models, labels=labels, overlap="size_ratio")
     seg = Segmenter.load(scene_models, labels=labels, overlap="probability")
-    assert Segmenter.load(scene_models, labels=labels).scenario.overlap == "posterior"
-    assert seg.scenario.overlap == "probability" and size_ratio.scenario.overlap == "size_ratio"
-    names = {seg.registry.category(n).class_id: n for n in seg.scenario.names}
+    assert Segmenter.load(scene_models, labels=labels).run.scenario.overlap == "posterior"
+    assert (
+        seg.run.scenario.overlap == "probability"
+        and size_ratio.run.scenario.overlap == "size_ratio"
+    )
+    names = {seg.registry.category(n).class_id: n for n in seg.run.scenario.names}
     disagreements = 0
     for frame in sample.subset("test"):
         by_size, by_prob = (s.segment(frame.rgb, frame.depth) for s in (size_ratio, seg))
@@ -128,7 +132,10 @@ def test_presence_threshold_leaves_unlaid_only_pixels_the_plain_map_gave_a_class
     labels = "wall,floor,ceiling,sofa,table,chair"
     plain = Segmenter.load(scene_models, labels=labels)
     strict = Segmenter.load(scene_models, labels=labels, presence_threshold=0.55)
-    assert plain.scenario.presence_threshold == 0 and strict.scenario.presence_threshold == 0.55
+    assert (
+        plain.run.scenario.presence_threshold == 0
+        and strict.run.scenario.presence_threshold == 0.55
+    )
     dropped = 0
     for frame in sample.subset("test"):
         a, b = (s.segment(frame.rgb, frame.depth, fill=False) for s in (plain, strict))
@@ -350,7 +357,7 @@ def test_a_policy_that_needs_ground_truth_is_refused_before_any_frame(
 def test_a_frame_narrower_than_the_working_width_comes_back_at_its_own_size(frame):
     """Frames are segmented at 320 wide; a 160x120 one is scaled up for that and its maps
     are scaled back down to 160x120."""
-    from rlseg_core.io.pack import PACK_FILE, installed_pack_path
+    from rlseg_core.segmenter.pack import PACK_FILE, installed_pack_path
 
     if not (installed_pack_path() / PACK_FILE).is_file():
         pytest.skip("no pack installed")
@@ -361,3 +368,70 @@ def test_a_frame_narrower_than_the_working_width_comes_back_at_its_own_size(fram
     assert result.label.shape == (120, 160)
     assert all(m.shape == (120, 160) for m in result.steps)
     assert result.probabilities["wall"].shape == (120, 160)
+
+
+def test_an_unknown_trained_category_gets_one_answer_whatever_the_selection(
+    scene_models, tmp_path, capsys
+):
+    from rlseg_core.cli import main
+
+    models = tmp_path / "models"
+    shutil.copytree(scene_models, models)
+    # a class added to a copied registry, its model left in the folder
+    shutil.copytree(models / "sofa", models / "hammock")
+    for labels in (None, "all"):
+        with pytest.raises(RlsegError, match="unknown category 'hammock'"):
+            Segmenter.load(models, labels=labels)
+    for extra in ([], ["--labels", "all"]):
+        argv = ["evaluate", "--models", str(models), "--split", "test", *extra]
+        assert main(argv) == 2
+        assert "rlseg: error: unknown category 'hammock'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("given", "field"),
+    [
+        ({"steps": -1}, "steps"),
+        ({"fill": "yes"}, "fill"),
+        ({"overlap": "largest"}, "overlap"),
+        ({"presence_threshold": 1.0}, "presence_threshold"),
+        ({"flip_average": 1}, "flip_average"),
+        ({"labels": "wall", "scene": "bedroom"}, "labels"),
+        ({"policy": "fixed", "policy_file": "p.json"}, "policy"),
+    ],
+)
+def test_run_options_are_refused_when_made_naming_the_field(given, field):
+    from rlseg_core import RunOptions
+
+    with pytest.raises(ParameterError) as refused:
+        RunOptions(models="no-such-folder", **given)
+    assert refused.value.parameter == field
+
+
+def test_segmenter_load_refuses_an_option_it_does_not_know():
+    with pytest.raises(ParameterError, match="unknown option 'labls'; known: models, registry"):
+        Segmenter.load(labls="wall")
+
+
+def test_evaluate_scores_are_the_pixels_of_the_written_maps(scene_models, sample, tmp_path):
+    """The API's scores of a complete run are what counting the label maps it writes against
+    the frames' labels pixel by pixel gives."""
+    from PIL import Image
+
+    from rlseg_core import RunOptions, evaluate, prepare_run, segment_dataset
+
+    run = prepare_run(RunOptions(scene_models))
+    test = sample.subset("test", scenes="living_room")
+    cache = run.cache(tmp_path / "cache")
+    measured = evaluate(run, test, cache)
+    written = segment_dataset(run, test, tmp_path / "maps", cache)
+    hit = total = 0
+    for i, fid in enumerate(test.ids):
+        truth = test[i].label
+        label = np.asarray(Image.open(tmp_path / "maps" / f"{fid}.png"))
+        hit += int(((label == truth) & (truth > 0)).sum())
+        total += int((truth > 0).sum())
+    assert measured.frames == written.frames == len(test) > 0
+    assert measured.pixel_accuracy == pytest.approx(100 * hit / total)
+    assert measured.as_dict() == written.as_dict()
+    assert set(measured.per_class_iou) == set(run.registry.class_names)

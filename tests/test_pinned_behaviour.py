@@ -16,8 +16,8 @@ from rlseg_core.combine.mdp import Episode, Observation
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import RlsegError
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.metrics import frequency_weighted_jaccard, jaccard_counts, pooled_jaccard
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.segmenter.examples import cooccurrence
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlseg_core.io.pack import PACK_FILE, installed_pack_path
+from rlseg_core.segmenter.pack import PACK_FILE, installed_pack_path
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -29,6 +29,6 @@ def test_readme_python_example_runs(scene_models):
     result, seg, mine = namespace["result"], namespace["seg"], namespace["mine"]
     assert result.order[:3] == ["wall", "floor", "ceiling"] and len(result.order) == 12
     assert result.label.shape == namespace["frame"].depth.shape
-    laid = {m.category.class_id for m in seg.models.values()}
+    laid = {m.category.class_id for m in seg.run.models.values()}
     assert set(np.unique(result.label).tolist()) <= {0} | laid
-    assert set(mine.models) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}
+    assert set(mine.run.models) == {"wall", "floor", "ceiling", "sofa", "table", "chair"}

@@ -4,7 +4,7 @@ It adds a feature block, ``shape`` (each region's area, bounding-box fill, aspec
 centroid), and a policy, ``largest-first`` (lay the objects whose masks cover the most pixels
 first). Install it with ``pip install examples/shape_plugin``; then
 ``rlseg plugins`` lists it, ``defaults.feature_blocks`` in a registry can name ``shape`` and
-``--policy largest-first`` works. ``rlseg_core.plugin.contract.check_plugin`` checks it.
+``--policy largest-first`` works. ``rlseg_core.testing.check_plugin`` checks it.
 """
 
 from __future__ import annotations

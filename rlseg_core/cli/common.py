@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import warnings
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -136,7 +135,7 @@ def open_selection(
 
 def open_cache(args, registry):
     """The feature cache of ``--cache`` (default: the registry's ``cache_dir``)."""
-    from rlseg_core.io.cache import FeatureCache
+    from rlseg_core.regions.cache import FeatureCache
     from rlseg_core.regions.features import make_extractor
 
     folder = args.cache or registry.config.defaults["cache_dir"]
@@ -280,30 +279,3 @@ def mirror_features(args, cache, dataset):
     if not args.flip_average:
         return None
     return cache.load_all(dataset.mirrored(), jobs=args.jobs)
-
-
-def warn_in_sample(models_dir, frames, policy=None) -> list[str]:
-    """Warn when frames about to be scored are among the training frames of the pack in
-    ``models_dir`` (its ``train_frame_keys``) or the frames ``policy`` learned from (its
-    file's ``frame_keys``): their scores are not held out. Returns the ids of those frames."""
-    from rlseg_core.io.pack import read_pack
-
-    pack = read_pack(models_dir)
-    learned = policy.learned_from if policy is not None else frozenset()
-    found = {
-        f"the models of {models_dir} were trained on": (
-            pack.trained_on(frames) if pack is not None else []
-        ),
-        "the policy learned from": [f.frame_id for f in frames if f.content_key in learned],
-    }
-    for what, seen in found.items():
-        if seen:
-            shown = ", ".join(seen[:5]) + (", ..." if len(seen) > 5 else "")
-            warnings.warn(
-                f"{len(seen)} of the {len(frames)} frames scored ({shown}) are among the frames "
-                f"{what}: their scores are in-sample, not held out",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-    in_sample = set().union(*found.values())
-    return [f.frame_id for f in frames if f.frame_id in in_sample]

@@ -12,8 +12,8 @@ from rlseg_core.metrics import format_percent
 
 
 def cmd_models_list(args) -> int:
-    from rlseg_core.io.model_store import read_manifest
-    from rlseg_core.io.pack import models_folder, read_pack, scene_policy_file
+    from rlseg_core.segmenter.model_store import read_manifest
+    from rlseg_core.segmenter.pack import models_folder, read_pack, scene_policy_file
     from rlseg_core.segmenter.training import trained_categories
 
     registry = open_registry(args)

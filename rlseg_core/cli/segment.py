@@ -7,44 +7,38 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-from tqdm.auto import tqdm
-
 from rlseg_core.cli.common import (
     add_combination_options,
     add_flip_average_option,
     add_models_option,
     add_split_option,
-    mirror_features,
     non_negative_int,
-    open_cache,
     open_registry,
     open_selection,
     positive_float,
     refuse_conflicting_choices,
-    warn_in_sample,
 )
 from rlseg_core.errors import RlsegError
 from rlseg_core.metrics import format_percent
 
 
-def _plan(args, registry, extractor):
-    """The :class:`~rlseg_core.combine.plan.RunPlan` of ``--models``, ``--labels``/``--scene``
-    and ``--policy``/``--policy-file``."""
-    from rlseg_core.combine.plan import plan_run
+def run_options(args):
+    """The :class:`~rlseg_core.pipeline.options.RunOptions` of ``segment``'s and
+    ``evaluate``'s arguments."""
+    from rlseg_core.pipeline.options import RunOptions
 
     refuse_conflicting_choices(args)
-    return plan_run(
-        registry,
-        extractor,
-        args.models,
-        args.labels,
-        args.scene,
-        args.policy,
-        args.policy_file,
+    return RunOptions(
+        models=args.models,
+        labels=args.labels,
+        scene=args.scene,
+        policy=args.policy,
+        policy_file=args.policy_file,
         overlap=args.overlap,
         presence_threshold=args.presence_threshold,
+        fill=args.fill,
         flip_average=args.flip_average,
+        steps=getattr(args, "steps", None),
     )
 
 
@@ -95,105 +89,60 @@ def _segment_file(args, segmenter) -> None:
             f"{args.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but {args.rgb} is "
             f"{rgb.shape[1]}x{rgb.shape[0]}; register depth to the colour image first"
         )
-    result = segmenter.segment(
-        rgb, depth, _camera(args), steps=args.steps, fill=args.fill, source=str(args.depth)
-    )
+    result = segmenter.segment(rgb, depth, _camera(args), source=str(args.depth))
     result.save(args.output, rgb)
     print(f"{args.output}: {' > '.join(result.order)}")
 
 
 def cmd_segment(args) -> int:
-    from rlseg_core.combine.mdp import observe
-    from rlseg_core.combine.plan import chosen_fill
-    from rlseg_core.combine.play import play_policy
-    from rlseg_core.inference import Segmenter
-    from rlseg_core.io.label_images import check_overwritable, write_label_png
-    from rlseg_core.metrics import region_confusion, scores
-    from rlseg_core.regions.features import make_extractor
+    from rlseg_core.pipeline import Segmenter, prepare_run, segment_dataset
 
     single = _check_outputs(args)
-    registry = open_registry(args)
-    extractor = make_extractor(registry)
-    plan = _plan(args, registry, extractor)
+    run = prepare_run(run_options(args), open_registry(args))
     if single:
-        _segment_file(args, Segmenter.from_plan(registry, extractor, plan, args.flip_average))
+        _segment_file(args, Segmenter(run))
         return 0
-    dataset = open_selection(args, registry, args.split, args.scene_filter, whole_if_unsplit=True)
-    outputs = [Path(args.output) / f"{frame_id}.png" for frame_id in dataset.ids]
-    check_overwritable(outputs)
-    cache = open_cache(args, registry)
-    features = cache.load_all(dataset, jobs=args.jobs)
-    labelled = [f for f in features if f.label_hist is not None]
-    warn_in_sample(plan.models_dir, labelled, plan.policy)
-    mirrors = mirror_features(args, cache, dataset) or [None] * len(features)
-    n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
-    conf = np.zeros((n + 1, n + 1), np.int64)
-    for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
-        out = outputs[k]
-        obs = observe(f, {name: plan.models[name] for name in plan.played.names}, mirrors[k])
-        episode, order = play_policy(
-            obs, plan.policy, plan.played, plan.allowed, args.steps, fill=fill
-        )
-        write_label_png(out, episode.canvas.pixels(), dataset[k].rgb, registry.class_names)
-        tqdm.write(f"{out}: {' > '.join(plan.played.background + order)}")
-        if f.label_hist is not None:
-            conf += region_confusion(f.label_hist, episode.canvas.label, n)
-    if conf.sum():
-        ids = plan.scored_class_ids(registry)
+    dataset = open_selection(
+        args, run.registry, args.split, args.scene_filter, whole_if_unsplit=True
+    )
+    measured = segment_dataset(run, dataset, args.output, run.cache(args.cache), jobs=args.jobs)
+    if measured is not None and measured.confusion.sum():
         print(
-            f"{len(features)} frames against their labels, {len(ids)} classes (percent): "
-            + _score_line(scores(conf, ids))
+            f"{measured.frames} frames against their labels, {len(measured.class_ids)} classes "
+            "(percent): " + _score_line(measured.as_dict())
         )
     return 0
 
 
 def cmd_evaluate(args) -> int:
+    from rlseg_core.pipeline import evaluate, prepare_run
 
-    from rlseg_core.combine.plan import chosen_fill
-    from rlseg_core.combine.play import play_policy
-    from rlseg_core.experiments.scenes import observe_frames
-    from rlseg_core.metrics import region_confusion, scores
-
-    registry = open_registry(args)
-    cache = open_cache(args, registry)
-    plan = _plan(args, registry, cache.extractor)
-    scenario, policy = plan.scenario, plan.policy
-    dataset = open_selection(args, registry, args.split, args.scene_filter, labels_for="scoring")
-    frames = cache.load_all(dataset, jobs=args.jobs)
-    in_sample = warn_in_sample(plan.models_dir, frames, policy)
-    mirrors = mirror_features(args, cache, dataset)
-    observations = observe_frames(frames, plan.models, jobs=args.jobs, mirrors=mirrors)
-    n, fill = len(registry.class_names), chosen_fill(args.fill, plan.complete)
-    conf = np.zeros((n + 1, n + 1), np.int64)
-    for obs in observations:
-        if obs.features.label_hist is None:
-            raise RlsegError(f"frame {obs.features.frame_id} has no labels to evaluate against")
-        episode, _ = play_policy(obs, policy, plan.played, plan.allowed, fill=fill)
-        conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
-    ids = plan.scored_class_ids(registry)
-    measured = scores(conf, ids)
-    per_class = {registry.class_names[c - 1]: v for c, v in measured["per_class_iou"].items()}
+    run = prepare_run(run_options(args), open_registry(args))
+    dataset = open_selection(
+        args, run.registry, args.split, args.scene_filter, labels_for="scoring"
+    )
+    measured = evaluate(run, dataset, run.cache(args.cache), jobs=args.jobs)
     result = {
         "split": args.split,
-        "frames": len(observations),
-        "policy": policy.name,
-        "fill": fill,
-        "overlap": plan.played.overlap,
-        "presence_threshold": plan.played.presence_threshold,
-        "flip_average": args.flip_average,
-        "categories": scenario.names,
-        "in_sample_frames": in_sample,
-        **measured,
-        "per_class_iou": per_class,
+        "frames": measured.frames,
+        "policy": run.policy.name,
+        "fill": run.fill(),
+        "overlap": run.played.overlap,
+        "presence_threshold": run.played.presence_threshold,
+        "flip_average": run.options.flip_average,
+        "categories": run.scenario.names,
+        **measured.as_dict(),
     }
     if args.confusion:
         from rlseg_core.experiments.figures import plot_confusion
 
-        plot_confusion(args.confusion, conf, ids, registry.class_names)
+        plot_confusion(
+            args.confusion, measured.confusion, measured.class_ids, run.registry.class_names
+        )
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    _print_scores(result, len(ids))
+    _print_scores(result, len(measured.class_ids))
     _say_other_scenes(args.scene, args.scene_filter, dataset)
     return 0
 

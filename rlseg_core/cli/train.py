@@ -16,7 +16,6 @@ from rlseg_core.cli.common import (
     open_registry,
     open_selection,
     positive_int,
-    warn_in_sample,
 )
 from rlseg_core.errors import RlsegError
 from rlseg_core.metrics import format_percent
@@ -27,7 +26,7 @@ SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
 
 def cmd_train(args) -> int:
     from rlseg_core.config.registry import asks_for_every
-    from rlseg_core.io.model_store import check_models_destination
+    from rlseg_core.segmenter.model_store import check_models_destination
     from rlseg_core.segmenter.training import (
         make_segmenter,
         train_categories,
@@ -81,7 +80,8 @@ def _in_percent(row: dict) -> dict:
 
 
 def cmd_eval_binary(args) -> int:
-    from rlseg_core.io.pack import models_folder
+    from rlseg_core.pipeline.dataset import warn_in_sample
+    from rlseg_core.segmenter.pack import models_folder
     from rlseg_core.segmenter.training import (
         evaluate_binary,
         load_models,
@@ -120,8 +120,9 @@ def cmd_train_policy(args) -> int:
     from rlseg_core.combine.policy import make_policy, save_policy
     from rlseg_core.combine.scenario import scenario_for
     from rlseg_core.experiments.figures import plot_policy_weights
-    from rlseg_core.experiments.scenes import cross_validate, observe_frames
-    from rlseg_core.io.pack import models_folder
+    from rlseg_core.experiments.scenes import cross_validate
+    from rlseg_core.pipeline.run import observe_frames
+    from rlseg_core.segmenter.pack import models_folder
     from rlseg_core.segmenter.training import load_models
 
     registry = open_registry(args)

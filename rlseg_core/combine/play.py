@@ -1,9 +1,6 @@
-"""Playing a policy on one frame: lay the background, then the objects in the policy's order,
-and return the label map after each step."""
+"""Playing a policy on one frame: lay the background, then the objects in the policy's order."""
 
 from __future__ import annotations
-
-import numpy as np
 
 from rlseg_core.combine.mdp import Episode, Observation
 from rlseg_core.combine.policy import Policy
@@ -41,26 +38,3 @@ def play_policy(
     if fill:
         episode.fill_leftovers()
     return episode, [scenario.actions[a] for a in order]
-
-
-def segment_observation(
-    obs: Observation,
-    policy: Policy,
-    scenario: Scenario,
-    allowed=None,
-    steps: int | None = None,
-    fill: bool = False,
-) -> tuple[np.ndarray, list[str], list[np.ndarray]]:
-    """Label map (H, W) after laying the background and the policy's first ``steps`` objects
-    (and, with ``fill``, giving the leftover regions their most probable laid category).
-
-    Returns the map, the objects in the order laid, and the map after each step (before the
-    fill).
-    """
-    maps: list[np.ndarray] = []
-
-    def keep_map(episode: Episode) -> None:
-        maps.append(episode.canvas.pixels())
-
-    episode, order = play_policy(obs, policy, scenario, allowed, steps, keep_map, fill)
-    return episode.canvas.pixels(), order, maps

@@ -522,15 +522,16 @@ class Registry:
     ) -> list[str]:
         """The categories a run works on, from the options a user gives.
 
-        ``labels`` (a label subset; ``"all"``: every category, or every trained one), else
-        ``scene`` (the background and the scene's objects), else every ``trained`` category.
-        With ``trained`` (the categories that have a model), ``"all"`` keeps only those. Every
-        trained category comes in the registry's order, as with ``"all"`` (trained names the
-        registry does not know last, for the error that loading them gives).
+        ``labels`` (a label subset; ``"all"``: every category, or with ``trained`` every
+        trained one), else ``scene`` (the background and the scene's objects), else every
+        ``trained`` category (the categories that have a model). Every trained category comes
+        in the registry's order (trained names the registry does not know last, for the error
+        that loading them gives), with ``"all"`` as without labels.
         """
-        if asks_for_every(labels):
-            return [n for n in self.categories if trained is None or n in set(trained)]
-        if labels is not None:
+        every = asks_for_every(labels)
+        if every and trained is None:
+            return list(self.categories)
+        if labels is not None and not every:
             return self.select(labels)
         if scene is not None:
             return self.background + self.scene_objects(scene)

@@ -1,5 +1,5 @@
 """Building a model pack from a dataset: every trainable category trained on the train split,
-and a policy per scene learned on the same frames (see :mod:`rlseg_core.io.pack`).
+and a policy per scene learned on the same frames (see :mod:`rlseg_core.segmenter.pack`).
 
 Train frames carry no scene type in NYUv2, so each scene's policy is learned on every train
 frame with that scene's objects as its actions, each frame as models trained on the other
@@ -24,11 +24,11 @@ from rlseg_core.experiments.cross_fit import (
 )
 from rlseg_core.experiments.report import shown_path
 from rlseg_core.io.atomic import write_json
-from rlseg_core.io.cache import FeatureCache
-from rlseg_core.io.model_store import check_models_destination
-from rlseg_core.io.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.examples import presence_matrix
+from rlseg_core.segmenter.model_store import check_models_destination
+from rlseg_core.segmenter.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
 from rlseg_core.segmenter.training import (
     train_categories,
     trainable_categories,

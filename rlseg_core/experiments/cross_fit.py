@@ -15,7 +15,7 @@ import numpy as np
 
 from rlseg_core.combine.mdp import Observation
 from rlseg_core.errors import ParameterError
-from rlseg_core.experiments.scenes import observe_frames
+from rlseg_core.pipeline.run import observe_frames
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.segmenter.training import load_models, train_categories, trainable_categories
 

@@ -33,13 +33,14 @@ from rlseg_core.experiments.cross_fit import (
 )
 from rlseg_core.experiments.paper import CONTROL_OBJECTS, CONTROL_PAIRS
 from rlseg_core.experiments.report import shown_path, write_report
-from rlseg_core.experiments.scenes import cross_validate, observe_frames
+from rlseg_core.experiments.scenes import cross_validate
 from rlseg_core.io.atomic import foreign_entries, write_json
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import Dataset
-from rlseg_core.io.pack import installed_pack_path
 from rlseg_core.metrics import class_iou, summed_confusion
+from rlseg_core.pipeline.run import observe_frames
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.pack import installed_pack_path
 from rlseg_core.segmenter.training import (
     load_models,
     make_segmenter,

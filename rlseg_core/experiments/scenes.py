@@ -1,4 +1,4 @@
-"""Scene experiments: observations of a scene's frames, policy cross-validation, Jaccard tables."""
+"""Scene experiments: policy cross-validation over a scene's observations."""
 
 from __future__ import annotations
 
@@ -6,36 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rlseg_core.combine.mdp import Observation, observe
+from rlseg_core.combine.mdp import Observation
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.errors import ParameterError
-from rlseg_core.parallel import parallel_map
-from rlseg_core.regions.features import FrameFeatures, with_mirrors
-
-
-class _Observe:
-    """Picklable job: the observation of a frame (and its mirror, or None) under the models."""
-
-    def __init__(self, models):
-        self.models = models
-
-    def __call__(self, pair: tuple[FrameFeatures, FrameFeatures | None]) -> Observation:
-        return observe(pair[0], self.models, pair[1])
-
-
-def observe_frames(
-    frames: Sequence[FrameFeatures],
-    models: dict,
-    jobs: int = 1,
-    progress: bool = True,
-    mirrors: Sequence[FrameFeatures] | None = None,
-) -> list[Observation]:
-    """Run every model on every frame (in parallel through joblib); with ``mirrors`` (the
-    features of each frame's left-right mirror, in the same order), flip-averaged (see
-    :func:`~rlseg_core.combine.mdp.observe`)."""
-    pairs = with_mirrors(frames, mirrors)
-    return parallel_map(_Observe(models), pairs, jobs=jobs, desc="segmenting", progress=progress)
 
 
 def folds_of(n: int, folds: int, seed: int) -> list[np.ndarray]:

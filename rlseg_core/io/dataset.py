@@ -84,6 +84,11 @@ class Dataset:
         """Frame ids, in order."""
         return [r.frame_id for r in self.records]
 
+    def input_rgb(self, i: int) -> np.ndarray:
+        """The colour image of frame ``i`` at the size it was read at (a reader that resizes
+        frames to the working width returns the original here)."""
+        return self[i].rgb
+
     def frame(self, frame_id: str) -> RGBDFrame:
         """Load the frame with id ``frame_id``."""
         for record in self.records:

@@ -4,7 +4,7 @@ Each hook of :mod:`rlseg_core.plugin.spec` registers objects of one of these sha
 :class:`typing.Protocol` classes: a plugin need not inherit from them (the built-in dataset and
 policy base classes, :class:`rlseg_core.io.dataset.Dataset` and
 :class:`rlseg_core.combine.policy.Policy`, do the bookkeeping for you), and
-:mod:`rlseg_core.plugin.contract` checks a plugin against them on real data.
+:mod:`rlseg_core.testing` checks a plugin against them on real data.
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ class CategorySegmenter(Protocol):
     computes from each training frame's features and the function ``rows(frame) -> (R, D)``
     computing them; training computes rows that several categories name alike once per frame
     and hands them to the models as the frames' ``design_rows[name]``
-    (:class:`~rlseg_core.io.frame_store.StoredFrame`). Optionally, ``segment`` takes
+    (:class:`~rlseg_core.regions.frame_store.StoredFrame`). Optionally, ``segment`` takes
     ``mirror=``, the features of the frame's left-right mirror, and averages its unary with
     the mirror's (flip averaging); a segmenter without it refuses a run that asks for that.
     """

@@ -26,8 +26,6 @@ from rlseg_core.config.parameters import (
 )
 from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
-from rlseg_core.io.frame_store import release_pages
-from rlseg_core.io.model_store import load_ensembles, read_manifest, save_model_folder
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.regions.context import (
     check_context,
@@ -36,6 +34,7 @@ from rlseg_core.regions.context import (
     design_matrix,
 )
 from rlseg_core.regions.features import FrameFeatures
+from rlseg_core.regions.frame_store import release_pages
 from rlseg_core.regions.reductions import components, from_mirror
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.examples import (
@@ -50,6 +49,7 @@ from rlseg_core.segmenter.manifest_fields import (
     finite_numbers,
     unit_number,
 )
+from rlseg_core.segmenter.model_store import load_ensembles, read_manifest, save_model_folder
 from rlseg_core.segmenter.presence import (
     component_features,
     component_targets,

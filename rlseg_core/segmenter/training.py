@@ -13,15 +13,19 @@ import numpy as np
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import MissingModelError, ModelError, ParameterError, RlsegError
-from rlseg_core.io.cache import FeatureCache
-from rlseg_core.io.frame_store import FrameStore
-from rlseg_core.io.model_store import category_folder, check_models_destination, read_manifest
-from rlseg_core.io.pack import read_pack
 from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.parallel import parallel_map
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import FrameFeatures, with_mirrors
+from rlseg_core.regions.frame_store import FrameStore
 from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
+from rlseg_core.segmenter.model_store import (
+    category_folder,
+    check_models_destination,
+    read_manifest,
+)
+from rlseg_core.segmenter.pack import read_pack
 
 
 def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:

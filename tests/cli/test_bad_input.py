@@ -14,9 +14,9 @@ from helpers import copy_sample, frame_args
 
 from rlseg_core.cli import main
 from rlseg_core.errors import FrameError
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import read_depth, read_rgb
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 
 

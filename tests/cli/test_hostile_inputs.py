@@ -24,14 +24,14 @@ from rlseg_core.cli import main
 from rlseg_core.combine.policy import load_policy
 from rlseg_core.config.registry import default_registry_path, load_config
 from rlseg_core.errors import CacheError, FrameError, ModelError, RegistryError, printable
-from rlseg_core.io import frame_store
-from rlseg_core.io.cache import FeatureCache
 from rlseg_core.io.frame import read_depth, read_rgb
 from rlseg_core.io.label_images import is_label_map_png
-from rlseg_core.io.model_store import sha256
-from rlseg_core.io.pack import installed_pack_path
+from rlseg_core.regions import frame_store
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
+from rlseg_core.segmenter.model_store import sha256
+from rlseg_core.segmenter.pack import installed_pack_path
 from rlseg_core.segmenter.trees import TreeEnsemble, native_walk
 
 PACK = installed_pack_path()
@@ -430,7 +430,7 @@ def test_stores_left_by_killed_runs_are_removed(tmp_path):
 def test_segment_on_damaged_files_ends_with_a_map_or_one_error(
     models, frame_files, tmp_path, which
 ):
-    from test_fuzz_files import damaged
+    from helpers import damaged
 
     rgb, depth = frame_files
     target = {"unary": models / "chair" / "unary.npz", "rgb": rgb, "depth": depth}[which]

@@ -155,7 +155,7 @@ def test_size_ratio_compares_each_overlap_with_its_own_segment():
 
 def test_only_a_run_without_a_subset_or_scene_makes_a_complete_map():
     from rlseg_core import Segmenter
-    from rlseg_core.io.pack import PACK_FILE, installed_pack_path
+    from rlseg_core.segmenter.pack import PACK_FILE, installed_pack_path
 
     if not (installed_pack_path() / PACK_FILE).is_file():
         pytest.skip("no pack installed")

@@ -18,8 +18,9 @@ from rlseg_core.combine.policy import (
 )
 from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
-from rlseg_core.experiments.scenes import cross_validate, observe_frames
+from rlseg_core.experiments.scenes import cross_validate
 from rlseg_core.metrics import frequency_weighted_jaccard
+from rlseg_core.pipeline.run import observe_frames
 from rlseg_core.segmenter.training import load_models
 
 

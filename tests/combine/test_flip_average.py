@@ -136,7 +136,8 @@ def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
 ):
     from rlseg_core.combine.policy import load_policy
     from rlseg_core.combine.scenario import scenario_for
-    from rlseg_core.experiments.scenes import cross_validate, observe_frames
+    from rlseg_core.experiments.scenes import cross_validate
+    from rlseg_core.pipeline.run import observe_frames
 
     actions = ["sofa", "table", "chair", "pillow"]
     argv = ["train-policy", str(sample_path), "--models", str(scene_models)]

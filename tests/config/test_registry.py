@@ -87,7 +87,8 @@ def test_label_subset_unknown_name(registry):
 def test_every_trained_category_comes_in_the_registry_order(registry):
     trained = ["sofa", "floor", "mug", "wall"]  # as a models folder lists them, and one unknown
     assert registry.choose(trained=trained) == ["wall", "floor", "sofa", "mug"]
-    assert registry.choose(labels="all", trained=trained) == ["wall", "floor", "sofa"]
+    # "all" lays what no labels lays: the unknown one too, for loading it to refuse it
+    assert registry.choose(labels="all", trained=trained) == ["wall", "floor", "sofa", "mug"]
 
 
 def test_minimal_registry_loads(tmp_path):

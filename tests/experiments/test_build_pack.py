@@ -6,12 +6,12 @@ import json
 import pytest
 
 from rlseg_core.cli import main
-from rlseg_core.combine.plan import plan_run
 from rlseg_core.config.registry import Registry
 from rlseg_core.experiments.build_pack import build_pack
-from rlseg_core.io.cache import FeatureCache
-from rlseg_core.io.pack import read_pack
+from rlseg_core.pipeline import RunOptions, prepare_run
+from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.pack import read_pack
 
 pytestmark = pytest.mark.slow  # trains six categories on the sample
 
@@ -53,10 +53,9 @@ def test_a_scene_plays_the_packs_learned_policy_and_labels_the_frequency_order(
 ):
     out, manifest = pack
     registry = Registry(small_registry)
-    extractor = make_extractor(registry)
-    scene = plan_run(registry, extractor, out, scene="bedroom")
+    scene = prepare_run(RunOptions(out, scene="bedroom"), registry)
     assert scene.policy.name == "lspi" and scene.played.actions == ["bed", "pillow", "chair"]
-    subset = plan_run(registry, extractor, out, labels="chair,wall,pillow,bed")
+    subset = prepare_run(RunOptions(out, labels="chair,wall,pillow,bed"), registry)
     frames = {n: manifest["categories"][n]["frames_with_class"] for n in ("chair", "pillow", "bed")}
     expected = sorted(frames, key=lambda n: -frames[n])
     assert subset.policy.name == "fixed"
@@ -66,25 +65,25 @@ def test_a_scene_plays_the_packs_learned_policy_and_labels_the_frequency_order(
 def test_a_scenes_policy_file_is_read_once_and_only_when_it_is_asked_for(
     pack, small_registry, monkeypatch
 ):
-    from rlseg_core.combine import plan, policy
+    from rlseg_core.combine import policy
+    from rlseg_core.pipeline import run
 
     out, _ = pack
     registry = Registry(small_registry)
-    extractor = make_extractor(registry)
     reads, original = [], policy.load_policy
 
     def counted(path, *args, **kwargs):
         reads.append(path)
         return original(path, *args, **kwargs)
 
-    monkeypatch.setattr(plan, "load_policy", counted)
+    monkeypatch.setattr(run, "load_policy", counted)
     monkeypatch.setattr(policy, "load_policy", counted)
-    assert plan_run(registry, extractor, out, scene="bedroom", policy="lspi").policy.name == "lspi"
+    chosen = prepare_run(RunOptions(out, scene="bedroom", policy="lspi"), registry)
+    assert chosen.policy.name == "lspi"
     assert reads == [out / "policies" / "bedroom.json"]
     reads.clear()
-    assert (
-        plan_run(registry, extractor, out, scene="bedroom", policy="fixed").policy.name == "fixed"
-    )
+    chosen = prepare_run(RunOptions(out, scene="bedroom", policy="fixed"), registry)
+    assert chosen.policy.name == "fixed"
     assert reads == []
 
 

@@ -158,7 +158,7 @@ def test_cross_fitted_policies_learn_from_frames_the_models_of_other_folds_obser
 
 def test_reproduction_never_retrains_the_installed_pack(tmp_path, registry, sample, cache):
     from rlseg_core.errors import ModelError
-    from rlseg_core.io.pack import installed_pack_path
+    from rlseg_core.segmenter.pack import installed_pack_path
 
     pack = installed_pack_path()
     before = {p: p.stat().st_mtime_ns for p in pack.rglob("*")}

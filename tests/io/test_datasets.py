@@ -7,10 +7,11 @@ import cv2
 import numpy as np
 import pytest
 from helpers import copy_sample, write_official_mat
+from PIL import Image
 from rlseg_plugins.datasets import NYUFolder, NYUMat
 from scipy.io import savemat
 
-from rlseg_core import Segmenter
+from rlseg_core import Segmenter, segment_dataset
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import Intrinsics, RGBDFrame, read_depth, read_rgb
@@ -368,6 +369,24 @@ def test_camera_folder_problems_and_segmentation(
         "frame0_legend.json",
         "frame1_legend.json",
     ]
+    # the maps come back at the camera's 640x480, as the single-frame API returns them
+    seg = Segmenter.load(models, registry=light_registry_path)
+    camera = Intrinsics.from_json(root / "intrinsics.json")
+    via_api = tmp_path / "api_maps"
+    segment_dataset(
+        seg.run, open_dataset(root, seg.registry.host), via_api, seg.run.cache(tmp_path / "cache")
+    )
+    for i, depth in enumerate(
+        [
+            cv2.imread(str(root / "depth" / "frame0.png"), cv2.IMREAD_UNCHANGED),
+            np.load(root / "depth" / "frame1.npy"),
+        ]
+    ):
+        rgb = cv2.cvtColor(cv2.imread(str(root / "color" / f"frame{i}.png")), cv2.COLOR_BGR2RGB)
+        written = np.asarray(Image.open(out / f"frame{i}.png"))
+        assert written.shape == (480, 640)
+        assert np.array_equal(written, seg.segment(rgb, depth, camera).label)
+        assert np.array_equal(written, np.asarray(Image.open(via_api / f"frame{i}.png")))
 
 
 def test_an_empty_selection_says_what_the_dataset_holds(sample_path, tmp_path, capsys):

@@ -10,9 +10,9 @@ from rlseg_core import Registry, Segmenter
 from rlseg_core.cli import main
 from rlseg_core.config.registry import default_registry_path
 from rlseg_core.errors import MissingModelError, ModelError
-from rlseg_core.io.model_store import category_folder
-from rlseg_core.io.pack import PACK_FILE, installed_pack_path, read_pack
 from rlseg_core.regions.features import make_extractor
+from rlseg_core.segmenter.model_store import category_folder
+from rlseg_core.segmenter.pack import PACK_FILE, installed_pack_path, read_pack
 from rlseg_core.segmenter.training import is_current, keys_fingerprint, make_segmenter
 
 installed = pytest.mark.skipif(
@@ -131,14 +131,14 @@ def test_models_alone_lists_the_installed_pack(capsys):
 @installed
 def test_api_loads_the_pack_and_its_scene_policy(sample):
     seg = Segmenter.load(scene="bedroom")
-    assert seg.policy.name == "lspi" and len(seg.models) == 12
+    assert seg.run.policy.name == "lspi" and len(seg.run.models) == 12
     frame = sample.frame("0060")
     result = seg.segment(frame.rgb, frame.depth)
     assert result.label.shape == frame.depth.shape and len(result.order) == 12
     # naming the learned policy plays the same file; naming another plays that one
     named = Segmenter.load(scene="bedroom", policy="lspi")
     assert named.segment(frame.rgb, frame.depth).order == result.order
-    assert Segmenter.load(scene="bedroom", policy="fixed").policy.name == "fixed"
+    assert Segmenter.load(scene="bedroom", policy="fixed").run.policy.name == "fixed"
 
 
 @installed
@@ -197,7 +197,7 @@ def test_tampered_pack_manifest_is_refused(tmp_path, change, message):
 
 
 def test_no_models_and_no_pack_is_one_clear_error(monkeypatch, tmp_path, capsys):
-    import rlseg_core.io.pack as pack
+    import rlseg_core.segmenter.pack as pack
 
     monkeypatch.setattr(pack, "installed_pack_path", lambda: tmp_path / "none")
     assert main(["models", "list"]) == 2

@@ -10,7 +10,7 @@ import pytest
 from helpers import write_official_mat
 
 from rlseg_core.config.registry import Registry
-from rlseg_core.plugin.contract import (
+from rlseg_core.testing import (
     ContractError,
     Frames,
     check_feature_block,
@@ -82,7 +82,7 @@ def test_example_policy_lays_the_largest_mask_first(shape_plugin, registry):
     registry = Registry(extra_plugins=[shape_plugin])
     from rlseg_core.combine.policy import make_policy
     from rlseg_core.combine.scenario import Scenario
-    from rlseg_core.plugin.contract import _observations
+    from rlseg_core.testing import _observations
 
     frames = Frames.sample(registry)
     scenario = Scenario(["wall"], ["bed", "pillow", "chair"])

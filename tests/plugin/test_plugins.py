@@ -9,7 +9,7 @@ import pytest
 from helpers import install_plugin, registry_file
 
 from rlseg_core.combine.mdp import observe
-from rlseg_core.combine.play import segment_observation
+from rlseg_core.combine.play import play_policy
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
@@ -98,12 +98,12 @@ def test_third_party_category_is_trained_and_segmented(tmp_path, train_features,
     assert pooled_jaccard(with_board, masks, 30) > 0.2
     scenario = scenario_for(registry, registry.choose(labels="wall,whiteboard"))
     wall = load_segmenter(registry, models, "wall", cache.extractor)
-    label, order, _ = segment_observation(
+    episode, order = play_policy(
         observe(with_board[0], {"wall": wall, "whiteboard": model}),
         make_policy(registry, "fixed", scenario),
         scenario,
     )
-    assert order == ["whiteboard"] and (label == 30).any()
+    assert order == ["whiteboard"] and (episode.canvas.pixels() == 30).any()
 
 
 def test_duplicate_category_names_both_plugins():

@@ -8,12 +8,12 @@ import pytest
 from helpers import PAPER_EXAMPLES, region_examples
 
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
-from rlseg_core.io.model_store import load_ensembles, read_manifest
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence, example_pairs
+from rlseg_core.segmenter.model_store import load_ensembles, read_manifest
 from rlseg_core.segmenter.training import (
     evaluate_binary,
     load_segmenter,
@@ -124,7 +124,7 @@ def test_missing_model_folder(tmp_path, light_registry, cache):
 def test_models_are_not_written_into_a_folder_holding_other_things(
     tmp_path, light_registry, cache, train_features
 ):
-    from rlseg_core.io.model_store import check_models_destination
+    from rlseg_core.segmenter.model_store import check_models_destination
 
     (tmp_path / "src").mkdir()
     (tmp_path / "src" / "notes.txt").write_text("mine")

@@ -8,18 +8,12 @@ the models' working width and the label map is returned at the input's size.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from rlseg_core.combine.canvas import DEFAULT_OVERLAP
-from rlseg_core.combine.mdp import observe
-from rlseg_core.combine.plan import chosen_fill, plan_run
-from rlseg_core.combine.play import segment_observation
-from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario
 from rlseg_core.config.parameters import checked_parameters, flag, integer, optional
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import FrameError, ParameterError
@@ -32,7 +26,8 @@ from rlseg_core.io.frame import (
     rgb_dtype_hint,
     to_working_width,
 )
-from rlseg_core.regions.features import FeatureExtractor, make_extractor
+from rlseg_core.pipeline.options import RunOptions
+from rlseg_core.pipeline.run import Run, prepare_run
 
 #: What :meth:`Segmenter.segment`'s ``steps`` and ``fill`` accept (None: the default).
 _SEGMENT_OPTIONS = {"steps": (None, optional(integer(0))), "fill": (None, optional(flag()))}
@@ -84,112 +79,65 @@ class Segmentation:
 class Segmenter:
     """Trained category segmenters and a combination policy, ready for frame after frame.
 
-    Use :meth:`load` to build one. ``complete`` says whether it lays every trained category
-    (loaded without labels and scene, or with ``labels="all"``); its maps are then filled by
-    default (see :meth:`segment`). With ``flip_average``, each frame is also segmented as its
-    left-right mirror and every unary averaged with the mirror's (twice the feature work).
+    Use :meth:`load` to build one, or pass a :class:`~rlseg_core.pipeline.run.Run`. A run
+    laying every trained category (no labels and no scene, or ``labels="all"``) fills its maps
+    by default (see :meth:`segment`). With ``flip_average``, each frame is also segmented as
+    its left-right mirror and every unary averaged with the mirror's (twice the feature work).
     """
 
-    def __init__(
-        self,
-        registry: Registry,
-        extractor: FeatureExtractor,
-        models: dict,
-        policy,
-        allowed,
-        scenario: Scenario,
-        complete: bool = False,
-        flip_average: bool = False,
-    ):
+    def __init__(self, run: Run):
+        policy = run.policy
         if policy.needs_ground_truth:
             raise ParameterError(
                 f"policy '{policy.name}' needs each frame's ground-truth labels, which the frames "
                 "a Segmenter segments do not carry; play it on a labelled dataset instead: "
                 f"rlseg evaluate DATA --policy {policy.name} (or rlseg segment DATA -o DIR)"
             )
-        self.registry, self.extractor, self.models = registry, extractor, models
-        self.policy, self.allowed, self.scenario = policy, allowed, scenario
-        self.complete, self.flip_average = complete, bool(flip_average)
+        self.run = run
 
     @classmethod
     def load(
         cls,
         models: str | Path | None = None,
-        labels: str | Sequence[str] | None = None,
-        scene: str | None = None,
-        policy: str | None = None,
-        policy_file: str | Path | None = None,
         registry: Registry | str | Path | None = None,
-        overlap: str = DEFAULT_OVERLAP,
-        presence_threshold: float = DEFAULT_PRESENCE_THRESHOLD,
-        flip_average: bool = False,
+        **options,
     ) -> Segmenter:
-        """Load the categories of a label subset (``labels``), of a scene (``scene``), or every
-        trained one, and a policy by name or from a policy file.
+        """Load the categories of a label subset, of a scene, or every trained one, and a
+        policy by name or from a policy file.
 
         Parameters
         ----------
         models : path-like, optional
             Models folder (one subfolder per category, from ``rlseg train``); default: the
             NYUv2 pack installed with rlseg.
-        labels : str or list of str, optional
-            Categories to segment, e.g. ``"wall,floor,chair"``; excludes ``scene``.
-        scene : str, optional
-            Segment the background and this scene's objects.
-        policy : str, optional
-            A registered policy that needs neither training nor ground truth (``oracle`` and
-            ``optimal`` read each frame's labels: play them with ``rlseg evaluate``).
-        policy_file : path-like, optional
-            A policy learned by ``rlseg train-policy``. Without either, the models folder's
-            policy for ``scene`` (``policies/<scene>.json``, as in the pack) or else ``fixed``
-            (see :mod:`rlseg_core.combine.plan`).
         registry : Registry or path, optional
             Default: ``$RLSEG_REGISTRY`` or the built-in registry.
-        overlap : {"probability", "margin", "posterior", "size_ratio"}
-            Who gets a region two laid masks cover: the category with the larger unary
-            probability there, the larger probability shifted by each category's learned
-            decision threshold, the larger expected share of the region's pixels (the model's
-            ``posterior``; default), or the paper's segment-size-ratio rule.
-        presence_threshold : float
-            In ``[0, 1)``: a mask's connected components whose presence ``P(B | CC)`` (the
-            category's presence classifier) is below it are not laid.
-        flip_average : bool
-            Also segment each frame's left-right mirror and average every category's unary
-            with the mirror's before its CRF (by validation on the train frames, a better
-            40-class map: see README, Measured choices), at twice the feature work.
+        **options
+            The other fields of :class:`~rlseg_core.pipeline.options.RunOptions`: ``labels``
+            (e.g. ``"wall,floor,chair"``) or ``scene``, ``policy`` or ``policy_file``,
+            ``overlap``, ``presence_threshold``, ``fill``, ``flip_average``, ``steps``.
         """
-        if not isinstance(registry, Registry):
-            registry = Registry(registry)
-        extractor = make_extractor(registry)
-        plan = plan_run(
-            registry,
-            extractor,
-            models,
-            labels,
-            scene,
-            policy,
-            policy_file,
-            overlap=overlap,
-            presence_threshold=presence_threshold,
-            flip_average=flip_average,
-        )
-        return cls.from_plan(registry, extractor, plan, flip_average)
+        try:
+            chosen = RunOptions(models=models, **options)
+        except TypeError:
+            known = [f.name for f in fields(RunOptions) if f.name != "models"]
+            unknown = sorted(set(options) - set(known))
+            raise ParameterError(
+                f"Segmenter.load: unknown option '{unknown[0]}'; known: models, registry, "
+                + ", ".join(known),
+                parameter=unknown[0],
+            ) from None
+        return cls(prepare_run(chosen, registry))
 
-    @classmethod
-    def from_plan(
-        cls, registry: Registry, extractor: FeatureExtractor, plan, flip_average: bool = False
-    ) -> Segmenter:
-        """A segmenter of a resolved :class:`~rlseg_core.combine.plan.RunPlan`."""
-        return cls(
-            registry,
-            extractor,
-            plan.models,
-            plan.policy,
-            plan.allowed,
-            plan.played,
-            plan.complete,
-            flip_average,
-        )
+    @property
+    def registry(self) -> Registry:
+        """The registry of the run's label space."""
+        return self.run.registry
+
+    @property
+    def complete(self) -> bool:
+        """Whether it lays every trained category (its maps are then filled by default)."""
+        return self.run.complete
 
     def segment(
         self,
@@ -239,12 +187,13 @@ class Segmenter:
         h, w = depth.shape
         rgb, depth, k, scale = to_working_width(rgb, depth, _intrinsics(intrinsics, w))
         frame = RGBDFrame(rgb, depth, k, source=source)
-        features = self.extractor.extract(frame)
-        mirror = self.extractor.extract(frame.mirrored()) if self.flip_average else None
-        obs = observe(features, self.models, mirror)
-        label, order, maps = segment_observation(
-            obs, self.policy, self.scenario, self.allowed, steps, chosen_fill(fill, self.complete)
-        )
+        run = self.run
+        features = run.extractor.extract(frame)
+        mirror = run.extractor.extract(frame.mirrored()) if run.options.flip_average else None
+        obs = run.observe(features, mirror)
+        maps: list[np.ndarray] = []
+        episode, order = run.play(obs, steps, fill, lambda e: maps.append(e.canvas.pixels()))
+        label = episode.canvas.pixels()
         back = (
             (lambda a: a)
             if scale == 1.0
@@ -255,9 +204,9 @@ class Segmenter:
         }
         return Segmentation(
             back(label),
-            self.scenario.background + order,
+            run.played.background + order,
             [back(m) for m in maps],
-            list(self.registry.class_names),
+            list(run.registry.class_names),
             probabilities,
         )
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from rlseg_core.config.registry import name_problem
 from rlseg_core.errors import ModelError
 from rlseg_core.io.atomic import foreign_entries, make_temp_dir, read_json, write_json
-from rlseg_core.io.pack import PACK_FILE, POLICY_FOLDER
+from rlseg_core.segmenter.pack import PACK_FILE, POLICY_FOLDER
 from rlseg_core.segmenter.trees import TreeEnsemble
 
 MANIFEST = "manifest.json"

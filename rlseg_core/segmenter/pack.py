@@ -1,6 +1,6 @@
 """Model packs: a models folder that also holds learned policies and a pack manifest.
 
-A pack is a models folder (one subfolder per category, see :mod:`rlseg_core.io.model_store`)
+A pack is a models folder (one subfolder per category, see :mod:`rlseg_core.segmenter.model_store`)
 with ``policies/<scene>.json`` (a learned policy per scene) and ``pack.json``: what the pack
 was trained on (the training frames' fingerprint and content keys, the data's name, the
 feature configuration) and, per category, its class, how many training frames contain it and

@@ -6,7 +6,7 @@ bundled NYUv2 sample (or frames you pass): shapes, types, determinism, JSON-seri
 configuration, and that what is saved loads back to the same outputs. The built-in plugins are
 held to the same checks by rlseg's own tests::
 
-    from rlseg_core.plugin.contract import check_plugin
+    from rlseg_core.testing import check_plugin
     import my_rlseg_plugin
 
     check_plugin(my_rlseg_plugin)  # raises ContractError naming the first broken rule
@@ -32,8 +32,8 @@ from rlseg_core.config.registry import Category, Registry
 from rlseg_core.errors import ModelError, PluginError
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.io.frame import RGBDFrame
-from rlseg_core.io.frame_store import FrameStore
 from rlseg_core.regions.features import FrameFeatures, RegionContext, make_extractor
+from rlseg_core.regions.frame_store import FrameStore
 from rlseg_core.regions.superpixels import Superpixels
 from rlseg_core.segmenter.examples import cooccurrence
 
