@@ -15,12 +15,12 @@ import numpy as np
 from rlseg_core.config.parameters import is_finite_number
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.atomic import read_json
-from rlseg_core.io.bounded import MAX_TEXT_BYTES, read_regular_bytes
+from rlseg_core.io.bounded import MAX_TEXT_BYTES, read_regular_bytes, read_yaml
+from rlseg_core.io.camera import Calibration, read_calibration
 from rlseg_core.io.dataset import Dataset, FrameRecord, nyu_frame_id
 from rlseg_core.io.frame import (
     DEPTH_SUFFIXES,
     NYUV2_INTRINSICS_640,
-    Intrinsics,
     RGBDFrame,
     read_depth,
     read_label,
@@ -59,18 +59,19 @@ def _check_registered(rgb_path: Path, rgb: np.ndarray, images: dict) -> None:
             )
 
 
-def _camera_file(path: Path) -> tuple[Intrinsics, float]:
-    """The colour camera's intrinsics and the depth scale (depth units per metre, default 1000)
-    of a dataset's ``intrinsics.json``, read once."""
-    info = read_json(path, "intrinsics file", FrameError)
-    intrinsics = Intrinsics.from_mapping(info, str(path))
+def _camera_file(path: Path) -> tuple[Calibration, float]:
+    """The colour camera's calibration and the depth scale (depth units per metre, default
+    1000) of a camera folder's ``intrinsics.json`` or ``camera_info.yaml``, read once."""
+    calibration = read_calibration(path)
+    info = read_yaml(path, "camera info file", FrameError) if path.suffix == ".yaml" else None
+    info = info if info is not None else read_json(path, "intrinsics file", FrameError)
     scale = info.get("depth_scale", 1000)
     if not is_finite_number(scale) or scale <= 0:
         raise DatasetError(
             f"{path}: field 'depth_scale' must be a positive number of depth units per metre, "
             f"got {scale!r}"
         )
-    return intrinsics, float(scale)
+    return calibration, float(scale)
 
 
 def _size_problems(paths: dict[str, Path]) -> list[str]:
@@ -155,7 +156,8 @@ class NYUFolder(Dataset):
     def __init__(self, path: str | Path):
         self.root = Path(path)
         self.source = str(self.root)
-        self.intrinsics, self.depth_scale = _camera_file(self.root / "intrinsics.json")
+        calibration, self.depth_scale = _camera_file(self.root / "intrinsics.json")
+        self.intrinsics = calibration.intrinsics
         classes = self.root / "classes40.txt"
         self.class_names = _read_classes(classes) if classes.is_file() else []
         self.records = _read_frame_table(self.root / "frames.csv", "index", _nyu_index)
@@ -368,8 +370,10 @@ class RGBDFolder(Dataset):
     ``rgb/`` (or ``color/``) holds the colour images (``.jpg``/``.png``); ``depth/`` the depth
     registered to them, same file stem (16-bit ``.png``/``.tif`` or integer ``.npy`` in
     ``depth_scale`` units per metre, or float metres in ``.tif``/``.npy``); ``intrinsics.json``
-    the colour camera's ``fx, fy, cx, cy`` in pixels of those images and optionally
-    ``depth_scale`` (default 1000, millimetres). Optionally, ``label/`` holds 8-bit label PNGs of
+    (rlseg's ``fx, fy, cx, cy`` or Open3D's form) or ``camera_info.yaml`` (a ROS
+    ``CameraInfo``) the colour camera's intrinsics (:mod:`rlseg_core.io.camera`; those that
+    record their image size are scaled to each frame) and optionally ``depth_scale`` (default
+    1000, millimetres). Optionally, ``label/`` holds 8-bit label PNGs of
     the same stems (0 unlabelled, else the class id in the registry's label space) and
     ``splits.csv`` (columns ``frame,split,scene``: a colour image's stem, ``train`` or
     ``test``, a scene name or nothing) puts frames in splits, so that ``rlseg train`` learns
@@ -379,14 +383,16 @@ class RGBDFolder(Dataset):
     ``rlseg data info``.
     """
 
-    layout = "a folder with intrinsics.json, depth/ and rgb/ or color/"
+    layout = "a folder with intrinsics.json (or camera_info.yaml), depth/ and rgb/ or color/"
 
     COLOUR = ("rgb", "color")
+    CAMERA_FILES = ("intrinsics.json", "camera_info.yaml")
 
     def __init__(self, path: str | Path):
         self.root = Path(path)
         self.source = str(self.root)
-        self.intrinsics, self.depth_scale = _camera_file(self.root / "intrinsics.json")
+        camera = next(p for p in (self.root / n for n in self.CAMERA_FILES) if p.is_file())
+        self.calibration, self.depth_scale = _camera_file(camera)
         self.class_names = []
         self.colour_dir = next(self.root / d for d in self.COLOUR if (self.root / d).is_dir())
         images = sorted(
@@ -411,7 +417,7 @@ class RGBDFolder(Dataset):
     def can_open(cls, path: Path) -> bool:
         return (
             path.is_dir()
-            and (path / "intrinsics.json").is_file()
+            and any((path / n).is_file() for n in cls.CAMERA_FILES)
             and (path / "depth").is_dir()
             and any((path / d).is_dir() for d in cls.COLOUR)
             and not (path / "frames.csv").is_file()
@@ -451,7 +457,8 @@ class RGBDFolder(Dataset):
         _check_registered(
             rgb_path, rgb, {"depth": (depth_path, depth), "label": (self._label_path(fid), label)}
         )
-        rgb, small, intrinsics, _ = to_working_width(rgb, depth, self.intrinsics)
+        camera = self.calibration.for_frame(depth.shape[1], depth.shape[0])
+        rgb, small, intrinsics, _ = to_working_width(rgb, depth, camera)
         if label is not None and small.shape != label.shape:
             label = cv2.resize(label, small.shape[::-1], interpolation=cv2.INTER_NEAREST)
         return RGBDFrame(rgb, small, intrinsics, label, record.scene, fid, source=str(rgb_path))

@@ -64,18 +64,20 @@ def _check_outputs(args) -> bool:
 
 
 def _camera(args):
-    """Intrinsics of ``--intrinsics`` or ``--fx --fy --cx --cy`` (None: NYUv2's, scaled)."""
+    """The calibration of ``--intrinsics`` or ``--fx --fy --cx --cy`` (None: NYUv2's,
+    scaled)."""
+    from rlseg_core.io.camera import Calibration, read_calibration
     from rlseg_core.io.frame import Intrinsics
 
     given = [args.fx, args.fy, args.cx, args.cy]
     if args.intrinsics and any(v is not None for v in given):
         raise RlsegError("give --intrinsics or --fx --fy --cx --cy, not both")
     if args.intrinsics:
-        return Intrinsics.from_json(args.intrinsics)
+        return read_calibration(args.intrinsics)
     if any(v is not None for v in given):
         if any(v is None for v in given):
             raise RlsegError("give all of --fx --fy --cx --cy (pixels of the colour image)")
-        return Intrinsics(*given)
+        return Calibration(Intrinsics(*given), None, "--fx --fy --cx --cy")
     return None
 
 
@@ -228,7 +230,9 @@ def add_commands(sub, parents) -> None:
     p.add_argument(
         "--intrinsics",
         type=Path,
-        help="JSON file with fx, fy, cx, cy (default: NYUv2's colour camera, scaled to the width)",
+        help="the colour camera's intrinsics: rlseg's JSON (fx, fy, cx, cy, optionally width and "
+        "height), Open3D's PinholeCameraIntrinsic JSON or a ROS CameraInfo YAML (default: "
+        "NYUv2's colour camera, scaled to the width)",
     )
     for name in ("fx", "fy", "cx", "cy"):
         p.add_argument(f"--{name}", type=float, help=f"colour camera {name} in pixels")

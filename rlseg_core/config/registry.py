@@ -7,7 +7,6 @@ the loaded plugins (which may add categories) and checks every cross-reference.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -24,7 +23,12 @@ from rlseg_core.errors import (
     UnknownNameError,
     did_you_mean,
 )
-from rlseg_core.io.bounded import MAX_INTEGER_DIGITS, MAX_TEXT_BYTES, read_regular_bytes
+from rlseg_core.io.bounded import (
+    MAX_TEXT_BYTES,
+    SAFE_YAML_LOADER,
+    read_regular_bytes,
+    refuse_costly_yaml,
+)
 from rlseg_core.plugin.manager import PluginHost
 
 #: Environment variable naming the registry file to use when none is given.
@@ -130,10 +134,6 @@ def default_registry_path() -> Path:
     return Path(str(resources.files("rlseg_core").joinpath("registry.yaml")))
 
 
-#: PyYAML's safe loader, in C where PyYAML was built with libyaml (ten times faster).
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
 def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
     """Read and check a registry file.
 
@@ -151,41 +151,15 @@ def load_config(path: str | os.PathLike | None = None) -> RegistryConfig:
     except UnicodeDecodeError as exc:
         raise RegistryError(f"{path}: not UTF-8 text ({exc})") from None
     try:
-        _refuse_costly_nodes(text, path)
-        node = yaml.compose(text, Loader=_SAFE_LOADER)
-        data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
+        refuse_costly_yaml(text, path, RegistryError, "a registry")
+        node = yaml.compose(text, Loader=SAFE_YAML_LOADER)
+        data = yaml.load(text, Loader=SAFE_YAML_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise RegistryError(f"{path}: not valid YAML: {exc}") from None
     except (ValueError, RecursionError) as exc:  # e.g. a number the constructor cannot build
         raise RegistryError(f"{path}: unreadable value ({exc})") from None
     lines = _key_lines(node, path)
     return _parse(data, str(path), lines)
-
-
-#: A plain YAML integer (decimal, with optional sign and ``_`` separators).
-_PLAIN_INTEGER = re.compile(r"[-+]?[0-9][0-9_]*")
-
-
-def _refuse_costly_nodes(text: str, path: Path) -> None:
-    """Refuse, from the YAML events alone (linear in the text), what would cost more than the
-    file's size to build: aliases (a few kilobytes of nested aliases expand to gigabytes) and
-    integers longer than :data:`~rlseg_core.io.bounded.MAX_INTEGER_DIGITS` digits."""
-    for event in yaml.parse(text, Loader=_SAFE_LOADER):
-        line = event.start_mark.line + 1
-        if isinstance(event, yaml.AliasEvent):
-            raise RegistryError(
-                f"{path}, line {line}: YAML alias *{event.anchor:.40}; a registry spells every "
-                "value out (aliases are not read)"
-            )
-        if (
-            isinstance(event, yaml.ScalarEvent)
-            and not event.style  # plain: None in PyYAML, "" in libyaml
-            and _PLAIN_INTEGER.fullmatch(event.value)
-            and len(event.value.lstrip("+-").replace("_", "")) > MAX_INTEGER_DIGITS
-        ):
-            raise RegistryError(
-                f"{path}, line {line}: integer of more than {MAX_INTEGER_DIGITS} digits"
-            )
 
 
 def config_from_dict(data: dict, name: str = "<dict>") -> RegistryConfig:

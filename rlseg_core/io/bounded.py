@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import stat
 import zipfile
 import zlib
@@ -18,6 +19,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from rlseg_core.errors import RlsegError, missing_error
 
@@ -150,3 +152,46 @@ def load_npz(
                     raise
                 raise error(f"{path}: damaged member '{name:.60}' of the {what} ({exc})") from None
     return out
+
+
+#: PyYAML's safe loader, in C where PyYAML was built with libyaml (ten times faster).
+SAFE_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: A plain YAML integer (decimal, with optional sign and ``_`` separators).
+_PLAIN_INTEGER = re.compile(r"[-+]?[0-9][0-9_]*")
+
+
+def refuse_costly_yaml(text: str, where, error: type[Exception], kind: str) -> None:
+    """Refuse, from the YAML events alone (linear in the text), what would cost more than the
+    file's size to build: aliases (a few kilobytes of nested aliases expand to gigabytes) and
+    integers longer than :data:`MAX_INTEGER_DIGITS` digits; ``kind`` (e.g. "a registry") names
+    the file in the alias's message."""
+    for event in yaml.parse(text, Loader=SAFE_YAML_LOADER):
+        line = event.start_mark.line + 1
+        if isinstance(event, yaml.AliasEvent):
+            raise error(
+                f"{where}, line {line}: YAML alias *{event.anchor:.40}; {kind} spells every "
+                "value out (aliases are not read)"
+            )
+        if (
+            isinstance(event, yaml.ScalarEvent)
+            and not event.style  # plain: None in PyYAML, "" in libyaml
+            and _PLAIN_INTEGER.fullmatch(event.value)
+            and len(event.value.lstrip("+-").replace("_", "")) > MAX_INTEGER_DIGITS
+        ):
+            raise error(f"{where}, line {line}: integer of more than {MAX_INTEGER_DIGITS} digits")
+
+
+def read_yaml(path: str | os.PathLike, what: str, error: type[Exception]):
+    """Parse the YAML file ``path`` (a ``what``) with the safe loader, after
+    :func:`refuse_costly_yaml`; anything unreadable raises ``error`` naming the file."""
+    raw = read_regular_bytes(path, what, error, MAX_TEXT_BYTES)
+    try:
+        text = raw.decode("utf-8")
+        refuse_costly_yaml(text, path, error, f"a {what}")
+        return yaml.load(text, Loader=SAFE_YAML_LOADER)  # noqa: S506 - a safe loader
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text ({exc})") from None
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: not a valid {what} ({exc})") from None
+    except (ValueError, RecursionError) as exc:
+        raise error(f"{path}: not a valid {what} ({exc})") from None

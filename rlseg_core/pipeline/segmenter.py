@@ -17,12 +17,12 @@ import numpy as np
 from rlseg_core.config.parameters import checked_parameters, flag, integer, optional
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import FrameError, ParameterError
+from rlseg_core.io.camera import Calibration, fitted_intrinsics
 from rlseg_core.io.frame import (
     Intrinsics,
     RGBDFrame,
     depth_to_metres,
     float_depth_to_metres,
-    nyuv2_intrinsics,
     rgb_dtype_hint,
     to_working_width,
 )
@@ -143,7 +143,7 @@ class Segmenter:
         self,
         rgb: np.ndarray,
         depth: np.ndarray,
-        intrinsics: Intrinsics | dict | None = None,
+        intrinsics: Intrinsics | Calibration | dict | np.ndarray | None = None,
         depth_scale: float = 1000.0,
         steps: int | None = None,
         fill: bool | None = None,
@@ -159,8 +159,13 @@ class Segmenter:
             Float metres (NaN or 0 = missing), or integers in ``depth_scale`` units per metre.
         depth_scale : float
             Units per metre of integer depth (1000: millimetres).
-        intrinsics : Intrinsics or dict with fx, fy, cx, cy, optional
-            Of the input frame; default NYUv2's colour camera scaled to the input width.
+        intrinsics : Intrinsics, Calibration, dict or (3, 3) array, optional
+            The colour camera's: an :class:`Intrinsics` in pixels of this frame, a
+            :class:`~rlseg_core.io.camera.Calibration` (e.g. from
+            :func:`~rlseg_core.io.camera.read_calibration`), a dict with ``fx, fy, cx, cy``
+            (and optionally ``width``, ``height``: the image size they are for, scaled to the
+            frame) or a 3x3 camera matrix. Default: NYUv2's colour camera scaled to the input
+            width, with a warning for a frame that is not 4:3.
         steps : int, optional
             Lay only the first ``steps`` objects.
         fill : bool, optional
@@ -185,7 +190,7 @@ class Segmenter:
         checked = checked_parameters("segment", {"steps": steps, "fill": fill}, _SEGMENT_OPTIONS)
         steps, fill = checked["steps"], checked["fill"]
         h, w = depth.shape
-        rgb, depth, k, scale = to_working_width(rgb, depth, _intrinsics(intrinsics, w))
+        rgb, depth, k, scale = to_working_width(rgb, depth, fitted_intrinsics(intrinsics, w, h))
         frame = RGBDFrame(rgb, depth, k, source=source)
         run = self.run
         features = run.extractor.extract(frame)
@@ -222,17 +227,3 @@ def _metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
             f"depth must be float metres or an integer array with depth_scale, got {depth.dtype}"
         )
     return float_depth_to_metres(depth, "depth")
-
-
-def _intrinsics(intrinsics, width: int) -> Intrinsics:
-    """``intrinsics`` as :class:`Intrinsics`; None means NYUv2's scaled to ``width``."""
-    if intrinsics is None:
-        return nyuv2_intrinsics(width)
-    if isinstance(intrinsics, Intrinsics):
-        return intrinsics
-    if isinstance(intrinsics, dict):
-        return Intrinsics.from_mapping(intrinsics, "intrinsics")
-    raise FrameError(
-        f"intrinsics must be an Intrinsics, a dict with fx, fy, cx, cy, or None; got "
-        f"{type(intrinsics).__name__}"
-    )
