@@ -165,7 +165,7 @@ def test_unrecognised_dataset(tmp_path):
     for reader, layout in [
         ("nyuv2-folder", "frames.csv"),
         ("nyuv2-mat", "nyu_depth_v2_labeled.mat"),
-        ("rgbd-folder", "intrinsics.json, depth/ and rgb/ or color/"),
+        ("rgbd-folder", "intrinsics.json (or camera_info.yaml), depth/ and rgb/ or color/"),
     ]:
         assert f"{reader}: " in str(error.value) and layout in str(error.value)
 
