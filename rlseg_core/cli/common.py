@@ -88,10 +88,16 @@ def available_cores() -> int:
 
 
 def open_registry(args):
-    """The registry of ``--registry`` with the ``--block`` plugins left out."""
+    """The registry of ``--registry`` with the ``--block`` plugins left out, joined with the
+    label space a dataset folder given as ``data`` records (see ``rlseg labels import``)."""
     from rlseg_core.config.registry import Registry
+    from rlseg_core.segmenter.label_space import registry_with_label_space
 
-    return Registry(args.registry, blocked=args.block or ())
+    registry = Registry(args.registry, blocked=args.block or ())
+    data = getattr(args, "data", None)
+    if data is not None and Path(data).is_dir():
+        registry = registry_with_label_space(registry, data)
+    return registry
 
 
 def open_data(args, registry):
@@ -135,11 +141,9 @@ def open_selection(
 
 def open_cache(args, registry):
     """The feature cache of ``--cache`` (default: the registry's ``cache_dir``)."""
-    from rlseg_core.regions.cache import FeatureCache
-    from rlseg_core.regions.features import make_extractor
+    from rlseg_core.pipeline.run import feature_cache
 
-    folder = args.cache or registry.config.defaults["cache_dir"]
-    return FeatureCache(folder, make_extractor(registry))
+    return feature_cache(registry, args.cache)
 
 
 def backend(args):

@@ -18,6 +18,7 @@ from rlseg_core.cli.common import (
     open_selection,
     positive_int,
 )
+from rlseg_core.errors import RlsegError
 
 
 def cmd_plugins(args) -> int:
@@ -177,6 +178,25 @@ def add_commands(sub, parents) -> None:
     p.add_argument("-o", "--output", required=True, type=Path)
     p.set_defaults(func=cmd_data_show)
 
+    labels = sub.add_parser(
+        "labels", parents=[parents.common], help="label maps of a camera folder"
+    )
+    labels_sub = labels.add_subparsers(dest="labels_command", required=True)
+    p = labels_sub.add_parser(
+        "import",
+        parents=[parents.common],
+        help="label/ PNGs of a camera folder from LabelMe, COCO or per-class mask annotations",
+        description="Class names are mapped onto the label space; names it lacks are appended "
+        "(recorded in the folder's label_space.json, each with a category of its own).",
+    )
+    p.add_argument(
+        "source", type=Path, help="LabelMe folder, COCO JSON, or folder of class folders"
+    )
+    p.add_argument("--format", required=True, choices=["labelme", "coco", "masks"])
+    p.add_argument("--to", required=True, type=Path, help="the camera folder (rgb/ or color/)")
+    p.add_argument("--replace", action="store_true", help="write over existing label maps")
+    p.set_defaults(func=cmd_labels_import)
+
     p = sub.add_parser("superpixels", parents=on_data, help="draw the superpixels of one frame")
     add_frame_choice(p)
     p.add_argument("--superpixelizer", help="superpixelizer plugin (default: the registry's)")
@@ -210,3 +230,58 @@ def add_commands(sub, parents) -> None:
     )
     p.add_argument("-o", "--output", required=True, type=Path, help="codebook file (.npz)")
     p.set_defaults(func=cmd_textons)
+
+
+def cmd_labels_import(args) -> int:
+    from PIL import Image
+
+    from rlseg_core.config.registry import Category
+    from rlseg_core.io.annotations import class_ids, label_map, read_annotations
+    from rlseg_core.io.atomic import write_with
+    from rlseg_core.segmenter.label_space import record_label_space, registry_with_label_space
+
+    folder = args.to
+    colour = next((folder / d for d in ("rgb", "color") if (folder / d).is_dir()), None)
+    if colour is None:
+        raise RlsegError(f"{folder}: a camera folder holds its colour images in rgb/ or color/")
+    registry = registry_with_label_space(open_registry(args), folder)
+    shapes, sizes = read_annotations(args.source, args.format)
+    images = {p.stem: p for p in colour.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png")}
+    outputs = {stem: folder / "label" / f"{stem}.png" for stem in shapes}
+    for stem in shapes:
+        if stem not in images:
+            raise RlsegError(f"{args.source}: image '{stem}' has no colour image in {colour}")
+        with Image.open(images[stem]) as im:
+            if im.size[::-1] != sizes[stem]:
+                raise RlsegError(
+                    f"{args.source}: image '{stem}' is annotated at {sizes[stem][1]}x"
+                    f"{sizes[stem][0]} but {images[stem]} is {im.size[0]}x{im.size[1]}"
+                )
+        if outputs[stem].exists() and not args.replace:
+            raise RlsegError(f"{outputs[stem]}: exists; --replace writes over label maps")
+    names = [name for masks in shapes.values() for name, _ in masks]
+    ids, added = class_ids(names, registry.class_names)
+    if max(ids.values()) > 255:
+        raise RlsegError("label maps are 8-bit: at most 255 classes")
+    if added:
+        new = {n: Category(n, ids[n], "boosted_crf") for n in added}
+        registry = registry.extended([*registry.class_names, *added], new)
+        record_label_space(folder, registry, added)
+    (folder / "label").mkdir(exist_ok=True)
+    for stem, masks in shapes.items():
+        png = _png(label_map(masks, ids, sizes[stem]))
+        write_with(outputs[stem], lambda tmp, data=png: tmp.write_bytes(data))
+    for name, cid in ids.items():
+        print(
+            f"{name:>16} -> class {cid}"
+            + (" (new: a category of its own)" if name in added else "")
+        )
+    print(f"{len(shapes)} label maps in {folder / 'label'}")
+    return 0
+
+
+def _png(label) -> bytes:
+    """An 8-bit single-channel PNG of class ids."""
+    import cv2
+
+    return cv2.imencode(".png", label, [cv2.IMWRITE_PNG_COMPRESSION, 9])[1].tobytes()

@@ -54,7 +54,14 @@ def cmd_train(args) -> int:
                     f"{name:>16}: skipped, no training region of its class in the training frames"
                 )
         rows = train_categories(
-            registry, cache, frames, names, args.models, jobs=args.jobs, reuse=not args.retrain
+            registry,
+            cache,
+            frames,
+            names,
+            args.models,
+            jobs=args.jobs,
+            reuse=not args.retrain,
+            threads=args.threads,
         )
     for r in rows:
         print(f"{r['category']:>16}: {_trained_line(r)}")
@@ -81,6 +88,7 @@ def _in_percent(row: dict) -> dict:
 
 def cmd_eval_binary(args) -> int:
     from rlseg_core.pipeline.dataset import warn_in_sample
+    from rlseg_core.segmenter.label_space import registry_with_label_space
     from rlseg_core.segmenter.pack import models_folder
     from rlseg_core.segmenter.training import (
         evaluate_binary,
@@ -89,10 +97,10 @@ def cmd_eval_binary(args) -> int:
         trained_categories,
     )
 
-    registry = open_registry(args)
+    folder = models_folder(args.models)
+    registry = registry_with_label_space(open_registry(args), folder)
     dataset = open_selection(args, registry, args.split, labels_for="scoring")
     cache = open_cache(args, registry)
-    folder = models_folder(args.models)
     names = registry.choose(args.labels, args.scene, trained=trained_categories(folder))
     models = load_models(registry, folder, names, cache.extractor)
     frames = cache.load_all(dataset, jobs=args.jobs)
@@ -122,10 +130,11 @@ def cmd_train_policy(args) -> int:
     from rlseg_core.experiments.figures import plot_policy_weights
     from rlseg_core.experiments.scenes import cross_validate
     from rlseg_core.pipeline.run import observe_frames
+    from rlseg_core.segmenter.label_space import registry_with_label_space
     from rlseg_core.segmenter.pack import models_folder
     from rlseg_core.segmenter.training import load_models
 
-    registry = open_registry(args)
+    registry = registry_with_label_space(open_registry(args), models_folder(args.models))
     scenario = scenario_for(registry, registry.choose(labels=args.labels, scene=args.scene))
     scenario.reward = args.reward
     dataset = open_selection(args, registry, args.split, args.scene, labels_for="learning a policy")
@@ -183,6 +192,13 @@ def add_commands(sub, parents) -> None:
     which.add_argument("--all", action="store_true", help="every registered category")
     p.add_argument(
         "--retrain", action="store_true", help="retrain categories whose model is up to date"
+    )
+    p.add_argument(
+        "--threads",
+        type=positive_int,
+        help="native (OpenMP, BLAS) threads per category job (default: the cores shared out "
+        "among the --jobs, at most $OMP_NUM_THREADS; threads that outnumber the free cores "
+        "slow boosting down)",
     )
     p.set_defaults(func=cmd_train)
 

@@ -6,6 +6,8 @@ the loaded plugins (which may add categories) and checks every cross-reference.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -366,6 +368,19 @@ class Registry:
         )
         self.categories = self._collect_categories()
         self._check_references()
+
+    def extended(self, classes: Sequence[str], categories: dict[str, Category]) -> Registry:
+        """This registry, its plugins kept, with the label space ``classes`` (which must begin
+        with its own) and the further ``categories`` (e.g. a models folder's)."""
+        grown = copy.copy(self)
+        grown.config = dataclasses.replace(
+            self.config,
+            classes=list(classes),
+            categories={**self.config.categories, **categories},
+        )
+        grown.categories = grown._collect_categories()
+        grown._check_references()
+        return grown
 
     def _collect_categories(self) -> dict[str, Category]:
         """Every registered category: those listed in ``registry.yaml`` in its order, then the

@@ -30,6 +30,7 @@ from rlseg_core.regions.features import (
     make_extractor,
     with_mirrors,
 )
+from rlseg_core.segmenter.label_space import registry_with_label_space
 from rlseg_core.segmenter.pack import models_folder, read_pack, scene_policy_file
 from rlseg_core.segmenter.training import load_models, trained_categories
 
@@ -88,7 +89,7 @@ class Run:
 
     def cache(self, folder: str | Path | None = None) -> FeatureCache:
         """The feature cache in ``folder`` (default: the registry's ``cache_dir``)."""
-        return FeatureCache(folder or self.registry.config.defaults["cache_dir"], self.extractor)
+        return FeatureCache(folder or _cache_dir(self.registry), self.extractor)
 
     def features(
         self, dataset: Dataset, cache: FeatureCache, jobs: int = 1
@@ -130,6 +131,15 @@ class Run:
         )
 
 
+def feature_cache(registry: Registry, folder: str | Path | None = None) -> FeatureCache:
+    """The cache of the registry's features in ``folder`` (default: its ``cache_dir``)."""
+    return FeatureCache(folder or _cache_dir(registry), make_extractor(registry))
+
+
+def _cache_dir(registry: Registry) -> str:
+    return registry.config.defaults["cache_dir"]
+
+
 def prepare_run(
     options: RunOptions | None = None, registry: Registry | str | Path | None = None
 ) -> Run:
@@ -145,9 +155,10 @@ def prepare_run(
     options = options or RunOptions()
     if not isinstance(registry, Registry):
         registry = Registry(registry)
-    extractor = make_extractor(registry)
     folder = models_folder(options.models)
     trained = trained_categories(folder, required=True)
+    registry = registry_with_label_space(registry, folder)
+    extractor = make_extractor(registry)
     names = registry.choose(options.labels, options.scene, trained=trained)
     pack = read_pack(folder)
     if options.scene is None and pack is not None:

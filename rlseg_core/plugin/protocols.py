@@ -105,7 +105,9 @@ class CategorySegmenter(Protocol):
     metrics_: dict
 
     def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> CategorySegmenter:
-        """Train on labelled frames; ``cooc`` is the class co-occurrence count matrix."""
+        """Train on labelled frames; ``cooc`` is the class co-occurrence count matrix. A
+        ``fit`` that also takes ``progress`` (a callable of a stage's name) gets one, called as
+        each stage begins, when a single category job trains."""
 
     def segment(self, features: FrameFeatures) -> tuple[np.ndarray, np.ndarray]:
         """``(mask, prob)``: the ``(R,)`` bool object mask and ``(R,)`` object probabilities."""

@@ -131,6 +131,10 @@ def without_retired(where: str, params: dict) -> dict:
     return {k: v for k, v in params.items() if k not in RETIRED}
 
 
+#: The stages of :meth:`BoostedCRFSegmenter.fit`, in order, as its ``progress`` names them.
+FIT_STAGES = ("examples", "unary", "calibration", "crf search", "presence")
+
+
 class BoostedCRFSegmenter:
     """Binary segmenter of one category (the paper's object/background model).
 
@@ -349,12 +353,17 @@ class BoostedCRFSegmenter:
         n_hold = int(round(self.params["holdout"] * len(frames)))
         return [frames[i] for i in order[:n_hold]], [frames[i] for i in order[n_hold:]]
 
-    def fit(self, frames: Sequence[FrameFeatures], cooc: np.ndarray) -> BoostedCRFSegmenter:
+    def fit(
+        self, frames: Sequence[FrameFeatures], cooc: np.ndarray, progress=None
+    ) -> BoostedCRFSegmenter:
         """Train unary, sigmoid, CRF weights and presence classifier on training-frame features.
 
         The unary is boosted on the fitting frames; the sigmoid, CRF weights, posterior and
         presence classifier learn from its decision values on the held-out calibration frames.
+        ``progress(stage)``, if given, is called as each of :data:`FIT_STAGES` begins.
         """
+        progress = progress or (lambda stage: None)
+        progress(FIT_STAGES[0])
         if not frames:
             raise RlsegError(f"category '{self.category.name}': no training frames")
         p, cid = self.params, self.category.class_id
@@ -368,6 +377,7 @@ class BoostedCRFSegmenter:
             raise RlsegError(
                 f"category '{self.category.name}': training examples have a single class"
             )
+        progress(FIT_STAGES[1])
         self.unary_ = TreeEnsemble.from_estimator(self._new_classifier().fit(X, y))
         del X
         self.metrics_ = {
@@ -376,6 +386,7 @@ class BoostedCRFSegmenter:
             "fit_frames": len(rest),
             "holdout_frames": len(held),
         }
+        progress(FIT_STAGES[2])
         decisions = [self._decision(self.design(f)) for f in held]
         self._fit_sigmoid(
             [(f, d) for f, d in zip(held, decisions, strict=True) if f.label_hist[:, cid].sum()],
@@ -383,8 +394,10 @@ class BoostedCRFSegmenter:
             rng,
         )
         probs = [self._probability(d) for d in decisions]
+        progress(FIT_STAGES[3])
         self.crf_weights_, crf_metrics = self._fit_crf(held, probs)
         self.posterior_ = self._fit_posterior(held, probs)
+        progress(FIT_STAGES[4])
         self.presence_ = self._fit_presence(held, probs)
         self.metrics_.update(crf_metrics)
         return self

@@ -47,9 +47,12 @@ def category_folder(models_dir: str | Path, name: str) -> Path:
     return folder
 
 
+#: The file of a models folder that records its label space
+#: (:mod:`~rlseg_core.segmenter.label_space`).
+LABEL_SPACE_FILE = "label_space.json"
 #: What a models folder may hold besides category folders (each with a manifest) and hidden
-#: entries: a pack's manifest and its policies.
-MODELS_FOLDER_EXTRAS = (PACK_FILE, POLICY_FOLDER)
+#: entries: a pack's manifest and its policies, and its label space.
+MODELS_FOLDER_EXTRAS = (PACK_FILE, POLICY_FOLDER, LABEL_SPACE_FILE)
 
 
 def check_models_destination(models_dir: str | Path) -> None:

@@ -20,6 +20,7 @@ from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import FrameFeatures, with_mirrors
 from rlseg_core.regions.frame_store import FrameStore
 from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
+from rlseg_core.segmenter.label_space import record_label_space, registry_with_label_space
 from rlseg_core.segmenter.model_store import (
     category_folder,
     check_models_destination,
@@ -65,19 +66,30 @@ def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
 
 
 class _TrainOne:
-    """Picklable job: fit one (unfitted) segmenter and write its folder."""
+    """Picklable job: fit one (unfitted) segmenter with at most ``threads`` native threads
+    (BLAS, OpenMP) and write its folder; with ``stages``, a progress bar names each stage of
+    a segmenter whose ``fit`` takes a ``progress`` callback."""
 
-    def __init__(self, models_dir, frames, cooc, feature_hash):
-        self.models_dir, self.frames, self.cooc, self.feature_hash = (
-            Path(models_dir),
-            frames,
-            cooc,
-            feature_hash,
-        )
+    def __init__(self, models_dir, frames, cooc, feature_hash, threads: int, stages: bool):
+        self.models_dir, self.frames, self.cooc = Path(models_dir), frames, cooc
+        self.feature_hash, self.threads, self.stages = feature_hash, threads, stages
 
     def __call__(self, model) -> dict:
+        from threadpoolctl import threadpool_limits
+        from tqdm.auto import tqdm
+
         check_reachable(self.models_dir, "models folder", writable=True)
-        model.fit(self.frames, self.cooc)
+        staged = self.stages and "progress" in inspect.signature(model.fit).parameters
+        with (
+            threadpool_limits(limits=self.threads),
+            tqdm(desc=model.category.name, unit="stage", disable=not staged, leave=False) as bar,
+        ):
+
+            def report(stage: str) -> None:
+                bar.set_postfix_str(stage)
+                bar.update()
+
+            model.fit(self.frames, self.cooc, **({"progress": report} if staged else {}))
         model.save(
             category_folder(self.models_dir, model.category.name),
             self.feature_hash,
@@ -123,12 +135,16 @@ def train_categories(
     progress: bool = True,
     reuse: bool = False,
     read_only: bool = False,
+    threads: int | None = None,
 ) -> list[dict]:
     """Train each category in ``names`` on ``train_frames`` and store it under
     ``models_dir/<name>``.
 
     Categories are independent jobs (joblib, so ``parallel_config`` can send them to a Dask
-    cluster); folders of categories not named are never touched. With ``reuse``, a category
+    cluster), each with at most ``threads`` native threads (default: the cores shared out
+    among the jobs, :func:`training_threads`), so that boosting never oversubscribes them;
+    with one job, a progress bar follows the stages of each category's training. Folders of
+    categories not named are never touched. With ``reuse``, a category
     whose folder already holds the same model trained on the same frames and features is
     skipped. With ``read_only`` (and ``reuse``), nothing is written: a category that would be
     trained is an error.
@@ -142,6 +158,8 @@ def train_categories(
             f"{len(unlabelled)} of the {len(train_frames)} training frames have no labels "
             f"({shown}); every training frame needs a label map"
         )
+    if Path(models_dir).is_dir():  # a label space recorded there must agree with the registry's
+        registry_with_label_space(registry, models_dir)
     models = [make_segmenter(registry, name, cache.extractor.feature_names) for name in names]
     fingerprint = training_fingerprint(train_frames)
     if reuse:
@@ -171,8 +189,17 @@ def train_categories(
     # every job maps the same files instead of receiving a copy of the frames
     shared = shared_input_rows(models)
     with FrameStore.temporary(train_frames, cache.folder, shared, progress) as store:
-        job = _TrainOne(models_dir, store, cooc, cache.extractor.feature_hash)
+        job = _TrainOne(
+            models_dir,
+            store,
+            cooc,
+            cache.extractor.feature_hash,
+            threads or training_threads(jobs),
+            progress and jobs == 1,
+        )
         rows = parallel_map(job, models, jobs=jobs, desc="categories", progress=progress)
+    if models:
+        record_label_space(models_dir, registry, [m.category.name for m in models])
     return rows + [
         {
             "category": m.category.name,
@@ -181,6 +208,20 @@ def train_categories(
         }
         for m in skipped
     ]
+
+
+def training_threads(jobs: int) -> int:
+    """Native threads per category job when ``jobs`` run at once: the cores this process may
+    use shared out among them (``benchmarks/train_one_category.py`` measures one thread against
+    every core's), at most ``OMP_NUM_THREADS`` where that is set (on a machine shared with
+    other work, threads that outnumber the free cores spin against each other), at least one."""
+    from joblib import cpu_count
+
+    threads = cpu_count() // max(1, jobs)
+    cap = os.environ.get("OMP_NUM_THREADS", "")
+    if cap.isdigit() and int(cap) > 0:
+        threads = min(threads, int(cap))
+    return max(1, threads)
 
 
 def shared_input_rows(models: Sequence) -> dict:

@@ -40,7 +40,8 @@ def test_pack_manifest_records_data_features_and_scores(pack, sample, small_regi
     # the policies learn from each train frame as the models of the other fold see it
     assert manifest["policy_frames"] == "cross-fitted" and manifest["cross_fit_folds"] == 2
     for k in (0, 1):
-        assert {p.name for p in (out / ".fold-models" / f"fold{k}").iterdir()} <= set(
+        fold = out / ".fold-models" / f"fold{k}"
+        assert {p.name for p in fold.iterdir() if (p / "manifest.json").is_file()} <= set(
             manifest["categories"]
         )
     assert info.class_frames["wall"] >= info.class_frames["bed"] > 0

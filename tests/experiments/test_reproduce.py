@@ -148,7 +148,8 @@ def test_cross_fitted_policies_learn_from_frames_the_models_of_other_folds_obser
         folder = tmp_path / "run" / "fold-models" / f"fold{k}"
         # the categories this fold's fitting frames can train (a half may lack some objects)
         expected, _ = trainable_categories(registry, fit, crossed.trained, names)
-        assert {p.name for p in folder.iterdir()} == set(expected) >= {"wall", "floor"}
+        trained = {p.name for p in folder.iterdir() if (p / "manifest.json").is_file()}
+        assert trained == set(expected) >= {"wall", "floor"}
         manifest = json.loads((folder / "wall" / "manifest.json").read_text())
         assert manifest["training_fingerprint"] == training_fingerprint(fit)
 

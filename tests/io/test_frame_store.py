@@ -127,7 +127,7 @@ def test_a_worker_without_the_cache_or_models_folder_says_so(tmp_path, registry,
     from rlseg_core.regions.cache import _ExtractInto
     from rlseg_core.segmenter.training import _TrainOne, make_segmenter
 
-    job = _TrainOne(tmp_path / "not-mounted", [], None, cache.extractor.feature_hash)
+    job = _TrainOne(tmp_path / "not-mounted", [], None, cache.extractor.feature_hash, 1, False)
     model = make_segmenter(registry, "chair", cache.extractor.feature_names)
     with pytest.raises(CacheError, match="not-mounted: the models folder is not reachable"):
         job(model)
