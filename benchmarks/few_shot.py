@@ -12,7 +12,6 @@ test split is only reported here: nothing is chosen by it. Writes
 
 from __future__ import annotations
 
-import functools
 import sys
 import tempfile
 from pathlib import Path
@@ -28,9 +27,9 @@ from rlseg_core.pipeline.run import feature_cache
 from rlseg_core.segmenter.training import evaluate_binary, load_models, train_categories
 
 
-@functools.cache
 def _split(data: Path, cache_dir: Path, split: str) -> tuple:
-    """The registry, the cache and the features of a split, read once per worker process."""
+    """The registry, the cache and the features of a split (read by each job: the frames are
+    not sent to the workers)."""
     registry = Registry()
     cache = feature_cache(registry, cache_dir)
     dataset = open_dataset(data, registry.host).subset(split)

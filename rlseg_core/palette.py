@@ -1,20 +1,40 @@
-"""The colours of class ids in label maps, overlays and figures (class 0, unlabelled, black)."""
+"""The colours of class ids in label maps, overlays and figures (class 0, unlabelled, black).
+
+Each class gets the colour of a grid of sRGB colours farthest, in CIELAB, from black and from
+every lower class's colour (greedy farthest-point selection, as Glasbey et al.'s palettes are
+made), so that any two of the first few dozen look different; a class appended to the label
+space leaves the others' colours as they were.
+"""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+#: Levels per channel of the sRGB grid the colours are chosen from.
+GRID_LEVELS = 12
 
-def label_palette(n_classes: int, seed: int = 7) -> np.ndarray:
+
+def label_palette(n_classes: int) -> np.ndarray:
     """``(n_classes + 1, 3)`` uint8 colours; class 0 (unlabelled) is black. Deterministic."""
-    rng = np.random.default_rng(seed)
-    hues = (np.arange(n_classes) * 0.618033988749895) % 1.0
-    sat = 0.55 + 0.4 * rng.random(n_classes)
-    val = 0.65 + 0.35 * rng.random(n_classes)
-    import colorsys
+    return _palette(n_classes).copy()
 
-    colours = [colorsys.hsv_to_rgb(h, s, v) for h, s, v in zip(hues, sat, val, strict=True)]
-    return np.vstack([[0, 0, 0], (np.array(colours) * 255).round()]).astype(np.uint8)
+
+@functools.lru_cache(maxsize=8)
+def _palette(n_classes: int) -> np.ndarray:
+    from skimage.color import rgb2lab
+
+    levels = np.linspace(0, 255, GRID_LEVELS).round().astype(np.uint8)
+    grid = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), -1).reshape(-1, 3)
+    lab = rgb2lab(grid[None].astype(np.float64) / 255.0)[0]
+    chosen = [0]  # black: the grid's first colour
+    nearest = np.linalg.norm(lab - lab[0], axis=1)
+    for _ in range(n_classes):  # label maps are 8-bit: far fewer classes than grid colours
+        pick = int(np.argmax(nearest))
+        chosen.append(pick)
+        nearest = np.minimum(nearest, np.linalg.norm(lab - lab[pick], axis=1))
+    return grid[chosen]
 
 
 def colour_labels(label: np.ndarray, n_classes: int) -> np.ndarray:

@@ -17,7 +17,7 @@ import warnings
 
 from rlseg_core.cli import data, models, reproduce, segment, train
 from rlseg_core.cli.common import make_parents
-from rlseg_core.errors import RlsegError, printable
+from rlseg_core.errors import RlsegError, did_you_mean, printable
 from rlseg_core.version import __version__
 
 
@@ -37,8 +37,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``rlseg`` console script."""
-    args = build_parser().parse_args(argv)
+    """Entry point of the ``rlseg`` console script: without arguments, its help."""
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return 0
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    if not argv[0].startswith("-") and argv[0] not in commands.choices:
+        hint = did_you_mean([argv[0]], commands.choices)
+        print(
+            f"rlseg: error: unknown command {printable(argv[0])!r}{hint}; known: "
+            + ", ".join(commands.choices),
+            file=sys.stderr,
+        )
+        return 2
+    args = parser.parse_args(argv)
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C interrupts even where the shell ignored it
         signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -77,3 +77,17 @@ def test_label_png_overlay_and_legend_files(tmp_path, registry, frame):
             "name": names[c - 1],
             "rgb": label_palette(len(names))[c].tolist(),
         }
+
+
+def test_palette_colours_are_far_apart_and_keep_their_ids_as_classes_are_added():
+    from skimage.color import deltaE_cie76, rgb2lab
+
+    palette = label_palette(40)
+    lab = rgb2lab(palette[None].astype(np.float64) / 255.0)[0]
+    distance = deltaE_cie76(lab[:, None], lab[None, :])
+    np.fill_diagonal(distance, np.inf)
+    assert distance.min() > 20  # CIE76: about 2.3 is a just-noticeable difference
+    wall, desk, lamp = 1, 14, 35  # once near-identical reds
+    assert min(distance[wall, desk], distance[wall, lamp], distance[desk, lamp]) > 20
+    assert palette[0].tolist() == [0, 0, 0]
+    assert np.array_equal(label_palette(41)[:41], palette)
