@@ -163,6 +163,51 @@ def paired_bootstrap(
     }
 
 
+def class_jaccard_counts(episodes, class_ids: Sequence[int], n_classes: int) -> np.ndarray:
+    """``(C, F, 2)`` int64: each episode's final map's intersection and union pixel counts with
+    each class of ``class_ids`` (unlabelled pixels ignored), what :func:`class_iou` pools."""
+    ids = np.asarray(list(class_ids), np.int64)
+    counts = np.zeros((len(ids), len(episodes), 2), np.int64)
+    for k, ep in enumerate(episodes):
+        conf = region_confusion(ep.obs.features.label_hist, ep.canvas.label, n_classes)
+        _, hit, union = _class_counts(conf, ids)
+        counts[:, k] = np.stack([hit, union], axis=1).astype(np.int64)
+    return counts
+
+
+def bootstrap_jaccard(counts: np.ndarray, resamples: int = 1000, seed: int = 0) -> np.ndarray:
+    """``(resamples, C)`` pooled Jaccards (percent) of ``counts`` (``(C, F, 2)``, see
+    :func:`class_jaccard_counts`) over the frames drawn again with replacement, the same draw
+    for every class (NaN where a draw holds no pixel of a class); their percentiles
+    (:func:`percentile_interval`) give each class's interval and, averaged over classes, the
+    mean's."""
+    counts = np.asarray(counts)
+    if counts.ndim != 3 or counts.shape[2] != 2:
+        raise ValueError(f"counts of shape (classes, frames, 2) expected, got {counts.shape}")
+    if resamples < 1:
+        raise ValueError(f"resamples >= 1 expected, got {resamples}")
+    n_frames = counts.shape[1]
+    draws = np.random.default_rng(seed).multinomial(
+        n_frames, np.full(n_frames, 1 / n_frames), size=resamples
+    )
+    inter, union = draws @ counts[:, :, 0].T, draws @ counts[:, :, 1].T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(union > 0, 100 * inter / union, np.nan)
+
+
+def percentile_interval(values: np.ndarray, level: float = 0.9, axis: int = 0) -> np.ndarray:
+    """The central ``level`` percentile interval of ``values`` along ``axis`` (NaNs left out):
+    ``low`` and ``high`` stacked on a last axis."""
+    tail = 100 * (1 - level) / 2
+    return np.stack(
+        [
+            np.nanpercentile(values, tail, axis=axis),
+            np.nanpercentile(values, 100 - tail, axis=axis),
+        ],
+        axis=-1,
+    )
+
+
 def frequency_weighted_jaccard(features, label: np.ndarray, class_ids) -> float:
     """The paper's reward: ``sum_c w_c * JI_c`` over ``class_ids``, for a region label map.
 

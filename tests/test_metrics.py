@@ -7,7 +7,14 @@ import pytest
 from sklearn.metrics import accuracy_score, jaccard_score, recall_score
 
 from rlseg_core.cli import main
-from rlseg_core.metrics import class_iou, paired_bootstrap, region_confusion, scores
+from rlseg_core.metrics import (
+    bootstrap_jaccard,
+    class_iou,
+    paired_bootstrap,
+    percentile_interval,
+    region_confusion,
+    scores,
+)
 
 
 def test_metrics_equal_sklearn_on_small_arrays():
@@ -99,6 +106,31 @@ def test_paired_bootstrap_matches_resampling_frame_by_frame():
     assert 0 < got["low"] <= got["difference"] <= got["high"]  # second never scores lower
     same = paired_bootstrap(first, first, resamples=50)
     assert (same["difference"], same["low"], same["high"], same["share_above_zero"]) == (0, 0, 0, 0)
+
+
+def test_bootstrap_jaccard_redraws_the_frames_for_every_class_alike():
+    rng = np.random.default_rng(2)
+    union = rng.integers(20, 200, (2, 30))
+    counts = np.stack([rng.integers(0, union), union], axis=-1)
+    got = bootstrap_jaccard(counts, resamples=200, seed=3)
+    draws = np.random.default_rng(3).multinomial(30, np.full(30, 1 / 30), size=200)
+    for c in range(2):  # each draw's pooled Jaccard, frame list by frame list
+        expected = [
+            100
+            * counts[c, np.repeat(np.arange(30), w), 0].sum()
+            / counts[c, np.repeat(np.arange(30), w), 1].sum()
+            for w in draws
+        ]
+        assert got[:, c] == pytest.approx(expected)
+    low, high = percentile_interval(got[:, 0])
+    point = 100 * counts[0, :, 0].sum() / counts[0, :, 1].sum()
+    assert low < point < high
+    assert (low, high) == pytest.approx(tuple(np.percentile(got[:, 0], [5, 95])))
+    # a class no frame holds has no Jaccard in any draw
+    empty = bootstrap_jaccard(np.zeros((1, 4, 2), np.int64), resamples=5)
+    assert np.isnan(empty).all()
+    with pytest.raises(ValueError, match=r"\(classes, frames, 2\)"):
+        bootstrap_jaccard(counts[0])
 
 
 def test_paired_bootstrap_refuses_unpaired_counts():

@@ -194,7 +194,13 @@ def add_commands(sub, parents) -> None:
     )
     p.add_argument("--format", required=True, choices=["labelme", "coco", "masks"])
     p.add_argument("--to", required=True, type=Path, help="the camera folder (rgb/ or color/)")
-    p.add_argument("--replace", action="store_true", help="write over existing label maps")
+    overwrite = p.add_mutually_exclusive_group()
+    overwrite.add_argument(
+        "--over", action="store_true", help="draw the annotations over existing label maps"
+    )
+    overwrite.add_argument(
+        "--replace", action="store_true", help="replace existing label maps by the annotations"
+    )
     p.set_defaults(func=cmd_labels_import)
 
     p = sub.add_parser("superpixels", parents=on_data, help="draw the superpixels of one frame")
@@ -238,6 +244,7 @@ def cmd_labels_import(args) -> int:
     from rlseg_core.config.registry import Category
     from rlseg_core.io.annotations import class_ids, label_map, read_annotations
     from rlseg_core.io.atomic import write_with
+    from rlseg_core.io.frame import read_label
     from rlseg_core.segmenter.label_space import record_label_space, registry_with_label_space
 
     folder = args.to
@@ -248,6 +255,7 @@ def cmd_labels_import(args) -> int:
     shapes, sizes = read_annotations(args.source, args.format)
     images = {p.stem: p for p in colour.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png")}
     outputs = {stem: folder / "label" / f"{stem}.png" for stem in shapes}
+    bases = {}
     for stem in shapes:
         if stem not in images:
             raise RlsegError(f"{args.source}: image '{stem}' has no colour image in {colour}")
@@ -257,8 +265,18 @@ def cmd_labels_import(args) -> int:
                     f"{args.source}: image '{stem}' is annotated at {sizes[stem][1]}x"
                     f"{sizes[stem][0]} but {images[stem]} is {im.size[0]}x{im.size[1]}"
                 )
-        if outputs[stem].exists() and not args.replace:
-            raise RlsegError(f"{outputs[stem]}: exists; --replace writes over label maps")
+        if outputs[stem].exists() and not (args.replace or args.over):
+            raise RlsegError(
+                f"{outputs[stem]}: exists; --over draws the annotations over it, --replace "
+                "writes a new label map in its place"
+            )
+        if outputs[stem].exists() and args.over:
+            bases[stem] = read_label(outputs[stem], 255)
+            if bases[stem].shape != sizes[stem]:
+                raise RlsegError(
+                    f"{outputs[stem]}: the label map is {bases[stem].shape[1]}x"
+                    f"{bases[stem].shape[0]}, its colour image {sizes[stem][1]}x{sizes[stem][0]}"
+                )
     names = [name for masks in shapes.values() for name, _ in masks]
     ids, added = class_ids(names, registry.class_names)
     if max(ids.values()) > 255:
@@ -269,7 +287,7 @@ def cmd_labels_import(args) -> int:
         record_label_space(folder, registry, added)
     (folder / "label").mkdir(exist_ok=True)
     for stem, masks in shapes.items():
-        png = _png(label_map(masks, ids, sizes[stem]))
+        png = _png(label_map(masks, ids, sizes[stem], bases.get(stem)))
         write_with(outputs[stem], lambda tmp, data=png: tmp.write_bytes(data))
     for name, cid in ids.items():
         print(

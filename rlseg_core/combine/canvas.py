@@ -31,11 +31,9 @@ OVERLAP_RULES = ("probability", "margin", "posterior", "size_ratio")
 #: Rules that compare per-region scores (and need them when a mask is laid).
 SCORED_RULES = ("probability", "margin", "posterior")
 
-#: The rule of every run unless it says otherwise. Chosen by 2-fold validation over the 795
-#: train frames (``benchmarks/combination_validation.py``, every trainable category laid,
-#: ``combination_validation_ring.json``): pixel accuracy 52.4 vs 52.2, fwIoU 42.8 vs 42.8 and
-#: the paper's reward 0.401 vs 0.396 with ``"probability"`` (mIoU 20.9 vs 21.3, mean accuracy
-#: 27.9 vs 28.9); 47.0, 38.9 and 0.334 with the paper's rule.
+#: The rule of every run unless it says otherwise, chosen by 2-fold validation over the 795
+#: train frames (``benchmarks/combination_validation.py``; its row in
+#: ``docs/measured_choices.md``).
 DEFAULT_OVERLAP = "posterior"
 
 

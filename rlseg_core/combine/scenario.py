@@ -11,10 +11,9 @@ from rlseg_core.errors import ParameterError, RlsegError
 
 REWARDS = ("total", "improvement")
 
-#: The presence threshold of every run unless it says otherwise: 0, every component is laid.
-#: Chosen by 2-fold validation over the 795 train frames (``benchmarks/combination_validation.py``,
-#: ``combination_validation_presence.json``): every threshold from 0.3 to 0.6 lowered the mIoU
-#: of the filled 39-category map (21.4 at 0, 20.9 at 0.3) and the unfilled map's reward.
+#: The presence threshold of every run unless it says otherwise: 0, every component is laid,
+#: chosen by 2-fold validation over the 795 train frames
+#: (``benchmarks/combination_validation.py``; its row in ``docs/measured_choices.md``).
 DEFAULT_PRESENCE_THRESHOLD = 0.0
 
 
@@ -24,7 +23,7 @@ class Scenario:
 
     ``reward`` is what a step earns while learning: ``"improvement"`` (default), the change of the
     map's frequency-weighted Jaccard, or ``"total"``, the score itself as in the paper's MDP.
-    The improvement gave LSPI policies with larger reward curves on NYUv2 (see README).
+    The improvement is the default by validation (``docs/measured_choices.md``).
     ``overlap`` is the rule for a mask's overlap with laid regions
     (:data:`~rlseg_core.combine.canvas.OVERLAP_RULES`; the paper's segment-size ratio by default).
     ``presence_threshold`` in ``[0, 1)``: a mask's connected components whose presence

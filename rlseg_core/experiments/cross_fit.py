@@ -20,7 +20,7 @@ from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.segmenter.training import load_models, train_categories, trainable_categories
 
 #: Folds of the train frames the cross-fitted observations use by default (chosen by
-#: validation on the train frames, see README).
+#: validation on the train frames, see docs/measured_choices.md).
 CROSS_FIT_FOLDS = 2
 
 

@@ -16,7 +16,7 @@ from rlseg_core.experiments.figures import plot_policy_weights, pyplot
 from rlseg_core.experiments.paper import paper_table
 from rlseg_core.io.atomic import write_json, write_text, write_with
 from rlseg_core.io.dataset import sample_dataset_path
-from rlseg_core.metrics import format_percent
+from rlseg_core.metrics import bootstrap_jaccard, format_percent, percentile_interval
 from rlseg_core.palette import colour_labels
 from rlseg_core.segmenter.training import training_fingerprint
 from rlseg_core.version import __version__
@@ -90,11 +90,28 @@ def plot_qualitative(path: Path, reproduction, scene_result: dict, policies: lis
     _save(fig, path)
 
 
+#: Coverage of the intervals the report gives, and the bootstrap draws behind them.
+INTERVAL_LEVEL, RESAMPLES = 0.9, 1000
+
+
+def scene_draws(res: dict) -> dict[str, np.ndarray]:
+    """A scene's bootstrap draws of each class's LSPI Jaccard (percent), over its test frames
+    (empty for a result without per-frame counts)."""
+    counts = res.get("jaccard_counts")
+    if not counts:
+        return {}
+    names = list(counts)
+    draws = bootstrap_jaccard(np.array([counts[n] for n in names]), RESAMPLES)
+    return {n: draws[:, k] for k, n in enumerate(names)}
+
+
 def jaccard_rows(reproduction, results: dict) -> list[dict]:
-    """Per scene and class: our LSPI Jaccard (percent), the paper's and Gupta et al.'s."""
+    """Per scene and class: our LSPI Jaccard (percent) with its bootstrap interval over the
+    scene's test frames, the paper's and Gupta et al.'s."""
     paper = paper_table()
     rows = []
     for scene, res in results["scenes"].items():
+        draws = scene_draws(res)
         for name, value in res["policies"]["lspi"]["jaccard"].items():
             ref = paper.get(name, {})
             ours = (
@@ -103,11 +120,18 @@ def jaccard_rows(reproduction, results: dict) -> list[dict]:
                 else 100 * value
             )
             theirs = ref.get(scene)
+            low, high = (
+                percentile_interval(draws[name], INTERVAL_LEVEL).tolist()
+                if name in draws
+                else (None, None)
+            )
             rows.append(
                 {
                     "scene": scene,
                     "class": name,
                     "ours": ours,
+                    "ours_low": low,
+                    "ours_high": high,
                     "paper": theirs,
                     "gupta_cvpr13": ref.get("gupta_cvpr13"),
                     "gupta_eccv14": ref.get("gupta_eccv14"),
@@ -224,21 +248,24 @@ def _write_jaccard_tables(out: Path, rows: list[dict]) -> None:
         )
     write_text(out / "jaccard.csv", buf.getvalue())
     md = [
-        "| scene | class | ours (LSPI) | paper | ours - paper | Gupta CVPR13 | Gupta ECCV14 |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
+        f"| scene | class | ours (LSPI) | {INTERVAL_LEVEL:.0%} interval | paper | ours - paper | "
+        "Gupta CVPR13 | Gupta ECCV14 |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     md += [
-        f"| {r['scene']} | {r['class']} | "
+        f"| {r['scene']} | {r['class']} | {format_percent(r['ours'])} | {_interval(r)} | "
         + " | ".join(
             format_percent(r[k], signed=k == "ours_minus_paper")
-            for k in ("ours", "paper", "ours_minus_paper", "gupta_cvpr13", "gupta_eccv14")
+            for k in ("paper", "ours_minus_paper", "gupta_cvpr13", "gupta_eccv14")
         )
         + " |"
         for r in rows
     ]
     write_text(
         out / "jaccard.md",
-        "# Per-class Jaccard (%) per scene: LSPI policy, folds pooled\n\n" + "\n".join(md) + "\n",
+        "# Per-class Jaccard (%) per scene: LSPI policy, folds pooled\n\n"
+        f"Intervals: {INTERVAL_LEVEL:.0%} percentile bootstrap over the scene's test frames "
+        f"({RESAMPLES} draws).\n\n" + "\n".join(md) + "\n",
     )
 
 
@@ -249,7 +276,7 @@ def _report_text(reproduction, results, rows, run) -> str:
     lines += _scene_tables(results, policies)
     lines += _control_section(results, policies)
     lines += _optimal_section(results, policies)
-    lines += _closing_section(reproduction, rows)
+    lines += _closing_section(reproduction, results, rows)
     return "\n".join(lines) + "\n"
 
 
@@ -365,7 +392,7 @@ def _optimal_section(results, policies) -> list[str]:
     return lines
 
 
-def _closing_section(reproduction, rows) -> list[str]:
+def _closing_section(reproduction, results, rows) -> list[str]:
     lines: list[str] = []
     lines += [
         "",
@@ -377,14 +404,54 @@ def _closing_section(reproduction, rows) -> list[str]:
     if both:
         better = sum(r["ours"] >= r["paper"] for r in both)
         lines.append(
-            f"Ours at least the paper's in {better} of {len(both)} (scene, class) cells; mean "
-            f"difference {np.mean([r['ours_minus_paper'] for r in both]):+.1f} points."
+            f"Ours at least the paper's in {better} of {len(both)} (scene, class) cells as point "
+            f"estimates; mean difference {np.mean([r['ours_minus_paper'] for r in both]):+.1f} "
+            "points."
+        )
+        sure = [r for r in both if r["ours_low"] is not None]
+        if sure:
+            above = sum(r["ours_low"] > r["paper"] for r in sure)
+            below = sum(r["ours_high"] < r["paper"] for r in sure)
+            lines.append(
+                f"With {INTERVAL_LEVEL:.0%} intervals over each scene's test frames: above the "
+                f"paper's in {above} of {len(sure)} cells, below in {below}, the rest within "
+                "noise."
+            )
+    mean = mean_interval(results)
+    if mean is not None:
+        lines.append(
+            f"Mean over the cells: {mean[0]:.1f}, {INTERVAL_LEVEL:.0%} interval {mean[1]:.1f} to "
+            f"{mean[2]:.1f} (the scenes' frames drawn independently)."
         )
     if (reproduction.out / "qualitative.png").is_file():
         lines += ["", "## Living-room examples", "", "![qualitative](qualitative.png)"]
     if (reproduction.out / "lspi_weights.png").is_file():
         lines += ["", "![LSPI weights](lspi_weights.png)"]
     return lines
+
+
+def mean_interval(results: dict) -> tuple[float, float, float] | None:
+    """The mean of every scene's LSPI class Jaccards (percent) and its interval, each scene's
+    test frames drawn independently (None without per-frame counts)."""
+    draws = [scene_draws(res) for res in results["scenes"].values()]
+    if not draws or not all(draws):
+        return None
+    cells = np.column_stack([d for scene in draws for d in scene.values()])
+    point = [
+        100 * v
+        for res in results["scenes"].values()
+        for v in res["policies"]["lspi"]["jaccard"].values()
+        if v is not None and not math.isnan(v)
+    ]
+    low, high = percentile_interval(np.nanmean(cells, axis=1), INTERVAL_LEVEL).tolist()
+    return float(np.mean(point)), low, high
+
+
+def _interval(row: dict) -> str:
+    """``low-high`` of a row's interval, or ``-``."""
+    if row["ours_low"] is None:
+        return "-"
+    return f"{row['ours_low']:.1f}-{row['ours_high']:.1f}"
 
 
 def describe_run(reproduction) -> dict:

@@ -36,7 +36,7 @@ from rlseg_core.experiments.report import shown_path, write_report
 from rlseg_core.experiments.scenes import cross_validate
 from rlseg_core.io.atomic import foreign_entries, write_json
 from rlseg_core.io.dataset import Dataset
-from rlseg_core.metrics import class_iou, summed_confusion
+from rlseg_core.metrics import class_iou, class_jaccard_counts, summed_confusion
 from rlseg_core.pipeline.run import observe_frames
 from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
@@ -76,9 +76,8 @@ class ReproduceConfig:
     test frames (train frames have no scene type), a few dozen frames in most scenes; the
     default, ``"cross-fitted"``, is every train frame as observed by models trained on the other
     ``cross_fit_folds`` folds of the train frames, the choice of validation on the train frames
-    (LSPI at least the fixed order in 9 of 9 scenes, against 3 of 9 learning from 16 frames,
-    see README); ``"train"`` is every train frame as observed by the models trained on them
-    (validation found those policies worse than the fixed order in 6 of 9 scenes)."""
+    (``docs/measured_choices.md``); ``"train"`` is every train frame as observed by the models
+    trained on them."""
 
     scenes: list[str] | None = None
     folds: int = 3
@@ -387,6 +386,11 @@ class Reproduction:
         for name in self.config.policies:
             res = cv[name]
             conf = summed_confusion(res["finals"], n_classes)
+            if name == "lspi":  # per frame, for the intervals of the report's table
+                counts = class_jaccard_counts(res["finals"], ids, n_classes)
+                out["jaccard_counts"] = {
+                    self.registry.class_names[c - 1]: counts[k].tolist() for k, c in enumerate(ids)
+                }
             out["policies"][name] = {
                 "curve": res["curve"],
                 "per_fold": res["per_fold"],

@@ -56,9 +56,11 @@ def class_ids(names: Sequence[str], known: Sequence[str]) -> tuple[dict[str, int
     return {n: space.index(n) + 1 for n in dict.fromkeys(names)}, added
 
 
-def label_map(masks: list[tuple[str, np.ndarray]], ids: dict[str, int], size) -> np.ndarray:
-    """The uint8 label map of one image's masks (0 where none)."""
-    label = np.zeros(size, np.uint8)
+def label_map(
+    masks: list[tuple[str, np.ndarray]], ids: dict[str, int], size, base: np.ndarray | None = None
+) -> np.ndarray:
+    """The uint8 label map of one image's masks drawn over ``base`` (default: 0, unlabelled)."""
+    label = np.zeros(size, np.uint8) if base is None else base.copy()
     for name, mask in masks:
         label[mask] = ids[name]
     return label

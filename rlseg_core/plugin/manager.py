@@ -26,7 +26,6 @@ BUILTIN_PLUGINS = (
     ("builtin_superpixelizers", "rlseg_plugins.superpixelizers"),
     ("builtin_features", "rlseg_plugins.feature_blocks"),
     ("builtin_categories", "rlseg_plugins.categories"),
-    ("builtin_surfaces", "rlseg_plugins.surfaces"),
     ("builtin_policies", "rlseg_plugins.policies"),
 )
 

@@ -85,7 +85,7 @@ def rlseg_register_segmenters(register: RegisterClass) -> None:
         ``register(name, cls)``; ``cls`` follows
         :class:`~rlseg_core.plugin.protocols.CategorySegmenter`. Subclassing
         :class:`rlseg_core.segmenter.boosted_crf.BoostedCRFSegmenter` gives the paper's model
-        with other defaults (as ``geometric_surface`` does).
+        with other defaults (as ``examples/geometric_surface`` does).
     """
 
 

@@ -58,7 +58,7 @@ def test_plugins_json(capsys):
     plugins = {p["name"]: p for p in json.loads(out)}
     assert code == 0
     assert "wall" in plugins["builtin_categories"]["provides"]["categories"]
-    assert plugins["builtin_surfaces"]["provides"]["segmenters"] == ["geometric_surface"]
+    assert plugins["builtin_categories"]["provides"]["segmenters"] == ["boosted_crf"]
 
 
 def test_data_info_json(capsys, sample_path):

@@ -18,9 +18,9 @@ dataset:
   classes: [wall, floor, chair, ceiling]
 background: [wall, floor, ceiling]
 categories:
-  wall: {class: wall, segmenter: geometric_surface}
-  floor: {class: floor, segmenter: geometric_surface}
-  ceiling: {class: ceiling, segmenter: geometric_surface}
+  wall: {class: wall, segmenter: boosted_crf}
+  floor: {class: floor, segmenter: boosted_crf}
+  ceiling: {class: ceiling, segmenter: boosted_crf}
   chair: {class: chair, segmenter: boosted_crf}
 scenes:
   office: [chair]

@@ -84,7 +84,16 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
         )
         == 1
     )
-    assert "| living_room | wall |" in (out / "jaccard.md").read_text()
+    table = (out / "jaccard.md").read_text()
+    assert "| living_room | wall |" in table and "90% interval" in table
+    wall = next(
+        r
+        for r in json.loads((out / "results.json").read_text())["jaccard"]
+        if (r["scene"], r["class"]) == ("living_room", "wall")
+    )
+    assert 0 <= wall["ours_low"] <= wall["ours_high"] <= 100
+    report = (out / "report.md").read_text()
+    assert "cells as point estimates" in report and "the rest within noise" in report
 
     again = Reproduction(
         registry, sample, out, config, cache_dir=cache.folder.parent, models_dir=tmp_path / "models"

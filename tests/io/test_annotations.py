@@ -66,10 +66,12 @@ def test_labelme_shapes_are_drawn_with_the_registry_ids_and_new_names_appended(
     assert "mug" in capsys.readouterr().out
     # a second import over existing maps needs --replace
     assert main(argv) == 2
-    assert "exists; --replace writes over label maps" in capsys.readouterr().err
+    assert "exists; --over draws the annotations over it" in capsys.readouterr().err
     assert main([*argv, "--replace"]) == 0
+    assert np.array_equal(_label(camera, "a"), label)
 
 
+@pytest.mark.filterwarnings("ignore:__array__ implementation:DeprecationWarning")
 def test_coco_polygons_and_rle_decode_to_the_masks_they_encode(tmp_path, camera):
     mug = np.zeros((H, W), np.uint8)
     mug[30:90, 40:70] = 1
@@ -93,6 +95,22 @@ def test_coco_polygons_and_rle_decode_to_the_masks_they_encode(tmp_path, camera)
         coco_mask.merge(coco_mask.frPyObjects([[0, 0, 100, 0, 100, 10, 0, 10]], H, W))
     )
     assert np.array_equal(label == 1, wall.astype(bool) & ~mug.astype(bool))
+
+
+def test_over_draws_the_annotations_over_an_existing_label_map(tmp_path, camera, sample_path):
+    (camera / "label").mkdir()
+    shutil.copy(sample_path / "label40" / "0060.png", camera / "label" / "a.png")
+    before = _label(camera, "a")
+    source = tmp_path / "masks"
+    (source / "screen").mkdir(parents=True)
+    screen = np.zeros((H, W), np.uint8)
+    screen[10:40, 200:260] = 1
+    cv2.imwrite(str(source / "screen" / "a.png"), screen)
+    argv = ["labels", "import", str(source), "--format", "masks", "--to", str(camera), "--over"]
+    assert main(argv) == 0
+    after = _label(camera, "a")
+    assert np.array_equal(after[screen > 0], np.full(int(screen.sum()), 41, np.uint8))
+    assert np.array_equal(after[screen == 0], before[screen == 0])
 
 
 def test_per_class_masks_are_laid_in_class_folder_order(tmp_path, camera):

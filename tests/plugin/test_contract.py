@@ -44,7 +44,6 @@ def shape_plugin():
         ),
         ("rlseg_plugins.feature_blocks", {"feature_blocks 'colour'", "feature_blocks 'geometry'"}),
         ("rlseg_plugins.policies", {"policies 'lspi'", "policies 'optimal'", "policies 'random'"}),
-        ("rlseg_plugins.surfaces", {"segmenters 'geometric_surface'"}),
         ("rlseg_plugins.categories", {"segmenters 'boosted_crf'", "categories 'chair'"}),
     ],
 )
@@ -126,3 +125,16 @@ def test_a_policy_that_orders_twice_differently_is_caught(frames, registry):
     with pytest.raises(ContractError, match="policy 'restless': the same frame must give the same"):
         check_policy(Restless, frames, "restless")
     frames.registry = registry
+
+
+def test_the_geometric_surface_example_keeps_its_contracts(frames):
+    folder = EXAMPLE.parent / "geometric_surface"
+    sys.path.insert(0, str(folder))
+    try:
+        plugin = importlib.import_module("rlseg_geometric_surface")
+    finally:
+        sys.path.remove(str(folder))
+    assert set(check_plugin(plugin, frames)) == {"segmenters 'geometric_surface'"}
+    names = frames.extractor.feature_names
+    model = plugin.GeometricSurfaceSegmenter(Registry().category("floor"), names)
+    assert model.params["feature_blocks"] == ["geometry", "surface_shape", "perspective", "colour"]

@@ -43,7 +43,6 @@ def test_builtins_are_registered_in_code_and_no_entry_point_names_them():
         "builtin_superpixelizers",
         "builtin_features",
         "builtin_categories",
-        "builtin_surfaces",
     } <= set(names)
     assert names["builtin_datasets"]["distribution"] == "rlseg"
     listed = importlib.metadata.entry_points(group="rlseg")
@@ -189,10 +188,10 @@ def test_duplicate_superpixelizer_name():
 
 
 def test_blocking_a_builtin_removes_what_it_registers(monkeypatch):
-    monkeypatch.setenv("RLSEG_BLOCK_PLUGINS", "builtin_surfaces")
+    monkeypatch.setenv("RLSEG_BLOCK_PLUGINS", "builtin_policies")
     host = PluginHost()
-    assert "geometric_surface" not in host.tables["segmenters"]
-    assert "builtin_surfaces" not in {p["name"] for p in host.plugins()}
+    assert "lspi" not in host.tables["policies"]
+    assert "builtin_policies" not in {p["name"] for p in host.plugins()}
 
 
 def test_hooks_run_in_pluggy_order_with_wrappers_and_each_item_is_attributed():

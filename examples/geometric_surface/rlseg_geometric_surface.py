@@ -1,15 +1,15 @@
-"""A segmenter kind for large supporting surfaces that reads only geometric and colour cues.
+"""Example rlseg plugin: a segmenter kind for large supporting surfaces that reads only
+geometric and colour cues.
 
 It is the boosted-CRF model restricted to plane membership, height above the floor,
 orientation to gravity, metric extent, surface shape, vanishing directions and colour,
 without the texture and local-pattern histograms, for sensors or label sets where appearance
-misleads. On NYUv2 appearance helps the surfaces too (2-fold validation on the train frames:
-wall 63.0 vs 59.3, ceiling 62.0 vs 55.0, floor 82.4 vs 81.4 with every feature block), so the
-registry segments wall, floor and ceiling with ``boosted_crf``. Its classifier and example
-settings come, as for every category, from the registry's ``defaults.segmenter_params``.
+misleads (on NYUv2 appearance helps: see the measured-choices table). Install it with
+``pip install -e examples/geometric_surface`` and give a category ``segmenter:
+geometric_surface`` in a registry.
 """
 
-from rlseg_core.plugin.spec import hookimpl
+from rlseg_core import hookimpl
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 
 
