@@ -163,13 +163,14 @@ def paired_bootstrap(
     }
 
 
-def class_jaccard_counts(episodes, class_ids: Sequence[int], n_classes: int) -> np.ndarray:
-    """``(C, F, 2)`` int64: each episode's final map's intersection and union pixel counts with
-    each class of ``class_ids`` (unlabelled pixels ignored), what :func:`class_iou` pools."""
+def class_jaccard_counts(confusions, class_ids: Sequence[int]) -> np.ndarray:
+    """``(C, F, 2)`` int64: the intersection and union pixel counts with each class of
+    ``class_ids`` in each frame's confusion matrix (:func:`region_confusion`), what
+    :func:`class_iou` pools over the frames."""
     ids = np.asarray(list(class_ids), np.int64)
-    counts = np.zeros((len(ids), len(episodes), 2), np.int64)
-    for k, ep in enumerate(episodes):
-        conf = region_confusion(ep.obs.features.label_hist, ep.canvas.label, n_classes)
+    confusions = list(confusions)
+    counts = np.zeros((len(ids), len(confusions), 2), np.int64)
+    for k, conf in enumerate(confusions):
         _, hit, union = _class_counts(conf, ids)
         counts[:, k] = np.stack([hit, union], axis=1).astype(np.int64)
     return counts

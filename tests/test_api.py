@@ -435,3 +435,30 @@ def test_evaluate_scores_are_the_pixels_of_the_written_maps(scene_models, sample
     assert measured.pixel_accuracy == pytest.approx(100 * hit / total)
     assert measured.as_dict() == written.as_dict()
     assert set(measured.per_class_iou) == set(run.registry.class_names)
+
+
+def test_the_mean_iou_interval_is_the_bootstrap_over_the_frames(scene_models, sample):
+    """Pinned against resampling the frames' maps by hand: each draw's pooled IoU per class,
+    averaged over the classes labelled in the frames."""
+    from rlseg_core import RunOptions, evaluate, prepare_run
+    from rlseg_core.metrics import region_confusion
+
+    run = prepare_run(RunOptions(scene_models, labels="wall,floor,sofa"))
+    test = sample.subset("test")
+    measured = evaluate(run, test, run.cache())
+    n = len(run.registry.class_names)
+    confusions = [
+        region_confusion(o.features.label_hist, run.play(o)[0].canvas.label, n)
+        for o in run.observe_all(run.cache().load_all(test, progress=False))
+    ]
+    ids = [1, 2, 6]
+    draws = np.random.default_rng(0).multinomial(len(test), np.full(len(test), 1 / len(test)), 1000)
+    means = []
+    for w in draws:
+        conf = sum(k * c for k, c in zip(w, confusions, strict=True))
+        hit = conf[ids, ids]
+        union = conf[ids, :].sum(axis=1) + conf[1:, ids].sum(axis=0) - hit
+        means.append(np.nanmean(np.where(union > 0, 100 * hit / np.maximum(union, 1), np.nan)))
+    low, high = measured.mean_iou_interval
+    assert (low, high) == pytest.approx(tuple(np.percentile(means, [5, 95])))
+    assert low <= measured.mean_iou <= high

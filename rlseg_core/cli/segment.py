@@ -176,6 +176,9 @@ def _score_line(m: dict) -> str:
         f"{format_percent(m['mean_accuracy'])}, mIoU {format_percent(m['mean_iou'])}, fwIoU "
         f"{format_percent(m['fw_iou'])}"
     )
+    if m.get("mean_iou_interval"):
+        low, high = m["mean_iou_interval"]
+        line += f" (mIoU's 90% interval over the frames {low:.1f} to {high:.1f})"
     if m["mean_iou"] is None:
         line += " (no labelled pixel of these classes in the frames: their means are undefined)"
     return line

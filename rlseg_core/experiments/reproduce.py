@@ -36,7 +36,12 @@ from rlseg_core.experiments.report import shown_path, write_report
 from rlseg_core.experiments.scenes import cross_validate
 from rlseg_core.io.atomic import foreign_entries, write_json
 from rlseg_core.io.dataset import Dataset
-from rlseg_core.metrics import class_iou, class_jaccard_counts, summed_confusion
+from rlseg_core.metrics import (
+    class_iou,
+    class_jaccard_counts,
+    region_confusion,
+    summed_confusion,
+)
 from rlseg_core.pipeline.run import observe_frames
 from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
@@ -387,7 +392,13 @@ class Reproduction:
             res = cv[name]
             conf = summed_confusion(res["finals"], n_classes)
             if name == "lspi":  # per frame, for the intervals of the report's table
-                counts = class_jaccard_counts(res["finals"], ids, n_classes)
+                counts = class_jaccard_counts(
+                    [
+                        region_confusion(ep.obs.features.label_hist, ep.canvas.label, n_classes)
+                        for ep in res["finals"]
+                    ],
+                    ids,
+                )
                 out["jaccard_counts"] = {
                     self.registry.class_names[c - 1]: counts[k].tolist() for k, c in enumerate(ids)
                 }

@@ -14,7 +14,13 @@ from tqdm.auto import tqdm
 from rlseg_core.errors import RlsegError
 from rlseg_core.io.dataset import Dataset
 from rlseg_core.io.label_images import check_overwritable, write_label_png
-from rlseg_core.metrics import region_confusion, scores
+from rlseg_core.metrics import (
+    bootstrap_jaccard,
+    class_jaccard_counts,
+    percentile_interval,
+    region_confusion,
+    scores,
+)
 from rlseg_core.pipeline.run import Run
 from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.segmenter.pack import read_pack
@@ -36,6 +42,9 @@ class Scores:
     pixel_accuracy, mean_accuracy, mean_iou, fw_iou : float or None
     per_class_iou : dict of str to float or None
         Each scored class's Jaccard, by name.
+    mean_iou_interval : tuple of float, optional
+        The 90% percentile interval of ``mean_iou`` over the frames drawn again with
+        replacement (:func:`~rlseg_core.metrics.bootstrap_jaccard`).
     in_sample_frames : list of str
         Frames scored that the models or the policy learned from (their scores are not held
         out).
@@ -50,16 +59,25 @@ class Scores:
     fw_iou: float | None
     per_class_iou: dict[str, float | None]
     in_sample_frames: list[str]
+    mean_iou_interval: tuple[float, float] | None = None
 
     @classmethod
-    def of(cls, run: Run, confusion: np.ndarray, frames: int, in_sample: list[str]) -> Scores:
-        """The scores of ``confusion``, summed over ``frames`` frames of ``run``."""
+    def of(cls, run: Run, confusions: list[np.ndarray], in_sample: list[str]) -> Scores:
+        """The scores of ``run``'s maps of frames whose confusion matrices are ``confusions``."""
         ids = run.scored_class_ids()
+        n = len(run.registry.class_names)
+        confusion = sum(confusions, np.zeros((n + 1, n + 1), np.int64))
         measured = scores(confusion, ids)
         names = run.registry.class_names
         per_class = {names[c - 1]: v for c, v in measured.pop("per_class_iou").items()}
         return cls(
-            frames, ids, confusion, **measured, per_class_iou=per_class, in_sample_frames=in_sample
+            len(confusions),
+            ids,
+            confusion,
+            **measured,
+            per_class_iou=per_class,
+            in_sample_frames=in_sample,
+            mean_iou_interval=_mean_iou_interval(confusions, ids),
         )
 
     def as_dict(self) -> dict:
@@ -70,9 +88,25 @@ class Scores:
             "mean_accuracy": self.mean_accuracy,
             "mean_iou": self.mean_iou,
             "fw_iou": self.fw_iou,
+            "mean_iou_interval": None
+            if self.mean_iou_interval is None
+            else list(self.mean_iou_interval),
             "per_class_iou": dict(self.per_class_iou),
             "in_sample_frames": list(self.in_sample_frames),
         }
+
+
+def _mean_iou_interval(confusions: list[np.ndarray], ids: list[int]):
+    """The 90% bootstrap interval of the mean IoU over the classes labelled in the frames."""
+    if not confusions:
+        return None
+    counts = class_jaccard_counts(confusions, ids)
+    labelled = sum(confusions)[ids, :].sum(axis=1) > 0
+    if not labelled.any():
+        return None
+    draws = bootstrap_jaccard(counts[labelled])
+    low, high = percentile_interval(np.nanmean(draws, axis=1)).tolist()
+    return float(low), float(high)
 
 
 def evaluate(
@@ -98,11 +132,11 @@ def evaluate(
         raise RlsegError(f"frame {unlabelled[0]} has no labels to evaluate against")
     in_sample = warn_in_sample(run.models_dir, features, run.policy)
     n = len(run.registry.class_names)
-    conf = np.zeros((n + 1, n + 1), np.int64)
+    confusions = []
     for obs in run.observe_all(features, mirrors, jobs=jobs):
         episode, _ = run.play(obs)
-        conf += region_confusion(obs.features.label_hist, episode.canvas.label, n)
-    return Scores.of(run, conf, len(features), in_sample)
+        confusions.append(region_confusion(obs.features.label_hist, episode.canvas.label, n))
+    return Scores.of(run, confusions, in_sample)
 
 
 def segment_dataset(
@@ -126,7 +160,7 @@ def segment_dataset(
     labelled = [f for f in features if f.label_hist is not None]
     in_sample = warn_in_sample(run.models_dir, labelled, run.policy)
     n = len(run.registry.class_names)
-    conf = np.zeros((n + 1, n + 1), np.int64)
+    confusions = []
     mirrors = mirrors or [None] * len(features)
     for k, f in enumerate(tqdm(features, desc="segmenting", disable=len(features) < 2)):
         episode, order = run.play(run.observe(f, mirrors[k]))
@@ -138,8 +172,8 @@ def segment_dataset(
         write_label_png(outputs[k], label, rgb, run.registry.class_names)
         tqdm.write(f"{outputs[k]}: {' > '.join(run.played.background + order)}")
         if f.label_hist is not None:
-            conf += region_confusion(f.label_hist, episode.canvas.label, n)
-    return Scores.of(run, conf, len(labelled), in_sample) if labelled else None
+            confusions.append(region_confusion(f.label_hist, episode.canvas.label, n))
+    return Scores.of(run, confusions, in_sample) if labelled else None
 
 
 def warn_in_sample(models_dir, frames, policy=None) -> list[str]:
