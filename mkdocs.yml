@@ -36,7 +36,6 @@ nav:
       - Binary Jaccard: binary_jaccard.md
       - Segmenter ablation: accuracy_ablation.md
       - Inference cost: inference_cost.md
-      - The pack's builds: pack.md
   - Reference:
       - Python API: reference/api.md
       - Command line: reference/cli.md
