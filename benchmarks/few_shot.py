@@ -4,7 +4,8 @@ the train frames, the number a user deciding how many frames to label needs.
 Run: ``python benchmarks/few_shot.py --cache CACHE --jobs 2`` after ``rlseg features DATA
 --split all --cache CACHE``. For each of ``--categories`` (trained alone, as a category added
 to a copy of the pack would be) and each size below all, ``--seeds`` draws that many train
-frames holding the class (the frames a user would label); "all" is every train frame. Each
+frames holding the class (the frames a user would label; a size no smaller than their number
+is left out); "all" is every train frame. Each
 model is scored on the test frames (pooled Jaccard after the CRF, ``rlseg eval-binary``'s). The
 test split is only reported here: nothing is chosen by it. Writes
 ``benchmarks/results/few_shot.json`` and the plot ``docs/few_shot.png``.
@@ -117,10 +118,15 @@ def main() -> None:
     registry, _, train = _split(args.data, args.cache, "train")
     test = _split(args.data, args.cache, "test")[2]
     seeds = [int(s) for s in args.seeds.split(",")]
+    holding = {  # a size no smaller than the frames holding the class is "all" of them
+        name: sum(f.label_hist[:, registry.category(name).class_id].sum() > 0 for f in train)
+        for name in registry.select(args.categories)
+    }
     trials = [
         (name, int(size), seed)
         for name in registry.select(args.categories)
         for size in args.sizes.split(",")
+        if int(size) < holding[name]
         for seed in seeds
     ]
     trials += [(name, None, 0) for name in registry.select(args.categories)]
@@ -131,7 +137,13 @@ def main() -> None:
     plot(args.plot, table, len(train))
     save(
         args.out,
-        {"train_frames": len(train), "test_frames": len(test), "summary": table, "trials": rows},
+        {
+            "train_frames": len(train),
+            "test_frames": len(test),
+            "train_frames_holding_the_class": holding,
+            "summary": table,
+            "trials": rows,
+        },
         "python benchmarks/few_shot.py " + " ".join(sys.argv[1:]),
     )
 
