@@ -14,9 +14,8 @@ import numpy as np
 
 from rlseg_core.config.parameters import is_finite_number
 from rlseg_core.errors import DatasetError, FrameError
-from rlseg_core.io.atomic import read_json
-from rlseg_core.io.bounded import MAX_TEXT_BYTES, read_regular_bytes, read_yaml
-from rlseg_core.io.camera import Calibration, read_calibration
+from rlseg_core.io.bounded import MAX_TEXT_BYTES, read_regular_bytes
+from rlseg_core.io.camera import Calibration, read_camera_file
 from rlseg_core.io.dataset import Dataset, FrameRecord, nyu_frame_id
 from rlseg_core.io.frame import (
     DEPTH_SUFFIXES,
@@ -62,9 +61,7 @@ def _check_registered(rgb_path: Path, rgb: np.ndarray, images: dict) -> None:
 def _camera_file(path: Path) -> tuple[Calibration, float]:
     """The colour camera's calibration and the depth scale (depth units per metre, default
     1000) of a camera folder's ``intrinsics.json`` or ``camera_info.yaml``, read once."""
-    calibration = read_calibration(path)
-    info = read_yaml(path, "camera info file", FrameError) if path.suffix == ".yaml" else None
-    info = info if info is not None else read_json(path, "intrinsics file", FrameError)
+    calibration, info = read_camera_file(path)
     scale = info.get("depth_scale", 1000)
     if not is_finite_number(scale) or scale <= 0:
         raise DatasetError(

@@ -72,14 +72,20 @@ class Calibration:
 def read_calibration(path: str | Path) -> Calibration:
     """The calibration in ``path``: ``.json`` (rlseg's or Open3D's) or ``.yaml``/``.yml``
     (ROS ``CameraInfo``), see the module docstring."""
+    return read_camera_file(path)[0]
+
+
+def read_camera_file(path: str | Path) -> tuple[Calibration, dict]:
+    """:func:`read_calibration` and the file's mapping itself (for fields beside the camera,
+    such as a camera folder's ``depth_scale``), the file read once."""
     path = Path(path)
     if path.suffix.lower() in (".yaml", ".yml"):
         data = read_yaml(path, "camera info file", FrameError)
-        return _from_camera_info(data, str(path))
+        return _from_camera_info(data, str(path)), data
     data = read_json(path, "intrinsics file", FrameError)
     if isinstance(data, dict) and "intrinsic_matrix" in data:
-        return _from_open3d(data, str(path))
-    return calibration_from_mapping(data, str(path))
+        return _from_open3d(data, str(path)), data
+    return calibration_from_mapping(data, str(path)), data
 
 
 def calibration_from_mapping(data, where: str) -> Calibration:

@@ -77,7 +77,7 @@ class Scores:
             **measured,
             per_class_iou=per_class,
             in_sample_frames=in_sample,
-            mean_iou_interval=_mean_iou_interval(confusions, ids),
+            mean_iou_interval=_mean_iou_interval(confusions, confusion, ids),
         )
 
     def as_dict(self) -> dict:
@@ -96,12 +96,13 @@ class Scores:
         }
 
 
-def _mean_iou_interval(confusions: list[np.ndarray], ids: list[int]):
-    """The 90% bootstrap interval of the mean IoU over the classes labelled in the frames."""
+def _mean_iou_interval(confusions: list[np.ndarray], total: np.ndarray, ids: list[int]):
+    """The 90% bootstrap interval of the mean IoU over the classes labelled in the frames
+    (``total``: their confusions summed)."""
     if not confusions:
         return None
     counts = class_jaccard_counts(confusions, ids)
-    labelled = sum(confusions)[ids, :].sum(axis=1) > 0
+    labelled = total[ids, :].sum(axis=1) > 0
     if not labelled.any():
         return None
     draws = bootstrap_jaccard(counts[labelled])

@@ -72,13 +72,13 @@ class RunOptions:
             check_presence_threshold(self.presence_threshold)
         except ParameterError as error:
             raise ParameterError(f"run option {error}", parameter="presence_threshold") from None
-        given = {name: getattr(self, name) for name in _CHECKED}
-        for name, value in checked_parameters("run options", given, _CHECKED).items():
+        given = {name: getattr(self, name) for name in CHECKED_OPTIONS}
+        for name, value in checked_parameters("run options", given, CHECKED_OPTIONS).items():
             object.__setattr__(self, name, value)
 
 
-#: The fields checked by a rule of :mod:`rlseg_core.config.parameters`.
-_CHECKED = {
+#: The fields checked by a rule of :mod:`rlseg_core.config.parameters` (default, rule).
+CHECKED_OPTIONS = {
     "overlap": (DEFAULT_OVERLAP, choice(OVERLAP_RULES)),
     "fill": (None, optional(flag())),
     "flip_average": (False, flag()),

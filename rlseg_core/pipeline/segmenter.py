@@ -14,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rlseg_core.config.parameters import checked_parameters, flag, integer, optional
+from rlseg_core.config.parameters import checked_parameters
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import FrameError, ParameterError
 from rlseg_core.io.camera import Calibration, fitted_intrinsics
@@ -26,11 +26,11 @@ from rlseg_core.io.frame import (
     rgb_dtype_hint,
     to_working_width,
 )
-from rlseg_core.pipeline.options import RunOptions
+from rlseg_core.pipeline.options import CHECKED_OPTIONS, RunOptions
 from rlseg_core.pipeline.run import Run, prepare_run
 
-#: What :meth:`Segmenter.segment`'s ``steps`` and ``fill`` accept (None: the default).
-_SEGMENT_OPTIONS = {"steps": (None, optional(integer(0))), "fill": (None, optional(flag()))}
+#: What :meth:`Segmenter.segment`'s ``steps`` and ``fill`` accept (None: the run's).
+_SEGMENT_OPTIONS = {name: CHECKED_OPTIONS[name] for name in ("steps", "fill")}
 
 
 @dataclass
