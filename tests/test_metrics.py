@@ -139,6 +139,11 @@ def test_paired_bootstrap_refuses_unpaired_counts():
         paired_bootstrap(counts, counts[:, :4])
     with pytest.raises(ValueError, match="level"):
         paired_bootstrap(counts, counts, level=1.0)
+    with pytest.raises(ValueError, match=r"\(categories, frames, 2\)"):
+        paired_bootstrap(counts[0], counts[0])  # (frames, 2): one category without its axis
+    with pytest.raises(ValueError, match="resamples >= 1"):
+        paired_bootstrap(counts, counts, resamples=0)
+    assert set(paired_bootstrap(counts, counts, resamples=1)) >= {"difference", "low", "high"}
 
 
 @pytest.mark.parametrize("overlap", ["size_ratio", "probability"])

@@ -242,7 +242,7 @@ def _check_policy_fields(path: Path, data: dict) -> None:
     if not isinstance(data.get("policy"), str):
         raise ModelError(f"{path}: key 'policy' must be a policy name (string)")
     seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ModelError(f"{path}: key 'seed' must be a non-negative integer, got {seed!r:.40}")
     for key in ("params", "state"):
         if not isinstance(data.get(key, {}), dict):

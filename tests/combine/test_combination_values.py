@@ -2,6 +2,8 @@
 entropy half of the state features, the transitions LSTDQ learns from, and the greedy area
 LSPI's keep-best compares."""
 
+import re
+
 import numpy as np
 import pytest
 from helpers import chain_features, mask
@@ -153,6 +155,17 @@ def test_size_ratio_compares_each_overlap_with_its_own_segment():
     assert canvas.label.tolist() == [5, 7, 7] + [5] * 7
 
 
+def test_size_ratio_finds_each_overlapped_segment_among_many():
+    # four segments of class 5 (regions 0, 2, 4, 6) of 1000, 100, 100 and 100 px, then one
+    # of class 7 over regions 6-8 (300 px): region 6 is compared with its own segment, the
+    # fourth (|C|/|A| = 100/100 > 100/300), not the first (100/1000), so class 5 keeps it
+    f = chain_features([1] * 9, sizes=[1000] + [100] * 8)
+    canvas = Canvas(f, overlap="size_ratio")
+    canvas.add(5, mask(9, [0, 2, 4, 6]))
+    canvas.add(7, mask(9, [6, 7, 8]))
+    assert canvas.label.tolist() == [5, 0, 5, 0, 5, 0, 5, 7, 7]
+
+
 def test_only_a_run_without_a_subset_or_scene_makes_a_complete_map():
     from rlseg_core import Segmenter
     from rlseg_core.segmenter.pack import PACK_FILE, installed_pack_path
@@ -173,3 +186,34 @@ def test_the_reward_leaves_unlabelled_predictions_out_of_its_classes():
     label = np.array([1, 0, 0])
     # class 0 in the list changes nothing: only the wall, 100/450 of the pixels, Jaccard 1
     assert frequency_weighted_jaccard(f, label, [0, 1]) == pytest.approx(100 / 450)
+
+
+@pytest.mark.parametrize(
+    "seed, refusal",
+    [
+        (10**18 - 1, None),
+        (0, None),
+        (10**18, "integer of 19 digits; at most 18 are read"),
+        (-1, "'seed' must be a non-negative integer"),
+        (True, "'seed' must be a non-negative integer"),
+    ],
+)
+def test_a_policy_seed_is_a_non_negative_integer_of_at_most_18_digits(
+    tmp_path, registry, seed, refusal
+):
+    import json
+
+    from rlseg_plugins.policies import RandomPolicy
+
+    from rlseg_core.combine.policy import load_policy, save_policy
+    from rlseg_core.errors import ModelError
+
+    _, scenario = _bed_and_pillow()
+    save_policy(tmp_path / "p.json", RandomPolicy(scenario, seed=5), scene="bedroom")
+    data = json.loads((tmp_path / "p.json").read_text())
+    (tmp_path / "p.json").write_text(json.dumps({**data, "seed": seed}))
+    if refusal is None:
+        assert load_policy(tmp_path / "p.json", registry)[0].seed == seed
+    else:
+        with pytest.raises(ModelError, match=re.escape(refusal)):
+            load_policy(tmp_path / "p.json", registry)
