@@ -31,20 +31,15 @@ from common import parser, print_table, save
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import ParameterError
-from rlseg_core.experiments.cross_fit import kfold_frames
 from rlseg_core.io.atomic import write_with
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import jaccard_counts, paired_bootstrap
 from rlseg_core.parallel import parallel_map
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.run import feature_cache
 from rlseg_core.segmenter.boosted_crf import without_retired
-from rlseg_core.segmenter.training import (
-    binary_masks,
-    evaluate_binary,
-    load_segmenter,
-    train_categories,
-)
+from rlseg_core.segmenter.loading import binary_masks, load_segmenter
+from rlseg_core.training.categories import evaluate_binary, train_categories
+from rlseg_core.training.cross_fit import kfold_frames
 
 #: Feature blocks of the runs made before the cache recorded its blocks.
 FIRST_BLOCKS = ["colour", "texture", "geometry", "perspective"]
@@ -487,7 +482,7 @@ def main():
     names = registry.select(
         registry.scene_categories() if args.categories == "paper" else args.categories
     )
-    cache = FeatureCache(args.cache, make_extractor(registry))
+    cache = feature_cache(registry, args.cache)
     splits = validation_folds(cache.load_all(dataset.subset("train"), progress=False), args.folds)
     chosen = list(VARIANTS.items())
     if args.variants:

@@ -19,9 +19,9 @@ from common import parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.atomic import write_text
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
-from rlseg_core.segmenter.training import evaluate_binary, load_segmenter, mean_row
+from rlseg_core.pipeline.run import feature_cache
+from rlseg_core.segmenter.loading import load_segmenter
+from rlseg_core.training.categories import evaluate_binary, mean_row
 
 
 def main():
@@ -32,7 +32,7 @@ def main():
     args = p.parse_args()
     registry = Registry()
     names = registry.scene_categories()
-    cache = FeatureCache(args.cache, make_extractor(registry))
+    cache = feature_cache(registry, args.cache)
     frames = cache.load_all(open_dataset(args.data, registry.host).subset("test"), progress=False)
     models = {n: load_segmenter(registry, args.models, n, cache.extractor) for n in names}
     rows = evaluate_binary(models, frames)

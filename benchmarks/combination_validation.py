@@ -28,13 +28,12 @@ from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
 from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
-from rlseg_core.experiments.cross_fit import cross_fitted_observations
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.metrics import frequency_weighted_jaccard, region_confusion, scores
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.run import feature_cache
 from rlseg_core.segmenter.examples import presence_matrix
-from rlseg_core.segmenter.training import trainable_categories
+from rlseg_core.training.categories import trainable_categories
+from rlseg_core.training.cross_fit import cross_fitted_observations
 
 #: Every overlap rule measured, with and without filling the leftover regions.
 COMBINATIONS = [(rule, fill) for rule in OVERLAP_RULES for fill in (False, True)]
@@ -127,7 +126,7 @@ def fold_setup(args):
     benchmark's arguments."""
     registry = Registry()
     train = open_dataset(args.data, registry.host).subset("train")
-    cache = FeatureCache(args.cache, make_extractor(registry))
+    cache = feature_cache(registry, args.cache)
     frames = cache.load_all(train, progress=False)
     return registry, cache, train, frames, validation_folds(frames, args.folds)
 

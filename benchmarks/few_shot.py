@@ -25,7 +25,8 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.parallel import parallel_map
 from rlseg_core.pipeline.run import feature_cache
-from rlseg_core.segmenter.training import evaluate_binary, load_models, train_categories
+from rlseg_core.segmenter.loading import load_models
+from rlseg_core.training.categories import evaluate_binary, train_categories
 
 
 def _split(data: Path, cache_dir: Path, split: str) -> tuple:

@@ -37,7 +37,8 @@ from common import parser, print_table
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.metrics import scores
 from rlseg_core.pipeline.run import observe_frames
-from rlseg_core.segmenter.training import load_models, train_categories
+from rlseg_core.segmenter.loading import load_models
+from rlseg_core.training.categories import train_categories
 
 OTHERPROP = "otherprop"
 

@@ -19,10 +19,8 @@ from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.pipeline.run import observe_frames
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
-from rlseg_core.segmenter.training import load_models
+from rlseg_core.pipeline.run import feature_cache, observe_frames
+from rlseg_core.segmenter.loading import load_models
 
 
 def main():
@@ -33,7 +31,7 @@ def main():
     args = p.parse_args()
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
-    cache = FeatureCache(args.cache, make_extractor(registry))
+    cache = feature_cache(registry, args.cache)
     test = cache.load_all(dataset.subset("test"), progress=False)
     per_frame, training = [], []
     for scene in args.scenes.split(","):

@@ -32,11 +32,11 @@ from common import parser, print_table, save
 
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import scenario_for
-from rlseg_core.experiments.cross_fit import cross_fitted_observations
-from rlseg_core.experiments.scenes import folds_of
 from rlseg_core.parallel import parallel_map
 from rlseg_core.pipeline.run import observe_frames
-from rlseg_core.segmenter.training import load_models
+from rlseg_core.segmenter.loading import load_models
+from rlseg_core.training.cross_fit import cross_fitted_observations
+from rlseg_core.training.scenes import folds_of
 
 #: The LSPI variants compared with the fixed order: ``lspi`` parameters over its defaults (and
 #: ``reward``, the scenario's learning reward), and how many of the fitting half's frames it

@@ -16,10 +16,10 @@ from common import parser, print_table, save, stats
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.run import feature_cache
 from rlseg_core.segmenter import crf
-from rlseg_core.segmenter.training import load_segmenter, train_categories
+from rlseg_core.segmenter.loading import load_segmenter
+from rlseg_core.training.categories import train_categories
 
 
 def main():
@@ -35,7 +35,7 @@ def main():
     args = p.parse_args()
     registry = Registry()
     dataset = open_dataset(args.data, registry.host)
-    cache = FeatureCache(args.cache, make_extractor(registry))
+    cache = feature_cache(registry, args.cache)
     t = time.perf_counter()
     train = cache.load_all(dataset.subset("train"), progress=False)
     load_s = time.perf_counter() - t

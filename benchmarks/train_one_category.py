@@ -21,7 +21,7 @@ from common import parser, print_table, save, stats
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.pipeline.run import feature_cache
-from rlseg_core.segmenter.training import train_categories
+from rlseg_core.training.categories import train_categories
 
 
 def frames_holding(frames, class_id: int, n: int, seed: int) -> list:

@@ -102,7 +102,7 @@ def scene_models(tmp_path_factory, registry, cache, train_features):
     """Models of the background and a few living-room objects trained on the sample with the
     built-in settings, as a user's would be: the API and CLI tests that use them check what the
     maps gain from filling and from the overlap rule."""
-    from rlseg_core.segmenter.training import train_categories
+    from rlseg_core.training.categories import train_categories
 
     folder = tmp_path_factory.mktemp("scene_models")
     train_categories(

@@ -12,9 +12,9 @@ from rlseg_core.metrics import format_percent
 
 
 def cmd_models_list(args) -> int:
+    from rlseg_core.segmenter.loading import trained_categories
     from rlseg_core.segmenter.model_store import read_manifest
     from rlseg_core.segmenter.pack import models_folder, read_pack, scene_policy_file
-    from rlseg_core.segmenter.training import trained_categories
 
     registry = open_registry(args)
     folder = models_folder(args.models)
@@ -90,7 +90,7 @@ def _listed_fields(manifest: dict, where: Path) -> dict:
 
 
 def cmd_models_build(args) -> int:
-    from rlseg_core.experiments.build_pack import build_pack
+    from rlseg_core.training.pack import build_pack
 
     registry = open_registry(args)
     dataset = open_data(args, registry)

@@ -26,12 +26,9 @@ SCENE_POLICIES = ["lspi", "fixed", "random", "oracle", "max-confidence"]
 
 def cmd_train(args) -> int:
     from rlseg_core.config.registry import asks_for_every
+    from rlseg_core.segmenter.loading import make_segmenter
     from rlseg_core.segmenter.model_store import check_models_destination
-    from rlseg_core.segmenter.training import (
-        make_segmenter,
-        train_categories,
-        trainable_categories,
-    )
+    from rlseg_core.training.categories import train_categories, trainable_categories
 
     registry = open_registry(args)
     if not (args.all or args.scene or args.labels):
@@ -81,7 +78,7 @@ def _trained_line(row: dict) -> str:
 
 
 def _in_percent(row: dict) -> dict:
-    """An :func:`~rlseg_core.segmenter.training.evaluate_binary` row with its Jaccards (fractions)
+    """An :func:`~rlseg_core.segmenter.loading.evaluate_binary` row with its Jaccards (fractions)
     in percent."""
     return {k: 100 * v if k.startswith("jaccard_") else v for k, v in row.items()}
 
@@ -89,13 +86,9 @@ def _in_percent(row: dict) -> dict:
 def cmd_eval_binary(args) -> int:
     from rlseg_core.pipeline.dataset import warn_in_sample
     from rlseg_core.segmenter.label_space import registry_with_label_space
+    from rlseg_core.segmenter.loading import load_models, trained_categories
     from rlseg_core.segmenter.pack import models_folder
-    from rlseg_core.segmenter.training import (
-        evaluate_binary,
-        load_models,
-        mean_row,
-        trained_categories,
-    )
+    from rlseg_core.training.categories import evaluate_binary, mean_row
 
     folder = models_folder(args.models)
     registry = registry_with_label_space(open_registry(args), folder)
@@ -128,11 +121,11 @@ def cmd_train_policy(args) -> int:
     from rlseg_core.combine.policy import make_policy, save_policy
     from rlseg_core.combine.scenario import scenario_for
     from rlseg_core.experiments.figures import plot_policy_weights
-    from rlseg_core.experiments.scenes import cross_validate
     from rlseg_core.pipeline.run import observe_frames
     from rlseg_core.segmenter.label_space import registry_with_label_space
+    from rlseg_core.segmenter.loading import load_models
     from rlseg_core.segmenter.pack import models_folder
-    from rlseg_core.segmenter.training import load_models
+    from rlseg_core.training.scenes import cross_validate
 
     registry = registry_with_label_space(open_registry(args), models_folder(args.models))
     scenario = scenario_for(registry, registry.choose(labels=args.labels, scene=args.scene))

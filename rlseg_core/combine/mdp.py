@@ -20,7 +20,7 @@ from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.reductions import components
 from rlseg_core.segmenter.crf import shift_probability
-from rlseg_core.segmenter.training import segment_frame
+from rlseg_core.segmenter.loading import segment_frame
 
 
 @dataclass

@@ -15,10 +15,10 @@ import numpy as np
 from rlseg_core.experiments.figures import plot_policy_weights, pyplot
 from rlseg_core.experiments.paper import paper_table
 from rlseg_core.io.atomic import write_json, write_text, write_with
-from rlseg_core.io.dataset import sample_dataset_path
+from rlseg_core.io.dataset import shown_path
 from rlseg_core.metrics import bootstrap_jaccard, format_percent, percentile_interval
 from rlseg_core.palette import colour_labels
-from rlseg_core.segmenter.training import training_fingerprint
+from rlseg_core.segmenter.loading import training_fingerprint
 from rlseg_core.version import __version__
 
 COLOURS = {
@@ -472,15 +472,3 @@ def describe_run(reproduction) -> dict:
             reproduction.features("train") + reproduction.features("test")
         ),
     }
-
-
-def shown_path(path: str) -> str:
-    """``path`` as a report shows it: relative to the working folder when inside it, the bundled
-    sample by name, otherwise as given."""
-    p = Path(path)
-    if p.resolve() == sample_dataset_path().resolve():
-        return "<bundled NYUv2 sample>"
-    try:
-        return str(p.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)

@@ -25,33 +25,27 @@ from rlseg_core.combine.canvas import DEFAULT_OVERLAP
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import DEFAULT_PRESENCE_THRESHOLD, Scenario, scenario_for
 from rlseg_core.errors import ParameterError, RlsegError
-from rlseg_core.experiments.cross_fit import (
-    CROSS_FIT_FOLDS,
-    cross_fitted_observations,
-    kfold_frames,
-    observing_all,
-)
 from rlseg_core.experiments.paper import CONTROL_OBJECTS, CONTROL_PAIRS
-from rlseg_core.experiments.report import shown_path, write_report
-from rlseg_core.experiments.scenes import cross_validate
+from rlseg_core.experiments.report import write_report
 from rlseg_core.io.atomic import foreign_entries, write_json
-from rlseg_core.io.dataset import Dataset
+from rlseg_core.io.dataset import Dataset, shown_path
 from rlseg_core.metrics import (
     class_iou,
     class_jaccard_counts,
     region_confusion,
     summed_confusion,
 )
-from rlseg_core.pipeline.run import observe_frames
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.run import feature_cache, observe_frames
+from rlseg_core.segmenter.loading import load_models, make_segmenter
 from rlseg_core.segmenter.pack import installed_pack_path
-from rlseg_core.segmenter.training import (
-    load_models,
-    make_segmenter,
-    train_categories,
-    trainable_categories,
+from rlseg_core.training.categories import train_categories, trainable_categories
+from rlseg_core.training.cross_fit import (
+    CROSS_FIT_FOLDS,
+    cross_fitted_observations,
+    kfold_frames,
+    observing_all,
 )
+from rlseg_core.training.scenes import cross_validate
 from rlseg_core.version import __version__
 
 log = logging.getLogger(__name__)
@@ -146,7 +140,7 @@ class Reproduction:
         self.scenes = self.config.scenes or list(registry.config.scenes)
         for scene in self.scenes:
             registry.scene_objects(scene)
-        self.cache = FeatureCache(cache_dir or self.out / "cache", make_extractor(registry))
+        self.cache = feature_cache(registry, cache_dir or self.out / "cache")
         self.models_dir = Path(models_dir or self.out / "models")
         self.fold_models_dir = Path(fold_models_dir or self.out / "fold-models")
         self.steps_dir = self.out / "steps"

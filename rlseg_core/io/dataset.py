@@ -206,3 +206,15 @@ def open_dataset(path: str | Path, host, **options) -> Dataset:
     raise DatasetError(
         f"{path}: not a dataset layout any installed reader recognises (readers: {known or 'none'})"
     )
+
+
+def shown_path(path: str) -> str:
+    """``path`` as a report shows it: relative to the working folder when inside it, the bundled
+    sample by name, otherwise as given."""
+    p = Path(path)
+    if p.resolve() == sample_dataset_path().resolve():
+        return "<bundled NYUv2 sample>"
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)

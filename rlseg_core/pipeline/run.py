@@ -31,8 +31,8 @@ from rlseg_core.regions.features import (
     with_mirrors,
 )
 from rlseg_core.segmenter.label_space import registry_with_label_space
+from rlseg_core.segmenter.loading import load_models, trained_categories
 from rlseg_core.segmenter.pack import models_folder, read_pack, scene_policy_file
-from rlseg_core.segmenter.training import load_models, trained_categories
 
 
 @dataclass

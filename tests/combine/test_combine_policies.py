@@ -18,10 +18,10 @@ from rlseg_core.combine.policy import (
 )
 from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
-from rlseg_core.experiments.scenes import cross_validate
 from rlseg_core.metrics import frequency_weighted_jaccard
 from rlseg_core.pipeline.run import observe_frames
-from rlseg_core.segmenter.training import load_models
+from rlseg_core.segmenter.loading import load_models
+from rlseg_core.training.scenes import cross_validate
 
 
 def test_small_object_on_a_big_one_wins_its_overlap_either_way():

@@ -13,7 +13,8 @@ from rlseg_core.cli import main
 from rlseg_core.combine.mdp import observe
 from rlseg_core.errors import ParameterError
 from rlseg_core.regions.reductions import from_mirror
-from rlseg_core.segmenter.training import evaluate_binary, load_models
+from rlseg_core.segmenter.loading import load_models
+from rlseg_core.training.categories import evaluate_binary
 
 
 def test_a_mirrored_frame_flips_every_array_and_the_principal_point(sample):
@@ -136,8 +137,8 @@ def test_train_policy_learns_from_the_scenes_frames_flip_averaged_when_asked(
 ):
     from rlseg_core.combine.policy import load_policy
     from rlseg_core.combine.scenario import scenario_for
-    from rlseg_core.experiments.scenes import cross_validate
     from rlseg_core.pipeline.run import observe_frames
+    from rlseg_core.training.scenes import cross_validate
 
     actions = ["sofa", "table", "chair", "pillow"]
     argv = ["train-policy", str(sample_path), "--models", str(scene_models)]

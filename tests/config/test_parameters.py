@@ -19,7 +19,7 @@ from rlseg_core.config.parameters import (
 )
 from rlseg_core.config.registry import Registry, load_config
 from rlseg_core.errors import ParameterError, RegistryError
-from rlseg_core.segmenter.training import make_segmenter
+from rlseg_core.segmenter.loading import make_segmenter
 from tests.config.test_registry import MINIMAL, write
 
 FEATURES = ["colour.hue0", "geometry.normal_up", "geometry.normal_fwd", "geometry.normal_lat"]

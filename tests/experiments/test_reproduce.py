@@ -132,8 +132,9 @@ def test_interrupted_reproduction_resumes_without_redoing_finished_steps(
 def test_cross_fitted_policies_learn_from_frames_the_models_of_other_folds_observe(
     tmp_path, small_registry, sample, cache
 ):
-    from rlseg_core.experiments.cross_fit import kfold_frames
-    from rlseg_core.segmenter.training import trainable_categories, training_fingerprint
+    from rlseg_core.segmenter.loading import training_fingerprint
+    from rlseg_core.training.categories import trainable_categories
+    from rlseg_core.training.cross_fit import kfold_frames
 
     registry = Registry(small_registry)
     config = ReproduceConfig(scenes=["bedroom"], folds=2, control_sets=False, qualitative_frames=1)

@@ -10,7 +10,8 @@ from rlseg_core.errors import CacheError
 from rlseg_core.regions.frame_store import EDGE_ARRAYS, REGION_ARRAYS, FrameStore, release_pages
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence
-from rlseg_core.segmenter.training import make_segmenter, shared_input_rows
+from rlseg_core.segmenter.loading import make_segmenter
+from rlseg_core.training.categories import shared_input_rows
 
 
 def test_store_gives_back_the_frames_and_pickles_as_a_path(tmp_path, train_features):
@@ -125,7 +126,8 @@ def test_a_worker_that_cannot_read_the_store_says_so(tmp_path, train_features):
 
 def test_a_worker_without_the_cache_or_models_folder_says_so(tmp_path, registry, cache, sample):
     from rlseg_core.regions.cache import _ExtractInto
-    from rlseg_core.segmenter.training import _TrainOne, make_segmenter
+    from rlseg_core.segmenter.loading import make_segmenter
+    from rlseg_core.training.categories import _TrainOne
 
     job = _TrainOne(tmp_path / "not-mounted", [], None, cache.extractor.feature_hash, 1, False)
     model = make_segmenter(registry, "chair", cache.extractor.feature_names)

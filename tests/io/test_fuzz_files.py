@@ -29,7 +29,7 @@ from rlseg_core.config.registry import (
 from rlseg_core.errors import RlsegError
 from rlseg_core.io.frame import read_depth, read_label, read_rgb
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.segmenter.training import load_segmenter
+from rlseg_core.segmenter.loading import load_segmenter
 from rlseg_core.segmenter.trees import TreeEnsemble
 
 JUNK = [

@@ -10,6 +10,7 @@ from helpers import region_examples
 from rlseg_core.config.registry import config_from_dict
 from rlseg_core.errors import ModelError, RegistryError
 from rlseg_core.segmenter.examples import cooccurrence
+from rlseg_core.segmenter.loading import load_segmenter
 from rlseg_core.segmenter.model_store import (
     category_folder,
     load_ensembles,
@@ -17,7 +18,6 @@ from rlseg_core.segmenter.model_store import (
     save_model_folder,
     sha256,
 )
-from rlseg_core.segmenter.training import load_segmenter
 from rlseg_core.segmenter.trees import TreeEnsemble, native_walk
 
 

@@ -16,7 +16,8 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.errors import PluginError
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.plugin.manager import PluginHost
-from rlseg_core.segmenter.training import load_segmenter, train_categories
+from rlseg_core.segmenter.loading import load_segmenter
+from rlseg_core.training.categories import train_categories
 
 THIRD_PARTY = """
 from rlseg_core.plugin.spec import hookimpl
@@ -243,7 +244,7 @@ def test_hooks_run_in_pluggy_order_with_wrappers_and_each_item_is_attributed():
 
 
 def test_errors_are_also_the_matching_builtin_exceptions(tmp_path, registry):
-    from rlseg_core.segmenter.training import trained_categories
+    from rlseg_core.segmenter.loading import trained_categories
 
     with pytest.raises(KeyError):
         registry.category("no-such-category")

@@ -13,13 +13,10 @@ from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence, example_pairs
+from rlseg_core.segmenter.loading import load_segmenter
 from rlseg_core.segmenter.model_store import load_ensembles, read_manifest
-from rlseg_core.segmenter.training import (
-    evaluate_binary,
-    load_segmenter,
-    train_categories,
-)
 from rlseg_core.segmenter.trees import TreeEnsemble
+from rlseg_core.training.categories import evaluate_binary, train_categories
 
 pytestmark = pytest.mark.slow  # every test here trains models on the sample
 
@@ -430,7 +427,8 @@ def test_a_model_file_from_before_a_new_parameter_is_still_current(
 ):
     import shutil
 
-    from rlseg_core.segmenter.training import is_current, make_segmenter, training_fingerprint
+    from rlseg_core.segmenter.loading import make_segmenter, training_fingerprint
+    from rlseg_core.training.categories import is_current
 
     folder = tmp_path / "floor"
     shutil.copytree(models / "floor", folder)
@@ -460,7 +458,8 @@ def test_categories_without_a_positive_region_are_untrainable(
 ):
     from dataclasses import replace
 
-    from rlseg_core.segmenter.training import make_segmenter, trainable_categories
+    from rlseg_core.segmenter.loading import make_segmenter
+    from rlseg_core.training.categories import trainable_categories
 
     names = cache.extractor.feature_names
     labelled = [f for f in train_features if f.label_hist[:, 4].sum() > 0]
@@ -488,7 +487,7 @@ def test_categories_without_a_positive_region_are_untrainable(
 def test_a_category_is_untrainable_when_its_only_positive_frame_is_held_out(
     light_registry, cache, train_features
 ):
-    from rlseg_core.segmenter.training import make_segmenter
+    from rlseg_core.segmenter.loading import make_segmenter
 
     names = cache.extractor.feature_names
     model = make_segmenter(light_registry, "bed", names)

@@ -7,11 +7,11 @@ import pytest
 
 from rlseg_core.cli import main
 from rlseg_core.config.registry import Registry
-from rlseg_core.experiments.build_pack import build_pack
 from rlseg_core.pipeline import RunOptions, prepare_run
 from rlseg_core.regions.cache import FeatureCache
 from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.pack import read_pack
+from rlseg_core.training.pack import build_pack
 
 pytestmark = pytest.mark.slow  # trains six categories on the sample
 

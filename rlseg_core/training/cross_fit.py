@@ -17,7 +17,8 @@ from rlseg_core.combine.mdp import Observation
 from rlseg_core.errors import ParameterError
 from rlseg_core.pipeline.run import observe_frames
 from rlseg_core.regions.features import FrameFeatures
-from rlseg_core.segmenter.training import load_models, train_categories, trainable_categories
+from rlseg_core.segmenter.loading import load_models
+from rlseg_core.training.categories import train_categories, trainable_categories
 
 #: Folds of the train frames the cross-fitted observations use by default (chosen by
 #: validation on the train frames, see docs/measured_choices.md).

@@ -1,8 +1,8 @@
-"""Training, loading and evaluating category segmenters, one model folder per category."""
+"""Training category segmenters, one model folder per category, and scoring them as
+binary segmenters."""
 
 from __future__ import annotations
 
-import hashlib
 import inspect
 import os
 from collections import Counter
@@ -12,57 +12,21 @@ from pathlib import Path
 import numpy as np
 
 from rlseg_core.config.registry import Registry
-from rlseg_core.errors import MissingModelError, ModelError, ParameterError, RlsegError
+from rlseg_core.errors import ModelError, RlsegError
 from rlseg_core.io.shared_path import check_reachable
 from rlseg_core.metrics import pooled_jaccard
 from rlseg_core.parallel import parallel_map
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import FrameFeatures, with_mirrors
+from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.frame_store import FrameStore
 from rlseg_core.segmenter.examples import cooccurrence, presence_matrix
 from rlseg_core.segmenter.label_space import record_label_space, registry_with_label_space
+from rlseg_core.segmenter.loading import binary_masks, make_segmenter, training_fingerprint
 from rlseg_core.segmenter.model_store import (
     category_folder,
     check_models_destination,
     read_manifest,
 )
-from rlseg_core.segmenter.pack import read_pack
-
-
-def training_fingerprint(frames: Sequence[FrameFeatures]) -> str:
-    """Hash of the training frames' contents and feature config: what a model was trained on."""
-    return keys_fingerprint(
-        [f.content_key for f in frames], frames[0].config_hash if frames else ""
-    )
-
-
-def keys_fingerprint(content_keys: Sequence[str], config_hash: str) -> str:
-    """:func:`training_fingerprint` of the frames with these content keys and feature config."""
-    text = ",".join(sorted(content_keys)) + "|" + config_hash
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def make_segmenter(registry: Registry, name: str, feature_names: Sequence[str]):
-    """A fresh segmenter instance for category ``name``: its registered kind, with the registry's
-    ``defaults.segmenter_params`` overridden by the category's own ``params``."""
-    category = registry.category(name)
-    cls = registry.host.get("segmenters", category.segmenter)
-    params = {
-        "seed": registry.config.defaults["seed"],
-        **registry.config.defaults["segmenter_params"],
-        **category.params,
-    }
-    try:
-        return cls(category, feature_names, **params)
-    except ParameterError as exc:
-        own = exc.parameter in category.params
-        prefix = ("categories", name, "params") if own else ("defaults", "segmenter_params")
-        raise registry.config.locate(exc, *prefix) from None
-    except TypeError as exc:
-        raise ParameterError(
-            f"category '{name}': segmenter '{category.segmenter}' refused its parameters "
-            f"(defaults.segmenter_params with the category's params): {exc}"
-        ) from None
 
 
 class _TrainOne:
@@ -254,84 +218,6 @@ def trainable_categories(
         if can_fit is None or can_fit(frames):
             trainable.append(n)
     return trainable, [n for n in names if n not in trainable]
-
-
-def load_segmenter(registry: Registry, models_dir: str | Path, name: str, extractor):
-    """Load the trained model of category ``name``; a missing folder is a clear error."""
-    category = registry.category(name)
-    folder = category_folder(models_dir, name)
-    if not folder.is_dir():
-        pack = read_pack(models_dir)
-        if pack is not None and name in pack.untrainable:
-            raise MissingModelError(
-                f"{folder}: the pack has no model of category '{name}': its training frames "
-                "have no labelled pixel of the class; leave it out of the labels"
-            )
-        raise MissingModelError(
-            f"{folder}: category '{name}' has no trained model (run `rlseg train ... --labels "
-            f"{name}`)"
-        )
-    cls = registry.host.get("segmenters", category.segmenter)
-    return cls.load(folder, category, extractor.feature_names, extractor.feature_hash)
-
-
-def trained_categories(models_dir: str | Path, required: bool = False) -> list[str]:
-    """Names of the category folders under ``models_dir`` that hold a manifest (of any kind of
-    file: reading one that is no regular file refuses it); with ``required``, a folder without
-    any is a :class:`MissingModelError` saying what it lacks."""
-    folder = Path(models_dir)
-    if not folder.is_dir():
-        raise MissingModelError(f"{folder}: models folder not found")
-    names = sorted(
-        p.name
-        for p in folder.iterdir()
-        if not p.name.startswith(".") and os.path.lexists(p / "manifest.json")
-    )
-    if required and not names:
-        raise MissingModelError(
-            f"{folder}: no category models (a models folder holds one folder per category, "
-            "each with its manifest.json: `rlseg train --models DIR` writes them)"
-        )
-    return names
-
-
-def load_models(
-    registry: Registry, models_dir: str | Path, names: Sequence[str], extractor
-) -> dict:
-    """Trained segmenters of ``names`` (each refused if missing or of another feature config)."""
-    return {n: load_segmenter(registry, models_dir, n, extractor) for n in names}
-
-
-def segment_frame(
-    name: str, model, features: FrameFeatures, mirror: FrameFeatures | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(mask, prob)`` of category ``name``'s ``model`` on a frame, flip-averaged with the
-    frame's ``mirror`` if given (refused for a segmenter whose ``segment()`` takes no
-    ``mirror=``)."""
-    if mirror is None:
-        return model.segment(features)
-    if "mirror" not in inspect.signature(model.segment).parameters:
-        raise ParameterError(
-            f"category '{name}': its segmenter '{model.name}' cannot average a frame with "
-            "its mirror (its segment() takes no mirror=); segment without flip averaging"
-        )
-    return model.segment(features, mirror=mirror)
-
-
-def binary_masks(
-    models: dict,
-    frames: Sequence[FrameFeatures],
-    mirrors: Sequence[FrameFeatures] | None = None,
-) -> dict:
-    """``{name: (unary_masks, crf_masks)}``: each category's region masks of ``frames``, the
-    unary's (``p > 0.5``) and the CRF's; with ``mirrors`` (the features of each frame's
-    left-right mirror, in the same order), of flip-averaged unaries."""
-    paired = with_mirrors(frames, mirrors)
-    out = {}
-    for name, model in models.items():
-        cut = [segment_frame(name, model, f, m) for f, m in paired]
-        out[name] = ([prob > 0.5 for _, prob in cut], [mask for mask, _ in cut])
-    return out
 
 
 def evaluate_binary(

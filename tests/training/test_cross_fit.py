@@ -6,12 +6,12 @@ import json
 import pytest
 
 from rlseg_core.errors import ParameterError
-from rlseg_core.experiments.cross_fit import (
+from rlseg_core.segmenter.loading import training_fingerprint
+from rlseg_core.training.cross_fit import (
     cross_fitted_observations,
     kfold_frames,
     observing_all,
 )
-from rlseg_core.segmenter.training import training_fingerprint
 
 pytestmark = pytest.mark.slow  # trains two categories per fold on the sample
 

@@ -3,7 +3,7 @@
 from threadpoolctl import threadpool_info
 
 from rlseg_core.segmenter import boosted_crf
-from rlseg_core.segmenter.training import train_categories, training_threads
+from rlseg_core.training.categories import train_categories, training_threads
 
 
 def test_training_caps_native_threads_and_names_each_stage(

@@ -3,7 +3,7 @@ and a policy per scene learned on the same frames (see :mod:`rlseg_core.segmente
 
 Train frames carry no scene type in NYUv2, so each scene's policy is learned on every train
 frame with that scene's objects as its actions, each frame as models trained on the other
-folds of the train frames see it (:mod:`~rlseg_core.experiments.cross_fit`, the choice of
+folds of the train frames see it (:mod:`~rlseg_core.training.cross_fit`, the choice of
 validation on the train frames); the test frames are never read.
 """
 
@@ -16,23 +16,19 @@ import numpy as np
 
 from rlseg_core.combine.policy import make_policy, save_policy
 from rlseg_core.combine.scenario import scenario_for
-from rlseg_core.experiments.cross_fit import (
+from rlseg_core.io.atomic import write_json
+from rlseg_core.io.dataset import shown_path
+from rlseg_core.pipeline.run import feature_cache
+from rlseg_core.segmenter.examples import presence_matrix
+from rlseg_core.segmenter.loading import training_fingerprint
+from rlseg_core.segmenter.model_store import check_models_destination
+from rlseg_core.segmenter.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
+from rlseg_core.training.categories import train_categories, trainable_categories
+from rlseg_core.training.cross_fit import (
     CROSS_FIT_FOLDS,
     cross_fitted_observations,
     kfold_frames,
     observing_all,
-)
-from rlseg_core.experiments.report import shown_path
-from rlseg_core.io.atomic import write_json
-from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
-from rlseg_core.segmenter.examples import presence_matrix
-from rlseg_core.segmenter.model_store import check_models_destination
-from rlseg_core.segmenter.pack import PACK_FILE, PACK_FORMAT, POLICY_FOLDER
-from rlseg_core.segmenter.training import (
-    train_categories,
-    trainable_categories,
-    training_fingerprint,
 )
 from rlseg_core.version import __version__
 
@@ -61,7 +57,7 @@ def build_pack(
     """
     out = Path(out)
     check_models_destination(out)
-    cache = FeatureCache(cache_dir or out / ".cache", make_extractor(registry))
+    cache = feature_cache(registry, cache_dir or out / ".cache")
     frames = cache.load_all(dataset.subset("train"), jobs=jobs)
     names, untrainable = trainable_categories(
         registry, frames, list(registry.categories), cache.extractor.feature_names
