@@ -15,7 +15,7 @@ import sys
 import threading
 import warnings
 
-from rlseg_core.cli import data, models, reproduce, segment, train
+from rlseg_core.cli import data, label, models, reproduce, segment, train
 from rlseg_core.cli.common import make_parents
 from rlseg_core.errors import RlsegError, did_you_mean, printable
 from rlseg_core.version import __version__
@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rlseg {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     parents = make_parents()
-    for group in (data, train, models, segment, reproduce):
+    for group in (data, label, train, models, segment, reproduce):
         group.add_commands(sub, parents)
     return parser
 

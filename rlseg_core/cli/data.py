@@ -241,11 +241,11 @@ def add_commands(sub, parents) -> None:
 def cmd_labels_import(args) -> int:
     from PIL import Image
 
-    from rlseg_core.config.registry import Category
-    from rlseg_core.io.annotations import class_ids, label_map, read_annotations
+    from rlseg_core.io.annotations import label_map, read_annotations
     from rlseg_core.io.atomic import write_with
     from rlseg_core.io.frame import read_label
-    from rlseg_core.segmenter.label_space import record_label_space, registry_with_label_space
+    from rlseg_core.io.label_images import class_id_png
+    from rlseg_core.segmenter.label_space import registry_with_label_space, with_classes
 
     folder = args.to
     colour = next((folder / d for d in ("rgb", "color") if (folder / d).is_dir()), None)
@@ -278,16 +278,10 @@ def cmd_labels_import(args) -> int:
                     f"{bases[stem].shape[0]}, its colour image {sizes[stem][1]}x{sizes[stem][0]}"
                 )
     names = [name for masks in shapes.values() for name, _ in masks]
-    ids, added = class_ids(names, registry.class_names)
-    if max(ids.values()) > 255:
-        raise RlsegError("label maps are 8-bit: at most 255 classes")
-    if added:
-        new = {n: Category(n, ids[n], "boosted_crf") for n in added}
-        registry = registry.extended([*registry.class_names, *added], new)
-        record_label_space(folder, registry, added)
+    registry, ids, added = with_classes(folder, registry, names)
     (folder / "label").mkdir(exist_ok=True)
     for stem, masks in shapes.items():
-        png = _png(label_map(masks, ids, sizes[stem], bases.get(stem)))
+        png = class_id_png(label_map(masks, ids, sizes[stem], bases.get(stem)))
         write_with(outputs[stem], lambda tmp, data=png: tmp.write_bytes(data))
     for name, cid in ids.items():
         print(
@@ -296,10 +290,3 @@ def cmd_labels_import(args) -> int:
         )
     print(f"{len(shapes)} label maps in {folder / 'label'}")
     return 0
-
-
-def _png(label) -> bytes:
-    """An 8-bit single-channel PNG of class ids."""
-    import cv2
-
-    return cv2.imencode(".png", label, [cv2.IMWRITE_PNG_COMPRESSION, 9])[1].tobytes()

@@ -76,6 +76,15 @@ def check_overwritable(paths: Sequence[Path]) -> None:
             )
 
 
+def class_id_png(label: np.ndarray) -> bytes:
+    """An 8-bit single-channel PNG of the class ids of ``label`` (a dataset's label map)."""
+    import cv2
+
+    return cv2.imencode(".png", label.astype(np.uint8), [cv2.IMWRITE_PNG_COMPRESSION, 9])[
+        1
+    ].tobytes()
+
+
 def write_label_png(
     path: Path, label: np.ndarray, rgb: np.ndarray, class_names: Sequence[str]
 ) -> None:

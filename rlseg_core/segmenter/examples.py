@@ -107,6 +107,11 @@ def example_pairs(
             f"{positive_fraction:.0%} this class)"
         )
     P, N, NC = np.concatenate(pos), np.concatenate(neg), np.concatenate(neg_class)
+    if len(N) == 0:
+        raise RlsegError(
+            f"class {class_id}: no negative training regions (no region of the frames is labelled "
+            "as another class); label the regions around it as their own classes too"
+        )
     if max_positives is not None and len(P) > max_positives:
         P = P[np.sort(rng.choice(len(P), size=max_positives, replace=False))]
     n_neg = min(len(N), max(int(round(negative_ratio * len(P))), int(min_negatives)))

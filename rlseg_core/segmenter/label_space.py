@@ -11,10 +11,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rlseg_core.config.registry import Registry, RegistryConfig, config_from_dict
+from rlseg_core.config.registry import Category, Registry, RegistryConfig, config_from_dict
 from rlseg_core.errors import RegistryError
+from rlseg_core.io.annotations import class_ids
 from rlseg_core.io.atomic import read_json, write_json
+from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.model_store import LABEL_SPACE_FILE
+
+#: Label maps are 8-bit PNGs.
+MAX_CLASS_ID = 255
+
+#: The segmenter of a class added to a label space.
+DEFAULT_SEGMENTER = BoostedCRFSegmenter.name
 
 
 def read_label_space(folder: str | Path) -> RegistryConfig | None:
@@ -47,6 +55,20 @@ def record_label_space(folder: str | Path, registry: Registry, names) -> None:
     entries = {} if recorded is None else _entries(recorded, recorded.categories.values())
     entries |= _entries(registry.config, [registry.category(n) for n in names])
     write_json(Path(folder) / LABEL_SPACE_FILE, {"classes": list(classes), "categories": entries})
+
+
+def with_classes(folder: str | Path, registry: Registry, names) -> tuple[Registry, dict, list]:
+    """``registry`` with those of ``names`` its label space lacks appended as new classes, each
+    a category of the default segmenter, recorded in ``folder``'s label space; returns the
+    registry, ``{name: class id}`` and the names added."""
+    ids, added = class_ids(names, registry.class_names)
+    if max(ids.values(), default=0) > MAX_CLASS_ID:
+        raise RegistryError(f"label maps are 8-bit: at most {MAX_CLASS_ID} classes")
+    if added:
+        new = {n: Category(n, ids[n], DEFAULT_SEGMENTER) for n in added}
+        registry = registry.extended([*registry.class_names, *added], new)
+        record_label_space(folder, registry, added)
+    return registry, ids, added
 
 
 def registry_with_label_space(registry: Registry, folder: str | Path) -> Registry:

@@ -569,3 +569,13 @@ def test_searched_crf_weights_are_what_the_model_segments_with_and_scores_best(
     assert score(searched) == max(
         score(replace(searched, bias=b)) for b in model.params["bias_grid"]
     )
+
+
+def test_frames_labelled_with_the_class_alone_give_no_negatives_and_say_so():
+    from helpers import chain_features, paper_pairs
+
+    # a bed region and two unlabelled ones, as a frame labelled only for beds is
+    frames = [chain_features([4, 0, 0], sizes=[100, 50, 50])]
+    cooc = cooccurrence(frames, 40)
+    with pytest.raises(RlsegError, match="label the regions around it as their own classes"):
+        paper_pairs(frames, 4, cooc, np.random.default_rng(0))
