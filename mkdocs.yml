@@ -34,7 +34,6 @@ nav:
           - Per-class Jaccard: results/jaccard.md
           - 40 classes: results/forty_classes.md
       - Binary Jaccard: binary_jaccard.md
-      - Segmenter ablation: accuracy_ablation.md
       - Inference cost: inference_cost.md
   - Reference:
       - Python API: reference/api.md

@@ -13,8 +13,13 @@ from rlseg_core.io.atomic import write_json
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "nyuv2"
 
+#: Where the benchmarks and the accuracy studies write their result files.
+RESULTS = Path(__file__).resolve().parent / "results"
+STUDY_RESULTS = Path(__file__).resolve().parent / "studies" / "results"
 
-def parser(description: str, default_out: str) -> argparse.ArgumentParser:
+
+def parser(description: str, default_out: str, results: Path = RESULTS) -> argparse.ArgumentParser:
+    """Arguments every script takes: ``--data`` and ``--out`` (default: ``results/default_out``)."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument(
         "--data",
@@ -22,9 +27,7 @@ def parser(description: str, default_out: str) -> argparse.ArgumentParser:
         default=DEFAULT_DATA,
         help="NYUv2 folder (default: ../shared/data/nyuv2)",
     )
-    p.add_argument(
-        "--out", type=Path, default=Path("benchmarks/results") / default_out, help="JSON output"
-    )
+    p.add_argument("--out", type=Path, default=results / default_out, help="JSON output")
     return p
 
 

@@ -6,7 +6,7 @@ on it twice, each from an empty feature cache and models folder: with ``--jobs 2
 processes, and with ``--backend dask --scheduler ADDR`` on a ``LocalCluster`` of 2
 single-threaded worker processes (features, training and the per-scene experiments all go to
 the cluster). The two ``results.json`` must agree in every number but the run's own settings
-and timings. Run: ``python benchmarks/dask_cluster.py [--data DIR] [--train 200] [--test 30]``.
+and timings. Run: ``python -m benchmarks.dask_cluster [--data DIR] [--train 200] [--test 30]``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import parser, print_table, save
 
+from benchmarks.common import parser, print_table, save
 from rlseg_core.io.atomic import read_json
 from rlseg_core.io.dataset import nyu_frame_id
 

@@ -3,7 +3,7 @@
 Stages: geometry (points, normals, gravity), RANSAC planes, SLIC + plane cut/merge, and each
 feature block. Reports median and p90 per frame and the process's peak resident memory, with
 numpy and OpenCV held to one thread.
-Run: ``python benchmarks/feature_speed.py [--frames 100]``.
+Run: ``python -m benchmarks.feature_speed [--frames 100]``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import warnings
 
 import cv2
 import numpy as np
-from common import parser, print_table, save, stats
 
+from benchmarks.common import parser, print_table, save, stats
 from rlseg_core.config.registry import Registry
 from rlseg_core.geometry.gravity import compute_geometry
 from rlseg_core.geometry.planes import find_planes

@@ -3,7 +3,7 @@ bare ``skimage.segmentation.slic(rgb, n_segments=400)`` call on the same frames,
 categories (3, 12, 20, 39) and input size (320x240, 640x480), with the stage breakdown
 (features, per-category segmenting, combination), and model loading in a fresh Python.
 
-Run: ``python benchmarks/inference.py [--frames 30]``; frames are bedroom test frames of the
+Run: ``python -m benchmarks.inference [--frames 30]``; frames are bedroom test frames of the
 shared NYUv2 data. Writes ``benchmarks/results/inference.json`` (medians at top level:
 ``slic_ms``, ``total_ms``, ``ratio_to_slic``, ``per_category_ms``, ``load_s``) and, with
 ``--markdown``, a table and a plot.
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from common import parser, print_table, save, slic_yardstick_ms
 
+from benchmarks.common import parser, print_table, save, slic_yardstick_ms
 from rlseg_core import Registry, RGBDFrame, Segmenter
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import to_working_width
@@ -117,7 +117,7 @@ def main() -> None:
             "frames": len(frames),
             "rows": rows,
         },
-        "python benchmarks/inference.py " + " ".join(sys.argv[1:]),
+        "python -m benchmarks.inference " + " ".join(sys.argv[1:]),
     )
     if args.markdown:
         _write_markdown(args.markdown, rows, slic_median, per_category, loads, len(frames))
@@ -147,7 +147,7 @@ def _write_markdown(path: Path, rows, slic_median, per_category, loads, n_frames
         "# Inference cost per frame",
         "",
         f"Medians over {n_frames} bedroom test frames of NYUv2, one process held to one core, the "
-        "installed pack, the fixed policy. Made by `python benchmarks/inference.py --frames "
+        "installed pack, the fixed policy. Made by `python -m benchmarks.inference --frames "
         f"{n_frames} --markdown docs/inference_cost.md`.",
         "",
         f"Bare `slic(rgb, n_segments=400)`: {slic_median:.1f} ms. Each added category costs "

@@ -11,7 +11,7 @@ out of the score; so are the mutants inside the annotations of a module that has
 __future__ import annotations`` (never evaluated), which are not run. Prints a table and
 writes JSON; developer tooling, not part of CI.
 
-Run: ``python benchmarks/mutation_systematic.py [--sample 100] [--seed 0]`` from the project
+Run: ``python -m benchmarks.mutation_systematic [--sample 100] [--seed 0]`` from the project
 root; ``--rescore RESULT.json`` classifies an earlier run's survivors again after the
 equivalent-mutant list was extended.
 """
@@ -29,7 +29,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from common import print_table, save
+
+from benchmarks.common import print_table, save
 
 ROOT = Path(__file__).resolve().parent.parent
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.json"

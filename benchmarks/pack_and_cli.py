@@ -4,7 +4,7 @@ flip-averaged), and one ``rlseg segment`` of a single frame from the shell, Pyth
 included; beside them a bare ``slic`` call on the same frames, the machine's speed at the time
 of the run (timings vary with it).
 
-Run: ``python benchmarks/pack_and_cli.py [--frames 30] [--repeats 5]``; frames are bedroom test
+Run: ``python -m benchmarks.pack_and_cli [--frames 30] [--repeats 5]``; frames are bedroom test
 frames of the shared NYUv2 data (the bundled sample's when it is missing).
 """
 
@@ -16,8 +16,7 @@ import sys
 import tempfile
 import time
 
-from common import parser, print_table, save, slic_yardstick_ms, stats
-
+from benchmarks.common import parser, print_table, save, slic_yardstick_ms, stats
 from rlseg_core import Registry, Segmenter
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.segmenter.pack import installed_pack_path
@@ -122,7 +121,7 @@ def main() -> None:
             "data": str(data),
             "rows": rows,
         },
-        "python benchmarks/pack_and_cli.py " + " ".join(sys.argv[1:]),
+        "python -m benchmarks.pack_and_cli " + " ".join(sys.argv[1:]),
     )
 
 

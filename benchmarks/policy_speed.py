@@ -1,9 +1,9 @@
 """Combination + policy time per frame (K = 9 objects) and LSPI training time per scene.
 
-Needs cached features and trained models (see ``benchmarks/binary_jaccard.py``). The
+Needs cached features and trained models (see ``benchmarks/studies/binary_jaccard.py``). The
 per-frame time covers the policy's ordering and laying background and objects with the
 overlap rule; the segmenters' own time is in ``benchmarks/segmenter_speed.py``.
-Run: ``python benchmarks/policy_speed.py --cache CACHE --models MODELS``.
+Run: ``python -m benchmarks.policy_speed --cache CACHE --models MODELS``.
 """
 
 from __future__ import annotations
@@ -12,8 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from common import parser, print_table, save, stats
-
+from benchmarks.common import parser, print_table, save, stats
 from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for

@@ -1,7 +1,7 @@
 """Training time per category with cached features, and inference (unary + CRF) per category per
 frame.
 
-Run: ``python benchmarks/segmenter_speed.py --cache CACHE --models MODELS`` after
+Run: ``python -m benchmarks.segmenter_speed --cache CACHE --models MODELS`` after
 ``rlseg features`` (and ``rlseg train --all`` for the inference part).
 """
 
@@ -12,8 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import parser, print_table, save, stats
-
+from benchmarks.common import parser, print_table, save, stats
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.pipeline.run import feature_cache

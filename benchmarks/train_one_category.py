@@ -1,6 +1,6 @@
 """Time to teach rlseg one new category from a few labelled frames, by native threads per job.
 
-Run: ``python benchmarks/train_one_category.py --cache CACHE`` after ``rlseg features DATA
+Run: ``python -m benchmarks.train_one_category --cache CACHE`` after ``rlseg features DATA
 --cache CACHE``. Trains each of ``--categories`` from ``--frames`` train frames that hold it
 (drawn by ``--seed``) with 1 and with every core's native threads, ``--repeats`` times each,
 with cached features (the feature stage is timed apart by ``feature_speed.py``). Writes
@@ -16,8 +16,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import parser, print_table, save, stats
 
+from benchmarks.common import parser, print_table, save, stats
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.pipeline.run import feature_cache
@@ -68,7 +68,7 @@ def main() -> None:
     save(
         args.out,
         {"cores": cores, "target_seconds_one_core": 60, "rows": rows},
-        "python benchmarks/train_one_category.py " + " ".join(sys.argv[1:]),
+        "python -m benchmarks.train_one_category " + " ".join(sys.argv[1:]),
     )
 
 

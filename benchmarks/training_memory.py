@@ -7,7 +7,7 @@ categories (wall, then floor) have the largest example sets, so ``--categories w
 gives the per-process peak of a full run in a few minutes. Memory-mapped feature pages count in
 each process that touches them, so the sum over processes overstates the machine's use.
 psutil comes with the ``dask`` extra.
-Run: ``python benchmarks/training_memory.py --cache CACHE [--categories wall,floor] [--jobs 2]``.
+Run: ``python -m benchmarks.training_memory --cache CACHE [--categories wall,floor] [--jobs 2]``.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ import time
 from pathlib import Path
 
 import psutil
-from common import parser, print_table, save
+
+from benchmarks.common import parser, print_table, save
 
 
 def peak_rss(command: list[str], interval: float = 0.2) -> tuple[dict[int, dict], float, int]:

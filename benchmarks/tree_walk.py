@@ -6,7 +6,7 @@ complete layout), by numpy on the complete layout (a child's position is compute
 up) and by numpy node by node; all three must give the same numbers. Medians in milliseconds per
 call, one core, beside one bare ``slic(rgb, n_segments=400)`` call on the same frames.
 
-Run: ``python benchmarks/tree_walk.py --cache CACHE [--models M] [--scene bedroom] [--frames 20]``.
+Run: ``python -m benchmarks.tree_walk --cache CACHE [--models M] [--scene bedroom] [--frames 20]``.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import parser, print_table, save
 from threadpoolctl import threadpool_limits
 
+from benchmarks.common import parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.regions.cache import FeatureCache

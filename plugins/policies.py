@@ -8,7 +8,7 @@ import numpy as np
 
 from rlseg_core.combine.lspi import SETTINGS, LSPIParams, greedy, lspi
 from rlseg_core.combine.mdp import Episode, Observation, block_size
-from rlseg_core.combine.policy import Policy, allowed_actions, evaluate
+from rlseg_core.combine.policy import Policy, allowed_actions
 from rlseg_core.config.parameters import (
     MAX_MAGNITUDE,
     checked_parameters,
@@ -16,6 +16,7 @@ from rlseg_core.config.parameters import (
     flag,
     integer,
     number,
+    without_retired,
 )
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.plugin.spec import hookimpl
@@ -154,9 +155,7 @@ class LSPIPolicy(Policy):
 
     Parameters are the fields of :class:`rlseg_core.combine.lspi.LSPIParams`, plus
     ``test_epsilon``: the chance of a random action at test time (the paper uses 0.005; 0 is
-    greedy), and ``select_bias``: choose ``bias`` by a 2-fold cross-validation inside the
-    frames given to :meth:`fit` (the larger summed reward), so the choice never sees the frames
-    the policy is scored on.
+    greedy).
     """
 
     name = "lspi"
@@ -166,11 +165,15 @@ class LSPIPolicy(Policy):
     PARAMETERS = {
         **SETTINGS,
         "test_epsilon": (0.0, number(0, 1)),
-        "select_bias": (False, flag()),
     }
+
+    #: Parameters of earlier versions, measured no better and removed, with the value that
+    #: behaves as this version does (see :func:`~rlseg_core.config.parameters.without_retired`).
+    RETIRED = {"keep_best": False, "select_bias": False}
 
     def __init__(self, scenario, seed: int = 0, **params):
         super().__init__(scenario, seed)
+        params = without_retired("lspi policy", params, self.RETIRED)
         self.params = checked_parameters("lspi policy", params, self.PARAMETERS)
         self.weights = np.zeros(scenario.k * block_size(scenario.k, self.params["bias"]))
         self.history: list[dict] = []
@@ -178,8 +181,6 @@ class LSPIPolicy(Policy):
     def fit(self, observations):
         if not observations:
             raise RlsegError("lspi policy: no training frames")
-        if self.params["select_bias"] and len(observations) >= 4:
-            self.params["bias"] = self._select_bias(observations)
         settings = LSPIParams(**{k: self.params[k] for k in SETTINGS})
         result = lspi(observations, self.scenario, np.random.default_rng(self.seed), settings)
         self.weights, self.history, self.converged = (
@@ -188,22 +189,6 @@ class LSPIPolicy(Policy):
             result.converged,
         )
         return self
-
-    def _select_bias(self, observations) -> bool:
-        """Whether the bias feature gives the larger summed reward in a 2-fold split of
-        ``observations``."""
-        parts = np.array_split(np.random.default_rng(self.seed).permutation(len(observations)), 2)
-        summed = {}
-        for bias in (False, True):
-            summed[bias] = 0.0
-            for k in range(2):
-                fit = [observations[i] for i in parts[1 - k]]
-                held = [observations[i] for i in parts[k]]
-                candidate = LSPIPolicy(
-                    self.scenario, self.seed, **{**self.params, "bias": bias, "select_bias": False}
-                ).fit(fit)
-                summed[bias] += float(evaluate(candidate, held)[0].sum())
-        return summed[True] > summed[False]
 
     def order(self, obs, allowed=None):
         idx = allowed_actions(self.scenario, allowed)

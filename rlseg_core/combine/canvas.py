@@ -32,7 +32,7 @@ OVERLAP_RULES = ("probability", "margin", "posterior", "size_ratio")
 SCORED_RULES = ("probability", "margin", "posterior")
 
 #: The rule of every run unless it says otherwise, chosen by 2-fold validation over the 795
-#: train frames (``benchmarks/combination_validation.py``; its row in
+#: train frames (``benchmarks/studies/combination_validation.py``; its row in
 #: ``docs/measured_choices.md``).
 DEFAULT_OVERLAP = "posterior"
 

@@ -147,10 +147,6 @@ class LSPIParams:
     bias : bool
         Add a constant feature to every action block
         (see :func:`~rlseg_core.combine.mdp.block_features`).
-    keep_best : bool
-        Return the iterate whose greedy policy has the largest mean area under the score curve
-        on the training observations (:func:`greedy_area`), not the last one: approximate
-        policy iteration need not improve from one iteration to the next.
     """
 
     gamma: float = 0.5
@@ -160,7 +156,6 @@ class LSPIParams:
     ridge: float = 1e-3
     tol: float = 1e-3
     bias: bool = False
-    keep_best: bool = False
 
 
 #: What each :class:`LSPIParams` setting accepts.
@@ -172,7 +167,6 @@ SETTING_RULES = {
     "ridge": number(0),
     "tol": number(0),
     "bias": flag(),
-    "keep_best": flag(),
 }
 
 #: Every :class:`LSPIParams` setting with its default and what it accepts.
@@ -192,7 +186,6 @@ def lspi(
     ridge, tol = params.ridge, params.tol
     w = np.zeros(scenario.k * block_size(scenario.k, bias))
     result = LSPIResult(w)
-    best = (-np.inf, w)
     for it in range(iterations):
         eps = epsilon * epsilon_decay**it
         phi, reward, nxt, returns = collect_samples(observations, scenario, w, eps, rng, bias)
@@ -205,15 +198,11 @@ def lspi(
             "weight_change": change,
             "mean_return": float(np.mean(returns)) if returns else 0.0,
         }
-        if params.keep_best:
-            record["greedy_area"] = greedy_area(observations, scenario, w, bias)
-            if record["greedy_area"] > best[0]:
-                best = (record["greedy_area"], w)
         result.history.append(record)
         if change < tol:
             result.converged = True
             break
-    result.weights = best[1] if params.keep_best else w
+    result.weights = w
     return result
 
 

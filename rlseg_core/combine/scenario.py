@@ -13,7 +13,7 @@ REWARDS = ("total", "improvement")
 
 #: The presence threshold of every run unless it says otherwise: 0, every component is laid,
 #: chosen by 2-fold validation over the 795 train frames
-#: (``benchmarks/combination_validation.py``; its row in ``docs/measured_choices.md``).
+#: (``benchmarks/studies/combination_validation.py``; its row in ``docs/measured_choices.md``).
 DEFAULT_PRESENCE_THRESHOLD = 0.0
 
 

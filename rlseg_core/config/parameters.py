@@ -206,3 +206,22 @@ def checked_parameters(
                 parameter=name,
             ) from None
     return out
+
+
+def without_retired(where: str, params: Mapping, retired: Mapping) -> dict:
+    """``params`` without the ``retired`` ones (parameters of earlier versions, measured no
+    better and removed, each with the one value that behaves as this version does) that hold
+    that value; a retired parameter with another value is refused with a
+    :class:`~rlseg_core.errors.ParameterError` naming it."""
+    for name in sorted(set(params) & set(retired)):
+        value = params[name]
+        value = list(value) if isinstance(value, (list, tuple)) else value
+        accepted = retired[name]
+        if value != accepted or isinstance(value, bool) != isinstance(accepted, bool):
+            raise ParameterError(
+                f"{where}: parameter '{name}' was removed (measured no better, see "
+                f"docs/measured_choices.md); only {accepted!r}, what this version does, "
+                f"is accepted, got {params[name]!r:.60}",
+                name,
+            )
+    return {k: v for k, v in params.items() if k not in retired}

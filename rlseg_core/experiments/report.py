@@ -19,7 +19,7 @@ from rlseg_core.io.dataset import shown_path
 from rlseg_core.metrics import bootstrap_jaccard, format_percent, percentile_interval
 from rlseg_core.palette import colour_labels
 from rlseg_core.segmenter.loading import training_fingerprint
-from rlseg_core.version import __version__
+from rlseg_core.version import __version__, machine
 
 COLOURS = {
     "lspi": "tab:green",
@@ -463,7 +463,7 @@ def describe_run(reproduction) -> dict:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scikit-learn": sklearn.__version__,
-        "machine": platform.machine(),
+        "machine": machine(),
         "config": asdict(reproduction.config),
         "feature_config": reproduction.cache.extractor.config_hash,
         "data": shown_path(reproduction.dataset.source),

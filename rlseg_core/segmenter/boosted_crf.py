@@ -23,6 +23,7 @@ from rlseg_core.config.parameters import (
     names,
     number,
     optional,
+    without_retired,
 )
 from rlseg_core.config.registry import Category
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
@@ -113,24 +114,6 @@ RETIRED = {
 }
 
 
-def without_retired(where: str, params: dict) -> dict:
-    """``params`` without the :data:`RETIRED` parameters that hold their only accepted value;
-    a retired parameter with another value is refused with a
-    :class:`~rlseg_core.errors.ParameterError` naming it."""
-    for name in sorted(set(params) & set(RETIRED)):
-        value = params[name]
-        value = list(value) if isinstance(value, (list, tuple)) else value
-        accepted = RETIRED[name]
-        if value != accepted or isinstance(value, bool) != isinstance(accepted, bool):
-            raise ParameterError(
-                f"{where}: parameter '{name}' was removed (measured no better, see "
-                f"docs/measured_choices.md); only {RETIRED[name]!r}, what this version does, "
-                f"is accepted, got {params[name]!r:.60}",
-                name,
-            )
-    return {k: v for k, v in params.items() if k not in RETIRED}
-
-
 #: The stages of :meth:`BoostedCRFSegmenter.fit`, in order, as its ``progress`` names them.
 FIT_STAGES = ("examples", "unary", "calibration", "crf search", "presence")
 
@@ -192,7 +175,7 @@ class BoostedCRFSegmenter:
     def __init__(self, category: Category, feature_names: Sequence[str], **params):
         where = f"category '{category.name}'"
         self.category, self.feature_names = category, list(feature_names)
-        self.params = checked_parameters(where, without_retired(where, params), PARAMETERS)
+        self.params = checked_parameters(where, without_retired(where, params, RETIRED), PARAMETERS)
         self.params["feature_blocks"] = self.params["feature_blocks"] or None
         self.params["context"] = check_context(self.params["context"], where)
         self.normal_columns_ = [

@@ -262,18 +262,17 @@ def test_lspi_learns_the_known_best_order(registry):
     assert firsts == [int(np.argmax([o.prior[a] for a in scenario.actions])) for o in test]
 
 
-def test_lspi_can_keep_its_best_iterate_when_policy_iteration_oscillates(registry):
-    from rlseg_core.combine.lspi import greedy_area
+def test_removed_lspi_settings_are_read_only_at_the_value_this_version_uses(registry):
+    from rlseg_core.errors import ParameterError
 
     scenario, observations = synthetic_scenario(20)
-    last = make_policy(registry, "lspi", scenario).fit(observations)
-    kept = make_policy(registry, "lspi", scenario, {"keep_best": True}).fit(observations)
-    # the same iterations (the choice draws nothing from the random stream) ...
-    assert [h["weight_change"] for h in kept.history] == [h["weight_change"] for h in last.history]
-    areas = [h["greedy_area"] for h in kept.history]
-    # ... which oscillate here: the last iterate is not the best
-    assert greedy_area(observations, scenario, last.weights) == areas[-1] < max(areas)
-    assert greedy_area(observations, scenario, kept.weights) == max(areas)
+    plain = make_policy(registry, "lspi", scenario).fit(observations)
+    old = {"keep_best": False, "select_bias": False}
+    stored = make_policy(registry, "lspi", scenario, old).fit(observations)
+    assert np.array_equal(stored.weights, plain.weights) and "keep_best" not in stored.params
+    for name in old:
+        with pytest.raises(ParameterError, match=f"parameter '{name}' was removed"):
+            make_policy(registry, "lspi", scenario, {name: True})
 
 
 def test_policies_are_deterministic(registry):
@@ -498,8 +497,6 @@ def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
     assert [loaded.order(o) for o in observations[16:]] == [
         policy.order(o) for o in observations[16:]
     ]
-    fixed = make_policy(registry, "lspi", scenario, {"select_bias": False}).fit(observations[:16])
-    assert fixed.params["bias"] is False
 
 
 def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
