@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from pathlib import Path
@@ -63,15 +64,32 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v if v is not None else "")
 
 
+def machine() -> dict:
+    """The Python, the processor's model and the instruction sets numpy's kernels use here."""
+    model = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        named = [ln for ln in cpuinfo.read_text().splitlines() if ln.startswith("model name")]
+        model = named[0].split(":", 1)[1].strip() if named else model
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    simd = [
+        k for k in ("AVX2", "FMA3", "AVX512F", "AVX512_SKX", "ASIMD") if __cpu_features__.get(k)
+    ]
+    return {
+        "python": platform.python_version(),
+        "processor": model,
+        "cores": len(os.sched_getaffinity(0)),
+        "simd": simd,
+    }
+
+
 def save(path: Path, payload: dict, command: str) -> None:
     write_json(
         path,
         {
             "command": command,
-            "machine": {
-                "python": platform.python_version(),
-                "processor": platform.processor() or platform.machine(),
-            },
+            "machine": machine(),
             "date": time.strftime("%Y-%m-%d %H:%M:%S"),
             **payload,
         },

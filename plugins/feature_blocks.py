@@ -15,9 +15,11 @@ import numpy as np
 from rlseg_core.config.parameters import checked_parameters, grid, integer, number
 from rlseg_core.errors import ParameterError
 from rlseg_core.geometry.gravity import gravity_basis
-from rlseg_core.geometry.vectors import dot
+from rlseg_core.geometry.vectors import dot, transformed
 from rlseg_core.plugin.spec import hookimpl
 from rlseg_core.regions.features import RegionContext
+from rlseg_core.regions.filters import gaussian_blur, sobel
+from rlseg_core.regions.precision import on_scale
 from rlseg_core.regions.superpixels import PLANE
 from rlseg_core.regions.textons import (
     DEFAULT_CODEBOOKS,
@@ -150,13 +152,9 @@ class TextureBlock:
         thetas = np.arange(self.n_orientations) * np.pi / self.n_orientations
         out = []
         for c, scale in zip(range(3), (1.0, 0.5, 0.5), strict=True):
-            smooth = cv2.GaussianBlur(lab[..., c], (0, 0), self.sigma)
-            gx = (cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[
-                :: self.stride, :: self.stride
-            ]
-            gy = (cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[
-                :: self.stride, :: self.stride
-            ]
+            smooth = gaussian_blur(lab[..., c], self.sigma)
+            gx = (sobel(smooth, axis=1) / 8.0)[:: self.stride, :: self.stride]
+            gy = (sobel(smooth, axis=0) / 8.0)[:: self.stride, :: self.stride]
             edges = self._edges(scale)
             for t in thetas:
                 response = np.cos(t) * gx + np.sin(t) * gy
@@ -266,7 +264,7 @@ class LocalPatternBlock:
         return self._table[pattern]
 
     def compute(self, ctx: RegionContext) -> np.ndarray:
-        lightness = cv2.GaussianBlur(ctx.lab[..., 0], (0, 0), self.sigma)
+        lightness = gaussian_blur(ctx.lab[..., 0], self.sigma)
         return np.hstack(
             [ctx.histogram(self.codes(lightness, r), self.n_codes) for r in self.radii]
         )
@@ -329,9 +327,9 @@ class GeometryBlock:
         g, sp, frame = ctx.geometry, ctx.superpixels, ctx.frame
         h, w = frame.shape
         basis = gravity_basis(g.up)
-        pts = g.points @ basis.T
+        pts = transformed(g.points, basis)
         pts[..., 0] = g.height
-        nrm = g.normals @ basis.T
+        nrm = transformed(g.normals, basis)
         mean_p = ctx.mean(pts, valid_only=True)
         sub = pts[::2, ::2]
         second = ctx.mean(
@@ -341,7 +339,8 @@ class GeometryBlock:
         ).reshape(-1, 3, 3)
         mean_p2 = ctx.mean(pts, valid_only=True, stride=2)
         cov = second - np.einsum("ri,rj->rij", mean_p2, mean_p2)
-        eig = np.clip(np.linalg.eigvalsh(cov)[:, ::-1], 0, None)  # descending
+        trace = cov[:, 0, 0] + cov[:, 1, 1] + cov[:, 2, 2]
+        eig = np.clip(on_scale(np.linalg.eigvalsh(cov)[:, ::-1], trace[:, None]), 0, None)
         total = eig.sum(axis=1) + 1e-12
         mean_n = ctx.mean(nrm, valid_only=True)
         mean_n_unit = mean_n / np.maximum(np.linalg.norm(mean_n, axis=1, keepdims=True), 1e-9)

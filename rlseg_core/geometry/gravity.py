@@ -110,12 +110,13 @@ def estimate_up(
     n = normals[::step, ::step][valid[::step, ::step]].astype(np.float64)
     up, refined = CAMERA_UP.copy(), False
     for tol in (45.0, 15.0) if len(n) >= 50 else ():
-        cos = n @ up
+        cos = dot(n, up)
         par = np.abs(cos) > np.cos(np.radians(tol))
         perp = np.abs(cos) < np.sin(np.radians(tol))
         if par.mean() < min_fraction or perp.sum() < 10:
             break
-        _, vectors = np.linalg.eigh(n[perp].T @ n[perp] - n[par].T @ n[par])
+        scatter = np.einsum("ni,nj->ij", n[perp], n[perp])  # not BLAS: the same bits anywhere
+        _, vectors = np.linalg.eigh(scatter - np.einsum("ni,nj->ij", n[par], n[par]))
         cand = vectors[:, 0] * (1.0 if vectors[:, 0] @ CAMERA_UP >= 0 else -1.0)
         if cand @ CAMERA_UP < np.cos(np.radians(60)):
             break
@@ -141,7 +142,7 @@ def compute_geometry(
     normals = estimate_normals(points, normal_radius)
     valid = np.isfinite(normals[..., 0])
     up, source = estimate_up(normals, valid, where=frame.source)
-    h = points @ up.astype(np.float32)
+    h = dot(points, up.astype(np.float32))
     finite = np.isfinite(h)
     floor = np.percentile(h[finite], floor_percentile) if finite.any() else 0.0
     return Geometry(points, normals, valid, up, source, (h - floor).astype(np.float32))

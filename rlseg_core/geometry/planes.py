@@ -9,6 +9,7 @@ import numpy as np
 
 from rlseg_core.config.parameters import dataclass_table, integer, number
 from rlseg_core.geometry.gravity import Geometry
+from rlseg_core.geometry.vectors import dot, transformed
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,8 @@ PLANE_SETTINGS = dataclass_table(PlaneParams, PLANE_RULES)
 
 def _inliers(points, normals, tolerance, plane, params: PlaneParams):
     """Pixels within ``tolerance`` (per pixel) of ``plane`` whose normal is aligned with it."""
-    dist = np.abs(points @ plane[:3] + plane[3])
-    aligned = np.abs(normals @ plane[:3]) > np.cos(np.radians(params.max_normal_angle))
+    dist = np.abs(dot(points, plane[:3]) + plane[3])
+    aligned = np.abs(dot(normals, plane[:3])) > np.cos(np.radians(params.max_normal_angle))
     return (dist < tolerance) & aligned
 
 
@@ -144,9 +145,9 @@ def _best_plane(grid, grid_points, grid_normals, gy, gx, rng, params: PlaneParam
     n = n[ok] / norm[ok, None]
     d = -np.sum(n * p0[ok], axis=1)
     gp, gn = grid_points[gy, gx], grid_normals[gy, gx]
-    dist = np.abs(gp @ n.T + d)
+    dist = np.abs(transformed(gp, n) + d)
     tol = params.threshold + params.threshold_z2 * gp[:, 2:3] ** 2
-    aligned = np.abs(gn @ n.T) > np.float32(np.cos(np.radians(params.max_normal_angle)))
+    aligned = np.abs(transformed(gn, n)) > np.float32(np.cos(np.radians(params.max_normal_angle)))
     best = int(np.argmax(((dist < tol) & aligned).sum(axis=0)))
     support = (dist[:, best] < tol[:, 0]) & aligned[:, best]
     if support.sum() >= 3:

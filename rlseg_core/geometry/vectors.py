@@ -22,3 +22,10 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per-item dot product of two ``(..., 3)`` arrays, summed left to right as ``np.sum`` over
     the last axis does."""
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def transformed(vectors: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``vectors @ matrix.T`` for ``(..., 3)`` vectors and a ``(k, 3)`` matrix, component by
+    component (a matrix product would go through the processor's BLAS kernels, whose last bits
+    differ between processors): ``(..., k)``."""
+    return dot(vectors[..., None, :], np.asarray(matrix))

@@ -25,6 +25,7 @@ import numpy as np
 
 from rlseg_core.errors import ParameterError
 from rlseg_core.regions.layout import LAYOUT_COLUMNS, room_layout
+from rlseg_core.regions.precision import quantised
 from rlseg_core.regions.reductions import (
     neighbour_mean,
     ring_vertical_means,
@@ -113,7 +114,7 @@ def design_matrix(
         ]
         rows = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
         # a view of the features themselves, so that locking it leaves them writeable
-        rows = rows.view() if rows is X else rows.astype(np.float32, copy=False)
+        rows = rows.view() if rows is X else quantised(rows)  # the context's sums, rounded
         rows.flags.writeable = False
         memo[key] = rows
     return memo[key]

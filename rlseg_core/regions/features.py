@@ -14,11 +14,12 @@ from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.geometry.gravity import Geometry, compute_geometry
 from rlseg_core.io.frame import RGBDFrame
 from rlseg_core.regions.colour import to_hsv, to_lab
+from rlseg_core.regions.precision import quantised
 from rlseg_core.regions.reductions import neighbour_mean, summing_matrix
 from rlseg_core.regions.superpixels import Superpixels
 
 #: Bump when the meaning of stored features changes without a config change.
-FEATURE_FORMAT_VERSION = 1
+FEATURE_FORMAT_VERSION = 2
 
 
 class RegionContext:
@@ -253,7 +254,9 @@ class FeatureExtractor:
                     f"({sp.n_regions}, {len(block.names)})"
                 )
             columns.append(values)
-        X = np.nan_to_num(np.concatenate(columns, axis=1), nan=0.0, posinf=0.0, neginf=0.0)
+        X = quantised(
+            np.nan_to_num(np.concatenate(columns, axis=1), nan=0.0, posinf=0.0, neginf=0.0)
+        )
         label_hist = None
         if frame.label is not None:
             codes = ctx.labels.astype(np.int64) * (self.n_classes + 1) + frame.label.ravel()
@@ -271,9 +274,9 @@ class FeatureExtractor:
             boundary=sp.boundary,
             X=X,
             pixel_count=ctx.count.astype(np.int32),
-            lab_mean=ctx.mean(ctx.lab).astype(np.float32),
-            xyz_mean=ctx.mean(geometry.points, valid_only=True).astype(np.float32),
-            up=geometry.up,
+            lab_mean=quantised(ctx.mean(ctx.lab)),
+            xyz_mean=quantised(ctx.mean(geometry.points, valid_only=True)),
+            up=quantised(geometry.up).astype(np.float64),
             label_hist=label_hist,
             scene=frame.scene,
             content_key=frame.content_hash,

@@ -21,13 +21,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from rlseg_core.errors import ModelError, ParameterError
 from rlseg_core.geometry.gravity import Geometry
 from rlseg_core.io.atomic import write_with
 from rlseg_core.regions.colour import to_lab
+from rlseg_core.regions.filters import gaussian_blur, laplacian, sobel
 
 #: Scales (pixels at 320x240) of the Gaussians, Laplacians and derivatives of the bank.
 GAUSSIAN_SIGMAS = (1.0, 2.0, 4.0)
@@ -78,14 +78,13 @@ def filter_responses(image: np.ndarray, stride: int = 1) -> np.ndarray:
     lead = image[..., 0]
     out = []
     for sigma in GAUSSIAN_SIGMAS:
-        out.extend(np.moveaxis(cv2.GaussianBlur(image, (0, 0), sigma), -1, 0))
+        out.extend(np.moveaxis(gaussian_blur(image, sigma), -1, 0))
     for sigma in LAPLACIAN_SIGMAS:
-        smooth = cv2.GaussianBlur(lead, (0, 0), sigma)
-        out.append(cv2.Laplacian(smooth, cv2.CV_32F, ksize=3) * sigma**2)
+        out.append(laplacian(gaussian_blur(lead, sigma)) * sigma**2)
     for sigma in DERIVATIVE_SIGMAS:
-        smooth = cv2.GaussianBlur(lead, (0, 0), sigma)
-        out.append(cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) * (sigma / 8.0))
-        out.append(cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) * (sigma / 8.0))
+        smooth = gaussian_blur(lead, sigma)
+        out.append(sobel(smooth, axis=1) * (sigma / 8.0))
+        out.append(sobel(smooth, axis=0) * (sigma / 8.0))
     return np.stack([r[::stride, ::stride] for r in out], axis=-1)
 
 

@@ -35,6 +35,7 @@ from rlseg_core.regions.context import (
 )
 from rlseg_core.regions.features import FrameFeatures
 from rlseg_core.regions.frame_store import release_pages
+from rlseg_core.regions.precision import quantised
 from rlseg_core.regions.reductions import components, from_mirror
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.examples import (
@@ -433,7 +434,7 @@ class BoostedCRFSegmenter:
             from sklearn.linear_model import LogisticRegression
 
             lr = LogisticRegression(C=10.0).fit(X, y)
-            self.sigmoid_ = (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
+            self.sigmoid_ = _coefficients(lr)
 
     def _fit_crf(
         self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]
@@ -481,7 +482,7 @@ class BoostedCRFSegmenter:
         weight = np.concatenate([positive, negative]).astype(np.float64)
         keep = weight > 0
         lr = LogisticRegression(C=10.0).fit(X[keep], y[keep], sample_weight=weight[keep])
-        return (float(lr.coef_[0, 0]), float(lr.intercept_[0]))
+        return _coefficients(lr)
 
     def _fit_presence(self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]):
         """RUSBoost on the connected components of the held-out CRF masks, given the held-out
@@ -595,3 +596,11 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
     """``1 / (1 + exp(-z))``."""
     with np.errstate(over="ignore"):  # exp overflows to inf for a certain 0
         return 1.0 / (1.0 + np.exp(-z))
+
+
+def _coefficients(lr) -> tuple[float, float]:
+    """``(slope, intercept)`` of a fitted one-input logistic regression, rounded as the
+    features are (:func:`~rlseg_core.regions.precision.quantised`): its solver's last bits
+    follow the processor's BLAS."""
+    slope, intercept = quantised([lr.coef_[0, 0], lr.intercept_[0]]).tolist()
+    return slope, intercept
