@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from rlseg_core.io.atomic import write_json
+from rlseg_core.version import machine as processor
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "nyuv2"
 
@@ -66,15 +67,23 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v if v is not None else "")
 
 
+def machine() -> dict:
+    """The Python, the processor (:func:`rlseg_core.version.machine`) and the instruction sets
+    numpy's kernels use here."""
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    simd = [
+        k for k in ("AVX2", "FMA3", "AVX512F", "AVX512_SKX", "ASIMD") if __cpu_features__.get(k)
+    ]
+    return {"python": platform.python_version(), "processor": processor(), "simd": simd}
+
+
 def save(path: Path, payload: dict, command: str) -> None:
     write_json(
         path,
         {
             "command": command,
-            "machine": {
-                "python": platform.python_version(),
-                "processor": platform.processor() or platform.machine(),
-            },
+            "machine": machine(),
             "date": time.strftime("%Y-%m-%d %H:%M:%S"),
             **payload,
         },

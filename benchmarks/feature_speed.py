@@ -86,7 +86,7 @@ def main():
     save(
         args.out,
         {"rows": rows, "peak_rss_mb": peak_mb, "superpixelizer": extractor.superpixelizer.config},
-        " ".join(["python"] + sys.argv),
+        " ".join(["python -m benchmarks.feature_speed", *sys.argv[1:]]),
     )
 
 

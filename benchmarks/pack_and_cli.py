@@ -22,7 +22,7 @@ from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.segmenter.pack import installed_pack_path
 
 LOAD = "import time; t = time.perf_counter(); from rlseg_core import Segmenter; \
-s = Segmenter.load(scene='bedroom'); print(time.perf_counter() - t, len(s.models))"
+s = Segmenter.load(scene='bedroom'); print(time.perf_counter() - t, len(s.run.models))"
 
 
 def api_ms(seg, frames) -> list[float]:

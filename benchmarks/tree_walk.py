@@ -93,7 +93,7 @@ def main():
     save(
         args.out,
         {"scene": args.scene, "frames": len(frames), **summary, "rows": rows},
-        " ".join(["python"] + sys.argv),
+        " ".join(["python -m benchmarks.tree_walk", *sys.argv[1:]]),
     )
 
 

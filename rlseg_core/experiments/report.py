@@ -120,10 +120,11 @@ def jaccard_rows(reproduction, results: dict) -> list[dict]:
                 else 100 * value
             )
             theirs = ref.get(scene)
+            drawn = draws.get(name)
             low, high = (
-                percentile_interval(draws[name], INTERVAL_LEVEL).tolist()
-                if name in draws
-                else (None, None)
+                percentile_interval(drawn, INTERVAL_LEVEL).tolist()
+                if ours is not None and drawn is not None and not np.isnan(drawn).all()
+                else (None, None)  # a class none of the scene's test frames holds
             )
             rows.append(
                 {

@@ -207,3 +207,21 @@ def test_a_run_is_not_written_into_a_folder_of_other_things(tmp_path, registry, 
     Reproduction(registry, sample, out)
     (tmp_path / "stopped" / "cache").mkdir(parents=True)
     Reproduction(registry, sample, tmp_path / "stopped")
+
+
+def test_a_class_absent_from_a_scenes_test_frames_has_no_interval():
+    import json
+
+    from rlseg_core.experiments.report import jaccard_rows
+
+    # bed: 1 of 2 and 2 of 3 pixels in two frames, pooled 3 / 5; toilet in neither frame
+    scene = {
+        "policies": {"lspi": {"jaccard": {"bed": 0.6, "toilet": float("nan")}}},
+        "jaccard_counts": {"bed": [[1, 2], [2, 3]], "toilet": [[0, 0], [0, 0]]},
+    }
+    rows = {r["class"]: r for r in jaccard_rows(None, {"scenes": {"bathroom": scene}})}
+    assert rows["toilet"]["ours"] is None
+    assert rows["toilet"]["ours_low"] is None and rows["toilet"]["ours_high"] is None
+    assert rows["bed"]["ours"] == pytest.approx(60.0)
+    assert 50.0 <= rows["bed"]["ours_low"] <= 60.0 <= rows["bed"]["ours_high"] <= 200 / 3
+    json.dumps(list(rows.values()), allow_nan=False)  # the report's JSON holds no NaN
