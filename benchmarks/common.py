@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -76,6 +77,15 @@ def machine() -> dict:
         k for k in ("AVX2", "FMA3", "AVX512F", "AVX512_SKX", "ASIMD") if __cpu_features__.get(k)
     ]
     return {"python": platform.python_version(), "processor": processor(), "simd": simd}
+
+
+def command_line() -> str:
+    """This run's command as a result file records it: ``python -m MODULE ARGS``."""
+    import __main__
+
+    spec = getattr(__main__, "__spec__", None)
+    name = spec.name if spec is not None else Path(sys.argv[0]).stem
+    return " ".join([f"python -m {name}", *sys.argv[1:]])
 
 
 def save(path: Path, payload: dict, command: str) -> None:

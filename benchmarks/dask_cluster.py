@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import parser, print_table, save
+from benchmarks.common import command_line, parser, print_table, save
 from rlseg_core.io.atomic import read_json
 from rlseg_core.io.dataset import nyu_frame_id
 
@@ -144,7 +144,7 @@ def main() -> None:
             "identical": identical,
             "differences": differ,
         },
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
     if not identical:
         sys.exit("the Dask run's results differ from the local run's")

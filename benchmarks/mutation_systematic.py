@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import print_table, save
+from benchmarks.common import command_line, print_table, save
 
 ROOT = Path(__file__).resolve().parent.parent
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.json"
@@ -346,10 +346,10 @@ def report(
             "mutants": mutants,
             "in_annotations": in_annotations,
             "seed": seed,
-            "sampled_by": sampled_by or " ".join(["python"] + sys.argv),
+            "sampled_by": sampled_by or command_line(),
             "rows": rows,
         },
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
 
 

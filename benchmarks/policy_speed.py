@@ -8,11 +8,10 @@ Run: ``python -m benchmarks.policy_speed --cache CACHE --models MODELS``.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
-from benchmarks.common import parser, print_table, save, stats
+from benchmarks.common import command_line, parser, print_table, save, stats
 from rlseg_core.combine.mdp import Episode
 from rlseg_core.combine.policy import make_policy
 from rlseg_core.combine.scenario import scenario_for
@@ -71,7 +70,7 @@ def main():
     save(
         args.out,
         {"combination_ms_per_frame": per_frame, "lspi_training": training},
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
 
 

@@ -7,12 +7,11 @@ Run: ``python -m benchmarks.segmenter_speed --cache CACHE --models MODELS`` afte
 
 from __future__ import annotations
 
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.common import parser, print_table, save, stats
+from benchmarks.common import command_line, parser, print_table, save, stats
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.pipeline.run import feature_cache
@@ -75,7 +74,7 @@ def main():
             "inference_ms_per_category_frame": inference,
             "categories": names,
         },
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import psutil
 
-from benchmarks.common import parser, print_table, save
+from benchmarks.common import command_line, parser, print_table, save
 
 
 def peak_rss(command: list[str], interval: float = 0.2) -> tuple[dict[int, dict], float, int]:
@@ -75,7 +75,7 @@ def main():
             "largest_process_mb": largest,
             "processes": rows,
         },
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
 
 

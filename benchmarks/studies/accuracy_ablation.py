@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
 from rlseg_core.config.parameters import without_retired
 from rlseg_core.config.registry import Registry
 from rlseg_core.errors import ParameterError
@@ -537,7 +537,7 @@ def main():
                 "rows": rows,
                 "per_category": per_category,
             },
-            " ".join(["python"] + sys.argv),
+            command_line(),
         )
         save_counts(counts_path(args.out), list(counts), list(counts.values()), frame_ids, names)
     registry.categories.update(original)

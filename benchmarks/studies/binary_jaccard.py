@@ -11,10 +11,9 @@ and trained models::
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from benchmarks.common import STUDY_RESULTS, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.atomic import write_text
 from rlseg_core.io.dataset import open_dataset
@@ -37,7 +36,7 @@ def main():
     rows = evaluate_binary(models, frames)
     summary = mean_row(rows)
     print_table(rows + [summary], ["category", "frames_with_class", "jaccard_unary", "jaccard_crf"])
-    command = " ".join(["python"] + sys.argv)
+    command = command_line()
     recipe = [
         f"rlseg features {args.data} --cache CACHE --jobs 2",
         f"rlseg train {args.data} --cache CACHE --models MODELS --all --jobs 2",

@@ -17,12 +17,11 @@ Run:
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
 from benchmarks.studies.accuracy_ablation import validation_folds
 from rlseg_core.cli.common import mirror_features
 from rlseg_core.combine.canvas import DEFAULT_OVERLAP, OVERLAP_RULES
@@ -183,7 +182,7 @@ def save_rows(args, names, observations, rows, **extra) -> None:
     split = {"folds": args.folds, "validation_frames": len(observations), "seed": 0}
     payload = {"split": split, "flip_average": bool(getattr(args, "flip_average", False))}
     payload |= {"categories": names, **extra, "rows": rows}
-    save(args.out, payload, " ".join(["python"] + sys.argv))
+    save(args.out, payload, command_line())
 
 
 def main():

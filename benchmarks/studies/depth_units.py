@@ -8,11 +8,9 @@ Run: ``python -m benchmarks.studies.depth_units [--data ../shared/data/nyuv2]``.
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import MIN_FAR_DEPTH_M
@@ -42,7 +40,7 @@ def main():
             "floor_m": MIN_FAR_DEPTH_M,
             "frames_below_floor": below,
         },
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
 
 

@@ -22,13 +22,12 @@ Run: ``python -m benchmarks.studies.policy_validation --cache CACHE --models-roo
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
 from benchmarks.studies.combination_validation import fold_setup, laid_names
 from rlseg_core.combine.policy import evaluate, make_policy
 from rlseg_core.combine.scenario import scenario_for
@@ -193,7 +192,7 @@ def main():
             "rows": rows,
             "summary": summary,
         },
-        " ".join(["python"] + sys.argv),
+        command_line(),
     )
 
 

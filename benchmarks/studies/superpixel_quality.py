@@ -8,12 +8,11 @@ test split is for the final report only). Run: ``python -m benchmarks.studies.su
 from __future__ import annotations
 
 import json
-import sys
 import warnings
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.parallel import parallel_map
@@ -90,7 +89,7 @@ def main():
             "frames",
         ],
     )
-    save(args.out, {"rows": rows}, " ".join(["python"] + sys.argv))
+    save(args.out, {"rows": rows}, command_line())
 
 
 if __name__ == "__main__":
