@@ -58,7 +58,7 @@ class LabelSession:
         self.registry, ids, self.added = with_classes(self.folder, registry, [class_name])
         self.class_name, self.class_id = class_name, ids[class_name]
         self.extractor = make_extractor(self.registry)
-        self._regions: dict[str, np.ndarray] = {}
+        self._views: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- what the page shows ---------------------------------------------------------------
     @property
@@ -83,15 +83,12 @@ class LabelSession:
         }
 
     def regions(self, frame_id: str) -> np.ndarray:
-        """``(H, W)`` superpixel ids of a frame at the working width (computed once)."""
-        if frame_id not in self._regions:
-            _, sp = self.extractor.superpixels(self._frame(frame_id))
-            self._regions[frame_id] = sp.labels.astype(np.int32)
-        return self._regions[frame_id]
+        """``(H, W)`` superpixel ids of a frame at the working width."""
+        return self._view(frame_id)[1]
 
     def rgb_png(self, frame_id: str) -> bytes:
         """The frame's colour image at the working width, PNG."""
-        rgb = self._frame(frame_id).rgb
+        rgb = self._view(frame_id)[0]
         return cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))[1].tobytes()
 
     def regions_png(self, frame_id: str) -> bytes:
@@ -147,10 +144,16 @@ class LabelSession:
         return set(self._progress().get(self.class_name, []))
 
     # -- files -----------------------------------------------------------------------------
-    def _frame(self, frame_id: str):
-        if frame_id not in self.frame_ids:
-            raise ParameterError(f"unknown frame '{frame_id}'")
-        return self.dataset.frame(frame_id)
+    def _view(self, frame_id: str) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's colour image and superpixel ids at the working width, read and computed
+        once per frame (the page asks for both)."""
+        if frame_id not in self._views:
+            if frame_id not in self.frame_ids:
+                raise ParameterError(f"unknown frame '{frame_id}'")
+            frame = self.dataset.frame(frame_id)
+            _, sp = self.extractor.superpixels(frame)
+            self._views[frame_id] = (frame.rgb, sp.labels.astype(np.int32))
+        return self._views[frame_id]
 
     def _label_path(self, frame_id: str) -> Path:
         return self.folder / "label" / f"{frame_id}.png"
