@@ -84,7 +84,7 @@ defaults:
   feature_block_params: {}
   policy: lspi
   # Settings of a policy by its name, over the policy's own defaults, e.g.
-  # {lspi: {gamma: 0.9, bias: true}}; `rlseg reproduce` and `rlseg train-policy` learn with them.
+  # {lspi: {gamma: 0.9, ridge: 0.01}}; `rlseg reproduce` and `rlseg train-policy` learn with them.
   policy_params: {}
   seed: 0
   models_dir: models

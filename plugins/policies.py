@@ -169,13 +169,13 @@ class LSPIPolicy(Policy):
 
     #: Parameters of earlier versions, measured no better and removed, with the value that
     #: behaves as this version does (see :func:`~rlseg_core.config.parameters.without_retired`).
-    RETIRED = {"keep_best": False, "select_bias": False}
+    RETIRED = {"keep_best": False, "select_bias": False, "bias": False}
 
     def __init__(self, scenario, seed: int = 0, **params):
         super().__init__(scenario, seed)
         params = without_retired("lspi policy", params, self.RETIRED)
         self.params = checked_parameters("lspi policy", params, self.PARAMETERS)
-        self.weights = np.zeros(scenario.k * block_size(scenario.k, self.params["bias"]))
+        self.weights = np.zeros(scenario.k * block_size(scenario.k))
         self.history: list[dict] = []
 
     def fit(self, observations):
@@ -199,9 +199,7 @@ class LSPIPolicy(Policy):
             if rng.random() < self.params["test_epsilon"]:
                 taken.append(int(rng.choice(left)))
             else:
-                taken.append(
-                    greedy(self.weights, obs, self.scenario, taken, idx, self.params["bias"])
-                )
+                taken.append(greedy(self.weights, obs, self.scenario, taken, idx))
         return taken
 
     def state(self):

@@ -44,7 +44,6 @@ VARIANTS = {
     "lspi, 16 frames": ({}, 16),
     "lspi, 64 frames": ({}, 64),
     "lspi": ({}, None),
-    "lspi, bias feature": ({"bias": True}, None),
     "lspi, total reward": ({"reward": "total"}, None),
     "lspi, scene-like frames (share 0.5)": ({"scene_share": 0.5}, None),
     "lspi, scene-like frames (share 0.3)": ({"scene_share": 0.3}, None),

@@ -25,7 +25,7 @@ from rlseg_core.combine.mdp import (
     block_features,
     block_size,
 )
-from rlseg_core.config.parameters import dataclass_table, flag, integer, number
+from rlseg_core.config.parameters import dataclass_table, integer, number
 
 
 @dataclass
@@ -44,19 +44,18 @@ def q_values(
     scenario: Scenario,
     taken: Sequence[int],
     allowed: Sequence[int],
-    bias: bool = False,
 ) -> np.ndarray:
     """``Q(s, a)`` of each allowed, untaken action (``-inf`` elsewhere)."""
     q = np.full(scenario.k, -np.inf)
     for a in allowed:
         if a not in taken:
-            q[a] = weights @ block_features(obs, scenario, taken, a, bias)
+            q[a] = weights @ block_features(obs, scenario, taken, a)
     return q
 
 
-def greedy(weights, obs, scenario, taken, allowed, bias: bool = False) -> int:
+def greedy(weights, obs, scenario, taken, allowed) -> int:
     """The action of largest Q (lowest index on ties)."""
-    return int(np.argmax(q_values(weights, obs, scenario, taken, allowed, bias)))
+    return int(np.argmax(q_values(weights, obs, scenario, taken, allowed)))
 
 
 def collect_samples(
@@ -65,13 +64,12 @@ def collect_samples(
     w: np.ndarray,
     eps: float,
     rng: np.random.Generator,
-    bias: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
     """Play every observation epsilon-greedily under ``w``: the transitions' ``psi(s, a)``, rewards
     and ``psi(s', pi(s'))`` (zero after the last action), and each episode's return."""
     k = scenario.k
     everything = list(range(k))
-    dim = k * block_size(k, bias)
+    dim = k * block_size(k)
     phis, rewards, nexts, returns = [], [], [], []
     for obs in observations:
         episode = Episode(obs, scenario)
@@ -81,22 +79,15 @@ def collect_samples(
             a = (
                 int(rng.choice(episode.available))
                 if rng.random() < eps
-                else greedy(w, obs, scenario, taken, everything, bias)
+                else greedy(w, obs, scenario, taken, everything)
             )
-            phis.append(block_features(obs, scenario, taken, a, bias))
+            phis.append(block_features(obs, scenario, taken, a))
             r = episode.step(a)
             total += r
             rewards.append(r)
             if episode.available:
-                nexts.append(
-                    block_features(
-                        obs,
-                        scenario,
-                        episode.taken,
-                        greedy(w, obs, scenario, episode.taken, everything, bias),
-                        bias,
-                    )
-                )
+                best = greedy(w, obs, scenario, episode.taken, everything)
+                nexts.append(block_features(obs, scenario, episode.taken, best))
             else:
                 nexts.append(np.zeros(dim))
         returns.append(total)
@@ -144,9 +135,6 @@ class LSPIParams:
         Ridge added to the LSTDQ matrix.
     tol : float
         Stop when the weights change by less than this (relative).
-    bias : bool
-        Add a constant feature to every action block
-        (see :func:`~rlseg_core.combine.mdp.block_features`).
     """
 
     gamma: float = 0.5
@@ -155,7 +143,6 @@ class LSPIParams:
     epsilon_decay: float = 0.6
     ridge: float = 1e-3
     tol: float = 1e-3
-    bias: bool = False
 
 
 #: What each :class:`LSPIParams` setting accepts.
@@ -166,7 +153,6 @@ SETTING_RULES = {
     "epsilon_decay": number(0, 1),
     "ridge": number(0),
     "tol": number(0),
-    "bias": flag(),
 }
 
 #: Every :class:`LSPIParams` setting with its default and what it accepts.
@@ -181,14 +167,14 @@ def lspi(
 ) -> LSPIResult:
     """Learn ``Q`` weights for ``scenario`` from labelled observations (the reward needs their
     ground truth), drawing exploration from ``rng``."""
-    gamma, bias = params.gamma, params.bias
+    gamma = params.gamma
     iterations, epsilon, epsilon_decay = params.iterations, params.epsilon, params.epsilon_decay
     ridge, tol = params.ridge, params.tol
-    w = np.zeros(scenario.k * block_size(scenario.k, bias))
+    w = np.zeros(scenario.k * block_size(scenario.k))
     result = LSPIResult(w)
     for it in range(iterations):
         eps = epsilon * epsilon_decay**it
-        phi, reward, nxt, returns = collect_samples(observations, scenario, w, eps, rng, bias)
+        phi, reward, nxt, returns = collect_samples(observations, scenario, w, eps, rng)
         w_new = lstdq(phi, reward, nxt, gamma, ridge)
         change = float(np.linalg.norm(w_new - w) / max(np.linalg.norm(w_new), 1e-12))
         w = w_new
@@ -204,19 +190,3 @@ def lspi(
             break
     result.weights = w
     return result
-
-
-def greedy_area(
-    observations: Sequence[Observation], scenario: Scenario, w: np.ndarray, bias: bool = False
-) -> float:
-    """Mean over ``observations`` of the summed map scores after each action of the greedy
-    policy of ``w`` (the area under its score curve)."""
-    everything = list(range(scenario.k))
-    areas = []
-    for obs in observations:
-        episode, area = Episode(obs, scenario), 0.0
-        while episode.available:
-            episode.step(greedy(w, obs, scenario, episode.taken, everything, bias))
-            area += episode.value
-        areas.append(area)
-    return float(np.mean(areas)) if areas else 0.0

@@ -115,30 +115,27 @@ def belief(obs: Observation, scenario: Scenario, taken: Sequence[int]) -> np.nda
     return p
 
 
-def block_size(k: int, bias: bool = False) -> int:
-    """Length of one action block: ``1 + 2K``, plus 1 with the bias feature."""
-    return 1 + 2 * k + int(bias)
+def block_size(k: int) -> int:
+    """Length of one action block: ``1 + 2K``."""
+    return 1 + 2 * k
 
 
 def block_features(
-    obs: Observation, scenario: Scenario, taken: Sequence[int], action: int, bias: bool = False
+    obs: Observation, scenario: Scenario, taken: Sequence[int], action: int
 ) -> np.ndarray:
     """The paper's block featurisation ``psi(s, a)`` of size ``K (1 + 2K)``.
 
     Block ``a`` holds ``[P(B_a prior), P(B_1|O)..P(B_K|O), U(B_1|O)..U(B_K|O)]`` (``U`` the
-    binary entropy); every other block is zero. With ``bias`` each block ends with a constant
-    1, so ``Q`` can also learn an image-independent preference per action.
+    binary entropy); every other block is zero.
     """
     k = scenario.k
     p = belief(obs, scenario, taken)
-    size = block_size(k, bias)
+    size = block_size(k)
     psi = np.zeros(k * size)
     start = action * size
     psi[start] = obs.prior[scenario.actions[action]]
     psi[start + 1 : start + 1 + k] = p
     psi[start + 1 + k : start + 1 + 2 * k] = binary_entropy(p)
-    if bias:
-        psi[start + 2 * k + 1] = 1.0
     return psi
 
 

@@ -9,7 +9,7 @@ import pytest
 from helpers import chain_features, mask
 
 from rlseg_core.combine.canvas import Canvas
-from rlseg_core.combine.lspi import collect_samples, greedy_area
+from rlseg_core.combine.lspi import collect_samples
 from rlseg_core.combine.mdp import Episode, Observation, binary_entropy, block_features
 from rlseg_core.combine.scenario import Scenario
 from rlseg_core.metrics import summed_confusion
@@ -75,16 +75,6 @@ def test_lstdq_learns_from_the_next_state_under_the_greedy_policy():
     assert phi.tolist() == [pytest.approx(first), pytest.approx(second)]
     assert nxt.tolist() == [pytest.approx(second), [0.0] * 10]  # nothing after the last action
     assert reward.tolist() == pytest.approx([0.5, 0.25]) and returns == pytest.approx([0.75])
-
-
-def test_greedy_area_sums_the_scores_after_each_action():
-    obs, scenario = _bed_and_pillow()
-    # bed first: 0.75 then 1.0
-    assert greedy_area([obs], scenario, np.zeros(10)) == pytest.approx(1.75)
-    pillow_first = np.zeros(10)
-    pillow_first[5] = 1.0  # Q(pillow) = its prior 0.25 > Q(bed) = 0: 0.5 then 1.0
-    assert greedy_area([obs], scenario, pillow_first) == pytest.approx(1.5)
-    assert greedy_area([obs, obs], scenario, pillow_first) == pytest.approx(1.5)
 
 
 def test_the_final_maps_confusions_are_summed_over_episodes():

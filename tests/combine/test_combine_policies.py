@@ -267,7 +267,7 @@ def test_removed_lspi_settings_are_read_only_at_the_value_this_version_uses(regi
 
     scenario, observations = synthetic_scenario(20)
     plain = make_policy(registry, "lspi", scenario).fit(observations)
-    old = {"keep_best": False, "select_bias": False}
+    old = {"keep_best": False, "select_bias": False, "bias": False}
     stored = make_policy(registry, "lspi", scenario, old).fit(observations)
     assert np.array_equal(stored.weights, plain.weights) and "keep_best" not in stored.params
     for name in old:
@@ -483,20 +483,6 @@ def test_segment_bad_inputs(tmp_path, sample_path, scene_models, capsys):
     assert taken.read_bytes() == depth.read_bytes()
     assert main(base + ["--labels", "wall,sofa"]) == 0  # no policy named: the fixed order
     assert main(base + ["--labels", "wall,sofa"]) == 0  # its own label map is overwritten
-
-
-def test_lspi_bias_choice_is_stored_and_reloaded(registry, tmp_path):
-    from rlseg_core.combine.mdp import block_size
-
-    scenario, observations = synthetic_scenario(24)
-    policy = make_policy(registry, "lspi", scenario).fit(observations[:16])
-    assert policy.weights.size == scenario.k * block_size(scenario.k, policy.params["bias"])
-    save_policy(tmp_path / "p.json", policy)
-    loaded, _ = load_policy(tmp_path / "p.json", registry)
-    assert loaded.params["bias"] == policy.params["bias"]
-    assert [loaded.order(o) for o in observations[16:]] == [
-        policy.order(o) for o in observations[16:]
-    ]
 
 
 def test_segmenting_a_dataset_writes_every_frame_and_prints_its_scores(
