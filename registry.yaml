@@ -79,8 +79,7 @@ defaults:
   # models'; docs/measured_choices.md says how each was chosen), e.g. {classifier: adaboost}.
   segmenter_params: {}
   feature_blocks: [colour, texture, local_pattern, geometry, surface_shape, perspective]
-  # Parameters of a feature block by its name, e.g. {texton: {codebook: my_textons.npz}} for a
-  # codebook made by `rlseg textons` (a relative path is read from the working folder).
+  # Parameters of a feature block by its name, e.g. {texture: {n_orientations: 4}}.
   feature_block_params: {}
   policy: lspi
   # Settings of a policy by its name, over the policy's own defaults, e.g.

@@ -1,5 +1,5 @@
-"""Built-in per-region feature blocks: colour, texture, textons (of colour and of geometry), local
-patterns, geometry, surface shape, region shape, perspective.
+"""Built-in per-region feature blocks: colour, texture, local patterns, geometry, surface shape,
+perspective.
 
 Each block is a class with ``names`` (its feature names), ``config`` (what determines its
 output) and ``compute(ctx) -> (R, len(names))`` over a
@@ -13,7 +13,6 @@ import cv2
 import numpy as np
 
 from rlseg_core.config.parameters import checked_parameters, grid, integer, number
-from rlseg_core.errors import ParameterError
 from rlseg_core.geometry.gravity import gravity_basis
 from rlseg_core.geometry.vectors import dot, transformed
 from rlseg_core.plugin.spec import hookimpl
@@ -21,13 +20,6 @@ from rlseg_core.regions.features import RegionContext
 from rlseg_core.regions.filters import gaussian_blur, sobel
 from rlseg_core.regions.precision import on_scale
 from rlseg_core.regions.superpixels import PLANE
-from rlseg_core.regions.textons import (
-    DEFAULT_CODEBOOKS,
-    TextonCodebook,
-    block_name,
-    filter_responses,
-    source_image,
-)
 
 
 def _binned(values: np.ndarray, lo: float, hi: float, n_bins: int) -> np.ndarray:
@@ -160,48 +152,6 @@ class TextureBlock:
                 response = np.cos(t) * gx + np.sin(t) * gy
                 out.append(ctx.histogram(_bin_index(edges, response), self.n_bins, self.stride))
         return np.hstack(out)
-
-
-class TextonBlock:
-    """Histogram of the region's textons: each pixel's filter-bank response assigned to the
-    nearest centre of a learned codebook (:mod:`rlseg_core.regions.textons`); taken on every
-    ``stride``-th pixel. ``codebook`` is an ``.npz`` file made by ``rlseg textons`` (default: the
-    packaged codebook of the block's source, learned from the NYUv2 train frames)."""
-
-    source = "colour"
-
-    def __init__(self, codebook: str | None = None, **params):
-        where = f"feature block '{block_name(self.source)}'"
-        self.stride = checked_parameters(where, params, {"stride": (2, integer(1))})["stride"]
-        self.codebook = TextonCodebook.load(codebook or DEFAULT_CODEBOOKS[self.source])
-        if self.codebook.source != self.source:
-            raise ParameterError(
-                f"{codebook}: a codebook of {self.codebook.source} textons, but this block "
-                f"needs {self.source} textons"
-            )
-
-    @property
-    def config(self) -> dict:
-        return {"codebook": self.codebook.digest, "k": self.codebook.k, "stride": self.stride}
-
-    @property
-    def names(self) -> list[str]:
-        return [f"{block_name(self.source)}{i}" for i in range(self.codebook.k)]
-
-    def compute(self, ctx: RegionContext) -> np.ndarray:
-        # the frame's Lab image is shared with the other colour blocks
-        image = (
-            ctx.lab if self.source == "colour" else source_image(self.source, None, ctx.geometry)
-        )
-        codes = self.codebook.assign(filter_responses(image, self.stride))
-        return ctx.histogram(codes, self.codebook.k, self.stride)
-
-
-class GeometryTextonBlock(TextonBlock):
-    """:class:`TextonBlock` of the geometry image: disparity, height above the floor and
-    ``|n . up|``."""
-
-    source = "geometry"
 
 
 def _uniform_pattern_table(n_neighbours: int) -> np.ndarray:
@@ -487,116 +437,6 @@ class SurfaceShapeBlock:
         )
 
 
-def _lattice_hull_pixels(cols: np.ndarray, rows: np.ndarray) -> int:
-    """Pixels inside or on the convex hull of the pixel centres ``(cols, rows)``, by Pick's
-    theorem: ``A + B / 2 + 1`` for the hull's area ``A`` and ``B`` lattice points on its
-    boundary (a point or a segment has no area: its ``B / 2 + 1`` points remain)."""
-    points = np.column_stack([cols, rows]).astype(np.int32)
-    hull = cv2.convexHull(points)[:, 0].astype(np.int64)
-    if len(hull) == 1:
-        return 1
-    steps = np.abs(np.diff(np.vstack([hull, hull[:1]]), axis=0))
-    boundary = int(np.gcd(steps[:, 0], steps[:, 1]).sum())
-    doubled_area = abs(
-        int(np.sum(hull[:, 0] * np.roll(hull[:, 1], -1) - np.roll(hull[:, 0], -1) * hull[:, 1]))
-    )
-    return (doubled_area + boundary) // 2 + 1
-
-
-class RegionShapeBlock:
-    """Shape of each region in the image, whatever its colour or depth.
-
-    The fill of its bounding box and the box's aspect (log of width over height); from the
-    second moments of its pixel coordinates, the eccentricity of the fitted ellipse, its
-    elongation (log of the axes' variance ratio) and how vertical its major axis is
-    (``|sin|`` of its angle to the image rows); compactness, ``4 pi area / perimeter^2`` over
-    the pixel sides on the region's border (at most ``pi / 4``, a square's); and solidity, its
-    pixels over those of its convex hull (1 for a convex region). Plane segments of walls and
-    floors, long table edges and compact objects differ here where their superpixel means agree.
-    """
-
-    names = [
-        "bbox_fill",
-        "bbox_aspect",
-        "eccentricity",
-        "elongation",
-        "major_vertical",
-        "compactness",
-        "solidity",
-    ]
-
-    @property
-    def config(self) -> dict:
-        return {"version": 1}
-
-    def compute(self, ctx: RegionContext) -> np.ndarray:
-        labels = ctx.superpixels.labels
-        h, w = labels.shape
-        rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
-        count = ctx.count
-        width = ctx.extreme(cols, largest=True) - ctx.extreme(cols) + 1
-        height = ctx.extreme(rows, largest=True) - ctx.extreme(rows) + 1
-        moments = ctx.mean(np.stack([cols, rows, cols * cols, rows * rows, cols * rows], axis=2))
-        mx, my = moments[:, 0], moments[:, 1]
-        # a pixel is a unit square: its own variance 1/12 keeps one-pixel-wide regions finite
-        sxx = moments[:, 2] - mx * mx + 1 / 12
-        syy = moments[:, 3] - my * my + 1 / 12
-        sxy = moments[:, 4] - mx * my
-        half_gap = np.sqrt(((sxx - syy) / 2) ** 2 + sxy**2)
-        major, minor = (sxx + syy) / 2 + half_gap, np.maximum((sxx + syy) / 2 - half_gap, 1e-12)
-        angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-        return np.column_stack(
-            [
-                count / np.maximum(width * height, 1),
-                np.log(np.maximum(width, 1) / np.maximum(height, 1)),
-                np.sqrt(np.clip(1 - minor / major, 0, 1)),
-                np.log(major / minor),
-                np.abs(np.sin(angle)),
-                4 * np.pi * count / np.maximum(self._perimeter(ctx.superpixels, ctx.n), 1) ** 2,
-                count / np.maximum(self._hull_pixels(labels, ctx.n), 1),
-            ]
-        )
-
-    @staticmethod
-    def _perimeter(superpixels, n: int) -> np.ndarray:
-        """Pixel sides on each region's border: those it shares with its neighbours (the
-        region graph's boundary lengths) and those on the image's edge."""
-        edges, shared = superpixels.edges, superpixels.boundary
-        labels = superpixels.labels
-        on_edge = np.concatenate([labels[[0, -1], :].ravel(), labels[:, [0, -1]].ravel()])
-        return (
-            np.bincount(edges[:, 0], shared, n)
-            + np.bincount(edges[:, 1], shared, n)
-            + np.bincount(on_edge, minlength=n)
-        )
-
-    @staticmethod
-    def _hull_pixels(labels: np.ndarray, n: int) -> np.ndarray:
-        """Pixels of each region's convex hull, from its border pixels (the hull's corners are
-        among them)."""
-        padded = np.pad(labels, 1, mode="edge")
-        inner = (
-            (padded[:-2, 1:-1] == labels)
-            & (padded[2:, 1:-1] == labels)
-            & (padded[1:-1, :-2] == labels)
-            & (padded[1:-1, 2:] == labels)
-        )
-        inner[[0, -1], :] = False  # the image's edge is the border of the regions on it
-        inner[:, [0, -1]] = False
-        rows, cols = np.nonzero(~inner)
-        owner = labels[rows, cols]
-        order = np.argsort(owner, kind="stable")
-        starts = np.searchsorted(owner[order], np.arange(n + 1))
-        rows, cols = rows[order], cols[order]
-        return np.array(
-            [
-                _lattice_hull_pixels(cols[a:b], rows[a:b]) if b > a else 0
-                for a, b in zip(starts[:-1], starts[1:], strict=True)
-            ],
-            np.float64,
-        )
-
-
 class PerspectiveBlock:
     """Straight lines and their alignment with the scene's three vanishing directions.
 
@@ -715,10 +555,7 @@ class PerspectiveBlock:
 def rlseg_register_feature_blocks(register):
     register("colour", ColourBlock)
     register("texture", TextureBlock)
-    for block in (TextonBlock, GeometryTextonBlock):
-        register(block_name(block.source), block)
     register("local_pattern", LocalPatternBlock)
     register("geometry", GeometryBlock)
     register("surface_shape", SurfaceShapeBlock)
-    register("region_shape", RegionShapeBlock)
     register("perspective", PerspectiveBlock)

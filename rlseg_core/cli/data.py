@@ -1,6 +1,5 @@
 """Commands that look at what is installed and at a dataset: ``plugins``, ``data info``,
-``data show``, ``superpixels``, ``features`` (fill the feature cache) and ``textons`` (learn the
-texton codebook of the texton feature block)."""
+``data show``, ``superpixels`` and ``features`` (fill the feature cache)."""
 
 from __future__ import annotations
 
@@ -16,7 +15,6 @@ from rlseg_core.cli.common import (
     open_data,
     open_registry,
     open_selection,
-    positive_int,
 )
 from rlseg_core.errors import RlsegError
 
@@ -119,38 +117,6 @@ def cmd_features(args) -> int:
     return 0
 
 
-def cmd_textons(args) -> int:
-    from tqdm.auto import tqdm
-
-    from rlseg_core.geometry.gravity import compute_geometry
-    from rlseg_core.regions.textons import block_name, learn_codebook, source_image
-
-    registry = open_registry(args)
-    dataset = open_selection(args, registry, args.split)
-
-    def images():
-        for i in tqdm(range(len(dataset)), desc=f"{args.source} textons"):
-            frame = dataset[i]
-            geometry = compute_geometry(frame) if args.source == "geometry" else None
-            yield source_image(args.source, frame.rgb, geometry)
-
-    codebook = learn_codebook(
-        images(),
-        args.source,
-        k=args.k,
-        pixels_per_image=args.pixels,
-        seed=registry.config.defaults["seed"],
-    )
-    codebook.save(args.output)
-    block = block_name(args.source)
-    print(
-        f"{args.output}: {codebook.k} {args.source} textons from {len(dataset)} {args.split} "
-        f"frames (digest {codebook.digest}); use it with defaults.feature_block_params: "
-        f"{{{block}: {{codebook: {args.output}}}}}"
-    )
-    return 0
-
-
 def add_commands(sub, parents) -> None:
     """Register this module's sub-commands on ``sub``."""
     p = sub.add_parser(
@@ -214,28 +180,6 @@ def add_commands(sub, parents) -> None:
     )
     add_split_option(p, "all")
     p.set_defaults(func=cmd_features)
-
-    p = sub.add_parser(
-        "textons", parents=on_data, help="learn a texton codebook for the texton feature block"
-    )
-    add_split_option(p, "train", "frames to learn from")
-    p.add_argument(
-        "--source",
-        choices=["colour", "geometry"],
-        default="colour",
-        help="image the bank filters (default: %(default)s)",
-    )
-    p.add_argument(
-        "--k", type=positive_int, default=64, help="number of textons (default: %(default)s)"
-    )
-    p.add_argument(
-        "--pixels",
-        type=positive_int,
-        default=2000,
-        help="random pixels sampled per frame (default: %(default)s)",
-    )
-    p.add_argument("-o", "--output", required=True, type=Path, help="codebook file (.npz)")
-    p.set_defaults(func=cmd_textons)
 
 
 def cmd_labels_import(args) -> int:

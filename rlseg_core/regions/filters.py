@@ -5,8 +5,8 @@ AVX2, FMA, AVX-512), and their float32 results differ in the last bits between p
 a region's histogram of the responses then moves a pixel between bins, and the models trained
 on the features differ (``benchmarks/fingerprints.py`` finds this). These filters compute in
 float64 with :mod:`scipy.ndimage`, whose loops are the same on every x86-64 processor, and
-match OpenCV's ``GaussianBlur(image, (0, 0), sigma)``, ``Sobel(image, CV_32F, dx, dy, 3)``
-and ``Laplacian(image, CV_32F, 3)`` (kernel size and mirrored border) up to rounding.
+match OpenCV's ``GaussianBlur(image, (0, 0), sigma)`` and ``Sobel(image, CV_32F, dx, dy, 3)``
+(kernel size and mirrored border) up to rounding.
 """
 
 from __future__ import annotations
@@ -37,13 +37,3 @@ def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
 def sobel(image: np.ndarray, axis: int) -> np.ndarray:
     """The 3x3 Sobel derivative of an ``(H, W)`` image along ``axis`` (1: x, 0: y), float32."""
     return ndimage.sobel(np.asarray(image, np.float64), axis=axis, mode=BORDER).astype(np.float32)
-
-
-#: OpenCV's 3x3 Laplacian: the sum of the two second Sobel derivatives.
-LAPLACIAN_KERNEL = np.array([[2.0, 0.0, 2.0], [0.0, -8.0, 0.0], [2.0, 0.0, 2.0]])
-
-
-def laplacian(image: np.ndarray) -> np.ndarray:
-    """The 3x3 Laplacian (:data:`LAPLACIAN_KERNEL`) of an ``(H, W)`` image, float32."""
-    filtered = ndimage.correlate(np.asarray(image, np.float64), LAPLACIAN_KERNEL, mode=BORDER)
-    return filtered.astype(np.float32)

@@ -118,17 +118,17 @@ def test_policy_and_superpixelizer_parameters_are_checked_where_given(tmp_path):
     from rlseg_core.combine.scenario import scenario_for
     from rlseg_core.regions.features import make_extractor
 
-    bias = MINIMAL + "defaults:\n  policy_params: {lspi: {bias: maybe}}\n"
-    registry = Registry(write(tmp_path, bias))
+    gamma = MINIMAL + "defaults:\n  policy_params: {lspi: {gamma: 2}}\n"
+    registry = Registry(write(tmp_path, gamma))
     scenario = scenario_for(registry, ["wall", "floor", "ceiling", "chair"])
     with pytest.raises(
         ParameterError,
-        match=r"policy_params\.lspi\.bias' \(line 12\): lspi policy: parameter 'bias' must be "
-        "true or false, got 'maybe'",
+        match=r"policy_params\.lspi\.gamma' \(line 12\): lspi policy: parameter 'gamma' must be "
+        "a number in \\[0, 1\\], got 2",
     ):
         make_policy(registry, "lspi", scenario)
     with pytest.raises(ParameterError, match="^lspi policy: parameter 'ridge' must be a number"):
-        make_policy(registry, "lspi", scenario, {"bias": False, "ridge": "abc"})
+        make_policy(registry, "lspi", scenario, {"gamma": 0.5, "ridge": "abc"})
     planes = MINIMAL + "defaults:\n  superpixelizer_params: {max_planes: -1}\n"
     with pytest.raises(
         ParameterError,

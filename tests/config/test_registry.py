@@ -166,11 +166,11 @@ def test_policy_params_reach_the_policy_and_are_checked(tmp_path):
     from rlseg_core.combine.scenario import scenario_for
     from rlseg_core.errors import ParameterError
 
-    settings = "defaults:\n  policy_params: {lspi: {gamma: 0.9, bias: true}}\n"
+    settings = "defaults:\n  policy_params: {lspi: {gamma: 0.9, ridge: 0.01}}\n"
     registry = Registry(write(tmp_path, MINIMAL + settings))
     scenario = scenario_for(registry, ["wall", "floor", "ceiling", "chair"])
     lspi = make_policy(registry, "lspi", scenario)
-    assert lspi.params["gamma"] == 0.9 and lspi.params["bias"] is True
+    assert lspi.params["gamma"] == 0.9 and lspi.params["ridge"] == 0.01
     assert make_policy(registry, "lspi", scenario, {"gamma": 0.2}).params["gamma"] == 0.2
     assert make_policy(registry, "fixed", scenario).params == {"by_frequency": False}
     bad = Registry(write(tmp_path, MINIMAL + "defaults:\n  policy_params: {lspi: {gama: 1}}\n"))
@@ -186,10 +186,10 @@ def test_policy_params_reach_the_policy_and_are_checked(tmp_path):
 
 
 def test_feature_block_params_reach_the_block_and_are_checked(tmp_path):
-    from rlseg_core.errors import ModelError, ParameterError
+    from rlseg_core.errors import ParameterError
     from rlseg_core.regions.features import make_extractor
 
-    blocks = "defaults:\n  feature_blocks: [colour, texton]\n  feature_block_params: "
+    blocks = "defaults:\n  feature_blocks: [colour, texture]\n  feature_block_params: "
     registry = Registry(write(tmp_path, MINIMAL + blocks + "{colour: {hue_bins: 4}}\n"))
     extractor = make_extractor(registry)
     assert dict(extractor.blocks)["colour"].bins == (4, 6, 6)
@@ -204,9 +204,6 @@ def test_feature_block_params_reach_the_block_and_are_checked(tmp_path):
         r"'colour': unknown parameter 'hue'; known: hue_bins, sat_bins, val_bins",
     ):
         make_extractor(bad)
-    missing = Registry(write(tmp_path, MINIMAL + blocks + "{texton: {codebook: nope.npz}}\n"))
-    with pytest.raises(ModelError, match="nope.npz"):
-        make_extractor(missing)
     path = write(tmp_path, MINIMAL + blocks + "{colour: 4}\n")
     with pytest.raises(
         RegistryError, match=r"feature_block_params\.colour.*must map a feature block"

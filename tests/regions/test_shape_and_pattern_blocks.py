@@ -1,28 +1,23 @@
-"""The local-pattern, surface-shape and region-shape feature blocks on real frames and on images
-made to test them; every block's parameter checks."""
+"""The local-pattern and surface-shape feature blocks on real frames and on images made to test
+them; every block's parameter checks."""
 
 from dataclasses import replace
 
-import cv2
 import numpy as np
 import pytest
 from rlseg_plugins.feature_blocks import (
     ColourBlock,
     LocalPatternBlock,
     PerspectiveBlock,
-    RegionShapeBlock,
     SurfaceShapeBlock,
-    TextonBlock,
     TextureBlock,
     _bin_index,
-    _lattice_hull_pixels,
     _uniform_pattern_table,
     _unit_steps,
 )
 
 from rlseg_core.errors import ParameterError
 from rlseg_core.regions.features import RegionContext, make_extractor
-from rlseg_core.regions.superpixels import Superpixels
 
 
 @pytest.fixture(scope="module")
@@ -130,66 +125,8 @@ def test_surface_shape_without_depth_is_zero(context):
         (lambda: TextureBlock(sigma=0.0), "sigma"),
         (lambda: TextureBlock(n_orientations="8"), "n_orientations"),
         (lambda: PerspectiveBlock(max_angle=120.0), "max_angle"),
-        (lambda: TextonBlock(stride=0), "stride"),
     ],
 )
 def test_bad_block_parameters_are_refused(make, parameter):
     with pytest.raises(ParameterError, match=f"feature block '.*': .*parameter '{parameter}'"):
         make()
-
-
-def _shapes_of(context, labels: np.ndarray) -> dict[str, np.ndarray]:
-    """The region-shape features of a made label map on the sample frame, by name."""
-    made = RegionContext(context.frame, context.geometry, Superpixels.from_labels(labels))
-    out = RegionShapeBlock().compute(made)
-    return dict(zip(RegionShapeBlock.names, out.T, strict=True))
-
-
-def test_lattice_hull_counts_the_pixels_inside_or_on_the_hull():
-    rng = np.random.default_rng(0)
-    for size in (1, 2, 3, 7, 40):
-        cols, rows = rng.integers(0, 12, size), rng.integers(0, 9, size)
-        hull = cv2.convexHull(np.column_stack([cols, rows]).astype(np.int32))
-        grid = [(float(c), float(r)) for c in range(12) for r in range(9)]
-        inside = sum(cv2.pointPolygonTest(hull, point, False) >= 0 for point in grid)
-        assert _lattice_hull_pixels(cols, rows) == inside
-    assert _lattice_hull_pixels(np.arange(5), np.zeros(5, int)) == 5  # a segment: its points
-
-
-def test_region_shape_of_made_rectangles_squares_and_an_l(context):
-    h, w = context.frame.shape
-    labels = np.zeros((h, w), np.int32)
-    labels[10:30, 20:120] = 1  # wide rectangle, 20 x 100
-    labels[50:110, 200:210] = 2  # tall rectangle, 60 x 10
-    labels[150:190, 40:80] = 3  # square, 40 x 40
-    labels[150:200, 150:160] = labels[190:200, 160:200] = 4  # an L: 50 x 10 and 10 x 40
-    shapes = _shapes_of(context, labels)
-    np.testing.assert_allclose(shapes["bbox_fill"][1:4], 1.0)
-    np.testing.assert_allclose(shapes["solidity"][1:4], 1.0)
-    np.testing.assert_allclose(shapes["bbox_aspect"][1:4], np.log([5.0, 1 / 6, 1.0]))
-    np.testing.assert_allclose(shapes["major_vertical"][1:3], [0.0, 1.0], atol=1e-12)
-    np.testing.assert_allclose(shapes["compactness"][3], np.pi / 4)  # a square's, the largest
-    assert (shapes["compactness"] <= np.pi / 4 + 1e-12).all()
-    assert shapes["eccentricity"][3] < 1e-6 < 0.9 < shapes["eccentricity"][1]
-    # a rectangle's variances are (w^2 - 1) / 12 and (h^2 - 1) / 12, plus a pixel's own 1/12
-    np.testing.assert_allclose(shapes["elongation"][1], np.log(100.0**2 / 20.0**2))
-    np.testing.assert_allclose(shapes["bbox_fill"][4], 900 / (50 * 50))
-    # the L's hull is the pentagon through its corner pixels' centres
-    hull_pixels = _lattice_hull_pixels(
-        np.array([150, 159, 199, 199, 150]), [150, 150, 190, 199, 199]
-    )
-    np.testing.assert_allclose(shapes["solidity"][4], 900 / hull_pixels)
-    assert shapes["solidity"][4] < 0.8
-
-
-def test_region_shape_of_real_regions_is_finite_bounded_and_deterministic(context):
-    block = RegionShapeBlock()
-    out = block.compute(context)
-    assert out.shape == (context.n, len(block.names)) and np.isfinite(out).all()
-    shapes = dict(zip(block.names, out.T, strict=True))
-    for name in ("bbox_fill", "solidity"):
-        assert (shapes[name] > 0).all() and (shapes[name] <= 1 + 1e-12).all(), name
-    for name in ("eccentricity", "major_vertical"):
-        assert (shapes[name] >= 0).all() and (shapes[name] <= 1 + 1e-12).all(), name
-    assert (shapes["elongation"] >= 0).all() and np.ptp(shapes["bbox_aspect"]) > 1
-    np.testing.assert_array_equal(out, block.compute(context))
