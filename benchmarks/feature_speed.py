@@ -26,7 +26,8 @@ from rlseg_core.config.registry import Registry
 from rlseg_core.geometry.gravity import compute_geometry
 from rlseg_core.geometry.planes import find_planes
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.regions.features import RegionContext, make_extractor
+from rlseg_core.pipeline.features import make_extractor
+from rlseg_core.regions.features import RegionContext
 
 
 def main():

@@ -21,8 +21,8 @@ from threadpoolctl import threadpool_limits
 from benchmarks.common import parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.loading import load_models
 from rlseg_core.segmenter.pack import models_folder
 from rlseg_core.segmenter.trees import native_walk

@@ -32,7 +32,8 @@ from rlseg_core.config.registry import Category, Registry
 from rlseg_core.errors import ModelError, PluginError
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
 from rlseg_core.io.frame import RGBDFrame
-from rlseg_core.regions.features import FrameFeatures, RegionContext, make_extractor
+from rlseg_core.pipeline.features import make_extractor
+from rlseg_core.regions.features import FrameFeatures, RegionContext
 from rlseg_core.regions.frame_store import FrameStore
 from rlseg_core.regions.superpixels import Superpixels
 from rlseg_core.segmenter.examples import cooccurrence

@@ -10,8 +10,8 @@ from threadpoolctl import threadpool_limits
 
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset, sample_dataset_path
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
 
 #: Fixtures that train category models on the sample (seconds each, once a session or module);
 #: every test that uses one is marked ``slow``.

@@ -16,7 +16,7 @@ from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, 
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.parallel import parallel_map
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.features import make_extractor
 
 CONFIGS = {
     "variegated (default)": ("variegated", {}),

@@ -85,7 +85,7 @@ def cmd_superpixels(args) -> int:
     import numpy as np
 
     from rlseg_core.experiments.figures import draw_boundaries, save_panels
-    from rlseg_core.regions.features import make_extractor
+    from rlseg_core.pipeline.features import make_extractor
     from rlseg_core.regions.superpixels import PLANE
 
     registry = open_registry(args)

@@ -24,7 +24,7 @@ from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import read_label
 from rlseg_core.io.label_images import class_id_png
 from rlseg_core.palette import label_palette
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.segmenter.label_space import registry_with_label_space, with_classes
 
 #: The file in ``label/`` listing the frames saved for each class.

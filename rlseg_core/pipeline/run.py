@@ -22,14 +22,10 @@ from rlseg_core.combine.scenario import Scenario, scenario_for
 from rlseg_core.config.registry import Registry, asks_for_every
 from rlseg_core.io.dataset import Dataset
 from rlseg_core.parallel import parallel_map
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.pipeline.options import RunOptions
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import (
-    FeatureExtractor,
-    FrameFeatures,
-    make_extractor,
-    with_mirrors,
-)
+from rlseg_core.regions.features import FeatureExtractor, FrameFeatures, with_mirrors
 from rlseg_core.segmenter.label_space import registry_with_label_space
 from rlseg_core.segmenter.loading import load_models, trained_categories
 from rlseg_core.segmenter.pack import models_folder, read_pack, scene_policy_file

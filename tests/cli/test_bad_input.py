@@ -16,8 +16,8 @@ from rlseg_core.cli import main
 from rlseg_core.errors import FrameError
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import read_depth, read_rgb
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
 
 
 def run(capsys, *argv):

@@ -26,9 +26,9 @@ from rlseg_core.config.registry import default_registry_path, load_config
 from rlseg_core.errors import CacheError, FrameError, ModelError, RegistryError, printable
 from rlseg_core.io.frame import read_depth, read_rgb
 from rlseg_core.io.label_images import is_label_map_png
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.regions import frame_store
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.model_store import sha256
 from rlseg_core.segmenter.pack import installed_pack_path

@@ -116,7 +116,7 @@ def test_a_bad_segmenter_parameter_names_the_registry_key_and_line(tmp_path):
 def test_policy_and_superpixelizer_parameters_are_checked_where_given(tmp_path):
     from rlseg_core.combine.policy import make_policy
     from rlseg_core.combine.scenario import scenario_for
-    from rlseg_core.regions.features import make_extractor
+    from rlseg_core.pipeline.features import make_extractor
 
     gamma = MINIMAL + "defaults:\n  policy_params: {lspi: {gamma: 2}}\n"
     registry = Registry(write(tmp_path, gamma))

@@ -187,7 +187,7 @@ def test_policy_params_reach_the_policy_and_are_checked(tmp_path):
 
 def test_feature_block_params_reach_the_block_and_are_checked(tmp_path):
     from rlseg_core.errors import ParameterError
-    from rlseg_core.regions.features import make_extractor
+    from rlseg_core.pipeline.features import make_extractor
 
     blocks = "defaults:\n  feature_blocks: [colour, texture]\n  feature_block_params: "
     registry = Registry(write(tmp_path, MINIMAL + blocks + "{colour: {hue_bins: 4}}\n"))

@@ -15,7 +15,7 @@ from rlseg_core import Segmenter, segment_dataset
 from rlseg_core.errors import DatasetError, FrameError
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import Intrinsics, RGBDFrame, read_depth, read_rgb
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.features import make_extractor
 
 K = Intrinsics(259.4, 259.7, 162.8, 126.9)
 

@@ -10,7 +10,7 @@ from rlseg_core import Registry, Segmenter
 from rlseg_core.cli import main
 from rlseg_core.config.registry import default_registry_path
 from rlseg_core.errors import MissingModelError, ModelError
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.segmenter.loading import keys_fingerprint, make_segmenter
 from rlseg_core.segmenter.model_store import category_folder
 from rlseg_core.segmenter.pack import PACK_FILE, installed_pack_path, read_pack

@@ -71,7 +71,8 @@ def _context(registry, sample, frame_id, hole: bool = False):
     bundled depth is in-painted, so every pixel would have geometry)."""
     from dataclasses import replace
 
-    from rlseg_core.regions.features import RegionContext, make_extractor
+    from rlseg_core.pipeline.features import make_extractor
+    from rlseg_core.regions.features import RegionContext
 
     frame = sample.frame(frame_id)
     if hole:

@@ -17,7 +17,8 @@ from rlseg_plugins.feature_blocks import (
 )
 
 from rlseg_core.errors import ParameterError
-from rlseg_core.regions.features import RegionContext, make_extractor
+from rlseg_core.pipeline.features import make_extractor
+from rlseg_core.regions.features import RegionContext
 
 
 @pytest.fixture(scope="module")

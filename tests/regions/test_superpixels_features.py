@@ -7,8 +7,8 @@ from rlseg_core.errors import FrameError, RlsegError
 from rlseg_core.geometry.gravity import compute_geometry
 from rlseg_core.geometry.planes import find_planes
 from rlseg_core.io.frame import RGBDFrame
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
 from rlseg_core.regions.superpixels import PLANE, _dense_ids, region_adjacency
 
 

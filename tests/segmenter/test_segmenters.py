@@ -9,7 +9,7 @@ from helpers import PAPER_EXAMPLES, region_examples
 
 from rlseg_core.errors import ModelError, ParameterError, RlsegError
 from rlseg_core.metrics import pooled_jaccard
-from rlseg_core.regions.features import make_extractor
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.segmenter import crf
 from rlseg_core.segmenter.boosted_crf import BoostedCRFSegmenter
 from rlseg_core.segmenter.examples import cooccurrence, example_pairs

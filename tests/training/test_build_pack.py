@@ -8,8 +8,8 @@ import pytest
 from rlseg_core.cli import main
 from rlseg_core.config.registry import Registry
 from rlseg_core.pipeline import RunOptions, prepare_run
+from rlseg_core.pipeline.features import make_extractor
 from rlseg_core.regions.cache import FeatureCache
-from rlseg_core.regions.features import make_extractor
 from rlseg_core.segmenter.pack import read_pack
 from rlseg_core.training.pack import build_pack
 
