@@ -4,9 +4,10 @@ cosmic-ray (``pip install -e ".[mutation]"``) lists every mutant its operators m
 modules below (numbers replaced, operators swapped, conditions negated, ...); a seeded random
 sample of them is run, each against the test modules of its group, in a temporary copy of the
 tracked files per group (never the working tree; :func:`tree_copy`), the groups in
-parallel. A mutant is *killed* when its tests fail or time out, *incompetent* when the mutated
-code cannot even be imported, and *equivalent* when it survives but behaves as the original
-does: those are listed in ``benchmarks/mutation_equivalent.json`` with the reason, and left
+parallel. A mutant is *killed* when its tests fail, *timeout* (killed, counted apart) when they
+run three times longer than the unmutated ones did (a mutant that loops), *incompetent* when
+the mutated code cannot even be imported, and *equivalent* when it survives but behaves as the
+original does: those are listed in ``benchmarks/mutation_equivalent.json`` with the reason, and left
 out of the score; so are the mutants inside the annotations of a module that has ``from
 __future__ import annotations`` (never evaluated), which are not run. Prints a table and
 writes JSON; developer tooling, not part of CI.
@@ -25,6 +26,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -228,7 +230,11 @@ def _results(db_path: Path) -> list[dict]:
                 {
                     "mutant": _key(m),
                     "line": m.start_pos[0],
-                    "outcome": (result.test_outcome or result.worker_outcome).value,
+                    "outcome": (
+                        "timeout"
+                        if result.output == "timeout"
+                        else (result.test_outcome or result.worker_outcome).value
+                    ),
                     "mutated_line": changed[0] if changed else "",
                 }
             )
@@ -238,16 +244,20 @@ def _results(db_path: Path) -> list[dict]:
 def prepare(modules, tests, marker, folder: Path, timeout: float):
     """A copy of the tree for one group whose unmutated tests pass, with cosmic-ray's session
     listing every mutant of its modules; the copy's root, the names of the mutants to sample
-    from and those of the mutants inside annotations."""
+    from, those of the mutants inside annotations, and the group's timeout per mutant: at least
+    ``timeout``, and three times what the unmutated tests took, so that a slow group's mutants
+    are not stopped for being slow on a busy machine."""
     root = tree_copy(folder)
     check_imports(root)
     command = _command(tests, marker)
+    start = time.perf_counter()
     baseline = subprocess.run(
         command, cwd=root, capture_output=True, text=True, timeout=3 * timeout
     )
     if baseline.returncode != 0:  # a missing test file would "kill" every mutant
         sys.exit(f"the unmutated copy fails its tests:\n{baseline.stdout[-2000:]}")
-    return (root, *_all_mutants(root, _config(root, modules, command, timeout)))
+    timeout = max(timeout, 3 * (time.perf_counter() - start))
+    return (root, *_all_mutants(root, _config(root, modules, command, timeout)), timeout)
 
 
 def execute(root: Path, names: list[str], keep: set[str]) -> list[dict]:
@@ -299,14 +309,14 @@ def main():
             for g, (m, t, marker) in enumerate(GROUPS)
         ]
         # one uniform sample over every group's mutants
-        every = [(g, name) for g, (_, names, _) in enumerate(prepared) for name in names]
-        in_annotations = sum(len(a) for _, _, a in prepared)
+        every = [(g, name) for g, (_, names, _, _) in enumerate(prepared) for name in names]
+        in_annotations = sum(len(a) for _, _, a, _ in prepared)
         chosen = rng.choice(len(every), size=min(args.sample, len(every)), replace=False)
         keep = [{every[i][1] for i in chosen if every[i][0] == g} for g in range(len(GROUPS))]
         with ThreadPoolExecutor(2) as pool:
             jobs = [
                 pool.submit(execute, root, names, kept)
-                for (root, names, _), kept in zip(prepared, keep, strict=True)
+                for (root, names, _, _), kept in zip(prepared, keep, strict=True)
             ]
             rows = [r for j in jobs for r in j.result()]
     report(rows, equivalent, len(every), in_annotations, args.seed, args.out)
@@ -324,16 +334,16 @@ def report(
         reason = equivalent.get(r["mutant"])
         if r["outcome"] == "survived" and reason and reason["mutated_line"] == r["mutated_line"]:
             r["outcome"], r["why_equivalent"] = "equivalent", reason["why"]
-    counts = {k: sum(r["outcome"] == k for r in rows) for k in ("killed", "survived")}
-    counts.update(
-        equivalent=sum(r["outcome"] == "equivalent" for r in rows),
-        incompetent=sum(r["outcome"] == "incompetent" for r in rows),
-    )
-    scored = counts["killed"] + counts["survived"]
-    score = counts["killed"] / max(scored, 1)
+    counts = {
+        k: sum(r["outcome"] == k for r in rows)
+        for k in ("killed", "timeout", "survived", "equivalent", "incompetent")
+    }
+    scored = counts["killed"] + counts["timeout"] + counts["survived"]
+    score = (counts["killed"] + counts["timeout"]) / max(scored, 1)
     print_table(rows, ["mutant", "line", "outcome"])
     print(
-        f"killed {counts['killed']} of {scored} non-equivalent mutants ({100 * score:.0f}%); "
+        f"killed {counts['killed'] + counts['timeout']} of {scored} non-equivalent mutants "
+        f"({100 * score:.0f}%; {counts['timeout']} of them by the timeout); "
         f"{counts['equivalent']} equivalent, {counts['incompetent']} incompetent; sampled from "
         f"{mutants} mutants ({in_annotations} more lie in annotations, never evaluated)"
     )
