@@ -8,7 +8,7 @@ frames holding the class (the frames a user would label; a size no smaller than 
 is left out); "all" is every train frame. Each
 model is scored on the test frames (pooled Jaccard after the CRF, ``rlseg eval-binary``'s). The
 test split is only reported here: nothing is chosen by it. Writes
-``benchmarks/results/few_shot.json`` and the plot ``docs/few_shot.png``.
+``benchmarks/studies/results/few_shot.json`` and the plot ``docs/few_shot.png``.
 """
 
 from __future__ import annotations

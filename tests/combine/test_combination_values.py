@@ -1,6 +1,6 @@
 """The combination's numbers worked out by hand on three-region frames: overlap ties, the
-entropy half of the state features, the transitions LSTDQ learns from, and the greedy area
-LSPI's keep-best compares."""
+entropy half of the state features, the transitions LSTDQ learns from, LSPI's stopping rule,
+and what playing a policy for some steps lays."""
 
 import re
 
@@ -9,10 +9,11 @@ import pytest
 from helpers import chain_features, mask
 
 from rlseg_core.combine.canvas import Canvas
-from rlseg_core.combine.lspi import collect_samples
+from rlseg_core.combine.lspi import LSPIParams, collect_samples, lspi
 from rlseg_core.combine.mdp import Episode, Observation, binary_entropy, block_features
+from rlseg_core.combine.play import play_policy
 from rlseg_core.combine.scenario import Scenario
-from rlseg_core.metrics import summed_confusion
+from rlseg_core.metrics import jaccard_counts, summed_confusion
 
 #: Bernoulli entropies in bits, by hand: H(p) = -p log2 p - (1 - p) log2 (1 - p).
 H_HALF, H_QUARTER, H_TENTH = 1.0, 0.8112781244591328, 0.4689955935892812
@@ -207,3 +208,59 @@ def test_a_policy_seed_is_a_non_negative_integer_of_at_most_18_digits(
     else:
         with pytest.raises(ModelError, match=re.escape(refusal)):
             load_policy(tmp_path / "p.json", registry)
+
+
+class _PillowThenBed:
+    """A policy written for the test: the pillow first, then the bed."""
+
+    name, needs_ground_truth = "pillow-then-bed", False
+
+    def order(self, obs, allowed=None):
+        return [1, 0]
+
+
+def test_play_lays_only_the_first_steps_objects_and_names_them_in_order():
+    obs, scenario = _bed_and_pillow()
+    episode, laid = play_policy(obs, _PillowThenBed(), scenario, steps=1)
+    assert laid == ["pillow"] and episode.laid_names == ["wall", "pillow"]
+    assert episode.canvas.label.tolist() == [1, 0, 18]  # the bed's region is left unlabelled
+    assert episode.value == pytest.approx(0.5)  # wall 100/400 + pillow 100/400
+    everything, laid = play_policy(obs, _PillowThenBed(), scenario)
+    assert laid == ["pillow", "bed"] and everything.laid_names == ["wall", "pillow", "bed"]
+    assert everything.canvas.label.tolist() == [1, 4, 18]
+
+
+def test_lspi_runs_every_iteration_unless_the_weights_settle():
+    obs, scenario = _bed_and_pillow()
+    never = lspi([obs] * 4, scenario, np.random.default_rng(0), LSPIParams(iterations=3, tol=0))
+    assert len(never.history) == 3 and not never.converged
+    # the first iteration's change from the zero weights is 1 (relative): below 10, it stops
+    at_once = lspi([obs] * 4, scenario, np.random.default_rng(0), LSPIParams(iterations=3, tol=10))
+    assert len(at_once.history) == 1 and at_once.converged
+    assert at_once.history[0]["weight_change"] == pytest.approx(1.0)
+
+
+def test_jaccard_counts_refuse_a_mask_list_of_another_length():
+    f = chain_features([1, 4, 18])
+    with pytest.raises(ValueError, match="zip"):
+        jaccard_counts([f, f], [mask(3, [0])], 1)
+
+
+def test_lstdq_solves_on_one_blas_thread(monkeypatch):
+    import contextlib
+
+    from rlseg_core.combine import lspi as lspi_module
+
+    asked = []
+
+    class Recorder:
+        @contextlib.contextmanager
+        def limit(self, **kwargs):
+            asked.append(kwargs)
+            yield
+
+    monkeypatch.setattr(lspi_module, "_blas_controller", lambda: Recorder())
+    phi, nxt = np.eye(2), np.zeros((2, 2))
+    w = lspi_module.lstdq(phi, np.array([1.0, 2.0]), nxt, 0.5, 0.0)
+    assert w.tolist() == pytest.approx([1.0, 2.0])  # phi = I, no next state: w = r
+    assert asked == [{"limits": 1, "user_api": "blas"}]
