@@ -84,6 +84,16 @@ def test_intrinsics_scale_with_the_image_and_nyuv2s_are_halved_at_320():
         Intrinsics(0.0, 1.0, 0.0, 0.0)
 
 
+@pytest.mark.parametrize("field, value", [("fx", "500"), ("fy", True), ("cx", None)])
+def test_intrinsics_fields_must_be_numbers(field, value):
+    given = {"fx": 500, "fy": 500, "cx": 160, "cy": 120, field: value}
+    with pytest.raises(ValueError, match=f"k.json: intrinsics field '{field}' must be a number"):
+        Intrinsics.from_mapping(given, "k.json")
+    assert Intrinsics.from_mapping({**given, field: 7}, "k.json") == Intrinsics(
+        **{"fx": 500.0, "fy": 500.0, "cx": 160.0, "cy": 120.0, field: 7.0}
+    )
+
+
 def test_a_frame_is_brought_to_the_working_width_with_its_intrinsics():
     rgb = np.zeros((480, 640, 3), np.uint8)
     rgb[:, 320:] = 200  # right half bright
