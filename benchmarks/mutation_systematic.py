@@ -340,10 +340,13 @@ def report(
     }
     scored = counts["killed"] + counts["timeout"] + counts["survived"]
     score = (counts["killed"] + counts["timeout"]) / max(scored, 1)
+    # a timeout on a busy machine need not be a kill: the score without them beside it
+    strict = counts["killed"] / max(counts["killed"] + counts["survived"], 1)
     print_table(rows, ["mutant", "line", "outcome"])
     print(
         f"killed {counts['killed'] + counts['timeout']} of {scored} non-equivalent mutants "
-        f"({100 * score:.0f}%; {counts['timeout']} of them by the timeout); "
+        f"({100 * score:.0f}%; {counts['timeout']} of them by the timeout; without those "
+        f"{100 * strict:.0f}%); "
         f"{counts['equivalent']} equivalent, {counts['incompetent']} incompetent; sampled from "
         f"{mutants} mutants ({in_annotations} more lie in annotations, never evaluated)"
     )
@@ -352,6 +355,7 @@ def report(
         {
             **counts,
             "score": round(score, 3),
+            "score_without_timeouts": round(strict, 3),
             "sampled": len(rows),
             "mutants": mutants,
             "in_annotations": in_annotations,
