@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -303,6 +304,10 @@ def main():
         )
         return
     rng = np.random.default_rng(args.seed)
+    # the groups run side by side: one native thread per test process, or the boosting's
+    # OpenMP threads spin against each other and a mutant's tests outlast their timeout
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
     with tempfile.TemporaryDirectory(prefix="rlseg-cosmic-") as folder:
         prepared = [
             prepare(m, t, marker, Path(folder) / f"group{g}", args.timeout)
