@@ -109,6 +109,8 @@ GROUPS = [
             "tests/cli/test_bad_input.py",
             "tests/cli/test_hostile_inputs.py",
             "tests/io/test_fuzz_files.py",
+            "tests/io/test_camera.py",
+            "tests/io/test_datasets.py",
             "tests/io/test_model_files.py",
             "tests/test_api.py",
         ],

@@ -107,6 +107,9 @@ def test_a_frame_is_brought_to_the_working_width_with_its_intrinsics():
     assert rgb2[0, 0, 0] == 0 and rgb2[0, -1, 0] == 200
     same = to_working_width(rgb2, depth2, k2)
     assert same[3] == 1.0 and same[0] is rgb2
+    # a one-row strip keeps one row (a quarter of a row, rounded, would be none)
+    strip = to_working_width(np.zeros((1, 1280, 3), np.uint8), np.ones((1, 1280), np.float32), k)
+    assert strip[0].shape == (1, 320, 3) and strip[1].shape == (1, 320) and strip[3] == 0.25
 
 
 def test_a_mirrored_frame_moves_its_principal_point():
@@ -236,6 +239,24 @@ def test_a_tree_may_have_max_nodes_and_no_more():
     assert trees.TreeEnsemble(**_wide(trees.MAX_NODES)).depth == 1
     with pytest.raises(ModelError, match=r"1 trees of 65537 nodes; at most 100000 trees of 65536"):
         trees.TreeEnsemble(**_wide(trees.MAX_NODES + 1))
+
+
+def test_an_ensemble_may_have_max_trees_and_no_more():
+    many = {
+        k: np.repeat(v, trees.MAX_TREES + 1, axis=0)
+        for k, v in _stump().arrays().items()
+        if np.ndim(v) == 2
+    }
+    with pytest.raises(ModelError, match=r"100001 trees of 3 nodes; at most 100000 trees"):
+        trees.TreeEnsemble(**{**_stump().arrays(), **many})
+
+
+def test_n_features_is_at_most_ten_million_and_inner_nodes_carry_no_value():
+    assert _stump(n_features=10**7).n_features == 10**7
+    with pytest.raises(ModelError, match="n_features must be a positive integer, got 10000001"):
+        _stump(n_features=10**7 + 1)
+    with pytest.raises(ModelError, match="inner nodes must carry no leaf value"):
+        _stump(value=np.array([[0.5, -1.0, 1.0]]))  # the root is inner
 
 
 def test_two_channel_colour_is_refused():
