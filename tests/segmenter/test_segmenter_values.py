@@ -310,3 +310,28 @@ def test_a_stored_bias_must_be_one_number(tmp_path):
     np.savez(tmp_path / "e.npz", **{**arrays, "bias": np.array([0.25, 0.5])})
     with pytest.raises(ModelError, match=r"'bias' must be a scalar, got shape \(2,\)"):
         trees.TreeEnsemble.load(tmp_path / "e.npz")
+
+
+def test_the_far_range_is_the_99th_percentile_of_the_valid_depth():
+    from rlseg_core.io.frame import check_depth_units
+
+    # 1000 valid pixels at 0.6 m, the farthest 15 at 2 m: the 99th percentile (by linear
+    # interpolation, position 989.01 of the sorted values) is 2 m, the 98th 0.6 m
+    depth = np.full((10, 100), 0.6, np.float32)
+    depth.flat[-15:] = 2.0
+    check_depth_units(depth, "d.png", 1000.0)
+    depth.flat[:-5] = 0.6  # now only 5 pixels at 2 m: the 99th percentile is 0.6 m
+    with pytest.raises(ValueError, match=r"d\.png: 99% of the depth lies within 0\.6 m"):
+        check_depth_units(depth, "d.png", 1000.0)
+
+
+def test_without_the_compiled_walk_numpy_walks_the_same_numbers(monkeypatch):
+    import importlib.util
+
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
+    trees.native_walk.cache_clear()
+    try:
+        assert trees.native_walk() is None
+        assert _stump().decision_function(np.array([[0.0], [0.7]])).tolist() == [-0.75, 1.25]
+    finally:
+        trees.native_walk.cache_clear()
