@@ -325,7 +325,7 @@ def test_the_far_range_is_the_99th_percentile_of_the_valid_depth():
         check_depth_units(depth, "d.png", 1000.0)
 
 
-def test_without_the_compiled_walk_numpy_walks_the_same_numbers(monkeypatch):
+def test_no_compiled_walk_is_found_where_the_extension_is_missing(monkeypatch):
     import importlib.util
 
     monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
