@@ -6,6 +6,7 @@ import argparse
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -99,3 +100,10 @@ def save(path: Path, payload: dict, command: str) -> None:
         },
     )
     print(f"wrote {path}")
+
+
+def override_params(registry, categories: dict, params: dict) -> None:
+    """Put each of ``categories`` (name: its registry entry) back into ``registry`` with its own
+    parameters overridden by ``params``."""
+    for name, category in categories.items():
+        registry.categories[name] = replace(category, params={**category.params, **params})

@@ -247,9 +247,9 @@ def _results(db_path: Path) -> list[dict]:
 def prepare(modules, tests, marker, folder: Path, timeout: float):
     """A copy of the tree for one group whose unmutated tests pass, with cosmic-ray's session
     listing every mutant of its modules; the copy's root, the names of the mutants to sample
-    from, those of the mutants inside annotations, and the group's timeout per mutant: at least
-    ``timeout``, and three times what the unmutated tests took, so that a slow group's mutants
-    are not stopped for being slow on a busy machine."""
+    from and those of the mutants inside annotations. The group's timeout per mutant is at
+    least ``timeout`` and three times what the unmutated tests took, so that a slow group's
+    mutants are not stopped for being slow on a busy machine."""
     root = tree_copy(folder)
     check_imports(root)
     command = _command(tests, marker)
@@ -260,7 +260,7 @@ def prepare(modules, tests, marker, folder: Path, timeout: float):
     if baseline.returncode != 0:  # a missing test file would "kill" every mutant
         sys.exit(f"the unmutated copy fails its tests:\n{baseline.stdout[-2000:]}")
     timeout = max(timeout, 3 * (time.perf_counter() - start))
-    return (root, *_all_mutants(root, _config(root, modules, command, timeout)), timeout)
+    return (root, *_all_mutants(root, _config(root, modules, command, timeout)))
 
 
 def execute(root: Path, names: list[str], keep: set[str]) -> list[dict]:
@@ -316,14 +316,14 @@ def main():
             for g, (m, t, marker) in enumerate(GROUPS)
         ]
         # one uniform sample over every group's mutants
-        every = [(g, name) for g, (_, names, _, _) in enumerate(prepared) for name in names]
-        in_annotations = sum(len(a) for _, _, a, _ in prepared)
+        every = [(g, name) for g, (_, names, _) in enumerate(prepared) for name in names]
+        in_annotations = sum(len(a) for _, _, a in prepared)
         chosen = rng.choice(len(every), size=min(args.sample, len(every)), replace=False)
         keep = [{every[i][1] for i in chosen if every[i][0] == g} for g in range(len(GROUPS))]
         with ThreadPoolExecutor(2) as pool:
             jobs = [
                 pool.submit(execute, root, names, kept)
-                for (root, names, _, _), kept in zip(prepared, keep, strict=True)
+                for (root, names, _), kept in zip(prepared, keep, strict=True)
             ]
             rows = [r for j in jobs for r in j.result()]
     report(rows, equivalent, len(every), in_annotations, args.seed, args.out)

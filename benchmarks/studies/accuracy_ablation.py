@@ -23,12 +23,18 @@ import shlex
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
+from benchmarks.common import (
+    STUDY_RESULTS,
+    command_line,
+    override_params,
+    parser,
+    print_table,
+    save,
+)
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.atomic import write_with
 from rlseg_core.io.dataset import open_dataset
@@ -248,10 +254,7 @@ def main():
     rows, per_category, counts = [], {}, {}
     frame_ids = [f.frame_id for _, val in splits for f in val]
     for variant, params in chosen:
-        for name in names:
-            registry.categories[name] = replace(
-                original[name], params={**original[name].params, **params}
-            )
+        override_params(registry, original, params)
         result, counts[variant], seconds = validate(registry, cache, splits, names, args.jobs)
         per_category[variant] = result
         rows.append(

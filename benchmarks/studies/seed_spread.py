@@ -14,25 +14,23 @@ Run: ``python -m benchmarks.studies.seed_spread --cache CACHE --models DIR [--se
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
+from benchmarks.common import (
+    STUDY_RESULTS,
+    command_line,
+    override_params,
+    parser,
+    print_table,
+    save,
+)
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
 from rlseg_core.pipeline.run import feature_cache
 from rlseg_core.segmenter.loading import load_segmenter
 from rlseg_core.training.categories import evaluate_binary, train_categories
-
-
-def seeded(registry: Registry, names: list[str], seed: int) -> Registry:
-    """``registry`` with the segmenters of ``names`` given ``seed`` (changed in place)."""
-    for name in names:
-        category = registry.categories[name]
-        registry.categories[name] = replace(category, params={**category.params, "seed": seed})
-    return registry
 
 
 def spread(per_seed: dict[int, dict[str, float]], names: list[str]) -> list[dict]:
@@ -70,10 +68,11 @@ def main():
     dataset = open_dataset(args.data, registry.host)
     train = cache.load_all(dataset.subset("train"), progress=False)
     test = cache.load_all(dataset.subset("test"), progress=False)
+    original = {n: registry.categories[n] for n in names}
     per_seed = {}
     for seed in seeds:
         folder = args.models / f"seed{seed}"
-        seeded(registry, names, seed)
+        override_params(registry, original, {"seed": seed})
         train_categories(registry, cache, train, names, folder, jobs=args.jobs, reuse=True)
         models = {n: load_segmenter(registry, folder, n, cache.extractor) for n in names}
         per_seed[seed] = {r["category"]: r["jaccard_crf"] for r in evaluate_binary(models, test)}
