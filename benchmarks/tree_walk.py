@@ -21,8 +21,7 @@ from threadpoolctl import threadpool_limits
 from benchmarks.common import parser, print_table, save
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
-from rlseg_core.pipeline.features import make_extractor
-from rlseg_core.regions.cache import FeatureCache
+from rlseg_core.pipeline.run import feature_cache
 from rlseg_core.segmenter.loading import load_models
 from rlseg_core.segmenter.pack import models_folder
 from rlseg_core.segmenter.trees import native_walk
@@ -49,12 +48,12 @@ def main():
     from skimage.segmentation import slic
 
     registry = Registry()
-    extractor = make_extractor(registry)
+    cache = feature_cache(registry, args.cache)
     dataset = open_dataset(args.data, registry.host).subset("test", scenes=[args.scene])
     dataset = dataset.subset("test", ids=dataset.ids[: args.frames])
-    frames = FeatureCache(args.cache, extractor).load_all(dataset, progress=False)
+    frames = cache.load_all(dataset, progress=False)
     names = registry.choose(scene=args.scene)
-    models = load_models(registry, models_folder(args.models), names, extractor)
+    models = load_models(registry, models_folder(args.models), names, cache.extractor)
     if native_walk() is None:
         sys.exit("the compiled tree walk was not built: reinstall rlseg with a C compiler")
     rows = []

@@ -85,13 +85,12 @@ def cmd_superpixels(args) -> int:
     import numpy as np
 
     from rlseg_core.experiments.figures import draw_boundaries, save_panels
-    from rlseg_core.pipeline.features import make_extractor
+    from rlseg_core.pipeline.features import frame_superpixels
     from rlseg_core.regions.superpixels import PLANE
 
     registry = open_registry(args)
     frame = chosen_frame(open_data(args, registry), args)
-    extractor = make_extractor(registry, superpixelizer=args.superpixelizer)
-    _, sp = extractor.superpixels(frame)
+    sp = frame_superpixels(registry, frame, superpixelizer=args.superpixelizer)
     planar = sp.kinds == PLANE
     colours = np.where(planar[:, None], np.uint8([255, 40, 40]), np.uint8([40, 230, 255]))
     n_planes = int(planar.sum())

@@ -24,7 +24,7 @@ from rlseg_core.io.dataset import open_dataset
 from rlseg_core.io.frame import read_label
 from rlseg_core.io.label_images import class_id_png
 from rlseg_core.palette import label_palette
-from rlseg_core.pipeline.features import make_extractor
+from rlseg_core.pipeline.features import frame_superpixels
 from rlseg_core.segmenter.label_space import registry_with_label_space, with_classes
 
 #: The file in ``label/`` listing the frames saved for each class.
@@ -57,7 +57,6 @@ class LabelSession:
             )
         self.registry, ids, self.added = with_classes(self.folder, registry, [class_name])
         self.class_name, self.class_id = class_name, ids[class_name]
-        self.extractor = make_extractor(self.registry)
         self._views: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- what the page shows ---------------------------------------------------------------
@@ -151,7 +150,7 @@ class LabelSession:
             if frame_id not in self.frame_ids:
                 raise ParameterError(f"unknown frame '{frame_id}'")
             frame = self.dataset.frame(frame_id)
-            _, sp = self.extractor.superpixels(frame)
+            sp = frame_superpixels(self.registry, frame)
             self._views[frame_id] = (frame.rgb, sp.labels.astype(np.int32))
         return self._views[frame_id]
 

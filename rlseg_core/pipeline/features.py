@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from rlseg_core.errors import ParameterError, RlsegError
 from rlseg_core.regions.features import FeatureExtractor
+from rlseg_core.regions.superpixels import Superpixels
 
 
 def make_extractor(
@@ -44,6 +45,12 @@ def make_extractor(
     return FeatureExtractor(
         sp, made, len(registry.class_names), defaults["seed"] if seed is None else seed
     )
+
+
+def frame_superpixels(registry, frame, *, superpixelizer: str | None = None) -> Superpixels:
+    """``frame``'s superpixels as the registry's feature stage makes them (its superpixelizer,
+    or the one named, with the frame's seed), for showing and labelling regions."""
+    return make_extractor(registry, superpixelizer=superpixelizer).superpixels(frame)[1]
 
 
 def _configured(registry, what: str, cls, params: dict, key: tuple | None):
