@@ -7,10 +7,9 @@ trained independently (and in parallel) and adding one never touches another.
 
 from __future__ import annotations
 
-import itertools
 import platform
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -422,25 +421,13 @@ class BoostedCRFSegmenter:
     def _fit_crf(
         self, hold: Sequence[FrameFeatures], probs: Sequence[np.ndarray]
     ) -> tuple[crf.CRFWeights, dict]:
-        """Coordinate search of bias, colour and spatial weights, then bias again, for the best
-        held-out pooled Jaccard, given the held-out frames' unary ``probs``."""
+        """CRF weights of the best held-out pooled Jaccard (:func:`~rlseg_core.segmenter.crf.
+        search_weights`), given the held-out frames' unary ``probs``."""
         p, cid = self.params, self.category.class_id
         if not hold:
             return crf.CRFWeights(), {}
-        graphs = [crf.RegionGraph.from_features(f, crf.CRFWeights()) for f in hold]
-
-        def score(w: crf.CRFWeights) -> float:
-            masks = [crf.solve(q, g, w) for q, g in zip(probs, graphs, strict=True)]
-            return pooled_jaccard(hold, masks, cid)
-
-        def best_of(candidates):
-            return max(((score(w), w) for w in candidates), key=lambda t: t[0])  # first of ties
-
         unary_j = pooled_jaccard(hold, [q > 0.5 for q in probs], cid)
-        _, best = best_of([crf.CRFWeights(bias=b) for b in p["bias_grid"]])
-        pairs = itertools.product(p["crf_grid"], repeat=2)
-        _, best = best_of([replace(best, colour=wc, spatial=ws) for wc, ws in pairs])
-        best_j, best = best_of([replace(best, bias=b) for b in p["bias_grid"]])
+        best, best_j = crf.search_weights(hold, probs, cid, p["crf_grid"], p["bias_grid"])
         return best, {"holdout_jaccard_unary": unary_j, "holdout_jaccard_crf": best_j}
 
     def _fit_posterior(

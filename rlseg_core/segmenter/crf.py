@@ -15,12 +15,15 @@ is submodular and the minimum cut gives its exact minimum.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import maxflow
 import numpy as np
 
 from rlseg_core.errors import ModelError
+from rlseg_core.metrics import pooled_jaccard
 
 _EPS = 1e-6
 
@@ -97,6 +100,44 @@ def solve(prob: np.ndarray, graph: RegionGraph, weights: CRFWeights) -> np.ndarr
             g.add_edges(nodes[e[:, 0]], nodes[e[:, 1]], pair[keep], pair[keep])
     g.maxflow()
     return ~g.get_grid_segments(nodes)
+
+
+#: A search step's rule: given ``[(score, weights)]`` of its candidates in grid order, the pair
+#: it keeps.
+Choice = Callable[[list[tuple[float, "CRFWeights"]]], tuple[float, "CRFWeights"]]
+
+
+def first_best(scored: list[tuple[float, CRFWeights]]) -> tuple[float, CRFWeights]:
+    """The best-scoring candidate, the first in grid order among equal scores."""
+    return max(scored, key=lambda t: t[0])
+
+
+def search_weights(
+    frames: Sequence,
+    probs: Sequence[np.ndarray],
+    class_id: int,
+    crf_grid: Sequence[float],
+    bias_grid: Sequence[float],
+    choose: Choice = first_best,
+) -> tuple[CRFWeights, float]:
+    """``(weights, pooled Jaccard)`` of a coordinate search over ``frames`` (labelled
+    :class:`~rlseg_core.regions.features.FrameFeatures`) given their unary ``probs``: the bias
+    from ``bias_grid``, then the colour and spatial weights from ``crf_grid`` squared, then the
+    bias again, each step keeping the candidate ``choose`` picks."""
+    graphs = [RegionGraph.from_features(f, CRFWeights()) for f in frames]
+
+    def step(candidates: list[CRFWeights]) -> tuple[float, CRFWeights]:
+        scored = []
+        for w in candidates:
+            masks = [solve(q, g, w) for q, g in zip(probs, graphs, strict=True)]
+            scored.append((pooled_jaccard(frames, masks, class_id), w))
+        return choose(scored)
+
+    _, best = step([CRFWeights(bias=b) for b in bias_grid])
+    pairs = itertools.product(crf_grid, repeat=2)
+    _, best = step([replace(best, colour=wc, spatial=ws) for wc, ws in pairs])
+    score, best = step([replace(best, bias=b) for b in bias_grid])
+    return best, score
 
 
 def _check_capacities(*capacities: np.ndarray) -> None:

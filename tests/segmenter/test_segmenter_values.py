@@ -335,3 +335,35 @@ def test_no_compiled_walk_is_found_where_the_extension_is_missing(monkeypatch):
         assert _stump().decision_function(np.array([[0.0], [0.7]])).tolist() == [-0.75, 1.25]
     finally:
         trees.native_walk.cache_clear()
+
+
+def test_the_crf_search_shifts_the_bias_then_the_pairwise_weights_then_the_bias_again():
+    from rlseg_core.segmenter import crf
+
+    # regions 0, 1 are beds (class 4), 2, 3 walls; with no pairwise term a region is object
+    # iff sigmoid(logit(p) + bias) > 0.5: bias 0 lays region 0 (Jaccard 100 / 200), bias 1
+    # also lays 0.4 and 0.45 (logits -0.41, -0.20) but not 0.1 (-2.20): 200 / 300
+    frames = [chain_features([4, 4, 1, 1])]
+    probs = [np.array([0.6, 0.4, 0.45, 0.1])]
+    assert crf.search_weights(frames, probs, 4, [0.0], [0.0, 1.0]) == (
+        crf.CRFWeights(bias=1.0),
+        pytest.approx(2 / 3),
+    )
+    seen = []
+
+    def lowest(scored):
+        seen.append([w for _, w in scored])
+        return min(scored, key=lambda t: t[0])
+
+    weights, score = crf.search_weights(frames, probs, 4, [0.0, 2.0], [0.0, 1.0], lowest)
+    assert [len(c) for c in seen] == [2, 4, 2]
+    assert {(w.bias, w.colour, w.spatial) for w in seen[1]} == {
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 2.0),
+        (0.0, 2.0, 0.0),
+        (0.0, 2.0, 2.0),
+    }
+    # the lowest score: a pairwise weight smooths the chain into background, Jaccard 0
+    assert score == 0.0 and weights.colour + weights.spatial > 0
+    tied = [(0.5, crf.CRFWeights(bias=0.0)), (0.5, crf.CRFWeights(bias=1.0))]
+    assert crf.first_best(tied)[1].bias == 0.0
