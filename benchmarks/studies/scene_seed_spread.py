@@ -1,13 +1,14 @@
 """How much the paper's table (per-scene class Jaccard under LSPI) moves with the training seed.
 
 Each run is an ``rlseg reproduce`` output folder made with one segmenter seed for every
-category (a registry whose ``defaults.segmenter_params`` is ``{seed: N}``; the features, the
-folds and everything else the same). The seed drives each category's example draws and its
-calibration hold-out, in the models and in the fold models the policies learn from. Per
-(scene, class) cell: each seed's Jaccard, their mean, standard deviation and range; per seed:
-the mean over the cells, the cells at least the paper's (as point estimates, and with the
-run's 90% interval above the paper's value) and the scenes whose LSPI curve area is at least
-the fixed order's. The test frames are read to report only; nothing is chosen by them.
+category (a registry whose ``defaults.segmenter_params`` is ``{seed: N}``, which
+``results.json`` records; the features, the folds and everything else the same). The seed
+drives each category's example draws and its calibration hold-out, in the models and in the
+fold models the policies learn from. Per (scene, class) cell: each seed's Jaccard, their mean,
+standard deviation and range; per seed: the mean over the cells, the cells at least the
+paper's (as point estimates, and with the run's 90% interval above the paper's value) and the
+scenes whose LSPI curve area is at least the fixed order's. The test frames are read to report
+only; nothing is chosen by them.
 
 Run: ``python -m benchmarks.studies.scene_seed_spread --run 0=OUT0 --run 1=OUT1 --run 2=OUT2``.
 """
@@ -83,7 +84,11 @@ def main():
         path = Path(folder) / "results.json"
         if not seed.isdigit() or not path.is_file():
             p.error(f"--run {given}: expected SEED=OUT with OUT/results.json")
-        runs[int(seed)] = json.loads(path.read_text())
+        results = json.loads(path.read_text())
+        made_with = results["run"].get("segmenter_params", {}).get("seed", int(seed))
+        if made_with != int(seed):  # runs of earlier versions do not record it
+            p.error(f"--run {given}: that run's segmenters were trained with seed {made_with}")
+        runs[int(seed)] = results
     if len(runs) < 2:
         p.error("give at least two runs")
     per_seed = {s: seed_summary(r) for s, r in sorted(runs.items())}

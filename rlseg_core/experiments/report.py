@@ -466,6 +466,7 @@ def describe_run(reproduction) -> dict:
         "scikit-learn": sklearn.__version__,
         "machine": machine(),
         "config": asdict(reproduction.config),
+        "segmenter_params": reproduction.registry.config.defaults["segmenter_params"],
         "feature_config": reproduction.cache.extractor.config_hash,
         "data": shown_path(reproduction.dataset.source),
         "frames": len(reproduction.dataset),
