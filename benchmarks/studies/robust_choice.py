@@ -40,7 +40,7 @@ from rlseg_core.segmenter.loading import load_segmenter
 from rlseg_core.training.cross_fit import CROSS_FIT_FOLDS, kfold_frames
 
 #: Tolerances (pooled Jaccard, 0 to 1) of the rules compared; 0 is the current rule.
-TOLERANCES = (0.0, 0.0025, 0.005, 0.01)
+TOLERANCES = (0.0, 0.0025, 0.005, 0.01, 0.02)
 
 
 def simplest_within(tolerance: float) -> crf.Choice:
