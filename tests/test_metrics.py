@@ -186,3 +186,16 @@ def test_evaluate_says_when_a_scene_is_scored_on_other_scenes_frames(capsys, sam
     assert main([*argv, "--scene-filter", "living_room"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("8 frames, 12 classes") and "--scene-filter" not in out
+
+
+def test_bootstraps_of_one_pixel_unions_and_their_shapes():
+    # one frame whose class covers one pixel, found: every draw is that frame, Jaccard 100
+    one = np.array([[[1, 1]]])
+    assert bootstrap_jaccard(one, resamples=3).tolist() == [[100.0]] * 3
+    assert bootstrap_jaccard(one).shape == (1000, 1)  # 1000 draws unless told
+    with pytest.raises(ValueError, match=r"counts of shape \(classes, frames, 2\)"):
+        bootstrap_jaccard(np.zeros((1, 2, 3)))
+    # the second method finds the one-pixel class, the first does not: 100 points apart in
+    # every draw of the single frame
+    paired = paired_bootstrap(np.array([[[0, 1]]]), one, resamples=5)
+    assert (paired["difference"], paired["low"], paired["high"]) == (100.0, 100.0, 100.0)

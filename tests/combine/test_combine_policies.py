@@ -574,3 +574,22 @@ def test_lspi_orders_all_37_objects_of_the_40_class_map(registry):
     assert sorted(order) == list(range(37))
     with pytest.raises(RlsegError, match="refusing more than 7 actions"):
         make_policy(registry, "optimal", scenario)
+
+
+def test_a_policy_file_naming_categories_by_number_is_refused(registry, tmp_path):
+    scenario, observations = synthetic_scenario(5)
+    save_policy(tmp_path / "p.json", make_policy(registry, "fixed", scenario).fit(observations))
+    data = json.loads((tmp_path / "p.json").read_text())
+    (tmp_path / "p.json").write_text(json.dumps({**data, "background": [1, 2]}))
+    with pytest.raises(ModelError, match="key 'background' must be a list of category names"):
+        load_policy(tmp_path / "p.json", registry)
+
+
+def test_a_run_flip_averaging_masks_warns_of_a_policy_learned_from_plain_ones(registry):
+    from rlseg_core.pipeline.run import _warn_flip_mismatch
+
+    scenario, observations = synthetic_scenario(5)
+    policy = make_policy(registry, "lspi", scenario).fit(observations)
+    policy.learned_flip_averaged = False
+    with pytest.warns(UserWarning, match="learned from plain masks, but this run segments flip"):
+        _warn_flip_mismatch(policy, True)

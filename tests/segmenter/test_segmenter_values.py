@@ -367,3 +367,29 @@ def test_the_crf_search_shifts_the_bias_then_the_pairwise_weights_then_the_bias_
     assert score == 0.0 and weights.colour + weights.spatial > 0
     tied = [(0.5, crf.CRFWeights(bias=0.0)), (0.5, crf.CRFWeights(bias=1.0))]
     assert crf.first_best(tied)[1].bias == 0.0
+
+
+def test_empty_backward_and_out_of_range_trees_are_refused():
+    empty = {k: v[:0] for k, v in _stump().arrays().items() if np.ndim(v) == 2}
+    with pytest.raises(ModelError, match=r"node arrays must be \(trees, nodes\) with at least"):
+        trees.TreeEnsemble(**{**_stump().arrays(), **empty})
+    with pytest.raises(ModelError, match="children must come after it"):
+        # node 1 made inner, its left child the root: a cycle through a left child only
+        _stump(
+            left=np.array([[1, 0, 2]], np.int32),
+            right=np.array([[2, 2, 2]], np.int32),
+            value=np.array([[0.0, 0.0, 1.0]]),
+        )
+    with pytest.raises(ModelError, match="split features must lie in"):
+        _stump(feature=np.array([[0, 0, 5]], np.int32))  # a leaf's feature past n_features 1
+
+
+def test_an_ensemble_of_megabytes_is_read(tmp_path):
+    # 60000 stumps: about 5 MB of arrays, well within the 256 MB a stored ensemble may hold
+    many = {
+        k: np.repeat(v, 60_000, axis=0) for k, v in _stump().arrays().items() if np.ndim(v) == 2
+    }
+    big = _stump(**many)
+    assert sum(v.nbytes for v in big.arrays().values()) > 4 * 2**20
+    big.save(tmp_path / "big.npz")
+    assert trees.TreeEnsemble.load(tmp_path / "big.npz").feature.shape == (60_000, 3)
