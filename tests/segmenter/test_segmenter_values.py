@@ -393,3 +393,19 @@ def test_an_ensemble_of_megabytes_is_read(tmp_path):
     assert sum(v.nbytes for v in big.arrays().values()) > 4 * 2**20
     big.save(tmp_path / "big.npz")
     assert trees.TreeEnsemble.load(tmp_path / "big.npz").feature.shape == (60_000, 3)
+
+
+def test_a_positive_cap_at_the_count_draws_as_no_cap_and_unlabelled_regions_are_never_negatives():
+    # five bed regions, two unlabelled ones (class 0), twelve walls
+    frames = [chain_features([4, 4, 4, 4, 4, 0, 0] + [1] * 12)]
+    cooc = cooccurrence(frames, 40)
+
+    def draw(**cap):
+        pairs = paper_pairs(frames, 4, cooc, np.random.default_rng(0), negative_ratio=1.0, **cap)
+        return pairs.positives.tolist(), pairs.negatives.tolist()
+
+    capped, free = draw(max_positives=5), draw()
+    assert capped == free  # a cap no smaller than the positives keeps them all and draws nothing
+    assert len(free[1]) == 5 and {r for _, r in free[1]} <= set(range(7, 19))
+    _, every = draw(negative_frames="all", min_negatives=100)
+    assert sorted(r for _, r in every) == list(range(7, 19))  # never the unlabelled 5 and 6
