@@ -107,3 +107,15 @@ def override_params(registry, categories: dict, params: dict) -> None:
     parameters overridden by ``params``."""
     for name, category in categories.items():
         registry.categories[name] = replace(category, params={**category.params, **params})
+
+
+def seed_stats(seeds, values) -> dict:
+    """``seed<N>`` for each of ``values`` (one per seed), their mean, sample standard deviation
+    (0 for one seed) and range, rounded to 0.01."""
+    values = [float(v) for v in values]
+    return {
+        **{f"seed{s}": round(v, 2) for s, v in zip(seeds, values, strict=True)},
+        "mean": round(float(np.mean(values)), 2),
+        "sd": round(float(np.std(values, ddof=1)), 2) if len(values) > 1 else 0.0,
+        "range": round(float(np.ptp(values)), 2),
+    }

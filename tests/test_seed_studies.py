@@ -27,7 +27,15 @@ def _run(values, lows, lspi_area, fixed_area):
     cells = [("bedroom", "bed", 40.0), ("bedroom", "lamp", 10.0), ("office", "desk", 3.0)]
     return {
         "jaccard": [
-            {"scene": s, "class": c, "ours": v, "ours_low": lo, "paper": paper}
+            {
+                "scene": s,
+                "class": c,
+                "ours": v,
+                "ours_low": lo,
+                "ours_high": lo + 10,
+                "paper": paper,
+                "ours_minus_paper": None if v is None else v - paper,
+            }
             for (s, c, paper), v, lo in zip(cells, values, lows, strict=True)
         ],
         "scenes": {

@@ -20,20 +20,20 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save
+from benchmarks.common import STUDY_RESULTS, command_line, parser, print_table, save, seed_stats
+from rlseg_core.experiments.report import paper_comparison
 
 
 def seed_summary(results: dict) -> dict:
     """One run's headline figures from its ``results.json``."""
+    counts = paper_comparison(results["jaccard"])
     cells = [r for r in results["jaccard"] if r["ours"] is not None and r["paper"] is not None]
     scenes = results["scenes"].values()
     return {
         "mean_of_cells": round(float(np.mean([r["ours"] for r in cells])), 2),
-        "cells": len(cells),
-        "at_least_paper": sum(r["ours"] >= r["paper"] for r in cells),
-        "interval_above_paper": sum(
-            r["ours_low"] is not None and r["ours_low"] > r["paper"] for r in cells
-        ),
+        "cells": counts["cells"],
+        "at_least_paper": counts["at_least_paper"],
+        "interval_above_paper": counts["interval_above_paper"],
         "lspi_area_at_least_fixed": sum(
             sum(s["policies"]["lspi"]["curve"]) >= sum(s["policies"]["fixed"]["curve"])
             for s in scenes
@@ -58,10 +58,7 @@ def cell_spread(runs: dict[int, dict]) -> list[dict]:
             {
                 "scene": scene,
                 "class": name,
-                **{f"seed{s}": round(v, 2) for s, v in zip(seeds, values, strict=True)},
-                "mean": round(float(np.mean(values)), 2),
-                "sd": round(float(np.std(values, ddof=1)), 2),
-                "range": round(float(np.ptp(values)), 2),
+                **seed_stats(seeds, values),
                 "paper": by_cell[seeds[0]][(scene, name)]["paper"],
             }
         )

@@ -25,6 +25,7 @@ from benchmarks.common import (
     parser,
     print_table,
     save,
+    seed_stats,
 )
 from rlseg_core.config.registry import Registry
 from rlseg_core.io.dataset import open_dataset
@@ -39,19 +40,7 @@ def spread(per_seed: dict[int, dict[str, float]], names: list[str]) -> list[dict
     seeds = sorted(per_seed)
     table = {n: [100 * per_seed[s][n] for s in seeds] for n in names}
     table["mean"] = [100 * float(np.mean([per_seed[s][n] for n in names])) for s in seeds]
-    rows = []
-    for name, values in table.items():
-        row = {
-            "category": name,
-            **{f"seed{s}": round(v, 2) for s, v in zip(seeds, values, strict=True)},
-        }
-        row.update(
-            mean=round(float(np.mean(values)), 2),
-            sd=round(float(np.std(values, ddof=1)), 2) if len(values) > 1 else 0.0,
-            range=round(float(np.ptp(values)), 2),
-        )
-        rows.append(row)
-    return rows
+    return [{"category": name, **seed_stats(seeds, values)} for name, values in table.items()]
 
 
 def main():

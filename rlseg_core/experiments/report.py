@@ -401,22 +401,18 @@ def _closing_section(reproduction, results, rows) -> list[str]:
         "",
         "See [jaccard.md](jaccard.md) and `jaccard.csv`.",
     ]
-    both = [r for r in rows if r["ours"] is not None and r["paper"] is not None]
-    if both:
-        better = sum(r["ours"] >= r["paper"] for r in both)
+    counts = paper_comparison(rows)
+    if counts["cells"]:
         lines.append(
-            f"Ours at least the paper's in {better} of {len(both)} (scene, class) cells as point "
-            f"estimates; mean difference {np.mean([r['ours_minus_paper'] for r in both]):+.1f} "
-            "points."
+            f"Ours at least the paper's in {counts['at_least_paper']} of {counts['cells']} "
+            f"(scene, class) cells as point estimates; mean difference "
+            f"{counts['mean_difference']:+.1f} points."
         )
-        sure = [r for r in both if r["ours_low"] is not None]
-        if sure:
-            above = sum(r["ours_low"] > r["paper"] for r in sure)
-            below = sum(r["ours_high"] < r["paper"] for r in sure)
+        if counts["with_interval"]:
             lines.append(
                 f"With {INTERVAL_LEVEL:.0%} intervals over each scene's test frames: above the "
-                f"paper's in {above} of {len(sure)} cells, below in {below}, the rest within "
-                "noise."
+                f"paper's in {counts['interval_above_paper']} of {counts['with_interval']} "
+                f"cells, below in {counts['interval_below_paper']}, the rest within noise."
             )
     mean = mean_interval(results)
     if mean is not None:
@@ -429,6 +425,22 @@ def _closing_section(reproduction, results, rows) -> list[str]:
     if (reproduction.out / "lspi_weights.png").is_file():
         lines += ["", "![LSPI weights](lspi_weights.png)"]
     return lines
+
+
+def paper_comparison(rows: list[dict]) -> dict:
+    """How :func:`jaccard_rows` compare with the paper's: the cells both score, ours at least
+    the paper's as point estimates, the cells with an interval and those whose interval lies
+    above or below the paper's value, and the mean difference (points)."""
+    both = [r for r in rows if r["ours"] is not None and r["paper"] is not None]
+    sure = [r for r in both if r["ours_low"] is not None]
+    return {
+        "cells": len(both),
+        "at_least_paper": sum(r["ours"] >= r["paper"] for r in both),
+        "with_interval": len(sure),
+        "interval_above_paper": sum(r["ours_low"] > r["paper"] for r in sure),
+        "interval_below_paper": sum(r["ours_high"] < r["paper"] for r in sure),
+        "mean_difference": float(np.mean([r["ours_minus_paper"] for r in both])) if both else 0.0,
+    }
 
 
 def mean_interval(results: dict) -> tuple[float, float, float] | None:
